@@ -1,0 +1,221 @@
+"""Critical vibrations (paper section 4; MODEL.md section 6) over a window after the
+transient, as pure JAX functions that work under `jit` and `vmap`.
+
+Time averages are sample means over the save times in the window, so they are time
+fractions when the save grid is uniform (the default).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._params import DrillString
+from ._simulate import RESULT_MESSAGES, SUCCESS, Trajectory
+
+__all__ = ["classify", "Regime", "PEAK_VARIABLES", "SEVERITY_CONVENTION"]
+
+PEAK_VARIABLES = ("z", "z_dot", "phi_dot", "r", "r_dot")
+SEVERITY_CONVENTION = "(max φ̇ − min φ̇) / (2 · mean φ̇)"
+DEFAULT_N_PEAKS = 64
+
+# name -> (unit, description); the order is the order of `Regime.metrics`.
+METRIC_INFO = {
+    "off_rock_fraction": ("-", "fraction of the window with the bit off the rock (p_b ≤ 0)"),
+    "min_z": ("m", "minimum bit displacement z"),
+    "z_below_so": ("-", "paper's bit-bounce flag: min z < −s_o (1 or 0)"),
+    "stuck_fraction": ("-", "fraction of the window with φ̇ ≤ tol·Ω"),
+    "stick_slip_severity": ("-", "stick-slip severity " + SEVERITY_CONVENTION),
+    "min_phi_dot": ("rad/s", "minimum bit speed"),
+    "max_phi_dot": ("rad/s", "maximum bit speed"),
+    "mean_phi_dot": ("rad/s", "mean bit speed"),
+    "wall_contact_fraction": ("-", "fraction of the window with r > c_w"),
+    "max_r": ("m", "maximum radial displacement"),
+    "whirl_ratio": ("-", "mean θ̇ / mean Ω while in wall contact (0 without contact)"),
+    "mean_rop": ("m/s", "mean ROP of eq. 9 over the window"),
+    "mean_rop_on_rock": ("m/s", "mean ROP counting only time on the rock"),
+    "mean_torque": ("N m", "mean bit torque T_ob"),
+    "mse": ("Pa", "mechanical specific energy (Teale), W/A + 2πN T/(A ROP); inf if ROP = 0"),
+}
+
+
+class Regime(eqx.Module):
+    """Critical vibrations of one run (or a batch of runs, with a leading batch shape).
+
+    Flags (bool): `bit_bounce`, `stick_slip`, `whirl`, `backward_whirl`.
+    `metrics`: dict of the quantities in `METRIC_INFO` (SI units).
+    `peaks`: dict variable -> local maxima in the window (first `n_peaks`, NaN-padded),
+    for bifurcation diagrams; `peak_counts` holds how many maxima each variable had.
+    `result`: the run's result code; metrics of a failed run are NaN and flags False.
+    """
+
+    bit_bounce: Any
+    stick_slip: Any
+    whirl: Any
+    backward_whirl: Any
+    metrics: dict
+    peaks: dict
+    peak_counts: dict
+    result: Any
+
+    def summary(self) -> str:
+        """Readable text summary of a single (unbatched) run."""
+        code = int(np.asarray(self.result))
+        if code != SUCCESS:
+            return f"run failed: {RESULT_MESSAGES.get(code, code)} (code {code})"
+        m = {k: float(np.asarray(v)) for k, v in self.metrics.items()}
+        names = []
+        if bool(self.bit_bounce):
+            names.append("bit-bounce")
+        if bool(self.stick_slip):
+            names.append("stick-slip")
+        if bool(self.whirl):
+            names.append("backward whirl" if bool(self.backward_whirl) else "forward whirl")
+        head = "critical vibrations: " + (", ".join(names) if names else "none (normal drilling)")
+        lines = [
+            head,
+            f"  bit-bounce   off rock {100 * m['off_rock_fraction']:.1f}% of window, min z = {1e3 * m['min_z']:.3f} mm"
+            f" (paper flag z < -s_o: {'yes' if m['z_below_so'] else 'no'})",
+            f"  stick-slip   stuck {100 * m['stuck_fraction']:.1f}%, severity {m['stick_slip_severity']:.3f}"
+            f" [{SEVERITY_CONVENTION}], bit speed {m['min_phi_dot']:.3f}..{m['max_phi_dot']:.3f} rad/s",
+            f"  whirl        wall contact {100 * m['wall_contact_fraction']:.1f}%, max r = {1e3 * m['max_r']:.2f} mm,"
+            f" whirl ratio {m['whirl_ratio']:+.3f}",
+            f"  drilling     ROP {3600 * m['mean_rop']:.2f} m/h (on rock {3600 * m['mean_rop_on_rock']:.2f} m/h),"
+            f" torque {m['mean_torque']:.0f} N m, MSE {m['mse'] / 1e6:.1f} MPa",
+        ]
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        """Flags and metrics as plain Python values (for JSON)."""
+        def conv(v):
+            a = np.asarray(v)
+            return a.item() if a.ndim == 0 else a.tolist()
+
+        out = {k: conv(getattr(self, k)) for k in ("bit_bounce", "stick_slip", "whirl", "backward_whirl", "result")}
+        out["metrics"] = {k: conv(v) for k, v in self.metrics.items()}
+        return out
+
+
+def _masked_mean(v, w):
+    n = jnp.sum(w, axis=-1)
+    return jnp.sum(jnp.where(w, v, 0.0), axis=-1) / jnp.maximum(n, 1)
+
+
+def _peaks(v, w, n_peaks):
+    """Local maxima v[i-1] < v[i] >= v[i+1] with i in the window: first n_peaks, NaN-padded."""
+    inner = (v[1:-1] > v[:-2]) & (v[1:-1] >= v[2:]) & w[1:-1]
+    mask = jnp.concatenate([jnp.zeros(1, bool), inner, jnp.zeros(1, bool)])
+    (idx,) = jnp.nonzero(mask, size=n_peaks, fill_value=-1)
+    vals = jnp.where(idx >= 0, v[jnp.maximum(idx, 0)], jnp.nan)
+    return vals, jnp.sum(mask)
+
+
+def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=0.05, n_peaks=DEFAULT_N_PEAKS) -> Regime:
+    """Traceable core of `classify` for one unbatched trajectory."""
+    w = tr.t >= t_transient
+    c_w = (p.d_well - p.d_co_out) / 2
+    area = jnp.pi * p.d_well**2 / 4
+
+    on_rock = tr.p_b > 0
+    off_frac = _masked_mean((~on_rock).astype(float), w)
+    big = jnp.inf
+    z_min = jnp.min(jnp.where(w, tr.z, big))
+    phid = tr.phi_dot
+    stuck = phid <= stick_tol * tr.omega
+    stuck_frac = _masked_mean(stuck.astype(float), w)
+    pmax = jnp.max(jnp.where(w, phid, -big))
+    pmin = jnp.min(jnp.where(w, phid, big))
+    pmean = _masked_mean(phid, w)
+    severity = (pmax - pmin) / (2.0 * jnp.where(pmean != 0, pmean, 1.0))
+
+    r = tr.r
+    contact = (r > c_w) & w
+    contact_frac = _masked_mean(contact.astype(float), w)
+    any_contact = jnp.any(contact)
+    thd = tr.theta_dot
+    mean_thd_c = _masked_mean(thd, contact)
+    mean_om_c = _masked_mean(tr.omega, contact)
+    whirl_ratio = jnp.where(any_contact, mean_thd_c / jnp.where(mean_om_c > 0, mean_om_c, 1.0), 0.0)
+
+    rop = _masked_mean(tr.rop, w)
+    rop_on = _masked_mean(tr.rop * on_rock, w)
+    torque = _masked_mean(tr.T_ob, w)
+    wob = _masked_mean(tr.wob, w)
+    # Teale: 2π N T with N in rev/s is (mean φ̇) T.
+    mse = jnp.where(rop > 0, wob / area + pmean * torque / (area * jnp.where(rop > 0, rop, 1.0)), jnp.inf)
+
+    metrics = {
+        "off_rock_fraction": off_frac,
+        "min_z": z_min,
+        "z_below_so": (z_min < -p.s_o).astype(float),
+        "stuck_fraction": stuck_frac,
+        "stick_slip_severity": severity,
+        "min_phi_dot": pmin,
+        "max_phi_dot": pmax,
+        "mean_phi_dot": pmean,
+        "wall_contact_fraction": contact_frac,
+        "max_r": jnp.max(jnp.where(w, r, -big)),
+        "whirl_ratio": whirl_ratio,
+        "mean_rop": rop,
+        "mean_rop_on_rock": rop_on,
+        "mean_torque": torque,
+        "mse": mse,
+    }
+    series = {"z": tr.z, "z_dot": tr.z_dot, "phi_dot": phid, "r": r, "r_dot": tr.r_dot}
+    peaks, counts = {}, {}
+    for k in PEAK_VARIABLES:
+        peaks[k], counts[k] = _peaks(series[k], w, n_peaks)
+
+    ok = tr.result == SUCCESS
+    metrics = {k: jnp.where(ok, v, jnp.nan) for k, v in metrics.items()}
+    peaks = {k: jnp.where(ok, v, jnp.nan) for k, v in peaks.items()}
+    return Regime(
+        bit_bounce=ok & (off_frac > 0),
+        stick_slip=ok & (stuck_frac > 0),
+        whirl=ok & any_contact,
+        backward_whirl=ok & any_contact & (mean_thd_c < 0),
+        metrics=metrics,
+        peaks=peaks,
+        peak_counts=counts,
+        result=tr.result,
+    )
+
+
+def classify(
+    traj: Trajectory,
+    p: DrillString,
+    t_transient: float = 100.0,
+    *,
+    stick_tol: float = 0.05,
+    n_peaks: int = DEFAULT_N_PEAKS,
+) -> Regime:
+    """Classify the critical vibrations of `traj` over the window t ≥ `t_transient` (s).
+
+    - Bit-bounce: the bit leaves the rock (p_b = z − s_o sin(n_b φ) ≤ 0) in the window;
+      also the paper's own flag min z < −s_o.
+    - Stick-slip: φ̇ ≤ `stick_tol`·Ω somewhere in the window; severity is
+      (max φ̇ − min φ̇)/(2 mean φ̇) (half the peak-to-peak over the mean; some tools quote
+      twice this, dividing by the mean alone).
+    - Whirl: the collars touch the wall (r > c_w); backward when the mean θ̇ in contact is
+      negative; `whirl_ratio` = mean θ̇ / Ω in contact.
+    - ROP (eq. 9) and mechanical specific energy (Teale).
+
+    Works on a batch of trajectories too when called under `jax.vmap`.
+    """
+    if not isinstance(traj.t, jax.core.Tracer) and not isinstance(t_transient, jax.core.Tracer):
+        t_np = np.asarray(traj.t)
+        tt = float(t_transient)
+        if not np.isfinite(tt) or tt < 0:
+            raise ValueError(f"`t_transient` must be a time >= 0 s, got {t_transient!r}.")
+        if t_np.ndim == 1 and not np.any(t_np >= tt):
+            raise ValueError(
+                f"`t_transient`={t_transient} s leaves no save time in the window "
+                f"(the trajectory ends at t = {t_np[-1]} s)."
+            )
+    if not (0 <= stick_tol < 1):
+        raise ValueError(f"`stick_tol` must be in [0, 1), got {stick_tol!r}.")
+    return classify_window(traj, p, t_transient, stick_tol, int(n_peaks))

@@ -1,0 +1,44 @@
+"""Operating inputs: the rotary-table speed Ω(t) (rad/s) and the weight on bit W_ob(t) (N).
+
+The vector field asks an input object for `(Ω(t), W_ob(t))` and for the table angle
+φ_rt is a state, so any Ω(t) is integrated exactly. A constant operating point is
+`ConstantInput`; time-varying schedules implement the same two methods.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ._params import DrillString, rpm_to_rad_s
+
+__all__ = ["AbstractInput", "ConstantInput"]
+
+
+class AbstractInput(eqx.Module):
+    """Ω(t), W_ob(t) for the vector field. Subclasses define `__call__` and `jump_ts`."""
+
+    def __call__(self, t) -> tuple[Any, Any]:  # pragma: no cover - abstract
+        """Return (Ω in rad/s, W_ob in N) at time t (s)."""
+        raise NotImplementedError
+
+    @property
+    def jump_ts(self):
+        """Times (s) where Ω or W_ob has a kink, declared to the step-size controller."""
+        return None
+
+
+class ConstantInput(AbstractInput):
+    """Constant rotary speed `omega` (rad/s) and weight on bit `wob` (N)."""
+
+    omega: Any
+    wob: Any
+
+    @classmethod
+    def from_params(cls, p: DrillString) -> "ConstantInput":
+        return cls(omega=rpm_to_rad_s(p.rpm), wob=p.wob)
+
+    def __call__(self, t):
+        return self.omega, self.wob

@@ -1,0 +1,314 @@
+"""Drill-string parameters (paper Tables 1-2) and the coefficients derived from them
+(paper eq. 14-22).
+
+`DrillString` is an `eqx.Module` whose numeric fields are float64 JAX arrays, so a
+`DrillString` is a pytree that `jax.vmap` batches and `jax.grad` differentiates. The one
+non-numeric field, `lateral_stiffness`, is static: it selects a different graph.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["DrillString", "Coefficients", "derive", "presets", "rpm_to_rad_s", "PARAMETER_INFO"]
+
+_TWO_PI_OVER_60 = 2.0 * math.pi / 60.0
+
+
+def rpm_to_rad_s(rpm):
+    """Rotary speed in rev/min -> rad/s (30 rpm = pi rad/s; MODEL.md section 3 item 9)."""
+    return rpm * _TWO_PI_OVER_60
+
+
+def _as_float(x):
+    # Concrete numbers become float64 arrays (so `filter_jit` treats them as traced data,
+    # not as static constants that would force a recompile per value); tracers pass through.
+    if isinstance(x, jax.core.Tracer):
+        return x
+    return jnp.asarray(x, dtype=jnp.float64)
+
+
+def _num(default):
+    return eqx.field(default=default, converter=_as_float)
+
+
+# name -> (unit, rule, description). Rules: "pos" (> 0), "nonneg" (>= 0), "any" (finite),
+# "ge1" (>= 1). Relations between fields are checked separately.
+PARAMETER_INFO: dict[str, tuple[str, str, str]] = {
+    "E": ("Pa", "pos", "Young's modulus"),
+    "G": ("Pa", "pos", "shear modulus"),
+    "rho": ("kg/m^3", "pos", "steel density"),
+    "rho_fl": ("kg/m^3", "nonneg", "drilling-fluid density"),
+    "e_o": ("m", "nonneg", "collar eccentricity (mass centre to geometric centre)"),
+    "c1": ("m s^-1 N^-1 (rad/s)^-1/2", "nonneg", "ROP law coefficient (eq. 9)"),
+    "c2": ("m/s", "any", "ROP law offset (eq. 9)"),
+    "mu_fl": ("N s/m^2", "nonneg", "fluid viscosity"),
+    "mu_e": ("-", "nonneg", "static friction coefficient"),
+    "mu_d": ("-", "nonneg", "dynamic friction coefficient"),
+    "c_a": ("N s/m", "nonneg", "axial damping"),
+    "c_am": ("-", "nonneg", "added-mass coefficient"),
+    "c_d": ("-", "nonneg", "fluid drag coefficient"),
+    "zeta": ("-", "nonneg", "bit-rock cutting coefficient"),
+    "k_c": ("N/m", "pos", "contact stiffness of rock and wall"),
+    "s_o": ("m", "nonneg", "rock-surface irregularity amplitude"),
+    "n_b": ("-", "ge1", "number of bit blades (cones)"),
+    "l_bha": ("m", "pos", "BHA (drill collar) length"),
+    "l_dp": ("m", "pos", "drill-pipe length"),
+    "d_dp_in": ("m", "nonneg", "drill-pipe inner diameter"),
+    "d_dp_out": ("m", "pos", "drill-pipe outer diameter"),
+    "d_co_in": ("m", "nonneg", "collar inner diameter"),
+    "d_co_out": ("m", "pos", "collar outer diameter"),
+    "d_well": ("m", "pos", "well (borehole) diameter"),
+    "wob": ("N", "nonneg", "weight on bit"),
+    "rpm": ("rev/min", "pos", "rotary-table speed"),
+    "eps": ("s/rad (bit), s/m (wall)", "pos", "friction-law regularisation"),
+    "tau": ("s/rad (bit), s/m (wall)", "nonneg", "friction-law decay"),
+}
+
+_LATERAL_STIFFNESS = ("paper", "consistent")
+
+
+class DrillString(eqx.Module):
+    """Parameters of the four-degree-of-freedom drill-string model, SI units.
+
+    Every field of MODEL.md section 4 by its public name; defaults are the paper's Tables
+    1-2 (with `l_dp = 2000 m`, MODEL.md section 3 item 9). `rpm` is in rev/min, everything
+    else SI. `lateral_stiffness` is "paper" (eq. 19 as printed, the default) or
+    "consistent" (the dimensionally consistent form).
+
+    Construction with concrete values checks every field and raises `ValueError` naming
+    the field and its value. Under `jit`/`vmap` the values are traced: `simulate` then
+    reports invalid values through its result code (see `DrillString.is_valid`).
+
+    **Example**
+
+    ```python
+    p = jd.DrillString(l_dp=5000.0, rpm=20.0)
+    p2 = p.replace(wob=60e3)
+    ```
+    """
+
+    E: Any = _num(210e9)
+    G: Any = _num(78e9)
+    rho: Any = _num(7850.0)
+    rho_fl: Any = _num(1500.0)
+    e_o: Any = _num(0.0127)
+    c1: Any = _num(1.35e-8)
+    c2: Any = _num(-1.9e-4)
+    mu_fl: Any = _num(0.2)
+    mu_e: Any = _num(0.35)
+    mu_d: Any = _num(0.30)
+    c_a: Any = _num(4000.0)
+    c_am: Any = _num(1.7)
+    c_d: Any = _num(1.0)
+    zeta: Any = _num(0.1)
+    k_c: Any = _num(2.5e7)
+    s_o: Any = _num(0.001)
+    n_b: Any = _num(3.0)
+    l_bha: Any = _num(300.0)
+    l_dp: Any = _num(2000.0)
+    d_dp_in: Any = _num(0.1358)
+    d_dp_out: Any = _num(0.1683)
+    d_co_in: Any = _num(0.0762)
+    d_co_out: Any = _num(0.2286)
+    d_well: Any = _num(0.3810)
+    wob: Any = _num(44.763e3)
+    rpm: Any = _num(30.0)
+    eps: Any = _num(100.0)
+    tau: Any = _num(10.0)
+    lateral_stiffness: str = eqx.field(default="paper", static=True)
+
+    def __check_init__(self):
+        if self.lateral_stiffness not in _LATERAL_STIFFNESS:
+            raise ValueError(
+                f"`lateral_stiffness` must be one of {_LATERAL_STIFFNESS}, "
+                f"got {self.lateral_stiffness!r}."
+            )
+        values = {}
+        for name in PARAMETER_INFO:
+            v = getattr(self, name)
+            if isinstance(v, jax.core.Tracer):
+                return  # traced: checked by `is_valid` inside the computation instead
+            values[name] = np.asarray(v)
+        _check_concrete(values)
+
+    # -- convenience -----------------------------------------------------------------
+
+    def replace(self, **changes) -> "DrillString":
+        """A copy with some fields changed (validated like a new `DrillString`)."""
+        unknown = sorted(set(changes) - set(PARAMETER_INFO) - {"lateral_stiffness"})
+        if unknown:
+            raise ValueError(
+                f"Unknown DrillString field(s) {unknown}; known fields: "
+                f"{sorted(PARAMETER_INFO) + ['lateral_stiffness']}."
+            )
+        fields = {n: getattr(self, n) for n in PARAMETER_INFO}
+        fields["lateral_stiffness"] = self.lateral_stiffness
+        fields.update(changes)
+        return DrillString(**fields)
+
+    def to_dict(self) -> dict:
+        """Plain-Python dict of every field (floats, or lists for batched fields)."""
+        out = {}
+        for n in PARAMETER_INFO:
+            a = np.asarray(getattr(self, n))
+            out[n] = a.item() if a.ndim == 0 else a.tolist()
+        out["lateral_stiffness"] = self.lateral_stiffness
+        return out
+
+    @property
+    def omega(self):
+        """Rotary-table speed Ω in rad/s."""
+        return rpm_to_rad_s(self.rpm)
+
+    def is_valid(self):
+        """Boolean JAX scalar (or array, for batched fields): every check of
+        `__check_init__` holds. Used by `simulate` where values are traced."""
+        ok = jnp.asarray(True)
+        for name, (_, rule, _) in PARAMETER_INFO.items():
+            v = getattr(self, name)
+            ok = ok & jnp.isfinite(v)
+            if rule == "pos":
+                ok = ok & (v > 0)
+            elif rule == "nonneg":
+                ok = ok & (v >= 0)
+            elif rule == "ge1":
+                ok = ok & (v >= 1)
+        ok = ok & (self.d_co_in < self.d_co_out) & (self.d_dp_in < self.d_dp_out)
+        ok = ok & (self.d_co_out < self.d_well) & (self.mu_d <= self.mu_e)
+        return ok
+
+
+def _check_concrete(values: dict[str, np.ndarray]) -> None:
+    for name, (unit, rule, desc) in PARAMETER_INFO.items():
+        v = values[name]
+        shown = v.item() if v.ndim == 0 else v
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"DrillString field `{name}` ({desc}) must be finite, got {shown}.")
+        if rule == "pos" and not np.all(v > 0):
+            raise ValueError(f"DrillString field `{name}` ({desc}, {unit}) must be > 0, got {shown}.")
+        if rule == "nonneg" and not np.all(v >= 0):
+            raise ValueError(f"DrillString field `{name}` ({desc}, {unit}) must be >= 0, got {shown}.")
+        if rule == "ge1" and not np.all(v >= 1):
+            raise ValueError(f"DrillString field `{name}` ({desc}) must be >= 1, got {shown}.")
+
+    def pair(a, b, op, text):
+        va, vb = values[a], values[b]
+        if not np.all(op(va, vb)):
+            sa = va.item() if va.ndim == 0 else va
+            sb = vb.item() if vb.ndim == 0 else vb
+            raise ValueError(f"DrillString needs `{a}` {text} `{b}`, got {a}={sa}, {b}={sb}.")
+
+    pair("d_co_in", "d_co_out", np.less, "<")
+    pair("d_dp_in", "d_dp_out", np.less, "<")
+    pair("d_co_out", "d_well", np.less, "<")
+    pair("mu_d", "mu_e", np.less_equal, "<=")
+
+    rop = values["c1"] * values["wob"] * np.sqrt(values["rpm"] * _TWO_PI_OVER_60) + values["c2"]
+    if np.any(rop <= 0):
+        warnings.warn(
+            f"Rate of penetration (eq. 9) is <= 0 (ROP = {np.min(rop):.3g} m/s at "
+            f"wob={values['wob'] if values['wob'].ndim else values['wob'].item()} N): the "
+            "cutting term of the bit torque is set to 0 and ROP is reported as 0.",
+            RuntimeWarning,
+            stacklevel=4,
+        )
+
+
+class Coefficients(eqx.Module):
+    """Lumped coefficients derived from a `DrillString` (paper eq. 14-22), SI units.
+
+    Operating-point values (`omega`, `rop`, `delta_c`, `cut`) are for the constant `rpm`
+    and `wob` of the `DrillString`; under a schedule they follow Ω(t), W_ob(t).
+    """
+
+    m_bha: Any  # kg, collar mass (eq. 14)
+    m_ad: Any  # kg, fluid added mass (eq. 15)
+    m_a: Any  # kg, axial mass (eq. 16)
+    m_l: Any  # kg, lateral mass (eq. 17)
+    J: Any  # kg m^2, torsional inertia (eq. 18)
+    k_a: Any  # N/m, axial stiffness of the drill pipe (eq. 20)
+    k_t: Any  # N m/rad, torsional stiffness of the drill pipe (eq. 21)
+    I: Any  # m^4, collar second moment of area
+    c_h: Any  # kg/m, hydrodynamic drag coefficient (eq. 22)
+    c_t: Any  # N m s, torsional viscous damping
+    omega: Any  # rad/s, rotary-table speed
+    rop: Any  # m/s, rate of penetration (eq. 9), clipped at 0
+    delta_c: Any  # m, depth of cut per revolution 2π ROP/Ω
+    cut: Any  # m, cutting moment arm ζ sqrt(D_w δ_c / 2) (eq. 6)
+    r_w: Any  # m, well radius D_w/2
+    r_co: Any  # m, collar radius De_co/2
+    c_w: Any  # m, radial clearance (D_w - De_co)/2
+
+
+def derive(p: DrillString) -> Coefficients:
+    """Coefficients of eq. 14-22 for the parameters `p` (works under jit/vmap/grad)."""
+    from ._contact import cutting_arm, rate_of_penetration
+
+    pi = jnp.pi
+    area_co = p.d_co_out**2 - p.d_co_in**2
+    area_dp = p.d_dp_out**2 - p.d_dp_in**2
+    m_bha = p.rho * pi * area_co * p.l_bha / 4
+    m_ad = p.rho_fl * pi * (p.d_co_in**2 + p.c_am * p.d_co_out**2) * p.l_bha / 4
+    m_a = m_bha + m_ad + p.rho * pi * area_dp * p.l_dp / 12
+    m_l = m_bha + m_ad
+    J = (
+        p.rho * pi * (p.d_co_out**4 - p.d_co_in**4) * p.l_bha / 32
+        + p.rho * pi * (p.d_dp_out**4 - p.d_dp_in**4) * p.l_dp / 96
+    )
+    k_a = p.E * pi * area_dp / (4 * p.l_dp)
+    k_t = p.G * pi * (p.d_dp_out**4 - p.d_dp_in**4) / (32 * p.l_dp)
+    I = pi * (p.d_co_out**4 - p.d_co_in**4) / 64
+    c_h = 2 * p.rho_fl * p.c_d * p.d_co_out * p.l_bha / (3 * pi)
+    c_t = pi * p.mu_fl * p.l_bha * p.d_co_out**3 / (2 * (p.d_well - p.d_co_out))
+    omega = p.omega
+    rop = rate_of_penetration(p.c1, p.c2, p.wob, omega)
+    delta_c = 2 * pi * rop / omega
+    return Coefficients(
+        m_bha=m_bha,
+        m_ad=m_ad,
+        m_a=m_a,
+        m_l=m_l,
+        J=J,
+        k_a=k_a,
+        k_t=k_t,
+        I=I,
+        c_h=c_h,
+        c_t=c_t,
+        omega=omega,
+        rop=rop,
+        delta_c=delta_c,
+        cut=cutting_arm(p.zeta, p.d_well, delta_c),
+        r_w=p.d_well / 2,
+        r_co=p.d_co_out / 2,
+        c_w=(p.d_well - p.d_co_out) / 2,
+    )
+
+
+def _make_presets() -> dict[str, DrillString]:
+    return {
+        # Table 2: normal operation.
+        "normal": DrillString(),
+        # Section 3.2: bit-bounce with stick-slip.
+        "bounce_stickslip": DrillString(l_dp=5000.0, rpm=20.0),
+        # Section 3.3: bit-bounce with whirl.
+        "bounce_whirl": DrillString(l_dp=5000.0, rpm=40.0),
+        # Section 5, Fig. 13: the mitigation study's starting point.
+        "mitigation": DrillString(l_dp=5000.0, rpm=45.0, wob=66.72e3),
+    }
+
+
+class _Presets(dict):
+    def __missing__(self, key):
+        raise KeyError(f"Unknown preset {key!r}; available presets: {sorted(self)}.")
+
+
+presets: dict[str, DrillString] = _Presets(_make_presets())
+presets.__doc__ = "The paper's named operating points (MODEL.md section 4), as DrillStrings."

@@ -1,0 +1,354 @@
+"""Independent numpy/scipy reference implementation of the jaxdrill model.
+
+Written from /work/shared/MODEL.md (sections 1-5) only; it deliberately imports
+nothing from jaxdrill.  It is a test oracle and the scipy baseline for benchmarks.
+
+State vector (MODEL.md section 1), Cartesian lateral coordinates:
+
+    s = [x, y, xd, yd, z, zd, phi, phid, phi_rt]
+
+Exact (non-smooth) contact only: the piecewise forces are evaluated as written
+in the vector field, without event location.
+"""
+
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+__all__ = [
+    "DEFAULTS",
+    "PRESETS",
+    "params",
+    "preset",
+    "derived",
+    "friction",
+    "forces",
+    "make_rhs",
+    "rhs",
+    "initial_state",
+    "solve",
+]
+
+# --------------------------------------------------------------------------
+# Parameters (MODEL.md section 4)
+# --------------------------------------------------------------------------
+
+DEFAULTS = {
+    "E": 210e9,          # Pa
+    "G": 78e9,           # Pa
+    "rho": 7850.0,       # kg/m^3
+    "rho_fl": 1500.0,    # kg/m^3
+    "e_o": 0.0127,       # m
+    "c1": 1.35e-8,       # m s^-1 N^-1 (rad/s)^-1/2
+    "c2": -1.9e-4,       # m/s
+    "mu_fl": 0.2,        # N s/m^2
+    "mu_e": 0.35,
+    "mu_d": 0.30,
+    "c_a": 4000.0,       # N s/m
+    "c_am": 1.7,
+    "c_d": 1.0,
+    "zeta": 0.1,
+    "k_c": 2.5e7,        # N/m
+    "s_o": 0.001,        # m
+    "n_b": 3.0,
+    "l_bha": 300.0,      # m
+    "l_dp": 2000.0,      # m
+    "d_dp_in": 0.1358,   # m
+    "d_dp_out": 0.1683,  # m
+    "d_co_in": 0.0762,   # m
+    "d_co_out": 0.2286,  # m
+    "d_well": 0.3810,    # m
+    "wob": 44.763e3,     # N
+    "rpm": 30.0,         # rev/min
+    "eps": 100.0,        # s/rad at the bit, s/m at the wall
+    "tau": 10.0,         # s/rad at the bit, s/m at the wall
+    "lateral_stiffness": "paper",
+}
+
+PRESETS = {
+    "normal": {},
+    "bounce_stickslip": {"l_dp": 5000.0, "rpm": 20.0},
+    "bounce_whirl": {"l_dp": 5000.0, "rpm": 40.0},
+    "mitigation": {"l_dp": 5000.0, "rpm": 45.0, "wob": 66.72e3},
+}
+
+
+def params(**overrides):
+    """DEFAULTS merged with overrides (unknown names are an error)."""
+    unknown = set(overrides) - set(DEFAULTS)
+    if unknown:
+        raise KeyError(f"unknown parameter(s): {sorted(unknown)}")
+    p = dict(DEFAULTS)
+    p.update(overrides)
+    if p["lateral_stiffness"] not in ("paper", "consistent"):
+        raise ValueError("lateral_stiffness must be 'paper' or 'consistent'")
+    return p
+
+
+def preset(name, **overrides):
+    """Parameters of a named preset, with further overrides."""
+    q = dict(PRESETS[name])
+    q.update(overrides)
+    return params(**q)
+
+
+# --------------------------------------------------------------------------
+# Derived constants (MODEL.md section 2, eq. 14-22)
+# --------------------------------------------------------------------------
+
+def derived(p):
+    """Geometry-derived constants, as plain Python floats."""
+    pi = math.pi
+    rho, rho_fl = float(p["rho"]), float(p["rho_fl"])
+    De, Di = float(p["d_co_out"]), float(p["d_co_in"])
+    de, di = float(p["d_dp_out"]), float(p["d_dp_in"])
+    L, l_dp = float(p["l_bha"]), float(p["l_dp"])
+    Dw = float(p["d_well"])
+
+    m_bha = rho * pi * (De**2 - Di**2) * L / 4.0
+    m_ad = rho_fl * pi * (Di**2 + p["c_am"] * De**2) * L / 4.0
+    m_a = m_bha + m_ad + rho * pi * (de**2 - di**2) * l_dp / 12.0
+    m_l = m_bha + m_ad
+    J = rho * pi * (De**4 - Di**4) * L / 32.0 + rho * pi * (de**4 - di**4) * l_dp / 96.0
+    k_a = p["E"] * pi * (de**2 - di**2) / (4.0 * l_dp)
+    k_t = p["G"] * pi * (de**4 - di**4) / (32.0 * l_dp)
+    I = pi * (De**4 - Di**4) / 64.0
+    c_h = 2.0 * rho_fl * p["c_d"] * De * L / (3.0 * pi)
+    c_t = pi * p["mu_fl"] * L * De**3 / (2.0 * (Dw - De))
+
+    omega = float(p["rpm"]) * 2.0 * pi / 60.0
+    rop = p["c1"] * p["wob"] * math.sqrt(omega) + p["c2"]
+    if rop <= 0.0:
+        rop = 0.0
+    delta_c = 2.0 * pi * rop / omega
+    cut = p["zeta"] * math.sqrt(Dw * delta_c / 2.0)  # zeta sqrt(D_w delta_c / 2), m
+
+    return {
+        "m_bha": float(m_bha),
+        "m_ad": float(m_ad),
+        "m_a": float(m_a),
+        "m_l": float(m_l),
+        "J": float(J),
+        "k_a": float(k_a),
+        "k_t": float(k_t),
+        "I": float(I),
+        "c_h": float(c_h),
+        "c_t": float(c_t),
+        "omega": float(omega),
+        "rop": float(rop),
+        "delta_c": float(delta_c),
+        "cut": float(cut),
+        "r_co": De / 2.0,
+        "r_w": Dw / 2.0,
+        "c_w": (Dw - De) / 2.0,
+    }
+
+
+# --------------------------------------------------------------------------
+# Friction and contact forces
+# --------------------------------------------------------------------------
+
+def friction(v, p):
+    """f(v) = (2/pi) atan(eps v) ((mu_e - mu_d)/(1 + tau |v|) + mu_d)  (eq. 7, 12)."""
+    v = np.asarray(v, dtype=float)
+    out = (2.0 / np.pi) * np.arctan(p["eps"] * v) * (
+        (p["mu_e"] - p["mu_d"]) / (1.0 + p["tau"] * np.abs(v)) + p["mu_d"])
+    return float(out) if out.ndim == 0 else out
+
+
+def _k_r_coeffs(p, d):
+    """(a0, aT, aF) such that k_r = a0 - aT T_ob - aF F_ob (eq. 19)."""
+    pi = math.pi
+    L = float(p["l_bha"])
+    EI = p["E"] * d["I"]
+    if p["lateral_stiffness"] == "paper":
+        a0 = EI * pi**4 / (2.0 * L**2)
+        aT = pi**3 / (2.0 * L**3)
+    elif p["lateral_stiffness"] == "consistent":
+        a0 = EI * pi**4 / (2.0 * L**3)
+        aT = pi**3 / (2.0 * L**2)
+    else:
+        raise ValueError("lateral_stiffness must be 'paper' or 'consistent'")
+    aF = pi**2 / (2.0 * L)
+    return a0, aT, aF
+
+
+def forces(y, p):
+    """Contact forces and k_r for one state y (9 numbers) or an array (9, n)."""
+    d = derived(p)
+    a0, aT, aF = _k_r_coeffs(p, d)
+    y = np.asarray(y, dtype=float)
+    x, yy, xd, yd, z, zd, phi, phid, phi_rt = y
+    r = np.hypot(x, yy)
+
+    # bit-rock (eq. 5, 6, 8)
+    p_b = z - p["s_o"] * np.sin(p["n_b"] * phi)
+    F_ob = np.where(p_b > 0.0, p["k_c"] * p_b, 0.0)
+    T_ob = F_ob * (2.0 / 3.0 * d["r_w"] * friction(phid, p) + d["cut"])
+
+    # wall (eq. 10-13)
+    p_w = r - d["c_w"]
+    F_cr = np.where(p_w > 0.0, p["k_c"] * p_w, 0.0)
+    safe_r = np.where(r > 0.0, r, 1.0)
+    r_theta_dot = np.where(r > 0.0, (x * yd - yy * xd) / safe_r, 0.0)
+    V_rel = r_theta_dot + d["r_co"] * phid
+    F_ct = friction(V_rel, p) * F_cr
+
+    k_r = a0 - aT * T_ob - aF * F_ob
+    out = {
+        "F_ob": F_ob, "T_ob": T_ob, "F_cr": F_cr, "F_ct": F_ct, "k_r": k_r,
+        "p_b": p_b, "p_w": p_w, "V_rel": V_rel, "r": r,
+    }
+    if y.ndim == 1:
+        out = {k: float(v) for k, v in out.items()}
+    return out
+
+
+# --------------------------------------------------------------------------
+# Vector field (MODEL.md section 2)
+# --------------------------------------------------------------------------
+
+def make_rhs(p):
+    """Return f(t, s) -> ds/dt with every constant precomputed (scalar math only)."""
+    d = derived(p)
+    a0, aT, aF = _k_r_coeffs(p, d)
+
+    sin, cos, atan, sqrt, hypot = math.sin, math.cos, math.atan, math.sqrt, math.hypot
+    two_over_pi = 2.0 / math.pi
+    eps, tau = float(p["eps"]), float(p["tau"])
+    dmu, mu_d = float(p["mu_e"] - p["mu_d"]), float(p["mu_d"])
+    k_c, s_o, n_b = float(p["k_c"]), float(p["s_o"]), float(p["n_b"])
+    e_o, c_a, wob = float(p["e_o"]), float(p["c_a"]), float(p["wob"])
+    m, m_a, J = d["m_l"], d["m_a"], d["J"]
+    k_a, k_t, c_h, c_t = d["k_a"], d["k_t"], d["c_h"], d["c_t"]
+    omega, cut = d["omega"], d["cut"]
+    r_co, c_w = d["r_co"], d["c_w"]
+    two_thirds_rw = 2.0 / 3.0 * d["r_w"]
+    inv_m, inv_ma, inv_J = 1.0 / m, 1.0 / m_a, 1.0 / J
+    m_eo = m * e_o
+
+    def f(v):
+        return two_over_pi * atan(eps * v) * (dmu / (1.0 + tau * abs(v)) + mu_d)
+
+    def rhs_(t, s):
+        x, y, xd, yd, z, zd, phi, phid, phi_rt = s
+        sphi, cphi = sin(phi), cos(phi)
+
+        # bit-rock contact
+        p_b = z - s_o * sin(n_b * phi)
+        if p_b > 0.0:
+            F_ob = k_c * p_b
+            T_ob = F_ob * (two_thirds_rw * f(phid) + cut)
+        else:
+            F_ob = 0.0
+            T_ob = 0.0
+
+        # wall contact
+        r = hypot(x, y)
+        V = hypot(xd, yd)
+        if r > c_w:  # c_w > 0, so r > 0 here
+            F_cr = k_c * (r - c_w)
+            inv_r = 1.0 / r
+            ux, uy = x * inv_r, y * inv_r
+            V_rel = (x * yd - y * xd) * inv_r + r_co * phid
+            F_ct = f(V_rel) * F_cr
+            sin_d = ux * sphi - uy * cphi
+            cos_d = ux * cphi + uy * sphi
+            T_wall = -F_cr * e_o * sin_d - F_ct * (r_co - e_o * cos_d)
+        else:
+            F_cr = F_ct = ux = uy = 0.0
+            T_wall = 0.0
+
+        # torsion (solved first)
+        phidd = inv_J * (-c_t * phid - k_t * (phi - phi_rt) - T_ob
+                         + e_o * c_h * V * (yd * cphi - xd * sphi)
+                         + T_wall)
+
+        # lateral
+        k_r = a0 - aT * T_ob - aF * F_ob
+        phid2 = phid * phid
+        xdd = inv_m * (-k_r * x - c_h * V * xd - F_cr * ux + F_ct * uy
+                       + m_eo * (phid2 * cphi + phidd * sphi))
+        ydd = inv_m * (-k_r * y - c_h * V * yd - F_cr * uy - F_ct * ux
+                       + m_eo * (phid2 * sphi - phidd * cphi))
+
+        # axial
+        zdd = inv_ma * (wob - F_ob - c_a * zd - k_a * z)
+
+        return [xd, yd, xdd, ydd, zd, zdd, phid, phidd, omega]
+
+    return rhs_
+
+
+_RHS_CACHE = {}
+
+
+def _cached_rhs(p):
+    key = tuple(sorted(p.items()))
+    f = _RHS_CACHE.get(key)
+    if f is None:
+        f = make_rhs(p)
+        if len(_RHS_CACHE) > 64:
+            _RHS_CACHE.clear()
+        _RHS_CACHE[key] = f
+    return f
+
+
+def rhs(t, y, p):
+    """ds/dt for the 9-state system (uses a cached make_rhs(p) closure)."""
+    return np.asarray(_cached_rhs(p)(t, y), dtype=float)
+
+
+# --------------------------------------------------------------------------
+# Initial state (MODEL.md section 5)
+# --------------------------------------------------------------------------
+
+def initial_state(p):
+    d = derived(p)
+    omega, k_a, k_c, k_t = d["omega"], d["k_a"], float(p["k_c"]), d["k_t"]
+    s_o, n_b, e_o = float(p["s_o"]), float(p["n_b"]), float(p["e_o"])
+    z_s = p["wob"] / (k_a + k_c)
+    T0 = k_c * z_s * (2.0 / 3.0 * d["r_w"] * friction(omega, p) + d["cut"])
+    phi0 = -T0 / k_t
+    A = k_c * s_o / (k_a + k_c - d["m_a"] * (n_b * omega) ** 2)
+    A = min(max(A, -10.0 * s_o), 10.0 * s_o)
+    z0 = z_s + A * math.sin(n_b * phi0)
+    zd0 = A * n_b * omega * math.cos(n_b * phi0)
+    x0 = -e_o * math.cos(phi0)
+    y0 = -e_o * math.sin(phi0)
+    xd0 = -omega * y0
+    yd0 = omega * x0
+    return np.array([x0, y0, xd0, yd0, z0, zd0, phi0, omega, 0.0])
+
+
+# --------------------------------------------------------------------------
+# Solve
+# --------------------------------------------------------------------------
+
+def solve(p, ts, y0=None, method="DOP853", rtol=1e-12, atol=1e-14, **kw):
+    """Integrate from t = 0 to ts[-1] starting at y0 (default initial_state(p)).
+
+    The solution is reported at ts (t_eval; ts must lie in [0, ts[-1]]).
+    Returns a dict of arrays.
+    """
+    ts = np.asarray(ts, dtype=float)
+    if y0 is None:
+        y0 = initial_state(p)
+    y0 = np.asarray(y0, dtype=float)
+    f = make_rhs(p)
+    sol = solve_ivp(f, (0.0, float(ts[-1])), y0, method=method, t_eval=ts,
+                    rtol=rtol, atol=atol, **kw)
+    if not sol.success:
+        raise RuntimeError(f"solve_ivp failed: {sol.message}")
+    x, y, xd, yd, z, zd, phi, phid, phi_rt = sol.y
+    r = np.hypot(x, y)
+    safe_r = np.where(r > 0.0, r, 1.0)
+    theta_dot = np.where(r > 0.0, (x * yd - y * xd) / safe_r**2, 0.0)
+    r_dot = np.where(r > 0.0, (x * xd + y * yd) / safe_r, 0.0)
+    return {
+        "t": sol.t, "x": x, "y": y, "xd": xd, "yd": yd, "r": r,
+        "theta": np.arctan2(y, x), "theta_dot": theta_dot, "r_dot": r_dot,
+        "z": z, "zd": zd, "phi": phi, "phid": phid, "phi_rt": phi_rt,
+        "nfev": sol.nfev,
+    }
