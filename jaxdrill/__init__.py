@@ -32,5 +32,9 @@ from ._simulate import SimulationError as SimulationError
 from ._simulate import RESULT_MESSAGES as RESULT_MESSAGES
 from ._classify import classify as classify
 from ._classify import Regime as Regime
+from ._sweep import sweep as sweep
+from ._sweep import SweepResult as SweepResult
+from ._sweep import SweepInterrupted as SweepInterrupted
+from ._sweep import REGIME_NAMES as REGIME_NAMES
 
 __version__ = "0.1.0"
