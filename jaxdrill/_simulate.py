@@ -71,6 +71,18 @@ def _safe_params(p: DrillString):
     return safe, valid
 
 
+def _safe_inputs(inputs: AbstractInput, p: DrillString, valid):
+    """Constant inputs of an invalid lane are replaced by the (sanitised) parameters'
+    values; a lane whose inputs are non-finite at t = 0 is marked invalid."""
+    om0, w0 = inputs(jnp.asarray(0.0))
+    valid = valid & jnp.isfinite(om0) & jnp.isfinite(w0) & (om0 > 0) & (w0 >= 0)
+    if isinstance(inputs, ConstantInput):
+        inputs = ConstantInput(
+            omega=jnp.where(valid, inputs.omega, p.omega), wob=jnp.where(valid, inputs.wob, p.wob)
+        )
+    return inputs, valid
+
+
 def solve_arrays(
     p: DrillString,
     y0,
@@ -94,11 +106,17 @@ def solve_arrays(
     """
     solver = diffrax.Tsit5() if solver is None else _get_solver(solver)
     p, valid = _safe_params(p)
+    inputs, valid = _safe_inputs(inputs, p, valid)
     c = derive(p)
     if y0 is None:
         y0 = initial_state(p, inputs)
     y0 = jnp.asarray(y0, dtype=jnp.float64)
-    field = DrillStringField(p=p, coeffs=c, inputs=inputs, delta=jnp.asarray(delta, float), contact=contact)
+    # An invalid lane is frozen at a finite state (zero vector field): under vmap it
+    # then costs a few steps instead of running the whole batch to max_steps.
+    y0 = jnp.where(valid & jnp.all(jnp.isfinite(y0)), y0, initial_state(DrillString(lateral_stiffness=p.lateral_stiffness)))
+    field = DrillStringField(
+        p=p, coeffs=c, inputs=inputs, delta=jnp.asarray(delta, float), contact=contact, active=valid
+    )
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
     if inputs.jump_ts is not None:
         controller = diffrax.ClipStepSizeController(controller, jump_ts=inputs.jump_ts)
@@ -212,7 +230,8 @@ class Trajectory(eqx.Module):
 
 def trajectory_from_arrays(p, ts, ys, code, stats, inputs, contact, delta) -> Trajectory:
     """Evaluate forces at the saved states and wrap everything in a `Trajectory`."""
-    p, _ = _safe_params(p)
+    p, valid = _safe_params(p)
+    inputs, _ = _safe_inputs(inputs, p, valid)
     c = derive(p)
     f = jax.vmap(lambda t, y: forces(t, y, p, c, inputs, contact, delta))(ts, ys)
     return Trajectory(

@@ -91,6 +91,7 @@ class DrillStringField(eqx.Module):
     inputs: AbstractInput
     delta: Any
     contact: str = eqx.field(static=True, default="exact")
+    active: Any = True  # False freezes the state (used for invalid lanes of a batch)
 
     def __call__(self, t, y, args=None):
         p, c = self.p, self.coeffs
@@ -122,7 +123,10 @@ class DrillStringField(eqx.Module):
         ) / m
         # Axial (eq. 3).
         zdd = (f.wob - f.F_ob - p.c_a * zd - c.k_a * z) / c.m_a
-        return jnp.stack([xd, yd, xdd, ydd, zd, zdd, phid, phidd, f.omega])
+        dy = jnp.stack([xd, yd, xdd, ydd, zd, zdd, phid, phidd, f.omega])
+        if self.active is True:
+            return dy
+        return jnp.where(self.active, dy, 0.0)
 
 
 def initial_state(p: DrillString, inputs: AbstractInput | None = None):

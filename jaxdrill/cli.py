@@ -1,0 +1,529 @@
+"""The `jaxdrill` command line (also `python -m jaxdrill`).
+
+```
+jaxdrill simulate --preset bounce_whirl --set rpm=45 --set wob=66.72e3 --t1 200 \\
+    --plot out.png --save run.npz          # regime summary; figures; arrays + metadata
+jaxdrill simulate --preset normal --json   # the same as one JSON object
+jaxdrill demo [--out jaxdrill_demo]        # the three typical responses, figures + table
+```
+
+Subcommands live in `SUBCOMMANDS` (name -> `Subcommand`); a new one is a function that
+adds its options to an `argparse` parser and a function `run(args) -> int`, registered
+with `register(...)`. The helpers here (`add_parameter_options`, `parameters_from_args`,
+`add_solver_options`, `solver_kwargs`, `CLIError`) are meant to be shared by them.
+
+Exit codes: 0 success; 1 a run failed (solver result code not 0); 2 bad arguments (one
+line `jaxdrill: error: ...` on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+from typing import Callable
+
+import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+
+import jaxdrill as jd
+
+from ._params import PARAMETER_INFO
+from ._simulate import _SOLVERS, DEFAULT_DELTA, DEFAULT_MAX_STEPS
+from . import plots
+from .plots import _classify  # one compiled call (jd.classify runs op by op)
+from .plots import _default_title
+
+__all__ = [
+    "main", "Subcommand", "SUBCOMMANDS", "register", "CLIError",
+    "add_parameter_options", "parameters_from_args", "add_solver_options", "solver_kwargs",
+]
+
+PROG = "jaxdrill"
+DEMO_PRESETS = ("normal", "bounce_stickslip", "bounce_whirl")
+DEFAULT_T1 = 200.0
+QUICK_T1 = 20.0
+DPI = 150
+
+
+class CLIError(Exception):
+    """A user error: printed as one line `jaxdrill: error: <message>`, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    # argparse prints the usage and exits; we want one line and an exit code from `main`.
+    def error(self, message):
+        raise CLIError(message)
+
+
+@dataclasses.dataclass(frozen=True)
+class Subcommand:
+    """A subcommand: `add_arguments(parser)` declares its options, `run(args)` returns the
+    exit code."""
+
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+    description: str | None = None
+
+
+SUBCOMMANDS: dict[str, Subcommand] = {}
+
+
+def register(name: str, help: str, add_arguments, run, description: str | None = None) -> None:
+    """Add (or replace) the subcommand `name`."""
+    SUBCOMMANDS[name] = Subcommand(help=help, add_arguments=add_arguments, run=run, description=description)
+
+
+# ------------------------------------------------------------------------ shared options
+
+
+def add_parameter_options(parser: argparse.ArgumentParser, *, default_preset: str = "normal") -> None:
+    """`--preset NAME` and repeatable `--set FIELD=VALUE`."""
+    parser.add_argument(
+        "--preset", default=default_preset, choices=sorted(jd.presets), metavar="NAME",
+        help=f"named operating point ({', '.join(sorted(jd.presets))}; default {default_preset})",
+    )
+    parser.add_argument(
+        "--set", dest="set", action="append", default=[], metavar="FIELD=VALUE",
+        help="change one DrillString field, SI units, rpm in rev/min (repeatable), "
+        "e.g. --set rpm=45 --set wob=66.72e3",
+    )
+
+
+def _parse_set(items: list[str]) -> dict:
+    known = sorted(PARAMETER_INFO) + ["lateral_stiffness"]
+    changes: dict = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name, value = name.strip(), value.strip()
+        if not sep or not name or not value:
+            raise CLIError(f"--set expects FIELD=VALUE (e.g. --set rpm=45), got {item!r}")
+        if name not in known:
+            import difflib
+
+            close = difflib.get_close_matches(name, known, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise CLIError(f"--set {item}: unknown DrillString field {name!r}{hint}; known fields: {', '.join(known)}")
+        if name == "lateral_stiffness":
+            changes[name] = value
+            continue
+        try:
+            changes[name] = float(value)
+        except ValueError:
+            unit = PARAMETER_INFO[name][0]
+            raise CLIError(f"--set {item}: {name} needs a number ({unit}), got {value!r}") from None
+    return changes
+
+
+def parameters_from_args(args: argparse.Namespace):
+    """The `DrillString` of `--preset` with the `--set` changes; returns (p, changes).
+    Invalid values raise `CLIError` with the package's message."""
+    changes = _parse_set(args.set)
+    try:
+        p = jd.presets[args.preset].replace(**changes) if changes else jd.presets[args.preset]
+    except ValueError as e:
+        shown = " ".join(f"--set {item}" for item in args.set)
+        raise CLIError(f"{shown}: {e}") from None
+    return p, changes
+
+
+def add_solver_options(parser: argparse.ArgumentParser) -> None:
+    """`--contact --delta --solver --rtol --atol --max-steps`."""
+    g = parser.add_argument_group("solver")
+    g.add_argument("--contact", choices=("exact", "smooth"), default="exact",
+                   help="contact law: exact switching or smooth surrogate (default exact)")
+    g.add_argument("--delta", type=_positive_float("--delta"), default=DEFAULT_DELTA,
+                   help=f"smooth-contact width in m (default {DEFAULT_DELTA:g})")
+    g.add_argument("--solver", choices=sorted(_SOLVERS), default="tsit5",
+                   help="diffrax solver (default tsit5)")
+    g.add_argument("--rtol", type=_positive_float("--rtol"), default=1e-8, help="relative tolerance (default 1e-8)")
+    g.add_argument("--atol", type=_positive_float("--atol"), default=1e-10, help="absolute tolerance (default 1e-10)")
+    g.add_argument("--max-steps", type=_positive_int("--max-steps"), default=DEFAULT_MAX_STEPS,
+                   help=f"solver step budget (default {DEFAULT_MAX_STEPS})")
+
+
+def solver_kwargs(args: argparse.Namespace) -> dict:
+    """Keyword arguments of `jd.simulate` from `add_solver_options`."""
+    return dict(contact=args.contact, delta=args.delta, solver=args.solver,
+                rtol=args.rtol, atol=args.atol, max_steps=args.max_steps)
+
+
+def _positive_float(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"needs a number, got {text!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+        return v
+
+    return conv
+
+
+def _nonneg_float(name):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"needs a number, got {text!r}") from None
+        if not (math.isfinite(v) and v >= 0):
+            raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+        return v
+
+    return conv
+
+
+def _positive_int(name):
+    def conv(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"needs an integer, got {text!r}") from None
+        if v <= 0:
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+        return v
+
+    return conv
+
+
+def _transient(t1: float, t_transient: float | None) -> float:
+    tt = min(100.0, t1 / 2) if t_transient is None else t_transient
+    if tt >= t1:
+        raise CLIError(f"--t-transient ({tt:g} s) must be shorter than --t1 ({t1:g} s)")
+    return tt
+
+
+# -------------------------------------------------------------------------------- output
+
+
+def _jsonable(v):
+    """Plain JSON values; non-finite floats (e.g. MSE = inf when ROP = 0) become null."""
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def _flags(regime) -> dict:
+    return {k: bool(getattr(regime, k)) for k in ("bit_bounce", "stick_slip", "whirl", "backward_whirl")}
+
+
+def _flag_names(regime) -> str:
+    f = _flags(regime)
+    names = [n for n, k in (("bit-bounce", "bit_bounce"), ("stick-slip", "stick_slip")) if f[k]]
+    if f["whirl"]:
+        names.append("backward whirl" if f["backward_whirl"] else "forward whirl")
+    return ", ".join(names) if names else "none"
+
+
+def _check_figure_path(path: str, option: str) -> Path:
+    out = Path(path)
+    fmt = out.suffix.lstrip(".").lower()
+    supported = Figure().canvas.get_supported_filetypes()
+    if fmt not in supported:
+        raise CLIError(f"{option} {path}: unsupported figure format {fmt or '(none)'!r}; use one of {', '.join(sorted(supported))}")
+    return out
+
+
+def _ensure_parent(path: Path, option: str) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CLIError(f"{option} {path}: cannot create folder {path.parent}: {e.strerror or e}") from None
+
+
+def _save_figure(fig, path: Path, option: str) -> None:
+    try:
+        fig.savefig(path, dpi=DPI)
+    except OSError as e:
+        raise CLIError(f"{option} {path}: cannot write: {e.strerror or e}") from None
+
+
+def _time_path(phase_path: Path) -> Path:
+    """`out.png` -> `out_time.png`."""
+    return phase_path.with_name(f"{phase_path.stem}_time{phase_path.suffix}")
+
+
+def _write_figures(traj, p, regime, t_transient, phase_path: Path, time_path: Path,
+                   title: str, option: str) -> list[Path]:
+    """Phase portraits to `phase_path`, time histories to `time_path`."""
+    _ensure_parent(phase_path, option)
+    _ensure_parent(time_path, option)
+    try:
+        phase = plots.phase_portraits(traj, p, t_transient=t_transient, regime=regime, title=title)
+        history = plots.time_histories(traj, p, t_transient=t_transient, regime=regime, title=title)
+    except ValueError as e:  # nothing finite to draw: the solve failed early
+        print(f"{PROG}: warning: {option}: figures not written: {e}", file=sys.stderr)
+        return []
+    _save_figure(phase, phase_path, option)
+    _save_figure(history, time_path, option)
+    return [phase_path, time_path]
+
+
+def _title(preset: str, changes: dict, p) -> str:
+    head = preset + (" + " + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                                      for k, v in changes.items()) if changes else "")
+    return f"{head}: {_default_title(p)}"
+
+
+# ------------------------------------------------------------------------------ simulate
+
+
+def _simulate_arguments(parser: argparse.ArgumentParser) -> None:
+    add_parameter_options(parser)
+    parser.add_argument("--t1", type=_positive_float("--t1"), default=DEFAULT_T1,
+                        help=f"simulated time in s (default {DEFAULT_T1:g})")
+    parser.add_argument("--t-transient", type=_nonneg_float("--t-transient"), default=None,
+                        help="transient excluded from the classification, s (default min(100, t1/2))")
+    add_solver_options(parser)
+    out = parser.add_argument_group("output")
+    out.add_argument("--plot", metavar="OUT.png", default=None,
+                     help="write the phase portraits to OUT.png and the time histories to OUT_time.png")
+    out.add_argument("--save", metavar="RUN.npz", default=None,
+                     help="write the trajectory arrays and JSON metadata (key 'metadata') to an .npz")
+    out.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    p, changes = parameters_from_args(args)
+    t_tr = _transient(args.t1, args.t_transient)
+    plot_path = _check_figure_path(args.plot, "--plot") if args.plot else None
+    save_path = None
+    if args.save:
+        save_path = Path(args.save if args.save.endswith(".npz") else args.save + ".npz")
+
+    start = time.perf_counter()
+    traj = jd.simulate(p, t1=args.t1, **solver_kwargs(args))
+    regime = _classify(traj, p, t_tr)
+    regime_dict = regime.to_dict()  # blocks until the computation is done
+    wall = time.perf_counter() - start
+
+    record = {
+        "command": [PROG] + list(args.argv),
+        "jaxdrill_version": jd.__version__,
+        "preset": args.preset,
+        "changed": changes,
+        "parameters": p.to_dict(),
+        "t1": args.t1,
+        "t_transient": t_tr,
+        "solver": solver_kwargs(args),
+        "flags": _flags(regime),
+        "metrics": regime_dict["metrics"],
+        "result": int(np.asarray(traj.result)),
+        "success": traj.success,
+        "message": traj.message,
+        "num_steps": int(np.asarray(traj.stats["num_steps"])),
+        "wall_time_s": wall,
+    }
+    files = []
+    if save_path is not None:
+        _ensure_parent(save_path, "--save")
+        meta = json.dumps(_jsonable(record), ensure_ascii=False)
+        try:
+            np.savez(save_path, metadata=np.array(meta), **traj.to_dict())
+        except OSError as e:
+            raise CLIError(f"--save {save_path}: cannot write: {e.strerror or e}") from None
+        files.append(save_path)
+    if plot_path is not None:
+        files += _write_figures(traj, p, regime, t_tr, plot_path, _time_path(plot_path),
+                                _title(args.preset, changes, p), "--plot")
+    record["files"] = [str(f) for f in files]
+
+    if args.json:
+        print(json.dumps(_jsonable(record), indent=2, ensure_ascii=False))
+    else:
+        changed = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in changes.items())
+        print(f"jaxdrill {jd.__version__}: preset {args.preset}" + (f", changed {changed}" if changed else ""))
+        print(f"  {_default_title(p)}, t1 = {args.t1:g} s, "
+              f"window t >= {t_tr:g} s, contact {args.contact}, solver {args.solver} "
+              f"(rtol {args.rtol:g}, atol {args.atol:g})")
+        print(f"  wall time {wall:.2f} s (including compilation), {record['num_steps']} solver steps, "
+              f"result: {traj.message}")
+        print(regime.summary())
+        for f in files:
+            print(f"wrote {f}")
+    return 0 if traj.success else 1
+
+
+register(
+    "simulate",
+    help="simulate one operating point and classify its critical vibrations",
+    add_arguments=_simulate_arguments,
+    run=_run_simulate,
+    description="Simulate one operating point (a preset with optional --set changes), print the "
+    "critical vibrations found after the transient, and optionally plot and save the run.",
+)
+
+
+# ---------------------------------------------------------------------------------- demo
+
+
+def _demo_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="jaxdrill_demo", metavar="DIR",
+                        help="output folder (default jaxdrill_demo)")
+    parser.add_argument("--t1", type=_positive_float("--t1"), default=None,
+                        help=f"simulated time per preset in s (default {DEFAULT_T1:g}; {QUICK_T1:g} with --quick)")
+    parser.add_argument("--quick", action="store_true", help=f"short runs (t1 = {QUICK_T1:g} s), for tests")
+
+
+_TABLE_COLUMNS = ("preset", "rpm", "wob (kN)", "l_dp (m)", "flags", "off-rock %", "stuck %",
+                  "max r (mm)", "ROP (m/h)", "MSE (MPa)")
+
+
+def _fmt(v, spec):
+    return "n/a" if v is None or not math.isfinite(v) else format(v, spec)
+
+
+def _demo_row(name, p, regime) -> tuple[list[str], dict]:
+    m = {k: float(v) for k, v in regime.to_dict()["metrics"].items()}
+    row = [
+        name, f"{float(p.rpm):g}", f"{float(p.wob) / 1e3:.2f}", f"{float(p.l_dp):g}", _flag_names(regime),
+        _fmt(100 * m["off_rock_fraction"], ".1f"), _fmt(100 * m["stuck_fraction"], ".1f"),
+        _fmt(1e3 * m["max_r"], ".2f"), _fmt(3600 * m["mean_rop"], ".2f"), _fmt(m["mse"] / 1e6, ".1f"),
+    ]
+    return row, m
+
+
+def _markdown_table(rows: list[list[str]]) -> str:
+    widths = [max(len(c), *(len(r[i]) for r in rows)) for i, c in enumerate(_TABLE_COLUMNS)]
+    def line(cells):
+        return "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths)) + " |"
+    sep = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
+    return "\n".join([line(_TABLE_COLUMNS), sep] + [line(r) for r in rows])
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    t1 = args.t1 if args.t1 is not None else (QUICK_T1 if args.quick else DEFAULT_T1)
+    t_tr = _transient(t1, None)
+    out = Path(args.out)
+    _ensure_parent(out / "summary.md", "--out")
+
+    start = time.perf_counter()
+    rows, records, ok = [], [], True
+    for name in DEMO_PRESETS:
+        p = jd.presets[name]
+        t0 = time.perf_counter()
+        traj = jd.simulate(p, t1=t1)
+        regime = _classify(traj, p, t_tr)
+        row, metrics = _demo_row(name, p, regime)
+        files = _write_figures(traj, p, regime, t_tr, out / f"{name}_phase.png", out / f"{name}_time.png",
+                               _title(name, {}, p), "--out")
+        ok &= traj.success
+        rows.append(row)
+        records.append({
+            "preset": name, "parameters": p.to_dict(), "flags": _flags(regime), "metrics": metrics,
+            "result": int(traj.result), "message": traj.message,
+            "files": [f.name for f in files], "wall_time_s": time.perf_counter() - t0,
+        })
+        print(f"  {name}: {_flag_names(regime)} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+
+    table = _markdown_table(rows)
+    md = [
+        "# jaxdrill demo: the paper's three typical responses",
+        "",
+        f"Each preset simulated for t1 = {t1:g} s from the default initial state (MODEL.md section 5), "
+        f"exact contact, Tsit5 at rtol 1e-8; critical vibrations classified over t >= {t_tr:g} s. "
+        "Flags and percentages are outcomes of the model, not promises of the presets.",
+        "",
+        table,
+        "",
+        "off-rock %: time with the bit off the rock (p_b <= 0); stuck %: time with the bit speed "
+        "at most 5 % of the table speed; max r: largest radial displacement of the collars "
+        f"(wall clearance c_w = {1e3 * (float(jd.presets['normal'].d_well) - float(jd.presets['normal'].d_co_out)) / 2:.1f} mm); "
+        "ROP: eq. 9 averaged over the window; MSE: Teale's mechanical specific energy.",
+        "",
+        "Figures (phase portraits / time histories): "
+        + ", ".join(" / ".join(f"`{f}`" for f in r["files"]) for r in records if r["files"]) + ".",
+        "",
+    ]
+    summary = {
+        "command": [PROG] + list(args.argv), "jaxdrill_version": jd.__version__,
+        "t1": t1, "t_transient": t_tr, "presets": records,
+        "wall_time_s": time.perf_counter() - start,
+    }
+    try:
+        (out / "summary.md").write_text("\n".join(md), encoding="utf-8")
+        (out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2, ensure_ascii=False), encoding="utf-8")
+    except OSError as e:
+        raise CLIError(f"--out {out}: cannot write: {e.strerror or e}") from None
+
+    print(table)
+    n_fig = sum(len(r["files"]) for r in records)
+    print(f"\nwrote {n_fig} figures, summary.md and summary.json to {out}/ "
+          f"({time.perf_counter() - start:.1f} s)")
+    return 0 if ok else 1
+
+
+register(
+    "demo",
+    help="run the three typical-response presets; write figures and a summary table",
+    add_arguments=_demo_arguments,
+    run=_run_demo,
+    description="Simulate the presets normal, bounce_stickslip and bounce_whirl, write each one's "
+    "phase portraits and time histories and a summary table (summary.md, summary.json).",
+)
+
+
+# ---------------------------------------------------------------------------------- main
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Drill-string vibrations (axial-torsional-lateral "
+                     "nonsmooth model) simulated with JAX and diffrax.")
+    parser.add_argument("--version", action="version", version=f"{PROG} {jd.__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, cmd in SUBCOMMANDS.items():
+        sp = sub.add_parser(name, help=cmd.help, description=cmd.description or cmd.help)
+        cmd.add_arguments(sp)
+    return parser
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None):
+    # Package warnings (e.g. ROP <= 0) as one line each, without source excerpts.
+    print(f"{PROG}: warning: {message}", file=sys.stderr if file is None else file)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line with `argv` (default `sys.argv[1:]`); returns the exit code."""
+    matplotlib.use("Agg")  # figures are only written to files
+    argv = list(sys.argv[1:] if argv is None else argv)
+    old_showwarning = warnings.showwarning
+    warnings.showwarning = _warning_line
+    try:
+        parser = _build_parser()
+        args = parser.parse_args(argv)
+        args.argv = argv
+        return int(SUBCOMMANDS[args.command].run(args))
+    except CLIError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    except SystemExit as e:  # --help / --version
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+    except BrokenPipeError:  # e.g. `jaxdrill simulate | head`: stop quietly
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 141
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        warnings.showwarning = old_showwarning
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,100 @@
+"""Shared test set-up: float64, the reference oracle on sys.path, and cached reference runs.
+
+Compilation dominates the cost of these tests (a few seconds per static configuration of
+the solve on a 2-core machine), so the tight "reference" runs below all share one static
+configuration per stiffness form: Dopri8, rtol 1e-12, atol 1e-14, an explicit y0 and
+`N_SAVE` save times. Tests in several files reuse the same compiled solve that way.
+"""
+
+import os
+import sys
+
+import jax
+
+# Before anything builds an array: the model needs float64 (penetrations ~1e-3 m on
+# states of order 1). jaxdrill also sets this on import; the tests do not rely on that.
+jax.config.update("jax_enable_x64", True)
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import jaxdrill as jd  # noqa: E402
+import reference_model as rm  # noqa: E402
+
+# MODEL.md section 5: pin eps and tau, so that a later change of defaults does not move
+# the checks.
+PIN = {"eps": 100.0, "tau": 10.0}
+
+# Tight solves: jaxdrill with Dopri8 (8th order) at rtol 1e-12, atol 1e-14; the reference
+# with scipy's DOP853 at rtol 1e-12, atol 1e-14 (MODEL.md section 5's settings).
+TIGHT = {"solver": "dopri8", "rtol": 1e-12, "atol": 1e-14}
+REF_TIGHT = {"method": "DOP853", "rtol": 1e-12, "atol": 1e-14}
+
+T1 = 5.0
+N_SAVE = 501  # 0.01 s spacing over 5 s
+CHECK_TIMES = (0.5, 1.0, 2.0, 5.0)  # MODEL.md section 5's table times
+
+
+def save_grid(t1=T1, n=N_SAVE):
+    """`n` uniform save times on [0, t1], with MODEL.md's check times present exactly."""
+    ts = np.linspace(0.0, t1, n)
+    for tc in CHECK_TIMES:
+        i = np.argmin(np.abs(ts - tc))
+        if abs(ts[i] - tc) < 1e-9:
+            ts[i] = tc
+    return ts
+
+
+WALL_Y0_LATERAL = (0.078, 0.0, 0.0, 0.2)  # x0, y0, xdot0, ydot0 (MODEL.md section 5)
+
+# name -> (preset, overrides, lateral initial state or None for the default state)
+CASES = {
+    "normal": ("normal", {}, None),
+    "bounce_whirl": ("bounce_whirl", {}, None),
+    "n_b_1": ("normal", {"n_b": 1.0}, None),
+    "wall_contact": ("normal", {"lateral_stiffness": "consistent"}, WALL_Y0_LATERAL),
+}
+
+
+def case_params(name):
+    """(jaxdrill DrillString, reference-model dict, y0 as numpy) for a named case.
+
+    y0 comes from the reference model's own MODEL.md section 5 initial state, so the
+    jaxdrill run and the reference start from the same numbers (jaxdrill's default state
+    is checked against it separately)."""
+    preset, over, lateral = CASES[name]
+    p = jd.presets[preset].replace(**PIN, **over)
+    q = rm.preset(preset, **PIN, **over)
+    y0 = rm.initial_state(q)
+    if lateral is not None:
+        y0[:4] = lateral
+    return p, q, y0
+
+
+class _RunCache:
+    def __init__(self):
+        self.jd = {}
+        self.ref = {}
+
+    def jaxdrill(self, name):
+        if name not in self.jd:
+            p, _, y0 = case_params(name)
+            tr = jd.simulate(p, t1=T1, ts=save_grid(), y0=y0, **TIGHT)
+            assert tr.success, tr.message
+            self.jd[name] = tr
+        return self.jd[name]
+
+    def reference(self, name):
+        if name not in self.ref:
+            _, q, y0 = case_params(name)
+            self.ref[name] = rm.solve(q, save_grid(), y0=y0, **REF_TIGHT)
+        return self.ref[name]
+
+
+@pytest.fixture(scope="session")
+def runs():
+    """Session cache of the tight 5 s runs of `CASES`: `runs.jaxdrill(name)` (a
+    Trajectory) and `runs.reference(name)` (the scipy DOP853 solution dict)."""
+    return _RunCache()

@@ -1,0 +1,162 @@
+"""The `jaxdrill` command line, run as `python -m jaxdrill` in subprocesses.
+
+Runs are short (t1 = 5-20 s) so the whole file takes well under a minute; every subprocess
+pays the JAX import and one compilation (about 3 s each).
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import jaxdrill as jd
+from jaxdrill.cli import main
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _run(*args, cwd=None, timeout=120):
+    env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
+    return subprocess.run(
+        [sys.executable, "-m", "jaxdrill", *args],
+        capture_output=True, text=True, cwd=cwd, env=env, timeout=timeout,
+    )
+
+
+def _is_png(path):
+    with open(path, "rb") as f:
+        head = f.read(8)
+    return head == PNG_MAGIC and os.path.getsize(path) > 10_000
+
+
+@pytest.fixture(scope="module")
+def simulate_run(tmp_path_factory):
+    """One `simulate` run with every output option, shared by the checks below."""
+    d = tmp_path_factory.mktemp("simulate")
+    proc = _run(
+        "simulate", "--preset", "bounce_whirl", "--set", "wob=50e3", "--t1", "10",
+        "--plot", str(d / "fig.png"), "--save", str(d / "run.npz"), "--json",
+    )
+    return proc, d
+
+
+def test_simulate_json(simulate_run):
+    proc, _ = simulate_run
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)  # stdout is exactly one JSON object
+    for key in ("command", "jaxdrill_version", "preset", "changed", "parameters", "t1", "t_transient",
+                "solver", "flags", "metrics", "result", "success", "message", "wall_time_s", "files"):
+        assert key in out, key
+    assert out["preset"] == "bounce_whirl"
+    assert out["changed"] == {"wob": 50e3}
+    assert out["parameters"]["wob"] == 50e3 and out["parameters"]["l_dp"] == 5000.0
+    assert out["t_transient"] == 5.0  # min(100, t1/2)
+    assert out["result"] == 0 and out["success"] is True and out["message"] == "success"
+    assert set(out["flags"]) == {"bit_bounce", "stick_slip", "whirl", "backward_whirl"}
+    assert {"off_rock_fraction", "stuck_fraction", "max_r", "mean_rop", "mse"} <= set(out["metrics"])
+
+    # The flag agrees with the same run done directly.
+    p = jd.presets["bounce_whirl"].replace(wob=50e3)
+    reg = jd.classify(jd.simulate(p, t1=10.0), p, t_transient=5.0)
+    assert out["flags"]["bit_bounce"] == bool(reg.bit_bounce)
+    np.testing.assert_allclose(out["metrics"]["off_rock_fraction"], float(reg.metrics["off_rock_fraction"]),
+                               rtol=1e-6, atol=1e-9)
+
+
+def test_simulate_save(simulate_run):
+    proc, d = simulate_run
+    assert proc.returncode == 0, proc.stderr
+    with np.load(d / "run.npz") as f:
+        names = set(f.files)
+        assert {"t", "x", "y", "z", "z_dot", "phi_dot", "r", "theta_dot", "F_ob", "T_ob", "p_b", "result",
+                "metadata"} <= names
+        assert f["t"].shape == f["z"].shape == (1001,)
+        assert f["t"][-1] == pytest.approx(10.0)
+        meta = json.loads(str(f["metadata"]))  # a plain string: no pickle needed
+    assert meta["preset"] == "bounce_whirl"
+    assert meta["parameters"]["wob"] == 50e3
+    assert meta["jaxdrill_version"] == jd.__version__
+    assert meta["command"][:2] == ["jaxdrill", "simulate"]
+
+
+def test_simulate_plot(simulate_run):
+    proc, d = simulate_run
+    assert proc.returncode == 0, proc.stderr
+    assert _is_png(d / "fig.png")
+    assert _is_png(d / "fig_time.png")
+
+
+def test_simulate_text_summary(capsys):
+    # In-process (same static configuration as the direct run above: no new compilation).
+    assert main(["simulate", "--preset", "bounce_whirl", "--set", "wob=50e3", "--t1", "10",
+                 "--t-transient", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "preset bounce_whirl, changed wob=50000" in out
+    assert "wall time" in out
+    assert "critical vibrations:" in out
+    assert "bit-bounce" in out and "stick-slip" in out and "whirl" in out
+
+
+def test_demo_quick(tmp_path):
+    out = tmp_path / "demo"
+    proc = _run("demo", "--quick", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    for name in ("normal", "bounce_stickslip", "bounce_whirl"):
+        assert _is_png(out / f"{name}_phase.png")
+        assert _is_png(out / f"{name}_time.png")
+        assert name in proc.stdout
+    md = (out / "summary.md").read_text()
+    assert "| preset" in md and "MSE" in md and "bounce_whirl" in md
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["t1"] == 20.0
+    assert [r["preset"] for r in summary["presets"]] == ["normal", "bounce_stickslip", "bounce_whirl"]
+    for r in summary["presets"]:
+        assert r["result"] == 0
+        assert set(r["flags"]) == {"bit_bounce", "stick_slip", "whirl", "backward_whirl"}
+
+
+BAD_ARGS = [
+    (["simulate", "--preset", "nosuch"], "nosuch"),
+    (["simulate", "--set", "nosuch=1"], "nosuch"),
+    (["simulate", "--set", "rpm=-5"], "rpm"),
+    (["simulate", "--set", "rpm"], "FIELD=VALUE"),
+    (["simulate", "--set", "rpm=fast"], "rpm"),
+    (["simulate", "--set", "d_co_out=0.5"], "d_well"),
+    (["simulate", "--t1", "-1"], "--t1"),
+    (["simulate", "--t1", "10", "--t-transient", "20"], "--t-transient"),
+    (["simulate", "--plot", "out.nosuchformat"], "format"),
+    (["nosuchcommand"], "nosuchcommand"),
+    ([], "COMMAND"),
+]
+
+
+@pytest.mark.parametrize("args, word", BAD_ARGS[:3])
+def test_bad_arguments_subprocess(args, word):
+    proc = _run(*args)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("jaxdrill: error: ") and word in lines[0]
+    assert proc.stdout == ""
+
+
+@pytest.mark.parametrize("args, word", BAD_ARGS)
+def test_bad_arguments_in_process(args, word, capsys):
+    # The same checks through `main` directly (fast: no new interpreter per case).
+    assert main(args) == 2
+    cap = capsys.readouterr()
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1, cap.err
+    assert lines[0].startswith("jaxdrill: error: ") and word in lines[0]
+    assert cap.out == ""
+
+
+def test_help_and_version(capsys):
+    assert main(["--help"]) == 0
+    assert "simulate" in capsys.readouterr().out
+    assert main(["--version"]) == 0
+    assert jd.__version__ in capsys.readouterr().out
