@@ -43,6 +43,7 @@ from ._simulate import (
     trajectory_from_arrays,
 )
 from ._vector_field import initial_state
+from ._batched import refill_solve
 
 __all__ = ["sweep", "SweepResult", "SweepInterrupted", "FLAG_NAMES", "REGIME_NAMES"]
 
@@ -275,9 +276,11 @@ def _mesh(devices):
     return Mesh(np.asarray(devices), ("batch",))
 
 
-def _chunk_fn(cfg: _Config, mode: str, devices: tuple):
-    """The compiled function for one chunk (cached per configuration and device set)."""
-    key = (cfg, mode, devices)
+def _chunk_fn(cfg: _Config, mode: str, devices: tuple, lanes: int = 64):
+    """The compiled function for one chunk (cached per configuration and device set).
+    `mode`: "reset" (vmap of diffrax solves), "refill" (the lane-refilling engine of
+    `_batched`, `lanes` lanes per device) or "continue"."""
+    key = (cfg, mode, devices, lanes if mode == "refill" else None)
     if key in _COMPILED:
         return _COMPILED[key]
     mesh = _mesh(devices)
@@ -288,6 +291,13 @@ def _chunk_fn(cfg: _Config, mode: str, devices: tuple):
         def body(p, y0):
             TRACE_COUNT["chunk"] += 1
             return jax.vmap(lambda pp, yy: _point(pp, yy, cfg))(p, y0)
+
+        in_specs = (spec, spec)
+    elif mode == "refill":
+
+        def body(p, y0):
+            TRACE_COUNT["chunk"] += 1
+            return refill_solve(p, y0, cfg, lanes)
 
         in_specs = (spec, spec)
     else:
@@ -306,7 +316,7 @@ def _chunk_fn(cfg: _Config, mode: str, devices: tuple):
 
         in_specs = (PartitionSpec(None, "batch"), spec)
 
-    out_spec = spec if mode == "reset" else PartitionSpec(None, "batch")
+    out_spec = PartitionSpec(None, "batch") if mode == "continue" else spec
     fn = jax.jit(jax.shard_map(body, mesh=mesh, in_specs=in_specs, out_specs=out_spec, check_vma=False))
     _COMPILED[key] = fn
     return fn
@@ -374,11 +384,13 @@ def sweep(
     mode: str = "reset",
     axis: str | None = None,
     reverse: bool = False,
-    chunk_size: int = 256,
+    chunk_size: int | None = None,
     out=None,
     overwrite: bool = False,
     progress: bool | None = None,
     order: str = "given",
+    engine: str = "refill",
+    lanes: int = 64,
     contact: str = "exact",
     delta: float = 1e-4,
     solver="tsit5",
@@ -400,7 +412,12 @@ def sweep(
     - `mode`: "reset" (every point from the default initial state) or "continue" (walk
       `axis` in order, each point from the previous point's final state; `reverse=True`
       walks it backwards, e.g. a down-sweep of rotary speed).
-    - `chunk_size`: points per compiled call (memory bound: one chunk's dense window).
+    - `engine`: "refill" (default; reset mode): each device runs `lanes` lanes and gives
+      a lane the next point as soon as its current one finishes (see `_batched`);
+      "vmap": `vmap` of diffrax solves, every lane of a chunk stepping until the slowest
+      finishes. Continue mode always uses vmap + scan.
+    - `chunk_size`: points per compiled call (default 1024 for "refill", 128 for "vmap"
+      and "continue"); memory holds one chunk's (vmap) or `lanes`' (refill) dense window.
       In "continue" mode it bounds lanes × axis steps per call.
     - `out`: path of a `.npz` result. Finished chunks go to `<out>.parts/` as they finish
       (atomically) and a rerun of the same sweep reuses them; a mismatched or corrupt file
@@ -433,6 +450,12 @@ def sweep(
             raise ValueError(f"`axis` must name a grid field for mode='continue', got {axis!r} (grid: {list(grid)}).")
     if order not in ("given", "pilot"):
         raise ValueError(f"`order` must be 'given' or 'pilot', got {order!r}.")
+    if engine not in ("refill", "vmap"):
+        raise ValueError(f"`engine` must be 'refill' or 'vmap', got {engine!r}.")
+    if not (isinstance(lanes, (int, np.integer)) and lanes > 0):
+        raise ValueError(f"`lanes` must be a positive integer, got {lanes!r}.")
+    if chunk_size is None:
+        chunk_size = 1024 if (engine == "refill" and mode == "reset") else 128
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size > 0):
         raise ValueError(f"`chunk_size` must be a positive integer, got {chunk_size!r}.")
     if not (save_dt > 0 and save_dt <= t1 - t_transient):
@@ -448,7 +471,9 @@ def sweep(
     n_points = int(np.prod(shape))
     import jaxdrill
 
-    config_meta = dict(t1=t1, t_transient=t_transient, save_dt=save_dt, contact=contact, delta=delta,
+    kind = "refill" if (engine == "refill" and mode == "reset") else mode
+    config_meta = dict(engine=kind if kind == "refill" else "vmap", lanes=int(lanes) if kind == "refill" else None,
+                       t1=t1, t_transient=t_transient, save_dt=save_dt, contact=contact, delta=delta,
                        solver=type(solver_obj).__name__, rtol=rtol, atol=atol, max_steps=max_steps,
                        stick_tol=stick_tol, n_peaks=n_peaks)
     plan = _plan_chunks(p, grid, cfg, mode, axis, reverse, int(chunk_size), ndev, order, devices)
@@ -486,14 +511,17 @@ def sweep(
                 y0 = None
                 if mode == "continue" and chunk["prev"] is not None:
                     y0 = _take_prev(buffers, chunk["prev"])
-                summ = _run_chunk(p, grid, cfg, mode, chunk, y0, devices)
+                summ = _run_chunk(p, grid, cfg, kind, chunk, y0, devices, int(lanes))
                 computed += len(chunk["idx"].ravel())
                 new_chunks += 1
                 if store is not None:
                     store.save_chunk(ci, summ)
+            executed = summ.pop("lane_steps_executed", None)
             _scatter(buffers, chunk["idx"].ravel(), summ, n_points)
             steps = summ["num_steps"]
-            lane_stats.append((float(np.sum(steps)), float(np.max(steps)) * steps.size))
+            if executed is None:  # vmap: every lane steps as long as the slowest
+                executed = np.max(steps) * steps.size
+            lane_stats.append((float(np.sum(steps)), float(np.sum(executed))))
             bar.update(1)
     if not _is_filled(buffers, n_points):
         raise SweepInterrupted(f"sweep stopped after {new_chunks} new chunks (max_chunks); rerun to resume.")
@@ -576,10 +604,10 @@ def _pad(tree, n, ndev):
     return (*padded, m)
 
 
-def _run_chunk(p, grid, cfg, mode, chunk, y0_prev, devices) -> dict[str, np.ndarray]:
-    fn = _chunk_fn(cfg, mode, devices)
+def _run_chunk(p, grid, cfg, mode, chunk, y0_prev, devices, lanes=64) -> dict[str, np.ndarray]:
+    fn = _chunk_fn(cfg, mode, devices, lanes)
     ndev = len(devices)
-    if mode == "reset":
+    if mode in ("reset", "refill"):
         idx = chunk["idx"]
         pb = _batched_params(p, grid, idx)
         y0 = jax.vmap(initial_state)(pb)

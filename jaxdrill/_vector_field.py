@@ -42,7 +42,7 @@ class Forces(NamedTuple):
 
 def forces(t, y, p: DrillString, c: Coefficients, inputs: AbstractInput, contact: str, delta) -> Forces:
     """Evaluate the contact laws and kinematics of section 2 at time `t`, state `y`."""
-    x, yy, xd, yd, z, zd, phi, phid, _ = (y[..., i] for i in range(9))
+    x, yy, xd, yd, z, zd, phi, phid, _ = (y[i] for i in range(9))  # first axis: also (9, lanes)
     omega, wob = inputs(t)
 
     r = safe_norm(x, yy)

@@ -5,6 +5,11 @@ jaxdrill simulate --preset bounce_whirl --set rpm=45 --set wob=66.72e3 --t1 200 
     --plot out.png --save run.npz          # regime summary; figures; arrays + metadata
 jaxdrill simulate --preset normal --json   # the same as one JSON object
 jaxdrill demo [--out jaxdrill_demo]        # the three typical responses, figures + table
+jaxdrill sweep --preset bounce_whirl --grid rpm=10:80:64 --grid wob=10e3:100e3:64 \\
+    --t1 200 --out map.npz --plot map.png   # regime counts; map.png, map_severity.png
+jaxdrill sweep --preset bounce_whirl --grid rpm=10:80:64 --mode continue --reverse \\
+    --out down.npz --plot down.png          # a down-sweep from the previous states
+jaxdrill plot-sweep up.npz down.npz --plot updown.png   # bifurcation diagrams, overlaid
 ```
 
 Subcommands live in `SUBCOMMANDS` (name -> `Subcommand`); a new one is a function that
@@ -473,6 +478,328 @@ register(
     run=_run_demo,
     description="Simulate the presets normal, bounce_stickslip and bounce_whirl, write each one's "
     "phase portraits and time histories and a summary table (summary.md, summary.json).",
+)
+
+
+# --------------------------------------------------------------------------------- sweep
+
+
+def _parse_grid(items: list[str]) -> dict[str, np.ndarray]:
+    """`--grid FIELD=START:STOP:N` (N values, np.linspace) or `FIELD=v1,v2,...` (SI units,
+    rpm in rev/min), repeatable; the grid is their Cartesian product, in the order given."""
+    grid: dict[str, np.ndarray] = {}
+    for item in items:
+        name, sep, spec = item.partition("=")
+        name, spec = name.strip(), spec.strip()
+        if not sep or not name or not spec:
+            raise CLIError(f"--grid expects FIELD=START:STOP:N or FIELD=v1,v2,... (e.g. --grid rpm=10:80:64), got {item!r}")
+        if name not in PARAMETER_INFO:
+            import difflib
+
+            close = difflib.get_close_matches(name, list(PARAMETER_INFO), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise CLIError(f"--grid {item}: {name!r} is not a numeric DrillString field{hint}; "
+                           f"known fields: {', '.join(sorted(PARAMETER_INFO))}")
+        if name in grid:
+            raise CLIError(f"--grid {item}: {name} is already swept by an earlier --grid")
+        unit = PARAMETER_INFO[name][0]
+        if ":" in spec:
+            parts = spec.split(":")
+            if len(parts) != 3:
+                raise CLIError(f"--grid {item}: a range is START:STOP:N (three parts), got {len(parts)}")
+            try:
+                start, stop = float(parts[0]), float(parts[1])
+            except ValueError:
+                raise CLIError(f"--grid {item}: START and STOP must be numbers ({unit})") from None
+            try:
+                n = int(parts[2])
+            except ValueError:
+                raise CLIError(f"--grid {item}: N must be an integer number of values, got {parts[2]!r}") from None
+            if n < 1:
+                raise CLIError(f"--grid {item}: N must be >= 1, got {n}")
+            values = np.linspace(start, stop, n)
+        else:
+            try:
+                values = np.array([float(v) for v in spec.split(",")])
+            except ValueError:
+                raise CLIError(f"--grid {item}: values must be numbers ({unit}) separated by commas") from None
+        if not np.all(np.isfinite(values)):
+            raise CLIError(f"--grid {item}: values must be finite")
+        grid[name] = values
+    if not grid:
+        raise CLIError("--grid is required (e.g. --grid rpm=10:80:64 --grid wob=10e3:100e3:64)")
+    return grid
+
+
+def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
+    add_parameter_options(parser)
+    g = parser.add_argument_group("grid")
+    g.add_argument("--grid", action="append", default=[], metavar="FIELD=START:STOP:N",
+                   help="swept field: N values from START to STOP, or FIELD=v1,v2,... (SI, rpm in rev/min; "
+                   "repeatable: the grid is the Cartesian product)")
+    g.add_argument("--t1", type=_positive_float("--t1"), default=DEFAULT_T1,
+                   help=f"simulated time per point in s (default {DEFAULT_T1:g})")
+    g.add_argument("--t-transient", type=_nonneg_float("--t-transient"), default=None,
+                   help="start of the classification window, s (default min(100, t1/2))")
+    g.add_argument("--mode", choices=("reset", "continue"), default="reset",
+                   help="reset: every point from the default initial state; continue: walk --axis, each "
+                   "point from the previous point's final state (default reset)")
+    g.add_argument("--axis", metavar="FIELD", default=None,
+                   help="the field walked in continue mode (default the only one of a 1-D grid)")
+    g.add_argument("--reverse", action="store_true", help="walk --axis backwards (e.g. a down-sweep)")
+    g.add_argument("--chunk-size", type=_positive_int("--chunk-size"), default=256,
+                   help="points per compiled call (memory bound; default 256)")
+    g.add_argument("--order", choices=("given", "pilot"), default="given",
+                   help="pilot: group points of similar step counts into chunks (default given)")
+    add_solver_options(parser)
+    out = parser.add_argument_group("output")
+    out.add_argument("--out", metavar="MAP.npz", default=None,
+                     help="save the result (.npz with JSON metadata); finished chunks are kept in "
+                     "MAP.npz.parts/ so an interrupted run resumes when rerun")
+    out.add_argument("--overwrite", action="store_true", help="replace an --out file of a different sweep")
+    out.add_argument("--plot", metavar="MAP.png", default=None,
+                     help="2-D grid: regime map to MAP.png and severity maps to MAP_severity.png; "
+                     "1-D grid: bifurcation diagrams (z, phi_dot, r) to MAP.png")
+    out.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
+    out.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _severity_path(path: Path) -> Path:
+    """`map.png` -> `map_severity.png`."""
+    return path.with_name(f"{path.stem}_severity{path.suffix}")
+
+
+def _npz_path(text: str) -> Path:
+    return Path(text if text.endswith(".npz") else text + ".npz")
+
+
+def _sweep_figures(res, path: Path, option: str, what: str = "", variables=("z", "phi_dot", "r"),
+                   x=None, y=None, metrics=None, title=None) -> list:
+    """The figures of one result: regime and severity maps (2-D) or bifurcation panels
+    (1-D); a warning and no figure for other shapes."""
+    _ensure_parent(path, option)
+    prefix = f" of {what}" if what else ""
+    if len(res.dims) == 2:
+        kw = {} if metrics is None else {"metrics": metrics}
+        fig_map = plots.regime_map(res, x=x, y=y, title=title or plots._default_sweep_title(res, "Regime map" + prefix))
+        fig_sev = plots.severity_maps(res, x=x, y=y, title=title or plots._default_sweep_title(res, "Severity maps" + prefix), **kw)
+        _save_figure(fig_map, path, option)
+        sev = _severity_path(path)
+        _save_figure(fig_sev, sev, option)
+        return [path, sev]
+    if len(res.dims) == 1:
+        fig = plots.bifurcation_panels(res, variables, title=title or plots._default_sweep_title(res, "Bifurcation diagrams" + prefix))
+        _save_figure(fig, path, option)
+        return [path]
+    print(f"{PROG}: warning: {option}: figures need a 1-D or 2-D grid, got {len(res.dims)} axes; none written",
+          file=sys.stderr)
+    return []
+
+
+def _regime_counts(res) -> dict:
+    codes = res.regime_code()
+    return {jd.REGIME_NAMES[k]: int(np.sum(codes == k)) for k in sorted(jd.REGIME_NAMES)}
+
+
+def _sweep_error(e: Exception) -> CLIError:
+    # The package names keyword arguments; the command line names options.
+    msg = " ".join(str(e).split())
+    for a, b in (("Pass overwrite=True", "Pass --overwrite"), ("pass overwrite=True", "pass --overwrite"),
+                 ("unless `overwrite=True`", "unless --overwrite")):
+        msg = msg.replace(a, b)
+    return CLIError(msg)
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    p, changes = parameters_from_args(args)
+    grid = _parse_grid(args.grid)
+    both = sorted(set(grid) & set(changes))
+    if both:
+        raise CLIError(f"{', '.join(both)} given both to --set and to --grid; choose one")
+    t_tr = _transient(args.t1, args.t_transient)
+    axis = args.axis
+    if args.mode != "continue":
+        if axis is not None or args.reverse:
+            raise CLIError("--axis and --reverse need --mode continue")
+    else:
+        if axis is None:
+            if len(grid) != 1:
+                raise CLIError(f"--mode continue needs --axis FIELD, one of {', '.join(grid)}")
+            axis = next(iter(grid))
+        if axis not in grid:
+            raise CLIError(f"--axis {axis}: not a swept field; the grid sweeps {', '.join(grid)}")
+    plot_path = _check_figure_path(args.plot, "--plot") if args.plot else None
+    out_path = _npz_path(args.out) if args.out else None
+    before = None
+    if out_path is not None:
+        _ensure_parent(out_path, "--out")
+        before = out_path.stat().st_mtime_ns if out_path.exists() else None
+
+    start = time.perf_counter()
+    try:
+        res = jd.sweep(
+            p, grid, t1=args.t1, t_transient=t_tr, mode=args.mode, axis=axis, reverse=args.reverse,
+            chunk_size=args.chunk_size, out=out_path, overwrite=args.overwrite,
+            progress=False if args.quiet else None, order=args.order, **solver_kwargs(args),
+        )
+    except (ValueError, TypeError) as e:
+        raise _sweep_error(e) from None
+    except KeyboardInterrupt:
+        if out_path is not None:
+            print(f"{PROG}: finished chunks are kept in {out_path}.parts/; rerun the same command to resume",
+                  file=sys.stderr)
+        raise
+
+    wall = time.perf_counter() - start
+    # `jd.sweep` returns a finished result of the same sweep from --out without computing.
+    reused = before is not None and out_path.exists() and out_path.stat().st_mtime_ns == before
+    files = [out_path] if out_path is not None and not reused else []
+    preset = args.preset + (" + " + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                                             for k, v in changes.items()) if changes else "")
+    if plot_path is not None:
+        files += _sweep_figures(res, plot_path, "--plot", what=preset)
+
+    n_failed = int(np.sum(res.failed))
+    if args.json:
+        meta = res.meta
+        record = {
+            "command": [PROG] + list(args.argv),
+            "jaxdrill_version": jd.__version__,
+            "preset": args.preset,
+            "changed": changes,
+            "parameters": p.to_dict(),
+            "dims": list(res.dims),
+            "shape": list(res.shape),
+            "coords": {k: np.asarray(v).tolist() for k, v in res.coords.items()},
+            "mode": args.mode,
+            "axis": axis,
+            "reverse": args.reverse,
+            "order": args.order,
+            "chunk_size": args.chunk_size,
+            "t1": args.t1,
+            "t_transient": t_tr,
+            "solver": solver_kwargs(args),
+            "regime_counts": _regime_counts(res),
+            "failed_points": n_failed,
+            "result_codes": {str(int(c)): int(np.sum(res.result == c)) for c in np.unique(res.result)},
+            "timing": meta.get("timing", {}),
+            "lane_efficiency": meta.get("lane_efficiency"),
+            "resumed_chunks": meta.get("resumed_chunks", 0),
+            "reused_result": reused,
+            "wall_time_s": wall,
+            "out": str(out_path) if out_path is not None else None,
+            "files": [str(f) for f in files],
+        }
+        print(json.dumps(_jsonable(record), indent=2, ensure_ascii=False))
+    else:
+        changed = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in changes.items())
+        print(f"jaxdrill {jd.__version__}: sweep of preset {args.preset}" + (f", changed {changed}" if changed else ""))
+        walk = f", walking {axis}{' backwards' if args.reverse else ''}" if args.mode == "continue" else ""
+        print(f"  contact {args.contact}, solver {args.solver} (rtol {args.rtol:g}, atol {args.atol:g}), "
+              f"chunks of {args.chunk_size}, order {args.order}{walk}")
+        print(res.summary())
+        if reused:
+            print(f"  (the finished result of this sweep was read from {out_path}: nothing computed; "
+                  "timing above is from its run)")
+        elif meta_resumed := res.meta.get("resumed_chunks", 0):
+            print(f"  resumed: {meta_resumed} finished chunks read from {out_path}.parts/")
+        for f in files:
+            print(f"wrote {f}")
+    return 0 if n_failed == 0 else 1
+
+
+register(
+    "sweep",
+    help="simulate a grid of operating points; regime counts, saved result, maps or bifurcation diagrams",
+    add_arguments=_sweep_arguments,
+    run=_run_sweep,
+    description="Simulate every point of the Cartesian product of the --grid values in vmapped, "
+    "compiled chunks, classify each point's critical vibrations after the transient and print the "
+    "regime counts. Exit code 1 if some point's solve failed (its code is in the result).",
+)
+
+
+# ---------------------------------------------------------------------------- plot-sweep
+
+
+def _parse_select(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise CLIError(f"--select expects FIELD=VALUE (SI units; the nearest grid value is used), got {item!r}") from None
+        if not sep:
+            raise CLIError(f"--select expects FIELD=VALUE, got {item!r}")
+    return out
+
+
+def _plot_sweep_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("results", nargs="+", metavar="MAP.npz",
+                        help="saved sweep(s) (jaxdrill sweep --out); two 1-D sweeps are drawn side by side "
+                        "(reset and continue) or overlaid (an up- and a down-sweep)")
+    parser.add_argument("--plot", metavar="OUT.png", required=True,
+                        help="figure path (2-D: also OUT_severity.png)")
+    parser.add_argument("--select", action="append", default=[], metavar="FIELD=VALUE",
+                        help="fix a swept field at the grid value nearest VALUE (SI; repeatable), e.g. to draw "
+                        "bifurcation diagrams from one row of a 2-D map")
+    parser.add_argument("--variables", default="z,phi_dot,r", metavar="V1,V2,...",
+                        help="bifurcation panels: comma-separated among z, z_dot, phi_dot, r, r_dot (default z,phi_dot,r)")
+    parser.add_argument("--layout", choices=("auto", "side", "overlay"), default="auto",
+                        help="two 1-D sweeps: side by side or overlaid (default auto: overlay up/down sweeps)")
+    parser.add_argument("--metrics", default=None, metavar="M1,M2,...",
+                        help="severity maps: comma-separated metric names (default off_rock_fraction, "
+                        "stick_slip_severity, whirl_ratio, mean_rop, mse)")
+    parser.add_argument("--x", default=None, metavar="FIELD", help="maps: the field on the horizontal axis")
+    parser.add_argument("--title", default=None, help="figure title (default: from the saved metadata)")
+
+
+def _run_plot_sweep(args: argparse.Namespace) -> int:
+    plot_path = _check_figure_path(args.plot, "--plot")
+    select = _parse_select(args.select)
+    results = []
+    for name in args.results:
+        try:
+            res = jd.SweepResult.load(name)
+        except (OSError, ValueError, KeyError) as e:
+            raise CLIError(f"{name}: {' '.join(str(e).split())}") from None
+        if select:
+            unknown = sorted(set(select) - set(res.dims))
+            if unknown:
+                raise CLIError(f"--select {', '.join(unknown)}: not swept in {name} (axes: {', '.join(res.dims)})")
+            res = plots.select_sweep(res, **select)
+        results.append(res)
+    variables = [v.strip() for v in args.variables.split(",") if v.strip()]
+    metrics = None if args.metrics is None else [m.strip() for m in args.metrics.split(",") if m.strip()]
+    try:
+        if len(results) == 1:
+            files = _sweep_figures(results[0], plot_path, "--plot", variables=variables, x=args.x,
+                                   metrics=metrics, title=args.title)
+        else:
+            if any(len(r.dims) != 1 for r in results):
+                raise CLIError("several results are drawn as bifurcation diagrams and must each be 1-D "
+                               f"(got axes {[list(r.dims) for r in results]}); use --select")
+            _ensure_parent(plot_path, "--plot")
+            fig = plots.bifurcation_panels(results, variables, title=args.title,
+                                           layout=None if args.layout == "auto" else args.layout)
+            _save_figure(fig, plot_path, "--plot")
+            files = [plot_path]
+    except (ValueError, TypeError) as e:
+        raise CLIError(" ".join(str(e).split())) from None
+    for f in files:
+        print(f"wrote {f}")
+    return 0 if files else 1
+
+
+register(
+    "plot-sweep",
+    help="replot saved sweep results (regime and severity maps, bifurcation diagrams)",
+    add_arguments=_plot_sweep_arguments,
+    run=_run_plot_sweep,
+    description="Draw the figures of sweep results saved with `jaxdrill sweep --out`: a 2-D result "
+    "as a regime map and severity maps, 1-D results as bifurcation diagrams (two side by side or "
+    "overlaid).",
 )
 
 

@@ -1,0 +1,185 @@
+"""`jaxdrill sweep` and `jaxdrill plot-sweep`, run as `python -m jaxdrill` in subprocesses.
+
+Grids are 2×2 (and 2 points) with t1 = 6 s: each subprocess pays the JAX import and one
+compilation (about 5-10 s on 2 cores). Argument errors are checked in-process through
+`main` (they stop before anything is compiled) and once in a subprocess.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import jaxdrill as jd
+from jaxdrill.cli import main
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+GRID = ["--grid", "rpm=20,60", "--grid", "wob=20e3:80e3:2"]
+
+
+def _run(*args, cwd=None, timeout=180):
+    env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
+    return subprocess.run(
+        [sys.executable, "-m", "jaxdrill", *args],
+        capture_output=True, text=True, cwd=cwd, env=env, timeout=timeout,
+    )
+
+
+def _is_png(path):
+    with open(path, "rb") as f:
+        head = f.read(8)
+    return head == PNG_MAGIC and os.path.getsize(path) > 10_000
+
+
+@pytest.fixture(scope="module")
+def map_run(tmp_path_factory):
+    """A 2×2 rpm × wob sweep with every output option."""
+    d = tmp_path_factory.mktemp("sweep")
+    proc = _run("sweep", "--preset", "bounce_whirl", *GRID, "--t1", "6", "--out", str(d / "map.npz"),
+                "--plot", str(d / "map.png"), "--json", "--quiet")
+    return proc, d
+
+
+def test_sweep_json(map_run):
+    proc, d = map_run
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)  # stdout is exactly one JSON object
+    for key in ("command", "jaxdrill_version", "preset", "changed", "parameters", "dims", "shape", "coords",
+                "mode", "axis", "reverse", "order", "chunk_size", "t1", "t_transient", "solver",
+                "regime_counts", "failed_points", "result_codes", "timing", "lane_efficiency", "files"):
+        assert key in out, key
+    assert out["dims"] == ["rpm", "wob"] and out["shape"] == [2, 2]
+    assert out["coords"] == {"rpm": [20.0, 60.0], "wob": [20e3, 80e3]}
+    assert out["mode"] == "reset" and out["t1"] == 6.0 and out["t_transient"] == 3.0
+    assert set(out["regime_counts"]) == set(jd.REGIME_NAMES.values())
+    assert sum(out["regime_counts"].values()) == 4
+    assert out["failed_points"] == 0 and out["result_codes"] == {"0": 4}
+    assert out["timing"]["computed_points"] == 4 and out["timing"]["wall_s"] > 0
+    assert 0 < out["lane_efficiency"] <= 1
+    assert out["parameters"]["l_dp"] == 5000.0
+    assert out["files"] == [str(d / n) for n in ("map.npz", "map.png", "map_severity.png")]
+    assert "sweep" not in proc.stderr  # --quiet: no progress bar
+
+
+def test_sweep_out_loads(map_run):
+    proc, d = map_run
+    assert proc.returncode == 0, proc.stderr
+    res = jd.SweepResult.load(d / "map.npz")
+    assert res.dims == ("rpm", "wob") and res.shape == (2, 2)
+    np.testing.assert_array_equal(res.coords["wob"], [20e3, 80e3])
+    assert res.metrics["off_rock_fraction"].shape == (2, 2)
+    assert res.peaks["z"].shape[:2] == (2, 2)
+    counts = json.loads(proc.stdout)["regime_counts"]
+    codes = res.regime_code()
+    assert all(counts[jd.REGIME_NAMES[c]] == int(np.sum(codes == c)) for c in jd.REGIME_NAMES)
+    assert not (d / "map.npz.parts").exists()  # the chunk store is cleaned up when finished
+
+
+def test_sweep_plots_written(map_run):
+    proc, d = map_run
+    assert proc.returncode == 0, proc.stderr
+    assert _is_png(d / "map.png")
+    assert _is_png(d / "map_severity.png")
+
+
+def test_sweep_rerun_reuses_result_and_replots(map_run, capsys):
+    # In-process: reading a finished result and drawing it compiles nothing.
+    proc, d = map_run
+    assert proc.returncode == 0, proc.stderr
+    before = (d / "map.npz").stat().st_mtime_ns
+    assert main(["sweep", "--preset", "bounce_whirl", *GRID, "--t1", "6", "--out", str(d / "map.npz"), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "nothing computed" in out
+    assert "sweep over rpm[2] x wob[2] = 4 points (reset mode, t1=6.0 s, window t >= 3.0 s)" in out
+    assert (d / "map.npz").stat().st_mtime_ns == before
+
+    assert main(["plot-sweep", str(d / "map.npz"), "--plot", str(d / "again.png")]) == 0
+    assert _is_png(d / "again.png") and _is_png(d / "again_severity.png")
+    assert f"wrote {d / 'again.png'}" in capsys.readouterr().out
+
+    assert main(["plot-sweep", str(d / "map.npz"), "--select", "wob=20e3", "--plot", str(d / "row.png"),
+                 "--variables", "z,phi_dot"]) == 0
+    assert _is_png(d / "row.png") and not (d / "row_severity.png").exists()
+
+
+def test_sweep_continue_text_summary(tmp_path):
+    proc = _run("sweep", "--preset", "bounce_whirl", "--grid", "rpm=20,40", "--mode", "continue",
+                "--t1", "6", "--plot", str(tmp_path / "bif.png"))
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert out.startswith("jaxdrill ") and "sweep of preset bounce_whirl" in out
+    assert "walking rpm" in out
+    assert "sweep over rpm[2] = 2 points (continue mode, t1=6.0 s, window t >= 3.0 s)" in out
+    assert "points computed in" in out and "lane efficiency" in out
+    assert f"wrote {tmp_path / 'bif.png'}" in out
+    assert _is_png(tmp_path / "bif.png")
+    assert proc.stderr == ""  # not a terminal: no progress bar
+
+
+BAD_SWEEP = [
+    (["--grid", "rpm=10:80"], "START:STOP:N"),
+    (["--grid", "rpm=10:80:x"], "integer"),
+    (["--grid", "rpm=10:80:0"], ">= 1"),
+    (["--grid", "rpm=fast:80:3"], "numbers"),
+    (["--grid", "rpm=10,x"], "numbers"),
+    (["--grid", "rpm"], "FIELD=START:STOP:N"),
+    (["--grid", "rpmm=1,2"], "did you mean 'rpm'"),
+    (["--grid", "lateral_stiffness=1,2"], "numeric"),
+    (["--grid", "rpm=1,2", "--grid", "rpm=3,4"], "already swept"),
+    (["--grid", "rpm=-10:80:3"], "rpm"),  # the package's value check
+    ([], "--grid is required"),
+    (["--grid", "rpm=10,20", "--set", "rpm=30"], "both"),
+    (["--grid", "rpm=10,20", "--grid", "wob=1e4,2e4", "--mode", "continue"], "--axis"),
+    (["--grid", "rpm=10,20", "--mode", "continue", "--axis", "wob"], "--axis wob"),
+    (["--grid", "rpm=10,20", "--axis", "rpm"], "--mode continue"),
+    (["--grid", "rpm=10,20", "--chunk-size", "0"], "--chunk-size"),
+    (["--grid", "rpm=10,20", "--plot", "map.nosuchformat"], "format"),
+    (["--grid", "rpm=10,20", "--t1", "6", "--t-transient", "6"], "--t-transient"),
+]
+
+
+def test_bad_grid_subprocess():
+    proc = _run("sweep", "--grid", "rpm=10:80")
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("jaxdrill: error: --grid rpm=10:80:")
+    assert proc.stdout == ""
+
+
+@pytest.mark.parametrize("args, word", BAD_SWEEP)
+def test_bad_sweep_arguments(args, word, capsys):
+    assert main(["sweep", *args]) == 2
+    cap = capsys.readouterr()
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1, cap.err
+    assert lines[0].startswith("jaxdrill: error: ") and word in lines[0], lines[0]
+    assert cap.out == ""
+
+
+def test_bad_plot_sweep_arguments(tmp_path, capsys):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not an npz")
+    for args, word in [
+        ([str(bad), "--plot", str(tmp_path / "x.png")], "not a readable jaxdrill sweep file"),
+        ([str(tmp_path / "missing.npz"), "--plot", str(tmp_path / "x.png")], "missing.npz"),
+        ([str(bad)], "--plot"),
+        ([str(bad), "--plot", str(tmp_path / "x.nosuchformat")], "format"),
+    ]:
+        assert main(["plot-sweep", *args]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("jaxdrill: error: ") and word in lines[0], lines
+
+
+def test_out_mismatch_refused(tmp_path, capsys):
+    # A file that is not a sweep result is never overwritten silently.
+    out = tmp_path / "map.npz"
+    out.write_bytes(b"precious")
+    assert main(["sweep", "--grid", "rpm=10,20", "--t1", "6", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--overwrite" in err[0], err
+    assert out.read_bytes() == b"precious"

@@ -1,0 +1,749 @@
+"""The sweep engine (`jd.sweep`, `jd.SweepResult`, issue 3 "Tests").
+
+Every check uses short horizons (t1 = 8 s, window from 4 s) on the `bounce_whirl` preset
+and tiny grids, so that compilation (a few seconds per static configuration and chunk
+shape on a 2-core machine) dominates; tests reuse a handful of configurations:
+
+- reset, one chunk of 6 points (the 3 x 2 RPM x WOB grids);
+- reset, chunks of 2 points (resumption);
+- continue, one chunk of (3 axis steps, 1 lane) and chunks of (1, 2) and (1, 1);
+- `jd.simulate` with and without `y0` on the sweep's save grid (the single-run oracle).
+
+Why two grids. A sweep runs each point under `vmap`, a single run does not; XLA rounds
+the batched code differently (last-ulp differences). Where the bit leaves and hits the
+rock (exact, switching contact) the adaptive step-size controller turns such an ulp into
+a different accept/reject decision at a kink, and the two solutions then differ at the
+solver's tolerance level (~1e-6 relative after the first impacts, t ~ 0.2 s; step counts
+differ by a few %). Checked while writing these tests: the sweep's own per-point function,
+jitted unbatched, equals `jd.simulate` to 1e-16 on such a point, and vmapped over two
+identical lanes equals the sweep bit for bit, so this is batching round-off, not a sweep
+bug. Hence:
+
+- `GRID` (rpm 60-80, wob 50-60 kN, 5000 m string): no contact switching within 8 s, so
+  batched and unbatched runs agree to ~1e-12, and the 1e-10 comparisons are meaningful;
+- `GRID_BOUNCE` (rpm 30-60, wob 40-60 kN): bit-bounce; compared at a documented looser
+  tolerance (flags and codes exact, metrics 1e-4) to show that the sweep is right there
+  too.
+
+Comparisons of two sweeps computed by the same compiled function (resume, reuse, fixed
+`max_steps` split) are exact.
+
+Only the public arguments of `jd.sweep` are used (plus `jaxdrill._sweep.TRACE_COUNT`).
+"""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import jaxdrill as jd
+import jaxdrill._sweep as sweep_mod
+from jaxdrill._classify import METRIC_INFO
+
+P = jd.presets["bounce_whirl"]
+T1, TT, SAVE_DT = 8.0, 4.0, 0.01
+# The sweep's save grid: linspace(t_transient, t1, round((t1 - t_transient)/save_dt) + 1).
+TS = np.linspace(TT, T1, int(round((T1 - TT) / SAVE_DT)) + 1)
+N_PEAKS = 32  # sweep default
+KW = dict(t1=T1, t_transient=TT, progress=False)
+GRID = {"rpm": np.array([60.0, 70.0, 80.0]), "wob": np.array([50e3, 60e3])}
+GRID_BOUNCE = {"rpm": np.array([30.0, 45.0, 60.0]), "wob": np.array([40e3, 60e3])}
+
+RTOL = 1e-10  # sweep (vmapped) vs single run
+STATE_ATOL = 1e-13  # states cross zero (x, y); absolute floor for the final-state check
+
+
+# --------------------------------------------------------------------------------------
+# Helpers
+# --------------------------------------------------------------------------------------
+
+
+def single(p, y0=None):
+    """One `jd.simulate` + `jd.classify` on the sweep's save grid."""
+    tr = jd.simulate(p, t1=T1, ts=TS, y0=None if y0 is None else np.asarray(y0))
+    reg = jd.classify(tr, p, t_transient=TT, n_peaks=N_PEAKS)
+    return tr, reg
+
+
+def _scale_atol(y, rtol=RTOL):
+    """Absolute floor `rtol` x the largest magnitude of a series (peaks of r_dot etc.
+    are values of derivatives of small quantities; relative error alone is too strict
+    near their zero crossings)."""
+    y = np.abs(np.asarray(y, dtype=float))
+    y = y[np.isfinite(y)]
+    return rtol * float(y.max()) if y.size else 0.0
+
+
+def point_params(res, index):
+    return P.replace(**{d: float(res.coords[d][i]) for d, i in zip(res.dims, index)})
+
+
+def assert_point_matches(res, index, tr, reg, rtol=RTOL, what=""):
+    """Point `index` of a SweepResult equals one single run (tr, reg)."""
+    where = f"{what} point {dict(zip(res.dims, index))}"
+    assert int(res.result[index]) == int(np.asarray(tr.result)), where
+    for k in sweep_mod.FLAG_NAMES:
+        assert bool(res.flags[k][index]) == bool(getattr(reg, k)), f"{where}: flag {k}"
+    assert set(res.metrics) == set(reg.metrics)
+    for k, v in reg.metrics.items():
+        np.testing.assert_allclose(res.metrics[k][index], np.asarray(v), rtol=rtol, atol=0,
+                                   err_msg=f"{where}: metric {k}")
+    for k, v in reg.peaks.items():
+        np.testing.assert_allclose(res.peaks[k][index], np.asarray(v), rtol=rtol, atol=_scale_atol(v, rtol),
+                                   err_msg=f"{where}: peaks {k}")
+        assert int(res.peak_counts[k][index]) == int(np.asarray(reg.peak_counts[k])), f"{where}: peak count {k}"
+    assert int(res.num_steps[index]) == int(np.asarray(tr.stats["num_steps"])), f"{where}: num_steps"
+    np.testing.assert_allclose(res.y_final[index], np.asarray(tr.y_final), rtol=rtol, atol=STATE_ATOL,
+                               err_msg=f"{where}: y_final")
+
+
+def assert_point_close(res, index, tr, reg, what=""):
+    """Looser comparison for points with contact switching (see the module docstring):
+    result code and flags exact, metrics to 1e-4 relative (fractions to two save samples,
+    min z to 0.1 um), step counts within 10 %."""
+    where = f"{what} point {dict(zip(res.dims, index))}"
+    assert int(res.result[index]) == int(np.asarray(tr.result)), where
+    for k in sweep_mod.FLAG_NAMES:
+        assert bool(res.flags[k][index]) == bool(getattr(reg, k)), f"{where}: flag {k}"
+    for k, v in reg.metrics.items():
+        atol = 2.5 / len(TS) if k.endswith("fraction") else (1e-7 if k == "min_z" else 0)
+        np.testing.assert_allclose(res.metrics[k][index], np.asarray(v), rtol=1e-4, atol=atol,
+                                   err_msg=f"{where}: metric {k}")
+    n_single = int(np.asarray(tr.stats["num_steps"]))
+    assert abs(int(res.num_steps[index]) - n_single) < 0.1 * n_single, where
+
+
+def result_arrays(res):
+    """Every array of a SweepResult, by a flat name."""
+    out = {"result": res.result, "num_steps": res.num_steps, "y_final": res.y_final}
+    for group in ("coords", "flags", "metrics", "peaks", "peak_counts"):
+        for k, v in getattr(res, group).items():
+            out[f"{group}.{k}"] = v
+    return out
+
+
+def assert_results_equal(a, b, exact=True, rtol=RTOL):
+    aa, bb = result_arrays(a), result_arrays(b)
+    assert sorted(aa) == sorted(bb)
+    assert a.dims == b.dims and a.shape == b.shape
+    for k in aa:
+        x, y = np.asarray(aa[k]), np.asarray(bb[k])
+        assert x.shape == y.shape, k
+        assert x.dtype == y.dtype, (k, x.dtype, y.dtype)
+        if exact or x.dtype.kind in "biu":
+            np.testing.assert_array_equal(x, y, err_msg=k)
+        else:
+            atol = STATE_ATOL if k == "y_final" else (_scale_atol(y, rtol) if k.startswith("peaks.") else 0)
+            np.testing.assert_allclose(x, y, rtol=rtol, atol=atol, err_msg=k)
+
+
+def parts_dir(out):
+    """The documented `<out>.parts/` folder of a resumable sweep."""
+    out = pathlib.Path(out)
+    return out.with_name(out.name + ".parts")
+
+
+def snapshot(path):
+    """Bytes of a file, or of every file in a folder (to check nothing was touched)."""
+    path = pathlib.Path(path)
+    if path.is_dir():
+        return {f.name: f.read_bytes() for f in sorted(path.iterdir())}
+    return path.read_bytes()
+
+
+@pytest.fixture(scope="module")
+def reset_ref():
+    """GRID in reset mode, one chunk of 6 points."""
+    res = jd.sweep(P, GRID, chunk_size=6, **KW)
+    assert res.shape == (3, 2)
+    assert not np.any(res.failed), res.summary()
+    return res
+
+
+@pytest.fixture(scope="module")
+def reset_singles():
+    """Single runs of every point of GRID from the default initial state."""
+    out = {}
+    for i, rpm in enumerate(GRID["rpm"]):
+        for j, wob in enumerate(GRID["wob"]):
+            out[(i, j)] = single(P.replace(rpm=float(rpm), wob=float(wob)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def chunked2_ref():
+    """GRID in reset mode, chunks of 2 points (3 chunks), no output file."""
+    return jd.sweep(P, GRID, chunk_size=2, **KW)
+
+
+# --------------------------------------------------------------------------------------
+# vmapped grid == loop of single runs
+# --------------------------------------------------------------------------------------
+
+
+def test_save_grid_matches_sweep_config():
+    # The oracle must use the sweep's own save grid, or the comparisons are meaningless.
+    assert TS[0] == TT and TS[-1] == T1 and len(TS) == 401
+
+
+def test_vmapped_grid_equals_loop_of_single_runs(reset_ref, reset_singles):
+    res = reset_ref
+    assert res.dims == ("rpm", "wob")
+    np.testing.assert_array_equal(res.coords["rpm"], GRID["rpm"])
+    np.testing.assert_array_equal(res.coords["wob"], GRID["wob"])
+    for index, (tr, reg) in reset_singles.items():
+        assert tr.success
+        assert_point_matches(res, index, tr, reg, what="reset")
+    # The grid is not trivial: the points do differ.
+    assert len(np.unique(res.metrics["mean_torque"])) == 6
+
+
+def test_bouncing_grid_matches_single_runs_to_solver_accuracy():
+    res = jd.sweep(P, GRID_BOUNCE, chunk_size=6, **KW)
+    assert not np.any(res.failed)
+    assert np.any(res.flags["bit_bounce"]) and not np.all(res.flags["bit_bounce"])
+    for i, rpm in enumerate(GRID_BOUNCE["rpm"]):
+        for j, wob in enumerate(GRID_BOUNCE["wob"]):
+            tr, reg = single(P.replace(rpm=float(rpm), wob=float(wob)))
+            assert_point_close(res, (i, j), tr, reg, what="bouncing")
+
+
+def test_chunking_does_not_change_reset_results(reset_ref, chunked2_ref):
+    assert_results_equal(chunked2_ref, reset_ref, exact=False)
+
+
+def test_result_shapes_and_regime_code(reset_ref):
+    res = reset_ref
+    assert res.result.shape == (3, 2) and res.num_steps.shape == (3, 2)
+    assert res.y_final.shape == (3, 2, 9)
+    for k in METRIC_INFO:
+        assert res.metrics[k].shape == (3, 2)
+    for k, v in res.peaks.items():
+        assert v.shape == (3, 2, N_PEAKS)
+    for k in sweep_mod.FLAG_NAMES:
+        assert res.flags[k].dtype == bool
+    code = (res.flags["bit_bounce"].astype(int) + 2 * res.flags["stick_slip"].astype(int)
+            + 4 * res.flags["whirl"].astype(int))
+    np.testing.assert_array_equal(res.regime_code(), code)
+    pt = res.point((1, 0))
+    assert pt["rpm"] == 70.0 and pt["wob"] == 50e3 and pt["result"] == 0
+    assert pt["mean_torque"] == res.metrics["mean_torque"][1, 0]
+    assert "6 points" in res.summary()
+
+
+# --------------------------------------------------------------------------------------
+# Sharded == unsharded (4 forced CPU devices, in a subprocess)
+# --------------------------------------------------------------------------------------
+
+_SHARD_SCRIPT = textwrap.dedent(
+    """
+    import sys, pathlib
+    import numpy as np
+    import jax
+    import jaxdrill as jd
+
+    assert jax.local_device_count() == 4, jax.devices()
+    out = pathlib.Path(sys.argv[1])
+    P = jd.presets["bounce_whirl"]
+    kw = dict(t1={T1}, t_transient={TT}, progress=False)
+    # Grids without contact switching (see the test module's docstring): 2 lanes per
+    # device and 8 lanes on one device then agree to ~1e-12.
+    cases = {{
+        # 8 points: a multiple of 4 devices (2 lanes each)
+        "reset8": dict(grid={{"rpm": [60.0, 65.0, 70.0, 80.0], "wob": [50e3, 60e3]}}, chunk_size=8),
+        # 6 points: padded to 8 on 4 devices
+        "reset6": dict(grid={{"rpm": [60.0, 70.0, 80.0], "wob": [50e3, 60e3]}}, chunk_size=6),
+        # continuation along rpm, 2 lanes padded to 4 devices
+        "cont6": dict(grid={{"rpm": [60.0, 70.0, 80.0], "wob": [50e3, 60e3]}}, mode="continue", axis="rpm"),
+    }}
+    for name, c in cases.items():
+        grid = {{k: np.asarray(v) for k, v in c.pop("grid").items()}}
+        many = jd.sweep(P, grid, **kw, **c)
+        one = jd.sweep(P, grid, devices=jax.devices()[:1], **kw, **c)
+        assert many.meta["timing"]["devices"] == 4, many.meta["timing"]
+        assert one.meta["timing"]["devices"] == 1, one.meta["timing"]
+        many.save(out / f"{{name}}_4dev.npz")
+        one.save(out / f"{{name}}_1dev.npz")
+    print("ok")
+    """
+).format(T1=T1, TT=TT)
+
+
+def test_sharded_equals_unsharded(tmp_path):
+    script = tmp_path / "shard.py"
+    script.write_text(_SHARD_SCRIPT)
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
+    env["JAX_PLATFORMS"] = "cpu"
+    proc = subprocess.run([sys.executable, str(script), str(tmp_path)], env=env, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    for name in ("reset8", "reset6", "cont6"):
+        many = jd.SweepResult.load(tmp_path / f"{name}_4dev.npz")
+        one = jd.SweepResult.load(tmp_path / f"{name}_1dev.npz")
+        assert not np.any(one.failed), (name, one.summary())
+        # Same lanes, split across devices: allow vmap rounding only.
+        assert_results_equal(many, one, exact=False)
+        assert many.meta["fingerprint"] == one.meta["fingerprint"]
+    # The 6-point sharded reset sweep also equals the in-process single-device one.
+    assert_results_equal(jd.SweepResult.load(tmp_path / "reset6_4dev.npz"),
+                         jd.sweep(P, GRID, chunk_size=6, **KW), exact=False)
+
+
+# --------------------------------------------------------------------------------------
+# Continuation
+# --------------------------------------------------------------------------------------
+
+# A 1-D rotary-speed path at 50 kN (no contact switching up or down within 8 s).
+P_PATH = P.replace(wob=50e3)
+RPM_PATH = {"rpm": np.array([60.0, 70.0, 80.0])}
+
+
+@pytest.fixture(scope="module")
+def up_sweep():
+    return jd.sweep(P_PATH, RPM_PATH, mode="continue", axis="rpm", **KW)
+
+
+@pytest.fixture(scope="module")
+def down_sweep():
+    return jd.sweep(P_PATH, RPM_PATH, mode="continue", axis="rpm", reverse=True, **KW)
+
+
+def test_continue_first_point_equals_reset_run(up_sweep):
+    res = up_sweep
+    assert res.shape == (3,) and res.meta["mode"] == "continue" and res.meta["axis"] == "rpm"
+    tr, reg = single(P_PATH.replace(rpm=60.0))
+    assert_point_matches(res, (0,), tr, reg, what="up-sweep first")
+
+
+def test_continue_each_point_starts_from_previous_final_state(up_sweep):
+    res = up_sweep
+    assert not np.any(res.failed)
+    for k in range(1, 3):
+        p = P_PATH.replace(rpm=float(RPM_PATH["rpm"][k]))
+        tr, reg = single(p, y0=res.y_final[k - 1])
+        assert_point_matches(res, (k,), tr, reg, what=f"up-sweep step {k}")
+
+
+def test_continue_differs_from_reset(up_sweep):
+    # The chaining is real: point 1 started elsewhere than the default state.
+    _, reg = single(P_PATH.replace(rpm=70.0))
+    assert not np.isclose(up_sweep.metrics["mean_torque"][1], float(reg.metrics["mean_torque"]), rtol=1e-6)
+
+
+def test_continue_default_axis_for_1d_grid(up_sweep):
+    res = jd.sweep(P_PATH, RPM_PATH, mode="continue", **KW)
+    assert res.meta["axis"] == "rpm"
+    assert_results_equal(res, up_sweep, exact=True)
+
+
+def test_reverse_gives_down_sweep(down_sweep):
+    res = down_sweep
+    assert res.meta["reverse"] is True
+    # Results stay in coordinate order.
+    np.testing.assert_array_equal(res.coords["rpm"], RPM_PATH["rpm"])
+    # The walk starts at the last coordinate, from the default state.
+    tr, reg = single(P_PATH.replace(rpm=80.0))
+    assert_point_matches(res, (2,), tr, reg, what="down-sweep first")
+    # ... and chains backwards.
+    for k in (1, 0):
+        tr, reg = single(P_PATH.replace(rpm=float(RPM_PATH["rpm"][k])), y0=res.y_final[k + 1])
+        assert_point_matches(res, (k,), tr, reg, what=f"down-sweep step {k}")
+
+
+def test_up_and_down_sweeps_differ(up_sweep, down_sweep):
+    # Point 0 of the down-sweep comes from rpm 45 (not reset); point 0 of the up-sweep is reset.
+    assert not np.allclose(up_sweep.y_final[0], down_sweep.y_final[0], rtol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def cont2d():
+    """3 x 2 grid continuing along rpm, wob vmapped, chunk_size=2: (1 step, 2 lanes) per
+    chunk, so the rpm axis is split into 3 segments chained across chunk boundaries."""
+    return jd.sweep(P, GRID, mode="continue", axis="rpm", chunk_size=2, **KW)
+
+
+def test_continue_2d_chained_across_chunks(cont2d, reset_singles):
+    res = cont2d
+    assert res.shape == (3, 2) and not np.any(res.failed)
+    for j, wob in enumerate(GRID["wob"]):
+        tr, reg = reset_singles[(0, j)]
+        assert_point_matches(res, (0, j), tr, reg, what="2-D continue first")
+        for i in (1, 2):
+            p = P.replace(rpm=float(GRID["rpm"][i]), wob=float(wob))
+            tr, reg = single(p, y0=res.y_final[i - 1, j])
+            assert_point_matches(res, (i, j), tr, reg, what="2-D continue")
+
+
+@pytest.mark.slow  # one more compile (a (3, 2) chunk)
+def test_continue_2d_chunked_equals_one_chunk(cont2d):
+    whole = jd.sweep(P, GRID, mode="continue", axis="rpm", **KW)  # one (3, 2) chunk
+    assert_results_equal(cont2d, whole, exact=False)
+
+
+def test_continue_2d_along_second_axis_with_lane_blocks(reset_singles):
+    # Continue along wob (2 steps), rpm vmapped (3 lanes); chunk_size=2 splits the lanes
+    # into blocks of 2 and 1, and the axis into 2 segments: every block restarts from the
+    # default state, and each segment chains from the previous one of the same lanes.
+    res = jd.sweep(P, GRID, mode="continue", axis="wob", chunk_size=2, **KW)
+    assert res.meta["axis"] == "wob" and not np.any(res.failed)
+    for i, rpm in enumerate(GRID["rpm"]):
+        tr, reg = reset_singles[(i, 0)]
+        assert_point_matches(res, (i, 0), tr, reg, what="continue along wob, first")
+        tr, reg = single(P.replace(rpm=float(rpm), wob=float(GRID["wob"][1])), y0=res.y_final[i, 0])
+        assert_point_matches(res, (i, 1), tr, reg, what="continue along wob, second")
+
+
+# --------------------------------------------------------------------------------------
+# Resumption and output files
+# --------------------------------------------------------------------------------------
+
+def _meta_core(meta):
+    return {k: v for k, v in meta.items()
+            if k not in ("timing", "resumed_chunks", "dims", "format_version")}
+
+
+def test_resume_after_interruption(tmp_path, chunked2_ref):
+    out = tmp_path / "resume.npz"
+    kw = dict(chunk_size=2, out=out, **KW)
+    with pytest.raises(jd.SweepInterrupted):
+        jd.sweep(P, GRID, max_chunks=1, **kw)
+    assert not out.exists()
+    assert len(list(parts_dir(out).glob("*.npz"))) == 1
+    # A second interruption computes one more chunk only.
+    with pytest.raises(jd.SweepInterrupted):
+        jd.sweep(P, GRID, max_chunks=1, **kw)
+    assert len(list(parts_dir(out).glob("*.npz"))) == 2
+    res = jd.sweep(P, GRID, **kw)
+    assert res.meta["resumed_chunks"] == 2
+    assert res.meta["timing"]["computed_points"] == 2  # 6 points, 2 chunks of 2 reused
+    assert_results_equal(res, chunked2_ref, exact=True)
+    assert _meta_core(res.meta) == _meta_core(chunked2_ref.meta)
+    assert out.exists()
+    assert not parts_dir(out).exists()  # parts are cleaned up once the result is written
+    assert_results_equal(jd.SweepResult.load(out), chunked2_ref, exact=True)
+
+
+def test_resume_continue_mode(tmp_path, cont2d):
+    # Chaining across a resumed boundary uses the final states stored with the chunks.
+    out = tmp_path / "cont.npz"
+    kw = dict(mode="continue", axis="rpm", chunk_size=2, out=out, **KW)
+    with pytest.raises(jd.SweepInterrupted):
+        jd.sweep(P, GRID, max_chunks=2, **kw)
+    res = jd.sweep(P, GRID, **kw)
+    assert res.meta["resumed_chunks"] == 2
+    assert res.meta["timing"]["computed_points"] == 2
+    assert_results_equal(res, cont2d, exact=True)
+
+
+@pytest.fixture()
+def finished(tmp_path, chunked2_ref):
+    out = tmp_path / "done.npz"
+    res = jd.sweep(P, GRID, chunk_size=2, out=out, **KW)
+    assert res.meta["resumed_chunks"] == 0 and res.meta["timing"]["computed_points"] == 6
+    return out, res
+
+
+def _forbid_compute(monkeypatch):
+    def boom(*a, **k):
+        raise AssertionError("the sweep computed a chunk")
+
+    monkeypatch.setattr(sweep_mod, "_run_chunk", boom)
+    monkeypatch.setattr(sweep_mod, "_chunk_fn", boom)
+
+
+def test_finished_result_is_reused(finished, monkeypatch, chunked2_ref):
+    out, first = finished
+    before = snapshot(out)
+    _forbid_compute(monkeypatch)
+    again = jd.sweep(P, GRID, chunk_size=2, out=out, **KW)
+    assert_results_equal(again, chunked2_ref, exact=True)
+    assert again.meta["fingerprint"] == first.meta["fingerprint"]
+    assert snapshot(out) == before
+
+
+def test_reusing_finished_result_leaves_no_parts_folder(finished):
+    out, _ = finished
+    assert not parts_dir(out).exists()
+    jd.sweep(P, GRID, chunk_size=2, out=out, **KW)
+    # Reusing a finished result should not leave an empty `<out>.parts/` behind.
+    assert not parts_dir(out).exists(), sorted(p.name for p in parts_dir(out).iterdir())
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        dict(grid={"rpm": np.array([30.0, 45.0, 61.0]), "wob": GRID["wob"]}),
+        dict(grid={"rpm": GRID["rpm"]}),
+        dict(t1=9.0),
+        dict(t_transient=3.0),
+        dict(rtol=1e-7),
+        dict(mode="continue", axis="rpm"),
+        dict(base=P.replace(c_a=4100.0)),
+    ],
+    ids=["grid_value", "grid_fields", "t1", "t_transient", "rtol", "mode", "params"],
+)
+def test_mismatched_sweep_refused_and_file_untouched(finished, monkeypatch, change):
+    out, _ = finished
+    before = snapshot(out)
+    change = dict(change)
+    grid = change.pop("grid", GRID)
+    base = change.pop("base", P)
+    kw = dict(KW, chunk_size=2, out=out)
+    kw.update(change)
+    _forbid_compute(monkeypatch)
+    with pytest.raises(ValueError, match="different sweep"):
+        jd.sweep(base, grid, **kw)
+    assert snapshot(out) == before
+
+
+def test_mismatched_sweep_refused_while_parts_pending(tmp_path, monkeypatch):
+    out = tmp_path / "pending.npz"
+    with pytest.raises(jd.SweepInterrupted):
+        jd.sweep(P, GRID, chunk_size=2, out=out, max_chunks=1, **KW)
+    before = snapshot(parts_dir(out))
+    _forbid_compute(monkeypatch)
+    with pytest.raises(ValueError, match="parts"):
+        jd.sweep(P, GRID, chunk_size=2, out=out, **dict(KW, t1=9.0))
+    assert snapshot(parts_dir(out)) == before
+    assert not out.exists()
+
+
+def _write_garbage(out):
+    out.write_bytes(b"this is not an npz file\x00\x01\x02")
+
+
+def _write_truncated(out, good):
+    data = good.read_bytes()
+    out.write_bytes(data[: len(data) // 2])
+
+
+def _write_npz_without_meta(out):
+    with open(out, "wb") as fh:
+        np.savez(fh, result=np.zeros((3, 2), int))
+
+
+@pytest.mark.parametrize("kind", ["garbage", "truncated", "no_metadata"])
+def test_corrupt_output_file_refused_then_overwritten(tmp_path, finished, monkeypatch, chunked2_ref, kind):
+    good, _ = finished
+    out = tmp_path / "corrupt.npz"
+    if kind == "garbage":
+        _write_garbage(out)
+    elif kind == "truncated":
+        _write_truncated(out, good)
+    else:
+        _write_npz_without_meta(out)
+    before = snapshot(out)
+    with monkeypatch.context() as m:
+        _forbid_compute(m)
+        with pytest.raises(ValueError, match=r"not a readable jaxdrill sweep file.*overwrite=True"):
+            jd.sweep(P, GRID, chunk_size=2, out=out, **KW)
+    assert snapshot(out) == before
+    with pytest.raises(ValueError, match="not a readable jaxdrill sweep file"):
+        jd.SweepResult.load(out)
+    res = jd.sweep(P, GRID, chunk_size=2, out=out, overwrite=True, **KW)
+    assert_results_equal(res, chunked2_ref, exact=True)
+    assert_results_equal(jd.SweepResult.load(out), chunked2_ref, exact=True)
+
+
+def test_overwrite_replaces_a_different_sweep(finished, monkeypatch):
+    out, _ = finished
+    grid = {"rpm": np.array([30.0, 45.0, 61.0]), "wob": GRID["wob"]}
+    res = jd.sweep(P, grid, chunk_size=2, out=out, overwrite=True, **KW)
+    loaded = jd.SweepResult.load(out)
+    np.testing.assert_array_equal(loaded.coords["rpm"], grid["rpm"])
+    assert loaded.meta["fingerprint"] == res.meta["fingerprint"]
+    assert_results_equal(loaded, res, exact=True)
+
+
+def test_corrupt_chunk_file_refused_then_overwrite_recomputes(tmp_path, chunked2_ref):
+    out = tmp_path / "chunkcorrupt.npz"
+    with pytest.raises(jd.SweepInterrupted):
+        jd.sweep(P, GRID, chunk_size=2, out=out, max_chunks=2, **KW)
+    (chunk,) = sorted(parts_dir(out).glob("*.npz"))[:1]
+    _write_truncated(chunk, chunk)
+    before = snapshot(parts_dir(out))
+    with pytest.raises(ValueError, match="not a readable jaxdrill sweep file"):
+        jd.sweep(P, GRID, chunk_size=2, out=out, **KW)
+    assert snapshot(parts_dir(out)) == before
+    # The docstring: "a mismatched or corrupt file is refused with ValueError unless
+    # overwrite=True".
+    res = jd.sweep(P, GRID, chunk_size=2, out=out, overwrite=True, **KW)
+    assert_results_equal(res, chunked2_ref, exact=True)
+
+
+# --------------------------------------------------------------------------------------
+# Failed points
+# --------------------------------------------------------------------------------------
+
+
+def _check_failed_points(res, failed):
+    assert np.all(res.result[failed] == 1), res.result  # MAX_STEPS
+    assert np.all(res.regime_code()[failed] == -1)
+    for k, v in res.metrics.items():
+        assert np.all(np.isnan(v[failed])), k
+    for k, v in res.flags.items():
+        assert not np.any(v[failed]), k
+    for k, v in res.peaks.items():
+        assert np.all(np.isnan(v[failed])), k
+    assert "failed" in res.summary()
+
+
+@pytest.fixture(scope="module")
+def partly_failed(reset_ref):
+    """GRID with `max_steps` between the step counts of its points: some fail."""
+    s = np.sort(reset_ref.num_steps.ravel())
+    limit = int((s[3] + s[4]) // 2)
+    res = jd.sweep(P, GRID, chunk_size=6, max_steps=limit, **KW)
+    return res, limit, reset_ref.num_steps > limit
+
+
+def test_failed_points_reported_others_unaffected(reset_ref, partly_failed):
+    res, limit, failed = partly_failed
+    assert 0 < failed.sum() < failed.size
+    np.testing.assert_array_equal(res.failed, failed)
+    _check_failed_points(res, failed)
+    ok = ~failed
+    assert np.all(res.result[ok] == 0)
+    for k, v in result_arrays(res).items():
+        if k.startswith("coords."):
+            continue
+        np.testing.assert_allclose(v[ok], result_arrays(reset_ref)[k][ok], rtol=RTOL,
+                                   atol=STATE_ATOL if k == "y_final" else 0, err_msg=k)
+    assert np.all(res.num_steps[failed] == limit)
+
+
+@pytest.mark.slow
+def test_tiny_max_steps_fails_every_point():
+    res = jd.sweep(P, GRID, chunk_size=6, max_steps=10, **KW)
+    _check_failed_points(res, np.ones((3, 2), bool))
+    np.testing.assert_array_equal(res.regime_code(), -np.ones((3, 2), int))
+
+
+def test_invalid_combination_is_reported_not_raised():
+    # Each grid value is valid on its own (against the base point), but one combination
+    # has the collars wider than the well (d_co_out >= d_well): that point is reported
+    # INVALID_PARAMS (code 4), not raised, and the others stand.
+    grid = {"d_well": np.array([0.3810, 0.30, 0.25]), "d_co_out": np.array([0.2286, 0.28])}
+    res = jd.sweep(P, grid, chunk_size=6, **KW)
+    bad = np.zeros((3, 2), bool)
+    bad[2, 1] = True
+    assert res.result[2, 1] == 4, res.result
+    assert np.all(res.result[~bad] == 0), res.result
+    assert res.regime_code()[2, 1] == -1
+    assert all(np.isnan(v[2, 1]) for v in res.metrics.values())
+    tr, reg = single(P.replace(d_well=0.30, d_co_out=0.28))
+    assert_point_close(res, (1, 1), tr, reg, what="valid neighbour of an invalid point")  # it bounces
+
+
+# --------------------------------------------------------------------------------------
+# Arguments
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "grid, kwargs, match",
+    [
+        ({"not_a_field": [1.0, 2.0]}, {}, "not_a_field"),
+        ({"lateral_stiffness": [1.0]}, {}, "lateral_stiffness"),
+        ({"rpm": [[30.0, 40.0], [50.0, 60.0]]}, {}, r"grid\['rpm'\].*1-D"),
+        ({"rpm": []}, {}, r"grid\['rpm'\].*1-D"),
+        ({"rpm": 30.0}, {}, r"grid\['rpm'\].*1-D"),
+        ({"rpm": [30.0, -1.0]}, {}, r"grid\['rpm'\].*invalid value"),
+        ({"rpm": [30.0, np.nan]}, {}, r"grid\['rpm'\].*invalid value"),
+        ({"n_b": [0.5]}, {}, r"grid\['n_b'\].*invalid value"),
+        ({}, {}, "grid"),
+        ({"rpm": [30.0]}, {"mode": "bogus"}, "mode"),
+        ({"rpm": [30.0], "wob": [40e3]}, {"mode": "continue"}, "axis"),
+        ({"rpm": [30.0], "wob": [40e3]}, {"mode": "continue", "axis": "l_dp"}, "axis"),
+        ({"rpm": [30.0]}, {"t_transient": 8.0}, "t_transient"),
+        ({"rpm": [30.0]}, {"t_transient": 9.0}, "t_transient"),
+        ({"rpm": [30.0]}, {"t_transient": -1.0}, "t_transient"),
+        ({"rpm": [30.0]}, {"t1": 0.0, "t_transient": 0.0}, "t1"),
+        ({"rpm": [30.0]}, {"chunk_size": 0}, "chunk_size"),
+        ({"rpm": [30.0]}, {"order": "random"}, "order"),
+        ({"rpm": [30.0]}, {"save_dt": 0.0}, "save_dt"),
+        ({"rpm": [30.0]}, {"solver": "euler_magic"}, "solver"),
+    ],
+)
+def test_invalid_arguments(monkeypatch, grid, kwargs, match):
+    _forbid_compute(monkeypatch)
+    kw = dict(KW)
+    kw.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        jd.sweep(P, grid, **kw)
+
+
+def test_p_must_be_drillstring():
+    with pytest.raises(TypeError):
+        jd.sweep({"rpm": 30.0}, {"rpm": [30.0]}, **KW)
+
+
+# --------------------------------------------------------------------------------------
+# save / load
+# --------------------------------------------------------------------------------------
+
+
+def _round_trip(res, path, base=P):
+    res.save(path)
+    loaded = jd.SweepResult.load(path)
+    assert_results_equal(loaded, res, exact=True)
+    # Key order of every group too (plots and summaries iterate these dicts).
+    for group in ("coords", "flags", "metrics", "peaks", "peak_counts"):
+        assert list(getattr(loaded, group)) == list(getattr(res, group)), group
+    expected_meta = json.loads(json.dumps(res.meta))
+    assert {k: v for k, v in loaded.meta.items() if k not in ("dims", "format_version")} == expected_meta
+    assert loaded.meta["dims"] == list(res.dims)
+    assert loaded.meta["version"] == jd.__version__
+    assert loaded.meta["params"] == base.to_dict()
+    return loaded
+
+
+def test_save_load_round_trip(tmp_path, reset_ref):
+    loaded = _round_trip(reset_ref, tmp_path / "rt.npz")
+    assert loaded.summary() == reset_ref.summary()
+    np.testing.assert_array_equal(loaded.regime_code(), reset_ref.regime_code())
+
+
+def test_save_load_round_trip_with_failures(tmp_path, partly_failed):
+    res, _, failed = partly_failed
+    loaded = _round_trip(res, tmp_path / "failed.npz")
+    np.testing.assert_array_equal(loaded.failed, failed)
+    np.testing.assert_array_equal(loaded.regime_code(), res.regime_code())
+
+
+def test_save_load_round_trip_continue(tmp_path, down_sweep):
+    loaded = _round_trip(down_sweep, tmp_path / "down.npz", base=P_PATH)
+    assert loaded.meta["mode"] == "continue" and loaded.meta["reverse"] is True
+
+
+# --------------------------------------------------------------------------------------
+# Compilation
+# --------------------------------------------------------------------------------------
+
+
+def test_second_sweep_with_other_values_does_not_retrace(reset_ref):
+    jd.sweep(P, GRID, chunk_size=6, **KW)  # compiled (possibly already by the fixture)
+    n = sweep_mod.TRACE_COUNT["chunk"]
+    assert n > 0
+    other = {"rpm": np.array([35.0, 50.0, 55.0]), "wob": np.array([45e3, 55e3])}
+    res = jd.sweep(P, other, chunk_size=6, **KW)
+    assert sweep_mod.TRACE_COUNT["chunk"] == n
+    # Other fields and another base point: same chunk shape and configuration.
+    jd.sweep(P.replace(c_a=4500.0), {"l_dp": np.array([4000.0, 4500.0, 5000.0]), "rpm": np.array([40.0, 50.0])},
+             chunk_size=6, **KW)
+    assert sweep_mod.TRACE_COUNT["chunk"] == n
+    assert not np.array_equal(res.metrics["mean_torque"], reset_ref.metrics["mean_torque"])
+
+
+def test_second_continue_sweep_does_not_retrace(up_sweep):
+    jd.sweep(P_PATH, RPM_PATH, mode="continue", axis="rpm", **KW)
+    n = sweep_mod.TRACE_COUNT["chunk"]
+    jd.sweep(P, {"rpm": np.array([25.0, 35.0, 55.0])}, mode="continue", axis="rpm", **KW)
+    jd.sweep(P, {"rpm": np.array([25.0, 35.0, 55.0])}, mode="continue", axis="rpm", reverse=True, **KW)
+    assert sweep_mod.TRACE_COUNT["chunk"] == n

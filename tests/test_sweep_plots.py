@@ -1,0 +1,323 @@
+"""`jaxdrill.plots` sweep figures: bifurcation diagrams, regime maps and severity maps,
+on a small real sweep and on hand-made `SweepResult`s whose regimes are known.
+
+The real sweeps are tiny (3×3 and 3 points, t1 = 6 s): compilation dominates, about
+5 s each on 2 cores.
+"""
+
+import re
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from matplotlib.collections import PatchCollection
+
+import jaxdrill as jd
+from jaxdrill import plots
+
+T1, T_TR = 6.0, 3.0
+UNIT = re.compile(r"\((mm|mm/s|rad/s|rev/min|kN|N|m|in|%|m/h|MPa|–|kN m)\)$")
+PCT = re.compile(r"^(?P<name>.+) \((?P<pct>[\d.]+) %\)$")
+
+
+# --------------------------------------------------------------------------- fixtures
+
+
+@pytest.fixture(scope="module")
+def real_map():
+    p = jd.presets["bounce_whirl"]
+    grid = {"rpm": np.linspace(10, 80, 3), "wob": np.linspace(10e3, 100e3, 3)}
+    return jd.sweep(p, grid, t1=T1, t_transient=T_TR, progress=False)
+
+
+@pytest.fixture(scope="module")
+def real_up():
+    p = jd.presets["bounce_whirl"]
+    return jd.sweep(p, {"rpm": [10.0, 45.0, 80.0]}, t1=T1, t_transient=T_TR, mode="continue", progress=False)
+
+
+def known(codes, *, backward=None, coords=None, mode="reset", reverse=False, n_peaks=4, seed=0):
+    """A SweepResult with the given regime codes (REGIME_NAMES; -1 = failed point)."""
+    codes = np.asarray(codes)
+    shape = codes.shape
+    if coords is None:
+        names = ("rpm", "wob")[: codes.ndim]
+        base = {"rpm": np.linspace(10, 80, shape[0]), "wob": np.linspace(10e3, 100e3, shape[-1])}
+        coords = {n: base[n] if n == "rpm" else np.linspace(10e3, 100e3, shape[i]) for i, n in enumerate(names)}
+    ok = codes >= 0
+    flags = {
+        "bit_bounce": ok & (codes & 1 > 0),
+        "stick_slip": ok & (codes & 2 > 0),
+        "whirl": ok & (codes & 4 > 0),
+    }
+    flags["backward_whirl"] = flags["whirl"] & (np.zeros(shape, bool) if backward is None else np.asarray(backward))
+    rng = np.random.default_rng(seed)
+    metric_names = ("off_rock_fraction", "min_z", "z_below_so", "stuck_fraction", "stick_slip_severity",
+                    "min_phi_dot", "max_phi_dot", "mean_phi_dot", "wall_contact_fraction", "max_r",
+                    "whirl_ratio", "mean_rop", "mean_rop_on_rock", "mean_torque", "mse")
+    metrics = {k: np.where(ok, rng.uniform(0.1, 0.9, shape), np.nan) for k in metric_names}
+    metrics["mean_rop"] = np.where(ok, rng.uniform(1e-4, 5e-3, shape), np.nan)
+    metrics["mse"] = np.where(ok, rng.uniform(50e6, 300e6, shape), np.nan)
+    metrics["wall_contact_fraction"] = np.where(flags["whirl"], 0.3, np.where(ok, 0.0, np.nan))
+    metrics["whirl_ratio"] = np.where(flags["whirl"], np.where(flags["backward_whirl"], -0.8, 0.9),
+                                      np.where(ok, 0.0, np.nan))
+    peaks = {}
+    for v in ("z", "z_dot", "phi_dot", "r", "r_dot"):
+        pk = rng.normal(size=shape + (n_peaks,)) * 1e-3
+        pk[..., -1] = np.nan  # NaN padding, as in a real sweep
+        peaks[v] = np.where(ok[..., None], pk, np.nan)
+    return jd.SweepResult(
+        coords=coords, flags=flags, metrics=metrics, peaks=peaks,
+        peak_counts={v: np.where(ok, n_peaks - 1, 0) for v in peaks},
+        result=np.where(ok, 0, 3), num_steps=np.full(shape, 100), y_final=np.zeros(shape + (9,)),
+        meta=dict(params=jd.presets["bounce_whirl"].to_dict(), config=dict(t1=200.0, t_transient=100.0),
+                  mode=mode, axis="rpm" if mode == "continue" else None, reverse=reverse),
+    )
+
+
+KNOWN_CODES = [[0, 1, 2], [4, 5, -1], [0, 7, 1], [3, 0, 0]]  # (rpm[4], wob[3])
+
+
+def _legend_names(legend):
+    out = []
+    for t in legend.get_texts():
+        m = PCT.match(t.get_text())
+        assert m, t.get_text()
+        out.append(m["name"])
+    return out
+
+
+def _main_axes(fig):
+    """Axes that are not colour bars."""
+    return [ax for ax in fig.axes if not hasattr(ax, "_colorbar")]
+
+
+# ---------------------------------------------------------------------------- regime map
+
+
+def test_regime_map_known():
+    res = known(KNOWN_CODES, backward=np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0], [0, 0, 0]], bool))
+    fig = plots.regime_map(res)
+    assert len(fig.axes) == 1
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "rotary speed Ω (rev/min)"
+    assert ax.get_ylabel() == "weight on bit W_ob (kN)"
+    # Coarse grid: a tick on every grid value, in user units.
+    np.testing.assert_allclose(ax.get_xticks(), res.coords["rpm"])
+    np.testing.assert_allclose(ax.get_yticks(), res.coords["wob"] / 1e3)
+
+    leg = ax.get_legend()
+    names = [t.get_text() for t in leg.get_texts()]
+    assert names[-1].startswith("backward whirl")
+    regimes = _legend_names(leg)[:-1]
+    present = sorted(set(np.asarray(KNOWN_CODES).ravel()) - {-1}) + [-1]  # failed listed last
+    assert regimes == [jd.REGIME_NAMES[c] for c in present]
+    shares = [float(PCT.match(n)["pct"]) for n in names]
+    assert shares[0] == pytest.approx(100 * 4 / 12, abs=0.5)  # normal: 4 of 12
+
+    # The image is (wob, rpm): rows along y. Failed cells hatched on top.
+    mesh = ax.collections[0]
+    np.testing.assert_array_equal(np.asarray(mesh.get_array()).reshape(3, 4), np.asarray(KNOWN_CODES).T)
+    hatched = [c for c in ax.collections if isinstance(c, PatchCollection)]
+    assert len(hatched) == 1 and hatched[0].get_hatch() and len(hatched[0].get_paths()) == 1
+
+
+def test_regime_map_axes_and_units():
+    res = known(KNOWN_CODES)
+    fig = plots.regime_map(res, x="wob")
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "weight on bit W_ob (kN)" and ax.get_ylabel() == "rotary speed Ω (rev/min)"
+    np.testing.assert_array_equal(np.asarray(ax.collections[0].get_array()).reshape(4, 3), np.asarray(KNOWN_CODES))
+    fig = plots.regime_map(res, units={"wob": "N"})
+    assert fig.axes[0].get_ylabel() == "weight on bit W_ob (N)"
+    # A well-diameter axis in inches on request.
+    d = known([[0, 1], [1, 0]], coords={"d_well": np.array([0.3302, 0.6604]), "wob": np.array([20e3, 60e3])})
+    ax = plots.regime_map(d, units={"d_well": "in"}).axes[0]
+    assert ax.get_xlabel() == "well diameter D_w (in)"
+    np.testing.assert_allclose(ax.get_xticks(), [13.0, 26.0])
+    assert plots.regime_map(d).axes[0].get_xlabel() == "well diameter D_w (m)"
+
+
+def test_regime_map_real(real_map, tmp_path):
+    fig = plots.regime_map(real_map)
+    codes = real_map.regime_code()
+    assert _legend_names(fig.axes[0].get_legend()) == [jd.REGIME_NAMES[c] for c in sorted(np.unique(codes))]
+    fig.savefig(tmp_path / "map.png", dpi=80)
+    assert (tmp_path / "map.png").stat().st_size > 5_000
+
+
+def test_maps_reject_other_shapes():
+    with pytest.raises(ValueError, match="2-D.*bifurcation"):
+        plots.regime_map(known([0, 1, 2]))
+    with pytest.raises(ValueError, match="`x` must be one of"):
+        plots.regime_map(known(KNOWN_CODES), x="l_dp")
+    with pytest.raises(ValueError, match="unknown metric"):
+        plots.severity_maps(known(KNOWN_CODES), metrics=("nosuch",))
+    with pytest.raises(TypeError, match="SweepResult"):
+        plots.regime_map({"rpm": [1, 2]})
+
+
+# -------------------------------------------------------------------------- severity maps
+
+
+def test_severity_maps_known():
+    res = known(KNOWN_CODES, backward=np.array([[0, 0, 0], [1, 0, 0], [0, 0, 0], [0, 0, 0]], bool))
+    res.metrics["mse"][0, 0] = np.inf  # ROP = 0 at a successful point
+    fig = plots.severity_maps(res)
+    main = _main_axes(fig)
+    assert len(main) == 5 and len(fig.axes) == 10  # five maps, five colour bars
+    bars = [ax.get_ylabel() for ax in fig.axes if hasattr(ax, "_colorbar")]
+    assert bars == ["off rock (%)", "severity (%)", "θ̇/Ω (–)", "ROP (m/h)", "MSE (MPa)"]
+    for ax in main:
+        assert UNIT.search(ax.get_xlabel()) and UNIT.search(ax.get_ylabel())
+    titles = [ax.get_title(loc="left") for ax in main]
+    assert titles[0] == "(a) time off the rock" and titles[3] == "(d) mean ROP"
+    # Display units: ROP in m/h, fractions in %.
+    rop = np.ma.filled(main[3].collections[0].get_array(), np.nan)
+    np.testing.assert_allclose(np.nanmax(rop), 3600 * np.nanmax(res.metrics["mean_rop"]))
+    off = np.ma.filled(main[0].collections[0].get_array(), np.nan)
+    np.testing.assert_allclose(np.nanmax(off), 100 * np.nanmax(res.metrics["off_rock_fraction"]))
+    # Whirl ratio: diverging around 0, blank without wall contact.
+    norm = main[2].collections[0].norm
+    assert norm.vmin == -norm.vmax
+    whirl = np.ma.filled(main[2].collections[0].get_array(), np.nan).reshape(3, 4)
+    assert np.isnan(whirl[0, 0]) and whirl[0, 1] == pytest.approx(-0.8)  # rpm[1], wob[0]: backward whirl
+    # Failed point hatched in every panel; the infinite MSE noted.
+    for ax in main:
+        assert sum(isinstance(c, PatchCollection) for c in ax.collections) == 1
+    notes = [t.get_text() for t in main[4].texts]
+    assert any("ROP = 0" in n for n in notes)
+
+
+def test_severity_maps_real(real_map, tmp_path):
+    fig = plots.severity_maps(real_map, metrics=("off_rock_fraction", "stuck_fraction", "max_r", "mse"))
+    assert len(_main_axes(fig)) == 4
+    fig.savefig(tmp_path / "sev.png", dpi=60)
+    assert (tmp_path / "sev.png").stat().st_size > 5_000
+
+
+# --------------------------------------------------------------------- bifurcation diagrams
+
+
+def _dots(ax):
+    """The peak dots of an axes (the data-coordinate markers, not the rows)."""
+    return [ln for ln in ax.lines if ln.get_marker() == "o" and ln.get_markersize() < 3]
+
+
+def _row(ax, marker):
+    """x values of the critical-vibration row drawn with `marker`, and its y (axes fraction)."""
+    for ln in ax.lines:
+        if ln.get_marker() == marker and ln.get_markersize() >= 3 and ln.get_transform() != ax.transData:
+            return np.asarray(ln.get_xdata(), float), float(np.asarray(ln.get_ydata())[0])
+    return np.array([]), None
+
+
+def test_bifurcation_known():
+    codes = [0, 1, 2, 5, -1]
+    res = known(codes, backward=np.array([0, 0, 0, 1, 0], bool))
+    fig = plots.bifurcation(res, "z")
+    assert len(fig.axes) == 1
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "rotary speed Ω (rev/min)"
+    assert ax.get_ylabel() == "peaks of bit displacement z (mm)"
+    (dots,) = _dots(ax)
+    pk = res.peaks["z"]
+    np.testing.assert_allclose(np.sort(dots.get_ydata()), np.sort(1e3 * pk[np.isfinite(pk)]))
+    rpm = res.coords["rpm"]
+    np.testing.assert_allclose(_row(ax, "v")[0], rpm[[1, 3]])  # bit-bounce
+    np.testing.assert_allclose(_row(ax, "s")[0], rpm[[2]])  # stick-slip
+    np.testing.assert_allclose(_row(ax, "o")[0], rpm[[3]])  # backward whirl
+    np.testing.assert_allclose(_row(ax, "x")[0], rpm[[4]])  # failed
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels[0] == "peaks"
+    assert {"z = −s_o (bit-bounce)", "bit-bounce", "stick-slip", "backward whirl", "failed point"} <= set(labels)
+    assert "forward whirl" not in labels
+
+
+def test_bifurcation_overlay_up_down():
+    up = known([0, 1, 1, 4], mode="continue")
+    down = known([1, 1, 0, 0], mode="continue", reverse=True, seed=1)
+    fig = plots.bifurcation([up, down], "phi_dot")
+    assert len(fig.axes) == 1  # overlaid: up- and down-sweep detected
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == "peaks of bit speed φ̇ (rad/s)"
+    dots = _dots(ax)
+    assert len(dots) == 2 and dots[0].get_color() != dots[1].get_color()
+    rows = [ln for ln in ax.lines if ln.get_marker() == "v"]
+    assert len(rows) == 2
+    y_up, y_down = (float(np.asarray(r.get_ydata())[0]) for r in rows)
+    assert y_up < 0.2 and y_down > 0.8  # up-sweep markers below the data, down-sweep above
+    np.testing.assert_allclose(rows[0].get_xdata(), up.coords["rpm"][[1, 2]])
+    np.testing.assert_allclose(rows[1].get_xdata(), down.coords["rpm"][[0, 1]])
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels[:2] == ["previous (up-sweep), markers below", "previous (down-sweep), markers above"]
+    # Side by side on request: two axes sharing y.
+    fig = plots.bifurcation([up, down], "phi_dot", layout="side", labels=["up", "down"])
+    assert len(fig.axes) == 2 and [a.get_title(loc="left") for a in fig.axes] == ["up", "down"]
+    assert fig.axes[0].get_ylim() == fig.axes[1].get_ylim()
+
+
+def test_bifurcation_on_given_axes():
+    res = known([0, 1, 2])
+    fig = matplotlib.figure.Figure()
+    ax = fig.subplots()
+    assert plots.bifurcation(res, "r", ax=ax, title="mine") is fig
+    assert ax.get_ylabel() == "peaks of radial displacement r (mm)" and ax.get_title(loc="left") == "mine"
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any("wall r = c_w = 76.2 mm" in s for s in labels)  # far above r ~ 1 mm: named, not drawn
+
+
+def test_bifurcation_panels_real(real_map, real_up, tmp_path):
+    reset = plots.select_sweep(real_map, wob=55e3)  # the middle row, by value
+    assert reset.dims == ("rpm",) and reset.meta["params"]["wob"] == 55e3
+    fig = plots.bifurcation_panels([reset, real_up])
+    assert len(fig.axes) == 6  # 3 variables × (reset, previous)
+    titles = [ax.get_title(loc="left") for ax in fig.axes]
+    assert titles == ["(a) axial, reset", "(a) axial, previous (up-sweep)",
+                      "(b) torsional, reset", "(b) torsional, previous (up-sweep)",
+                      "(c) lateral, reset", "(c) lateral, previous (up-sweep)"]
+    ylabels = [ax.get_ylabel() for ax in fig.axes[::2]]
+    assert ylabels == ["peaks of bit displacement z (mm)", "peaks of bit speed φ̇ (rad/s)",
+                       "peaks of radial displacement r (mm)"]
+    assert all(UNIT.search(s) for s in ylabels)
+    assert fig.axes[-1].get_xlabel() == "rotary speed Ω (rev/min)"
+    for i in range(0, 6, 2):  # each row shares its y range across the two columns
+        assert fig.axes[i].get_ylim() == fig.axes[i + 1].get_ylim()
+    # The dots are the stored peaks.
+    n_real = int(np.isfinite(real_up.peaks["z"]).sum())
+    assert len(_dots(fig.axes[1])[0].get_xdata()) == n_real
+    fig.savefig(tmp_path / "bif.png", dpi=80)
+    assert (tmp_path / "bif.png").stat().st_size > 10_000
+    assert plt.get_fignums() == []  # nothing went through pyplot
+
+
+def test_bifurcation_rejects():
+    with pytest.raises(ValueError, match="select_sweep"):
+        plots.bifurcation(known(KNOWN_CODES))
+    with pytest.raises(ValueError, match="`variable` must be one of"):
+        plots.bifurcation(known([0, 1]), "theta")
+    with pytest.raises(ValueError, match="same field"):
+        plots.bifurcation([known([0, 1]), known([0, 1], coords={"wob": np.array([1e4, 2e4])})])
+    with pytest.raises(ValueError, match="`labels`"):
+        plots.bifurcation([known([0, 1]), known([1, 0])], labels=["one"])
+    with pytest.raises(ValueError, match="at most 2"):
+        plots.bifurcation([known([0, 1])] * 3, layout="overlay")
+
+
+def test_select_sweep():
+    res = known(KNOWN_CODES)
+    row = plots.select_sweep(res, wob=1)
+    assert row.dims == ("rpm",) and row.shape == (4,)
+    np.testing.assert_array_equal(row.regime_code(), np.asarray(KNOWN_CODES)[:, 1])
+    assert row.peaks["z"].shape == (4, 4) and row.y_final.shape == (4, 9)
+    assert row.meta["selected"] == {"wob": 55e3} and row.meta["params"]["wob"] == 55e3
+    col = plots.select_sweep(res, rpm=33.0)  # nearest value: 33.33 rpm
+    np.testing.assert_array_equal(col.regime_code(), np.asarray(KNOWN_CODES)[1])
+    with pytest.raises(ValueError, match="not swept"):
+        plots.select_sweep(res, l_dp=0)
+    with pytest.raises(ValueError, match="out of range"):
+        plots.select_sweep(res, wob=3)
