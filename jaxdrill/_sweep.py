@@ -61,6 +61,7 @@ REGIME_NAMES = {
     7: "bit-bounce + stick-slip + whirl",
 }
 _FORMAT_VERSION = 1
+NOT_COMPUTED = -1  # result code of points left to another part of a multi-process sweep
 
 
 # ---------------------------------------------------------------------------------------
@@ -102,16 +103,55 @@ class SweepResult:
 
     @property
     def failed(self) -> np.ndarray:
-        return self.result != SUCCESS
+        """Points that were computed and did not succeed."""
+        return (self.result != SUCCESS) & (self.result != NOT_COMPUTED)
+
+    @property
+    def computed(self) -> np.ndarray:
+        return self.result != NOT_COMPUTED
+
+    @classmethod
+    def merge(cls, parts: list["SweepResult"]) -> "SweepResult":
+        """Join the parts of one sweep computed by several processes (`sweep(part=...)`)."""
+        if not parts:
+            raise ValueError("`merge` needs at least one SweepResult.")
+        fps = {r.meta.get("fingerprint") for r in parts}
+        if len(fps) != 1:
+            raise ValueError(f"`merge`: the parts come from different sweeps (fingerprints {sorted(map(str, fps))}).")
+        base = parts[0]
+        out = dataclasses.replace(
+            base,
+            flags={k: v.copy() for k, v in base.flags.items()},
+            metrics={k: v.copy() for k, v in base.metrics.items()},
+            peaks={k: v.copy() for k, v in base.peaks.items()},
+            peak_counts={k: v.copy() for k, v in base.peak_counts.items()},
+            result=base.result.copy(), num_steps=base.num_steps.copy(), y_final=base.y_final.copy(),
+            meta=dict(base.meta),
+        )
+        for r in parts[1:]:
+            m = r.computed
+            for dst, src in ((out.flags, r.flags), (out.metrics, r.metrics), (out.peaks, r.peaks),
+                             (out.peak_counts, r.peak_counts)):
+                for k in dst:
+                    dst[k][m] = src[k][m]
+            out.result[m] = r.result[m]
+            out.num_steps[m] = r.num_steps[m]
+            out.y_final[m] = r.y_final[m]
+        out.meta.pop("part", None)
+        missing = int(np.sum(~out.computed))
+        if missing:
+            raise ValueError(f"`merge`: {missing} points are in none of the parts.")
+        return out
 
     def regime_code(self) -> np.ndarray:
-        """Categorical regime per point (see `REGIME_NAMES`): 1·bounce + 2·stick + 4·whirl."""
+        """Categorical regime per point (see `REGIME_NAMES`): 1·bounce + 2·stick + 4·whirl,
+        -1 for failed or not computed points."""
         code = (
             self.flags["bit_bounce"].astype(int)
             + 2 * self.flags["stick_slip"].astype(int)
             + 4 * self.flags["whirl"].astype(int)
         )
-        return np.where(self.failed, -1, code)
+        return np.where(self.failed | ~self.computed, -1, code)
 
     def point(self, index) -> dict:
         """Coordinates, flags and metrics of one point, by grid index tuple."""
@@ -402,6 +442,7 @@ def sweep(
     n_peaks: int = 32,
     devices=None,
     max_chunks: int | None = None,
+    part: tuple[int, int] | None = None,
 ) -> SweepResult:
     """Simulate every point of the Cartesian product of `grid` and classify each.
 
@@ -429,6 +470,9 @@ def sweep(
       `n_peaks` maxima kept per variable; `devices` (default all local devices) across
       which each chunk is sharded; `max_chunks` stops after that many new chunks (for
       tests of resumption).
+    - `part=(k, n)`: compute only part k of n (one process of a multi-host run; see the
+      README): the result holds code -1 ("not computed") elsewhere, and
+      `SweepResult.merge` joins the n parts.
 
     Failed points keep their result code and NaN metrics; the other points stand.
     """
@@ -490,11 +534,21 @@ def sweep(
     fp = _fingerprint(dict(meta, chunks=[c["key"] for c in plan]))
     meta["fingerprint"] = fp
 
+    if part is not None:
+        k_part, n_part = (int(part[0]), int(part[1])) if len(part) == 2 else (-1, -1)
+        if not (n_part >= 1 and 0 <= k_part < n_part):
+            raise ValueError(f"`part` must be (k, n) with 0 <= k < n, got {part!r}.")
+        mine = [c for c in plan if c["block"] % n_part == k_part]
+        if not mine:
+            raise ValueError(f"`part`={part}: this sweep has only {len(plan)} chunks; use fewer parts or smaller chunks.")
+        meta["part"] = [k_part, n_part]
     store = None
     if out is not None:
-        store = _ChunkStore(pathlib.Path(out), fp, overwrite)
+        store_fp = fp if part is None else f"{fp}-part{k_part}of{n_part}"
+        store = _ChunkStore(pathlib.Path(out), store_fp, overwrite)
         done = store.final_result()
-        if done is not None:
+        if done is not None:  # the finished sweep is on disk: nothing to compute
+            done.meta["reused"] = True
             return done
 
     # Per-point buffers, flat in C order over the grid.
@@ -504,6 +558,8 @@ def sweep(
     new_chunks = 0
     with Progress(len(plan), f"sweep {n_points} pts", enabled=progress) as bar:
         for ci, chunk in enumerate(plan):
+            if part is not None and chunk["block"] % n_part != k_part:
+                continue
             summ = store.load_chunk(ci) if store is not None else None
             if summ is None:
                 if max_chunks is not None and new_chunks >= max_chunks:
@@ -523,7 +579,7 @@ def sweep(
                 executed = np.max(steps) * steps.size
             lane_stats.append((float(np.sum(steps)), float(np.sum(executed))))
             bar.update(1)
-    if not _is_filled(buffers, n_points):
+    if part is None and not _is_filled(buffers, n_points):
         raise SweepInterrupted(f"sweep stopped after {new_chunks} new chunks (max_chunks); rerun to resume.")
 
     wall = time.perf_counter() - t_start
@@ -557,7 +613,7 @@ def _plan_chunks(p, grid, cfg, mode, axis, reverse, chunk_size, ndev, order, dev
             idx = _pilot_order(p, grid, cfg, idx, devices)
         for s in range(0, n, chunk_size):
             part = idx[s:s + chunk_size]
-            chunks.append(dict(idx=part, prev=None, key=[int(part[0]), int(len(part))]))
+            chunks.append(dict(idx=part, prev=None, key=[int(part[0]), int(len(part))], block=len(chunks)))
         return chunks
     ax = list(grid).index(axis)
     walk = np.moveaxis(flat, ax, 0).reshape(shape[ax], -1)  # (n_axis, n_other)
@@ -570,7 +626,7 @@ def _plan_chunks(p, grid, cfg, mode, axis, reverse, chunk_size, ndev, order, dev
         prev = None
         for s in range(0, n_axis, seg):
             part = walk[s:s + seg, b:b + lanes]
-            chunks.append(dict(idx=part, prev=prev, key=[int(part[0, 0]), list(part.shape)]))
+            chunks.append(dict(idx=part, prev=prev, key=[int(part[0, 0]), list(part.shape)], block=b // lanes))
             prev = part[-1]
     return chunks
 
@@ -679,7 +735,7 @@ class _ChunkStore:
         if out.exists():
             try:
                 _, meta = _load_npz(out)
-                their = meta.get("fingerprint")
+                their = meta.get("store_fingerprint", meta.get("fingerprint"))
             except ValueError as e:
                 if not overwrite:
                     raise ValueError(f"{e} Refusing to overwrite it; pass overwrite=True or remove it.") from None
@@ -712,7 +768,7 @@ class _ChunkStore:
     def final_result(self):
         if self.out.exists():
             res = SweepResult.load(self.out)
-            if res.meta.get("fingerprint") == self.fp:
+            if res.meta.get("store_fingerprint", res.meta.get("fingerprint")) == self.fp:
                 return res
         return None
 
@@ -734,6 +790,7 @@ class _ChunkStore:
 
     def finish(self, res: SweepResult):
         res.meta["resumed_chunks"] = self.loaded
+        res.meta["store_fingerprint"] = self.fp
         res.save(self.out)
         for f in self.dir.glob("*"):
             f.unlink()
