@@ -32,6 +32,7 @@ from ._simulate import SimulationError as SimulationError
 from ._simulate import RESULT_MESSAGES as RESULT_MESSAGES
 from ._classify import classify as classify
 from ._classify import Regime as Regime
+from ._schedule import Schedule as Schedule
 from ._sweep import sweep as sweep
 from ._sweep import SweepResult as SweepResult
 from ._sweep import SweepInterrupted as SweepInterrupted
