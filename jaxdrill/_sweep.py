@@ -24,6 +24,7 @@ import time
 import warnings
 from typing import Any
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -453,8 +454,9 @@ def sweep(
     - `mode`: "reset" (every point from the default initial state) or "continue" (walk
       `axis` in order, each point from the previous point's final state; `reverse=True`
       walks it backwards, e.g. a down-sweep of rotary speed).
-    - `engine`: "refill" (default; reset mode): each device runs `lanes` lanes and gives
-      a lane the next point as soon as its current one finishes (see `_batched`);
+    - `engine`: "refill" (default; reset mode, Tsit5): each device runs `lanes` lanes and
+      gives a lane the next point as soon as its current one finishes (see `_batched`);
+      with another `solver` the sweep runs through "vmap";
       "vmap": `vmap` of diffrax solves, every lane of a chunk stepping until the slowest
       finishes. Continue mode always uses vmap + scan.
     - `chunk_size`: points per compiled call (default 1024 for "refill", 128 for "vmap"
@@ -515,7 +517,8 @@ def sweep(
     n_points = int(np.prod(shape))
     import jaxdrill
 
-    kind = "refill" if (engine == "refill" and mode == "reset") else mode
+    # The refill engine implements Tsit5 only; any other solver runs through vmap of diffrax.
+    kind = "refill" if (engine == "refill" and mode == "reset" and type(solver_obj) is diffrax.Tsit5) else mode
     config_meta = dict(engine=kind if kind == "refill" else "vmap", lanes=int(lanes) if kind == "refill" else None,
                        t1=t1, t_transient=t_transient, save_dt=save_dt, contact=contact, delta=delta,
                        solver=type(solver_obj).__name__, rtol=rtol, atol=atol, max_steps=max_steps,
@@ -761,9 +764,14 @@ class _ChunkStore:
                     )
                 for f in self.dir.glob("*"):
                     f.unlink()
-        self.dir.mkdir(parents=True, exist_ok=True)
-        manifest.write_text(json.dumps({"fingerprint": fingerprint}))
+        self.overwrite = overwrite
         self.loaded = 0
+
+    def _ensure_dir(self):
+        # Created on the first finished chunk only: reusing a finished result leaves no folder.
+        if not self.dir.exists():
+            self.dir.mkdir(parents=True)
+            (self.dir / "manifest.json").write_text(json.dumps({"fingerprint": self.fp}))
 
     def final_result(self):
         if self.out.exists():
@@ -779,19 +787,27 @@ class _ChunkStore:
         path = self._path(ci)
         if not path.exists():
             return None
-        arrays, meta = _load_npz(path)
-        if meta.get("fingerprint") != self.fp or meta.get("chunk") != ci:
-            raise ValueError(f"{path} does not belong to this sweep; remove {self.dir} or pass overwrite=True.")
+        try:
+            arrays, meta = _load_npz(path)
+            if meta.get("fingerprint") != self.fp or meta.get("chunk") != ci:
+                raise ValueError(f"{path} does not belong to this sweep.")
+        except ValueError as e:
+            if self.overwrite:  # recompute that chunk
+                path.unlink()
+                return None
+            raise ValueError(f"{e} Remove the folder {self.dir} or pass overwrite=True to recompute it.") from None
         self.loaded += 1
         return arrays
 
     def save_chunk(self, ci, summ):
+        self._ensure_dir()
         _atomic_savez(self._path(ci), summ, {"fingerprint": self.fp, "chunk": ci})
 
     def finish(self, res: SweepResult):
         res.meta["resumed_chunks"] = self.loaded
         res.meta["store_fingerprint"] = self.fp
         res.save(self.out)
-        for f in self.dir.glob("*"):
-            f.unlink()
-        self.dir.rmdir()
+        if self.dir.exists():
+            for f in self.dir.glob("*"):
+                f.unlink()
+            self.dir.rmdir()

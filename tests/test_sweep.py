@@ -1,34 +1,40 @@
 """The sweep engine (`jd.sweep`, `jd.SweepResult`, issue 3 "Tests").
 
 Every check uses short horizons (t1 = 8 s, window from 4 s) on the `bounce_whirl` preset
-and tiny grids, so that compilation (a few seconds per static configuration and chunk
-shape on a 2-core machine) dominates; tests reuse a handful of configurations:
+and tiny grids, so that compilation (5-10 s per static configuration and chunk shape on a
+2-core machine) dominates; tests reuse a handful of configurations:
 
-- reset, one chunk of 6 points (the 3 x 2 RPM x WOB grids);
-- reset, chunks of 2 points (resumption);
+- reset, one chunk of 6 points (3 x 2 RPM x WOB grids), with each engine;
+- reset, refill engine, chunks of 2 points on 1 lane (refill + resumption);
 - continue, one chunk of (3 axis steps, 1 lane) and chunks of (1, 2) and (1, 1);
 - `jd.simulate` with and without `y0` on the sweep's save grid (the single-run oracle).
 
-Why two grids. A sweep runs each point under `vmap`, a single run does not; XLA rounds
-the batched code differently (last-ulp differences). Where the bit leaves and hits the
-rock (exact, switching contact) the adaptive step-size controller turns such an ulp into
-a different accept/reject decision at a kink, and the two solutions then differ at the
-solver's tolerance level (~1e-6 relative after the first impacts, t ~ 0.2 s; step counts
-differ by a few %). Checked while writing these tests: the sweep's own per-point function,
+Engines. `engine="vmap"` runs `simulate`'s own diffrax solve under `vmap`, so it is
+compared with a loop of `simulate` + `classify` at 1e-10. `engine="refill"` (the default
+in reset mode) is a separate Tsit5 implementation with its own step-size control; it is
+compared with the loop at solver tolerance (1e-6 on smooth points), and with itself
+across lane counts and chunkings at 1e-12.
+
+Why two grids. A vmapped solve rounds differently from an unbatched one (last-ulp
+differences in XLA's batched code). Where the bit leaves and hits the rock (exact,
+switching contact) the adaptive step-size controller turns such an ulp into a different
+accept/reject decision at a kink, and the two solutions then differ at the solver's
+tolerance level (~1e-6 relative after the first impacts at t ~ 0.2 s; step counts differ
+by a few %). Checked while writing these tests: the sweep's own per-point function,
 jitted unbatched, equals `jd.simulate` to 1e-16 on such a point, and vmapped over two
-identical lanes equals the sweep bit for bit, so this is batching round-off, not a sweep
-bug. Hence:
+identical lanes it equals the sweep bit for bit: batching round-off, not a sweep bug.
+Hence:
 
 - `GRID` (rpm 60-80, wob 50-60 kN, 5000 m string): no contact switching within 8 s, so
-  batched and unbatched runs agree to ~1e-12, and the 1e-10 comparisons are meaningful;
+  batched and unbatched runs agree to ~1e-12 and the 1e-10 comparisons are meaningful;
 - `GRID_BOUNCE` (rpm 30-60, wob 40-60 kN): bit-bounce; compared at a documented looser
-  tolerance (flags and codes exact, metrics 1e-4) to show that the sweep is right there
-  too.
+  tolerance (codes and flags exact, metrics 1e-4) to show that the sweep is right there.
 
-Comparisons of two sweeps computed by the same compiled function (resume, reuse, fixed
+Comparisons of two sweeps computed by the same compiled function (resume, reuse, a
 `max_steps` split) are exact.
 
-Only the public arguments of `jd.sweep` are used (plus `jaxdrill._sweep.TRACE_COUNT`).
+Only the public arguments of `jd.sweep` are used (plus `jaxdrill._sweep.TRACE_COUNT`, and
+monkeypatching `_run_chunk`/`_chunk_fn` to prove that nothing is computed).
 """
 
 import json
@@ -53,8 +59,11 @@ N_PEAKS = 32  # sweep default
 KW = dict(t1=T1, t_transient=TT, progress=False)
 GRID = {"rpm": np.array([60.0, 70.0, 80.0]), "wob": np.array([50e3, 60e3])}
 GRID_BOUNCE = {"rpm": np.array([30.0, 45.0, 60.0]), "wob": np.array([40e3, 60e3])}
+# Resumable sweeps: default (refill) engine, 3 chunks of 2 points, 1 lane (so the lane is
+# refilled with the chunk's second point).
+KW2 = dict(KW, chunk_size=2, lanes=1)
 
-RTOL = 1e-10  # sweep (vmapped) vs single run
+RTOL = 1e-10  # vmap engine vs single run
 STATE_ATOL = 1e-13  # states cross zero (x, y); absolute floor for the final-state check
 
 
@@ -79,10 +88,6 @@ def _scale_atol(y, rtol=RTOL):
     return rtol * float(y.max()) if y.size else 0.0
 
 
-def point_params(res, index):
-    return P.replace(**{d: float(res.coords[d][i]) for d, i in zip(res.dims, index)})
-
-
 def assert_point_matches(res, index, tr, reg, rtol=RTOL, what=""):
     """Point `index` of a SweepResult equals one single run (tr, reg)."""
     where = f"{what} point {dict(zip(res.dims, index))}"
@@ -102,20 +107,20 @@ def assert_point_matches(res, index, tr, reg, rtol=RTOL, what=""):
                                err_msg=f"{where}: y_final")
 
 
-def assert_point_close(res, index, tr, reg, what=""):
-    """Looser comparison for points with contact switching (see the module docstring):
-    result code and flags exact, metrics to 1e-4 relative (fractions to two save samples,
-    min z to 0.1 um), step counts within 10 %."""
+def assert_point_close(res, index, tr, reg, rtol=1e-4, steps_frac=0.1, what=""):
+    """Comparison at solver accuracy (other integrator, or contact switching; see the
+    module docstring): result code and flags exact, metrics to `rtol` (fractions to two
+    save samples, min z to 1e-3 * rtol m), step counts within `steps_frac`."""
     where = f"{what} point {dict(zip(res.dims, index))}"
     assert int(res.result[index]) == int(np.asarray(tr.result)), where
     for k in sweep_mod.FLAG_NAMES:
         assert bool(res.flags[k][index]) == bool(getattr(reg, k)), f"{where}: flag {k}"
     for k, v in reg.metrics.items():
-        atol = 2.5 / len(TS) if k.endswith("fraction") else (1e-7 if k == "min_z" else 0)
-        np.testing.assert_allclose(res.metrics[k][index], np.asarray(v), rtol=1e-4, atol=atol,
+        atol = 2.5 / len(TS) if k.endswith("fraction") else (1e-3 * rtol if k == "min_z" else 0)
+        np.testing.assert_allclose(res.metrics[k][index], np.asarray(v), rtol=rtol, atol=atol,
                                    err_msg=f"{where}: metric {k}")
     n_single = int(np.asarray(tr.stats["num_steps"]))
-    assert abs(int(res.num_steps[index]) - n_single) < 0.1 * n_single, where
+    assert abs(int(res.num_steps[index]) - n_single) <= steps_frac * n_single, (where, res.num_steps[index], n_single)
 
 
 def result_arrays(res):
@@ -157,12 +162,29 @@ def snapshot(path):
 
 
 @pytest.fixture(scope="module")
-def reset_ref():
-    """GRID in reset mode, one chunk of 6 points."""
+def reset_vmap():
+    """GRID in reset mode, vmap engine, one chunk of 6 points."""
+    res = jd.sweep(P, GRID, chunk_size=6, engine="vmap", **KW)
+    assert res.shape == (3, 2)
+    assert not np.any(res.failed), res.summary()
+    assert res.meta["config"]["engine"] == "vmap"
+    return res
+
+
+@pytest.fixture(scope="module")
+def reset_refill():
+    """GRID in reset mode, default (refill) engine, one chunk of 6 points."""
     res = jd.sweep(P, GRID, chunk_size=6, **KW)
     assert res.shape == (3, 2)
     assert not np.any(res.failed), res.summary()
+    assert res.meta["config"]["engine"] == "refill"
     return res
+
+
+@pytest.fixture(scope="module")
+def reset_ref(reset_refill):
+    """The default engine's result."""
+    return reset_refill
 
 
 @pytest.fixture(scope="module")
@@ -177,12 +199,12 @@ def reset_singles():
 
 @pytest.fixture(scope="module")
 def chunked2_ref():
-    """GRID in reset mode, chunks of 2 points (3 chunks), no output file."""
-    return jd.sweep(P, GRID, chunk_size=2, **KW)
+    """GRID in reset mode, chunks of 2 points on 1 lane (KW2), no output file."""
+    return jd.sweep(P, GRID, **KW2)
 
 
 # --------------------------------------------------------------------------------------
-# vmapped grid == loop of single runs
+# Batched grid == loop of single runs
 # --------------------------------------------------------------------------------------
 
 
@@ -191,30 +213,67 @@ def test_save_grid_matches_sweep_config():
     assert TS[0] == TT and TS[-1] == T1 and len(TS) == 401
 
 
-def test_vmapped_grid_equals_loop_of_single_runs(reset_ref, reset_singles):
-    res = reset_ref
+def test_vmapped_grid_equals_loop_of_single_runs(reset_vmap, reset_singles):
+    res = reset_vmap
     assert res.dims == ("rpm", "wob")
     np.testing.assert_array_equal(res.coords["rpm"], GRID["rpm"])
     np.testing.assert_array_equal(res.coords["wob"], GRID["wob"])
     for index, (tr, reg) in reset_singles.items():
         assert tr.success
-        assert_point_matches(res, index, tr, reg, what="reset")
+        assert_point_matches(res, index, tr, reg, what="vmap engine")
     # The grid is not trivial: the points do differ.
     assert len(np.unique(res.metrics["mean_torque"])) == 6
 
 
-def test_bouncing_grid_matches_single_runs_to_solver_accuracy():
-    res = jd.sweep(P, GRID_BOUNCE, chunk_size=6, **KW)
+def test_refill_grid_matches_loop_of_single_runs_to_solver_tolerance(reset_refill, reset_singles):
+    # Another Tsit5 implementation (own first step and controller): agreement at the
+    # solver's tolerance (rtol 1e-8 per step), not at round-off.
+    for index, (tr, reg) in reset_singles.items():
+        assert_point_close(reset_refill, index, tr, reg, rtol=1e-6, steps_frac=0.15, what="refill engine")
+
+
+def test_refill_equals_vmap_engine_to_solver_tolerance(reset_refill, reset_vmap):
+    for k, v in reset_vmap.metrics.items():
+        atol = 2.5 / len(TS) if k.endswith("fraction") else (1e-9 if k == "min_z" else 0)
+        np.testing.assert_allclose(reset_refill.metrics[k], v, rtol=1e-6, atol=atol, err_msg=k)
+    for k, v in reset_vmap.flags.items():
+        np.testing.assert_array_equal(reset_refill.flags[k], v, err_msg=k)
+    np.testing.assert_allclose(reset_refill.y_final, reset_vmap.y_final, rtol=1e-5, atol=1e-9)
+
+
+@pytest.mark.parametrize("engine", ["vmap", "refill"])
+def test_bouncing_grid_matches_single_runs_to_solver_accuracy(engine):
+    res = jd.sweep(P, GRID_BOUNCE, chunk_size=6, engine=engine, **KW)
     assert not np.any(res.failed)
     assert np.any(res.flags["bit_bounce"]) and not np.all(res.flags["bit_bounce"])
     for i, rpm in enumerate(GRID_BOUNCE["rpm"]):
         for j, wob in enumerate(GRID_BOUNCE["wob"]):
             tr, reg = single(P.replace(rpm=float(rpm), wob=float(wob)))
-            assert_point_close(res, (i, j), tr, reg, what="bouncing")
+            assert_point_close(res, (i, j), tr, reg, rtol=1e-4, steps_frac=0.1 if engine == "vmap" else 0.25,
+                               what=f"bouncing, {engine}")
 
 
-def test_chunking_does_not_change_reset_results(reset_ref, chunked2_ref):
-    assert_results_equal(chunked2_ref, reset_ref, exact=False)
+def test_refill_chunking_and_lane_count_do_not_change_results(reset_refill, chunked2_ref):
+    # 1 lane refilled with each chunk's second point, vs 6 lanes in one chunk. Each lane
+    # steps on its own (same step sequence, so num_steps are equal); only the rounding of
+    # the vectorised arithmetic differs (observed: metrics ~1e-16, peaks of r_dot ~3e-11).
+    assert chunked2_ref.meta["config"]["lanes"] == 1
+    np.testing.assert_array_equal(chunked2_ref.num_steps, reset_refill.num_steps)
+    assert_results_equal(chunked2_ref, reset_refill, exact=False, rtol=RTOL)
+
+
+def test_refill_engine_honours_solver_or_refuses_it(reset_refill):
+    # `solver` is documented ("solver options as in `simulate`") and recorded in the
+    # metadata; with the default engine it must either be used or be refused.
+    try:
+        res = jd.sweep(P, GRID, chunk_size=6, solver="dopri8", **KW)
+    except ValueError as e:
+        assert "solver" in str(e)
+        return
+    assert res.meta["config"]["solver"] == "Dopri8"
+    # Dopri8 (8th order) takes far fewer steps than Tsit5 at rtol 1e-8.
+    assert not np.array_equal(res.num_steps, reset_refill.num_steps), (
+        "solver='dopri8' gave Tsit5's step counts: the refill engine ignored `solver`")
 
 
 def test_result_shapes_and_regime_code(reset_ref):
@@ -234,6 +293,7 @@ def test_result_shapes_and_regime_code(reset_ref):
     assert pt["rpm"] == 70.0 and pt["wob"] == 50e3 and pt["result"] == 0
     assert pt["mean_torque"] == res.metrics["mean_torque"][1, 0]
     assert "6 points" in res.summary()
+    assert 0 < res.meta["lane_efficiency"] <= 1
 
 
 # --------------------------------------------------------------------------------------
@@ -253,13 +313,16 @@ _SHARD_SCRIPT = textwrap.dedent(
     kw = dict(t1={T1}, t_transient={TT}, progress=False)
     # Grids without contact switching (see the test module's docstring): 2 lanes per
     # device and 8 lanes on one device then agree to ~1e-12.
+    g6 = {{"rpm": [60.0, 70.0, 80.0], "wob": [50e3, 60e3]}}
     cases = {{
-        # 8 points: a multiple of 4 devices (2 lanes each)
-        "reset8": dict(grid={{"rpm": [60.0, 65.0, 70.0, 80.0], "wob": [50e3, 60e3]}}, chunk_size=8),
-        # 6 points: padded to 8 on 4 devices
-        "reset6": dict(grid={{"rpm": [60.0, 70.0, 80.0], "wob": [50e3, 60e3]}}, chunk_size=6),
+        # default (refill) engine, 8 points: a multiple of 4 devices (2 points each)
+        "refill8": dict(grid={{"rpm": [60.0, 65.0, 70.0, 80.0], "wob": [50e3, 60e3]}}, chunk_size=8),
+        # default (refill) engine, 6 points: padded to 8 on 4 devices
+        "refill6": dict(grid=g6, chunk_size=6),
+        # vmap engine, 6 points padded to 8
+        "vmap6": dict(grid=g6, chunk_size=6, engine="vmap"),
         # continuation along rpm, 2 lanes padded to 4 devices
-        "cont6": dict(grid={{"rpm": [60.0, 70.0, 80.0], "wob": [50e3, 60e3]}}, mode="continue", axis="rpm"),
+        "cont6": dict(grid=g6, mode="continue", axis="rpm"),
     }}
     for name, c in cases.items():
         grid = {{k: np.asarray(v) for k, v in c.pop("grid").items()}}
@@ -274,7 +337,7 @@ _SHARD_SCRIPT = textwrap.dedent(
 ).format(T1=T1, TT=TT)
 
 
-def test_sharded_equals_unsharded(tmp_path):
+def test_sharded_equals_unsharded(tmp_path, reset_refill, reset_vmap):
     script = tmp_path / "shard.py"
     script.write_text(_SHARD_SCRIPT)
     env = dict(os.environ)
@@ -283,16 +346,16 @@ def test_sharded_equals_unsharded(tmp_path):
     proc = subprocess.run([sys.executable, str(script), str(tmp_path)], env=env, capture_output=True,
                           text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    for name in ("reset8", "reset6", "cont6"):
+    for name in ("refill8", "refill6", "vmap6", "cont6"):
         many = jd.SweepResult.load(tmp_path / f"{name}_4dev.npz")
         one = jd.SweepResult.load(tmp_path / f"{name}_1dev.npz")
         assert not np.any(one.failed), (name, one.summary())
         # Same lanes, split across devices: allow vmap rounding only.
         assert_results_equal(many, one, exact=False)
         assert many.meta["fingerprint"] == one.meta["fingerprint"]
-    # The 6-point sharded reset sweep also equals the in-process single-device one.
-    assert_results_equal(jd.SweepResult.load(tmp_path / "reset6_4dev.npz"),
-                         jd.sweep(P, GRID, chunk_size=6, **KW), exact=False)
+    # The 6-point sharded sweeps also equal the in-process single-device ones.
+    assert_results_equal(jd.SweepResult.load(tmp_path / "refill6_4dev.npz"), reset_refill, exact=False)
+    assert_results_equal(jd.SweepResult.load(tmp_path / "vmap6_4dev.npz"), reset_vmap, exact=False)
 
 
 # --------------------------------------------------------------------------------------
@@ -404,13 +467,15 @@ def test_continue_2d_along_second_axis_with_lane_blocks(reset_singles):
 # --------------------------------------------------------------------------------------
 
 def _meta_core(meta):
-    return {k: v for k, v in meta.items()
-            if k not in ("timing", "resumed_chunks", "dims", "format_version")}
+    """The metadata that defines the sweep and its outcome (not timing or store keys)."""
+    keys = ("params", "grid", "config", "mode", "axis", "reverse", "order", "version", "fingerprint",
+            "lane_efficiency", "lane_efficiency_per_chunk")
+    return {k: meta.get(k) for k in keys}
 
 
 def test_resume_after_interruption(tmp_path, chunked2_ref):
     out = tmp_path / "resume.npz"
-    kw = dict(chunk_size=2, out=out, **KW)
+    kw = dict(out=out, **KW2)
     with pytest.raises(jd.SweepInterrupted):
         jd.sweep(P, GRID, max_chunks=1, **kw)
     assert not out.exists()
@@ -444,7 +509,7 @@ def test_resume_continue_mode(tmp_path, cont2d):
 @pytest.fixture()
 def finished(tmp_path, chunked2_ref):
     out = tmp_path / "done.npz"
-    res = jd.sweep(P, GRID, chunk_size=2, out=out, **KW)
+    res = jd.sweep(P, GRID, out=out, **KW2)
     assert res.meta["resumed_chunks"] == 0 and res.meta["timing"]["computed_points"] == 6
     return out, res
 
@@ -461,7 +526,7 @@ def test_finished_result_is_reused(finished, monkeypatch, chunked2_ref):
     out, first = finished
     before = snapshot(out)
     _forbid_compute(monkeypatch)
-    again = jd.sweep(P, GRID, chunk_size=2, out=out, **KW)
+    again = jd.sweep(P, GRID, out=out, **KW2)
     assert_results_equal(again, chunked2_ref, exact=True)
     assert again.meta["fingerprint"] == first.meta["fingerprint"]
     assert snapshot(out) == before
@@ -470,7 +535,7 @@ def test_finished_result_is_reused(finished, monkeypatch, chunked2_ref):
 def test_reusing_finished_result_leaves_no_parts_folder(finished):
     out, _ = finished
     assert not parts_dir(out).exists()
-    jd.sweep(P, GRID, chunk_size=2, out=out, **KW)
+    jd.sweep(P, GRID, out=out, **KW2)
     # Reusing a finished result should not leave an empty `<out>.parts/` behind.
     assert not parts_dir(out).exists(), sorted(p.name for p in parts_dir(out).iterdir())
 
@@ -485,8 +550,9 @@ def test_reusing_finished_result_leaves_no_parts_folder(finished):
         dict(rtol=1e-7),
         dict(mode="continue", axis="rpm"),
         dict(base=P.replace(c_a=4100.0)),
+        dict(engine="vmap"),
     ],
-    ids=["grid_value", "grid_fields", "t1", "t_transient", "rtol", "mode", "params"],
+    ids=["grid_value", "grid_fields", "t1", "t_transient", "rtol", "mode", "params", "engine"],
 )
 def test_mismatched_sweep_refused_and_file_untouched(finished, monkeypatch, change):
     out, _ = finished
@@ -494,7 +560,7 @@ def test_mismatched_sweep_refused_and_file_untouched(finished, monkeypatch, chan
     change = dict(change)
     grid = change.pop("grid", GRID)
     base = change.pop("base", P)
-    kw = dict(KW, chunk_size=2, out=out)
+    kw = dict(KW2, out=out)
     kw.update(change)
     _forbid_compute(monkeypatch)
     with pytest.raises(ValueError, match="different sweep"):
@@ -505,11 +571,11 @@ def test_mismatched_sweep_refused_and_file_untouched(finished, monkeypatch, chan
 def test_mismatched_sweep_refused_while_parts_pending(tmp_path, monkeypatch):
     out = tmp_path / "pending.npz"
     with pytest.raises(jd.SweepInterrupted):
-        jd.sweep(P, GRID, chunk_size=2, out=out, max_chunks=1, **KW)
+        jd.sweep(P, GRID, out=out, max_chunks=1, **KW2)
     before = snapshot(parts_dir(out))
     _forbid_compute(monkeypatch)
     with pytest.raises(ValueError, match="parts"):
-        jd.sweep(P, GRID, chunk_size=2, out=out, **dict(KW, t1=9.0))
+        jd.sweep(P, GRID, out=out, **dict(KW2, t1=9.0))
     assert snapshot(parts_dir(out)) == before
     assert not out.exists()
 
@@ -542,11 +608,11 @@ def test_corrupt_output_file_refused_then_overwritten(tmp_path, finished, monkey
     with monkeypatch.context() as m:
         _forbid_compute(m)
         with pytest.raises(ValueError, match=r"not a readable jaxdrill sweep file.*overwrite=True"):
-            jd.sweep(P, GRID, chunk_size=2, out=out, **KW)
+            jd.sweep(P, GRID, out=out, **KW2)
     assert snapshot(out) == before
     with pytest.raises(ValueError, match="not a readable jaxdrill sweep file"):
         jd.SweepResult.load(out)
-    res = jd.sweep(P, GRID, chunk_size=2, out=out, overwrite=True, **KW)
+    res = jd.sweep(P, GRID, out=out, overwrite=True, **KW2)
     assert_results_equal(res, chunked2_ref, exact=True)
     assert_results_equal(jd.SweepResult.load(out), chunked2_ref, exact=True)
 
@@ -554,7 +620,7 @@ def test_corrupt_output_file_refused_then_overwritten(tmp_path, finished, monkey
 def test_overwrite_replaces_a_different_sweep(finished, monkeypatch):
     out, _ = finished
     grid = {"rpm": np.array([30.0, 45.0, 61.0]), "wob": GRID["wob"]}
-    res = jd.sweep(P, grid, chunk_size=2, out=out, overwrite=True, **KW)
+    res = jd.sweep(P, grid, out=out, overwrite=True, **KW2)
     loaded = jd.SweepResult.load(out)
     np.testing.assert_array_equal(loaded.coords["rpm"], grid["rpm"])
     assert loaded.meta["fingerprint"] == res.meta["fingerprint"]
@@ -564,16 +630,16 @@ def test_overwrite_replaces_a_different_sweep(finished, monkeypatch):
 def test_corrupt_chunk_file_refused_then_overwrite_recomputes(tmp_path, chunked2_ref):
     out = tmp_path / "chunkcorrupt.npz"
     with pytest.raises(jd.SweepInterrupted):
-        jd.sweep(P, GRID, chunk_size=2, out=out, max_chunks=2, **KW)
+        jd.sweep(P, GRID, out=out, max_chunks=2, **KW2)
     (chunk,) = sorted(parts_dir(out).glob("*.npz"))[:1]
     _write_truncated(chunk, chunk)
     before = snapshot(parts_dir(out))
     with pytest.raises(ValueError, match="not a readable jaxdrill sweep file"):
-        jd.sweep(P, GRID, chunk_size=2, out=out, **KW)
+        jd.sweep(P, GRID, out=out, **KW2)
     assert snapshot(parts_dir(out)) == before
     # The docstring: "a mismatched or corrupt file is refused with ValueError unless
     # overwrite=True".
-    res = jd.sweep(P, GRID, chunk_size=2, out=out, overwrite=True, **KW)
+    res = jd.sweep(P, GRID, out=out, overwrite=True, **KW2)
     assert_results_equal(res, chunked2_ref, exact=True)
 
 
@@ -594,17 +660,29 @@ def _check_failed_points(res, failed):
     assert "failed" in res.summary()
 
 
-@pytest.fixture(scope="module")
-def partly_failed(reset_ref):
+def _partly_failed(ref, engine):
     """GRID with `max_steps` between the step counts of its points: some fail."""
-    s = np.sort(reset_ref.num_steps.ravel())
+    s = np.sort(ref.num_steps.ravel())
     limit = int((s[3] + s[4]) // 2)
-    res = jd.sweep(P, GRID, chunk_size=6, max_steps=limit, **KW)
-    return res, limit, reset_ref.num_steps > limit
+    res = jd.sweep(P, GRID, chunk_size=6, max_steps=limit, engine=engine, **KW)
+    return res, limit, ref.num_steps > limit
 
 
-def test_failed_points_reported_others_unaffected(reset_ref, partly_failed):
-    res, limit, failed = partly_failed
+@pytest.fixture(scope="module")
+def partly_failed(reset_refill):
+    return _partly_failed(reset_refill, "refill")
+
+
+@pytest.fixture(scope="module")
+def partly_failed_vmap(reset_vmap):
+    return _partly_failed(reset_vmap, "vmap")
+
+
+@pytest.mark.parametrize("engine", ["refill", "vmap"])
+def test_failed_points_reported_others_unaffected(request, engine):
+    res, limit, failed = request.getfixturevalue("partly_failed" if engine == "refill" else "partly_failed_vmap")
+    reset_ref = request.getfixturevalue("reset_refill" if engine == "refill" else "reset_vmap")
+    assert res.meta["config"]["engine"] == engine
     assert 0 < failed.sum() < failed.size
     np.testing.assert_array_equal(res.failed, failed)
     _check_failed_points(res, failed)
@@ -613,14 +691,15 @@ def test_failed_points_reported_others_unaffected(reset_ref, partly_failed):
     for k, v in result_arrays(res).items():
         if k.startswith("coords."):
             continue
-        np.testing.assert_allclose(v[ok], result_arrays(reset_ref)[k][ok], rtol=RTOL,
-                                   atol=STATE_ATOL if k == "y_final" else 0, err_msg=k)
+        # The same compiled lanes: identical, bit for bit.
+        np.testing.assert_array_equal(v[ok], result_arrays(reset_ref)[k][ok], err_msg=k)
     assert np.all(res.num_steps[failed] == limit)
 
 
 @pytest.mark.slow
-def test_tiny_max_steps_fails_every_point():
-    res = jd.sweep(P, GRID, chunk_size=6, max_steps=10, **KW)
+@pytest.mark.parametrize("engine", ["refill", "vmap"])
+def test_tiny_max_steps_fails_every_point(engine):
+    res = jd.sweep(P, GRID, chunk_size=6, max_steps=10, engine=engine, **KW)
     _check_failed_points(res, np.ones((3, 2), bool))
     np.testing.assert_array_equal(res.regime_code(), -np.ones((3, 2), int))
 
@@ -638,7 +717,8 @@ def test_invalid_combination_is_reported_not_raised():
     assert res.regime_code()[2, 1] == -1
     assert all(np.isnan(v[2, 1]) for v in res.metrics.values())
     tr, reg = single(P.replace(d_well=0.30, d_co_out=0.28))
-    assert_point_close(res, (1, 1), tr, reg, what="valid neighbour of an invalid point")  # it bounces
+    # It bounces, and the default engine is the refill one: solver-accuracy comparison.
+    assert_point_close(res, (1, 1), tr, reg, rtol=1e-4, steps_frac=0.25, what="valid neighbour of an invalid point")
 
 
 # --------------------------------------------------------------------------------------
@@ -669,6 +749,8 @@ def test_invalid_combination_is_reported_not_raised():
         ({"rpm": [30.0]}, {"order": "random"}, "order"),
         ({"rpm": [30.0]}, {"save_dt": 0.0}, "save_dt"),
         ({"rpm": [30.0]}, {"solver": "euler_magic"}, "solver"),
+        ({"rpm": [30.0]}, {"engine": "bogus"}, "engine"),
+        ({"rpm": [30.0]}, {"lanes": 0}, "lanes"),
     ],
 )
 def test_invalid_arguments(monkeypatch, grid, kwargs, match):
@@ -727,18 +809,20 @@ def test_save_load_round_trip_continue(tmp_path, down_sweep):
 # --------------------------------------------------------------------------------------
 
 
-def test_second_sweep_with_other_values_does_not_retrace(reset_ref):
-    jd.sweep(P, GRID, chunk_size=6, **KW)  # compiled (possibly already by the fixture)
+@pytest.mark.parametrize("engine", ["refill", "vmap"])
+def test_second_sweep_with_other_values_does_not_retrace(request, engine):
+    ref = request.getfixturevalue("reset_refill" if engine == "refill" else "reset_vmap")
+    jd.sweep(P, GRID, chunk_size=6, engine=engine, **KW)  # compiled (by the fixture already)
     n = sweep_mod.TRACE_COUNT["chunk"]
     assert n > 0
     other = {"rpm": np.array([35.0, 50.0, 55.0]), "wob": np.array([45e3, 55e3])}
-    res = jd.sweep(P, other, chunk_size=6, **KW)
+    res = jd.sweep(P, other, chunk_size=6, engine=engine, **KW)
     assert sweep_mod.TRACE_COUNT["chunk"] == n
     # Other fields and another base point: same chunk shape and configuration.
     jd.sweep(P.replace(c_a=4500.0), {"l_dp": np.array([4000.0, 4500.0, 5000.0]), "rpm": np.array([40.0, 50.0])},
-             chunk_size=6, **KW)
+             chunk_size=6, engine=engine, **KW)
     assert sweep_mod.TRACE_COUNT["chunk"] == n
-    assert not np.array_equal(res.metrics["mean_torque"], reset_ref.metrics["mean_torque"])
+    assert not np.array_equal(res.metrics["mean_torque"], ref.metrics["mean_torque"])
 
 
 def test_second_continue_sweep_does_not_retrace(up_sweep):
