@@ -547,8 +547,12 @@ def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--axis", metavar="FIELD", default=None,
                    help="the field walked in continue mode (default the only one of a 1-D grid)")
     g.add_argument("--reverse", action="store_true", help="walk --axis backwards (e.g. a down-sweep)")
-    g.add_argument("--chunk-size", type=_positive_int("--chunk-size"), default=256,
-                   help="points per compiled call (memory bound; default 256)")
+    g.add_argument("--chunk-size", type=_positive_int("--chunk-size"), default=None,
+                   help="points per compiled call (default 1024 for the refill engine, 128 otherwise)")
+    g.add_argument("--engine", choices=("refill", "vmap"), default="refill",
+                   help="refill: lanes take the next point when theirs finishes (default); vmap: vmap of diffrax solves")
+    g.add_argument("--lanes", type=_positive_int("--lanes"), default=64,
+                   help="lanes per device of the refill engine (default 64)")
     g.add_argument("--order", choices=("given", "pilot"), default="given",
                    help="pilot: group points of similar step counts into chunks (default given)")
     add_solver_options(parser)
@@ -639,7 +643,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
     try:
         res = jd.sweep(
             p, grid, t1=args.t1, t_transient=t_tr, mode=args.mode, axis=axis, reverse=args.reverse,
-            chunk_size=args.chunk_size, out=out_path, overwrite=args.overwrite,
+            chunk_size=args.chunk_size, engine=args.engine, lanes=args.lanes, out=out_path, overwrite=args.overwrite,
             progress=False if args.quiet else None, order=args.order, **solver_kwargs(args),
         )
     except (ValueError, TypeError) as e:
@@ -696,7 +700,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
         print(f"jaxdrill {jd.__version__}: sweep of preset {args.preset}" + (f", changed {changed}" if changed else ""))
         walk = f", walking {axis}{' backwards' if args.reverse else ''}" if args.mode == "continue" else ""
         print(f"  contact {args.contact}, solver {args.solver} (rtol {args.rtol:g}, atol {args.atol:g}), "
-              f"chunks of {args.chunk_size}, order {args.order}{walk}")
+              f"engine {args.engine}, chunks of {args.chunk_size or 'default size'}, order {args.order}{walk}")
         print(res.summary())
         if reused:
             print(f"  (the finished result of this sweep was read from {out_path}: nothing computed; "
