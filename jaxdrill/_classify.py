@@ -218,4 +218,11 @@ def classify(
             )
     if not (0 <= stick_tol < 1):
         raise ValueError(f"`stick_tol` must be in [0, 1), got {stick_tol!r}.")
-    return classify_window(traj, p, t_transient, stick_tol, int(n_peaks))
+    traced = isinstance(traj.t, jax.core.Tracer) or isinstance(t_transient, jax.core.Tracer)
+    if traced:  # inside the user's jit/vmap: inline
+        return classify_window(traj, p, t_transient, stick_tol, int(n_peaks))
+    # Concrete call: one compiled function (op-by-op dispatch would take seconds).
+    return _classify_jit(traj, p, jnp.asarray(t_transient, jnp.float64), float(stick_tol), int(n_peaks))
+
+
+_classify_jit = eqx.filter_jit(classify_window)

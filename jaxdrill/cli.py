@@ -43,7 +43,7 @@ import jaxdrill as jd
 from ._params import PARAMETER_INFO
 from ._simulate import _SOLVERS, DEFAULT_DELTA, DEFAULT_MAX_STEPS
 from . import plots
-from .plots import _classify  # one compiled call (jd.classify runs op by op)
+from .plots import _classify
 from .plots import _default_title
 
 __all__ = [

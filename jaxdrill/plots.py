@@ -150,14 +150,9 @@ def _slice(traj: Trajectory, mask) -> Trajectory:
     return dataclasses.replace(traj, **{k: getattr(traj, k)[idx] for k in per_time})
 
 
-# `classify` runs op by op (each primitive compiled on first use: ~6 s on 2 cores); one
-# compiled call costs ~2 s. t_transient goes in as an array so new values do not retrace.
-_classify_jit = eqx.filter_jit(classify)
-
-
 def _classify(traj: Trajectory, p: DrillString, t_transient: float) -> Regime:
-    """`jd.classify` compiled as one call (the caller has checked `t_transient`)."""
-    return _classify_jit(traj, p, jnp.asarray(float(t_transient)))
+    """`jd.classify` (compiled once; the caller has checked `t_transient`)."""
+    return classify(traj, p, float(t_transient))
 
 
 def _regime_for(traj, p, regime, t_transient, mask):

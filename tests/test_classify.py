@@ -200,8 +200,11 @@ def test_synthetic_backward_whirl():
     tr = _synthetic()
     w = np.asarray(tr.t) >= 10.0
     for k in jd._classify.PEAK_VARIABLES:
-        v = _np_peaks(np.asarray(getattr(tr, k)), w)
-        assert int(reg.peak_counts[k]) == len(v), k  # (r has rounding-noise maxima: many)
+        series = np.asarray(getattr(tr, k))
+        if np.ptp(series[w]) <= 1e-12:  # (SI units)
+            continue  # constant up to rounding (r, r_dot here): its "maxima" are rounding noise
+        v = _np_peaks(series, w)
+        assert int(reg.peak_counts[k]) == len(v), k
         m = min(len(v), reg.peaks[k].shape[0])
         np.testing.assert_allclose(np.asarray(reg.peaks[k])[:m], v[:m], rtol=1e-14, err_msg=k)
     s = reg.summary()
