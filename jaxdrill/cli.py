@@ -161,43 +161,32 @@ def solver_kwargs(args: argparse.Namespace) -> dict:
                 rtol=args.rtol, atol=args.atol, max_steps=args.max_steps)
 
 
-def _positive_float(name):
+def _checked_number(cast, ok, need):
+    """argparse type: `cast(text)` that must satisfy `ok(value)` (`need` says how)."""
+
     def conv(text):
         try:
-            v = float(text)
+            v = cast(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"needs a number, got {text!r}") from None
-        if not (math.isfinite(v) and v > 0):
-            raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"needs {'an integer' if cast is int else 'a number'}, got {text!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"must be {need}, got {text!r}")
         return v
 
     return conv
+
+
+def _positive_float(name):
+    return _checked_number(float, lambda v: math.isfinite(v) and v > 0, "a finite number > 0")
 
 
 def _nonneg_float(name):
-    def conv(text):
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"needs a number, got {text!r}") from None
-        if not (math.isfinite(v) and v >= 0):
-            raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-        return v
-
-    return conv
+    return _checked_number(float, lambda v: math.isfinite(v) and v >= 0, "a finite number >= 0")
 
 
 def _positive_int(name):
-    def conv(text):
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"needs an integer, got {text!r}") from None
-        if v <= 0:
-            raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
-        return v
-
-    return conv
+    return _checked_number(int, lambda v: v > 0, "> 0")
 
 
 def _transient(t1: float, t_transient: float | None) -> float:

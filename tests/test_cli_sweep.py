@@ -16,22 +16,16 @@ import pytest
 import jaxdrill as jd
 from jaxdrill.cli import main
 
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+from _cli_util import is_png, run_cli
+
 GRID = ["--grid", "rpm=20,60", "--grid", "wob=20e3:80e3:2"]
 
 
 def _run(*args, cwd=None, timeout=180):
-    env = dict(os.environ, MPLBACKEND="Agg", JAX_PLATFORMS="cpu")
-    return subprocess.run(
-        [sys.executable, "-m", "jaxdrill", *args],
-        capture_output=True, text=True, cwd=cwd, env=env, timeout=timeout,
-    )
+    return run_cli(*args, cwd=cwd, timeout=timeout)
 
 
-def _is_png(path):
-    with open(path, "rb") as f:
-        head = f.read(8)
-    return head == PNG_MAGIC and os.path.getsize(path) > 10_000
+_is_png = is_png
 
 
 @pytest.fixture(scope="module")
