@@ -126,17 +126,14 @@ def run_sweep(args, name: str, p: jd.DrillString, grid: dict, **kw) -> jd.SweepR
     path = args.out / f"{name}_{args.tag}.npz"
     if args.recompute and path.exists():
         path.unlink()
-    reused = path.exists()
     t0 = time.perf_counter()
     res = jd.sweep(p, grid, t1=args.res.t1, t_transient=args.res.t_transient, out=path, overwrite=True,
                    progress=False if args.quiet else None, **kw)
     wall = time.perf_counter() - t0
-    computed = res.meta.get("timing", {}).get("computed_points", 0)
-    reused = reused and wall < 0.5 * res.meta.get("timing", {}).get("wall_s", 0.0)
-    label = f"{name}: " + ("reused the finished result in " if reused else "")
-    print(f"\n{label}{path} ({wall:.1f} s)")
+    reused = bool(res.meta.get("reused", False))
+    print(f"\n{name}: " + ("reused the finished result in " if reused else "") + f"{path} ({wall:.1f} s)")
     print(res.summary())
-    if not reused and computed:
+    if not reused:
         print(f"  wall time of this call {wall:.1f} s (compilation included)")
     print(describe_regimes(res))
     return res
@@ -147,7 +144,7 @@ def _fmt(dim, v):
     return f"{v * scale:g} {unit}".strip()
 
 
-def _runs(res, codes, names):
+def _runs(res, codes, names, max_runs: int = 12):
     dims = res.dims
     ax = dims[-1]
     vals = res.coords[ax]
@@ -163,7 +160,16 @@ def _runs(res, codes, names):
                 rng = a if start == k - 1 else f"{a} .. {b}"
                 runs.append(f"{rng}: {names[int(row[start])]}")
                 start = k
-        lines.append(("    " + (f"[{head}] " if head else "")) + " | ".join(runs))
+        prefix = "    " + (f"[{head}] " if head else "")
+        if len(runs) <= max_runs:
+            lines.append(prefix + " | ".join(runs))
+        else:  # too fragmented to list: the share of each regime in each tenth of the axis
+            lines.append(prefix + f"{len(runs)} runs; first: " + " | ".join(runs[:4]) + " | ...")
+            for part in np.array_split(np.arange(len(row)), min(10, len(row))):
+                counts = {names[int(c)]: int(np.sum(row[part] == c)) for c in np.unique(row[part])}
+                share = ", ".join(f"{k} {100 * v / len(part):.0f}%" for k, v in
+                                  sorted(counts.items(), key=lambda kv: -kv[1]))
+                lines.append(f"{prefix}  {_fmt(ax, vals[part[0]])} .. {_fmt(ax, vals[part[-1]])}: {share}")
     return lines
 
 
