@@ -37,5 +37,15 @@ from ._sweep import sweep as sweep
 from ._sweep import SweepResult as SweepResult
 from ._sweep import SweepInterrupted as SweepInterrupted
 from ._sweep import REGIME_NAMES as REGIME_NAMES
+from ._optimise import replay_strategy as replay_strategy
+from ._optimise import paper_strategy_rpm as paper_strategy_rpm
+from ._optimise import paper_strategy_rpm_wob as paper_strategy_rpm_wob
+from ._optimise import ObjectiveWeights as ObjectiveWeights
+from ._optimise import schedule_params as schedule_params
+from ._optimise import schedule_objective as schedule_objective
+from ._optimise import evaluate_schedule as evaluate_schedule
+from ._optimise import optimise_schedule as optimise_schedule
+from ._optimise import OptimiseResult as OptimiseResult
+from ._optimise import plot_schedule as plot_schedule
 
 __version__ = "0.1.0"

@@ -10,6 +10,8 @@ jaxdrill sweep --preset bounce_whirl --grid rpm=10:80:64 --grid wob=10e3:100e3:6
 jaxdrill sweep --preset bounce_whirl --grid rpm=10:80:64 --mode continue --reverse \\
     --out down.npz --plot down.png          # a down-sweep from the previous states
 jaxdrill plot-sweep up.npz down.npz --plot updown.png   # bifurcation diagrams, overlaid
+jaxdrill optimise --preset mitigation --max-changes 3 --out schedule.json --plot schedule.png
+jaxdrill simulate --schedule schedule.json              # replay it, per-stage summary
 ```
 
 Subcommands live in `SUBCOMMANDS` (name -> `Subcommand`); a new one is a function that
@@ -277,10 +279,16 @@ def _title(preset: str, changes: dict, p) -> str:
 
 def _simulate_arguments(parser: argparse.ArgumentParser) -> None:
     add_parameter_options(parser)
-    parser.add_argument("--t1", type=_positive_float("--t1"), default=DEFAULT_T1,
-                        help=f"simulated time in s (default {DEFAULT_T1:g})")
+    parser.add_argument("--t1", type=_positive_float("--t1"), default=None,
+                        help=f"simulated time in s (default {DEFAULT_T1:g}; with --schedule, the t1 saved in "
+                        "the file, else the last ramp's end + 150 s)")
     parser.add_argument("--t-transient", type=_nonneg_float("--t-transient"), default=None,
-                        help="transient excluded from the classification, s (default min(100, t1/2))")
+                        help="transient excluded from the classification, s (default min(100, t1/2); with "
+                        "--schedule, the final stage's last half)")
+    parser.add_argument("--schedule", metavar="SCHEDULE.json", default=None,
+                        help="replay a saved schedule (jd.Schedule.save, `jaxdrill optimise --out`) in place of "
+                        "constant rpm/wob; also prints each stage's critical vibrations. Without --preset/--set, "
+                        "the preset and changes saved by `jaxdrill optimise` are used")
     add_solver_options(parser)
     out = parser.add_argument_group("output")
     out.add_argument("--plot", metavar="OUT.png", default=None,
@@ -290,7 +298,38 @@ def _simulate_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
 
 
+def _load_schedule_file(args: argparse.Namespace):
+    """(schedule, the file's `objective` record or {}) for `simulate --schedule`."""
+    try:
+        schedule = jd.Schedule.load(args.schedule)
+        record = json.loads(Path(args.schedule).read_text()).get("objective") or {}
+    except (ValueError, TypeError, OSError) as e:
+        raise CLIError(f"--schedule {args.schedule}: {' '.join(str(e).split())}") from None
+    return schedule, record if isinstance(record, dict) else {}
+
+
 def _run_simulate(args: argparse.Namespace) -> int:
+    schedule, stage_list = None, None
+    if args.schedule:
+        schedule, saved = _load_schedule_file(args)
+        given = any(a == "--preset" or a.startswith("--preset=") or a == "--set" or a.startswith("--set=")
+                    for a in args.argv)
+        if not given and saved.get("preset") in jd.presets:
+            # Replay on the drill string the schedule was optimised for.
+            args.preset = saved["preset"]
+            args.set = [f"{k}={v}" for k, v in (saved.get("changed") or {}).items()]
+        ends = np.asarray(schedule.t_switch) + np.asarray(schedule.ramp)
+        last = float(ends[-1]) if ends.size else 0.0
+        if args.t1 is None:
+            args.t1 = float(saved.get("t1") or last + 150.0)
+        if args.t1 <= last:
+            raise CLIError(f"--t1 ({args.t1:g} s) must be after the schedule's last ramp (ends at {last:g} s)")
+        starts = [0.0] + [float(v) for v in ends]
+        stage_list = list(zip(starts, [float(v) for v in np.asarray(schedule.t_switch)] + [float(args.t1)]))
+        if args.t_transient is None:
+            args.t_transient = 0.5 * sum(stage_list[-1])
+    elif args.t1 is None:
+        args.t1 = DEFAULT_T1
     p, changes = parameters_from_args(args)
     t_tr = _transient(args.t1, args.t_transient)
     plot_path = _check_figure_path(args.plot, "--plot") if args.plot else None
@@ -299,7 +338,10 @@ def _run_simulate(args: argparse.Namespace) -> int:
         save_path = Path(args.save if args.save.endswith(".npz") else args.save + ".npz")
 
     start = time.perf_counter()
-    traj = jd.simulate(p, t1=args.t1, **solver_kwargs(args))
+    if schedule is None:
+        traj = jd.simulate(p, t1=args.t1, **solver_kwargs(args))
+    else:
+        traj = jd.simulate(p, t1=args.t1, schedule=schedule, **solver_kwargs(args))
     regime = _classify(traj, p, t_tr)
     regime_dict = regime.to_dict()  # blocks until the computation is done
     wall = time.perf_counter() - start
@@ -321,6 +363,11 @@ def _run_simulate(args: argparse.Namespace) -> int:
         "num_steps": int(np.asarray(traj.stats["num_steps"])),
         "wall_time_s": wall,
     }
+    if schedule is not None:
+        from ._optimise import _stage_records
+
+        record["schedule"] = dict(schedule.to_dict(), file=str(args.schedule))
+        record["stages"] = _stage_records(traj, p, stage_list)
     files = []
     if save_path is not None:
         _ensure_parent(save_path, "--save")
@@ -340,15 +387,34 @@ def _run_simulate(args: argparse.Namespace) -> int:
     else:
         changed = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in changes.items())
         print(f"jaxdrill {jd.__version__}: preset {args.preset}" + (f", changed {changed}" if changed else ""))
-        print(f"  {_default_title(p)}, t1 = {args.t1:g} s, "
+        print(f"  {_default_title(p)}{' (rpm, W_ob from --schedule)' if schedule is not None else ''}, t1 = {args.t1:g} s, "
               f"window t >= {t_tr:g} s, contact {args.contact}, solver {args.solver} "
               f"(rtol {args.rtol:g}, atol {args.atol:g})")
         print(f"  wall time {wall:.2f} s (including compilation), {record['num_steps']} solver steps, "
               f"result: {traj.message}")
         print(regime.summary())
+        if schedule is not None:
+            print(f"  schedule {args.schedule}: rpm {np.asarray(schedule.rpm).tolist()}, wob (kN) "
+                  f"{(np.asarray(schedule.wob) / 1e3).round(3).tolist()}, t_switch (s) {np.asarray(schedule.t_switch).tolist()}, "
+                  f"ramps (s) {np.asarray(schedule.ramp).tolist()}")
+            print(_stage_table(record["stages"]))
         for f in files:
             print(f"wrote {f}")
     return 0 if traj.success else 1
+
+
+def _stage_table(stages: list[dict]) -> str:
+    """Per-stage critical vibrations as a Markdown table (`replay_strategy`'s records)."""
+    head = ("stage", "t (s)", "window (s)", "rpm", "wob (kN)", "off-rock %", "wall %", "whirl ratio",
+            "stuck %", "severity", "ROP (m/h)")
+    rows = [[str(st["stage"]), f"{st['t_start']:g}-{st['t_end']:g}", f"{st['window'][0]:g}-{st['window'][1]:g}",
+             f"{st['rpm']:.2f}", f"{st['wob'] / 1e3:.2f}", _fmt(100 * st["off_rock_fraction"], ".1f"),
+             _fmt(100 * st["wall_contact_fraction"], ".1f"), _fmt(st["whirl_ratio"], "+.3f"),
+             _fmt(100 * st["stuck_fraction"], ".1f"), _fmt(st["stick_slip_severity"], ".3f"),
+             _fmt(3600 * st["mean_rop"], ".2f")] for st in stages]
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(head)]
+    line = lambda cells: "| " + " | ".join(c.ljust(w) for c, w in zip(cells, widths)) + " |"  # noqa: E731
+    return "\n".join([line(head), "|" + "|".join("-" * (w + 2) for w in widths) + "|"] + [line(r) for r in rows])
 
 
 register(
@@ -793,6 +859,165 @@ register(
     description="Draw the figures of sweep results saved with `jaxdrill sweep --out`: a 2-D result "
     "as a regime map and severity maps, 1-D results as bifurcation diagrams (two side by side or "
     "overlaid).",
+)
+
+
+# ------------------------------------------------------------------------------ optimise
+
+
+def _parse_bounds(text: str, option: str) -> tuple[float, float]:
+    lo, sep, hi = text.partition(":")
+    try:
+        lo_f, hi_f = float(lo), float(hi)
+    except ValueError:
+        raise CLIError(f"{option} expects LO:HI (numbers), got {text!r}") from None
+    if not sep or not (math.isfinite(lo_f) and math.isfinite(hi_f) and lo_f < hi_f):
+        raise CLIError(f"{option} expects LO:HI with LO < HI, got {text!r}")
+    return lo_f, hi_f
+
+
+def _optimise_arguments(parser: argparse.ArgumentParser) -> None:
+    add_parameter_options(parser, default_preset="mitigation")
+    g = parser.add_argument_group("schedule")
+    g.add_argument("--max-changes", type=_positive_int("--max-changes"), default=3,
+                   help="number of changes of the schedule, at most 3 (the field-manual rule; default 3)")
+    g.add_argument("--stage", type=_positive_float("--stage"), default=150.0,
+                   help="length of each stage in s (default 150); t1 = (changes + 1) stage + changes ramp")
+    g.add_argument("--ramp", type=_positive_float("--ramp"), default=10.0, help="ramp duration in s (default 10)")
+    g.add_argument("--rpm-bounds", default="10:80", metavar="LO:HI",
+                   help="allowed rotary speeds, rev/min (default 10:80, the paper's range)")
+    g.add_argument("--wob-max", type=_positive_float("--wob-max"), default=88.96e3,
+                   help="mechanical WOB limit in N (default 88.96e3)")
+    g.add_argument("--initial", choices=("paper", "constant"), default="paper",
+                   help="first guess: the paper's shape (down to 20 rpm, back up to 40) or the start held "
+                   "constant (default paper)")
+    o = parser.add_argument_group("optimiser")
+    o.add_argument("--steps", type=_checked_number(int, lambda v: v >= 0, ">= 0"), default=30,
+                   help="Adam steps (default 30)")
+    o.add_argument("--lr", type=_positive_float("--lr"), default=0.3,
+                   help="learning rate in units of 10 rev/min, 10 kN, 10 s (default 0.3)")
+    o.add_argument("--horizon", type=_positive_float("--horizon"), default=5.0,
+                   help="differentiated seconds per segment (default 5; gradients blow up on longer ones)")
+    o.add_argument("--window", type=_positive_float("--window"), default=2.5,
+                   help="measured seconds per segment (default 2.5)")
+    o.add_argument("--segments", type=_positive_int("--segments"), default=8,
+                   help="segments per stage (default 8)")
+    o.add_argument("--starts", type=_positive_int("--starts"), default=4, help="starts batched with vmap (default 4)")
+    o.add_argument("--seed", type=int, default=0, help="random seed of the perturbed starts (default 0)")
+    o.add_argument("--delta", type=_positive_float("--delta"), default=DEFAULT_DELTA,
+                   help=f"smooth-contact width in m (default {DEFAULT_DELTA:g})")
+    out = parser.add_argument_group("output")
+    out.add_argument("--out", metavar="SCHEDULE.json", default=None,
+                     help="write the best schedule (readable by jd.Schedule.load and `simulate --schedule`)")
+    out.add_argument("--plot", metavar="SCHEDULE.png", default=None,
+                     help="the best schedule replayed on the exact model: schedule on top, responses below")
+    out.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
+    out.add_argument("--quiet", action="store_true", help="no per-step progress lines")
+
+
+def _initial_schedule(p, args, rpm_bounds) -> "jd.Schedule":
+    k = args.max_changes
+    rpm0, wob0 = float(p.rpm), float(p.wob)
+    if args.initial == "paper":
+        rpm = ([rpm0, 20.0, 40.0] + [40.0] * k)[: k + 1]
+    else:
+        rpm = [rpm0] * (k + 1)
+    t_switch = [args.stage * (i + 1) + args.ramp * i for i in range(k)]
+    try:
+        return jd.Schedule(rpm=rpm, wob=[wob0] * (k + 1), t_switch=t_switch, ramp=args.ramp,
+                           rpm_bounds=rpm_bounds, wob_bounds=(0.0, args.wob_max))
+    except ValueError as e:
+        raise CLIError(f"first guess: {' '.join(str(e).split())} (start: --preset/--set rpm, wob; --rpm-bounds, "
+                       "--wob-max, --ramp)") from None
+
+
+def _run_optimise(args: argparse.Namespace) -> int:
+    import jax
+
+    if args.max_changes > 3:
+        raise CLIError(f"--max-changes {args.max_changes}: at most 3 changes are allowed (the field-manual rule)")
+    p, changes = parameters_from_args(args)
+    rpm_bounds = _parse_bounds(args.rpm_bounds, "--rpm-bounds")
+    plot_path = _check_figure_path(args.plot, "--plot") if args.plot else None
+    out_path = Path(args.out) if args.out else None
+    if out_path is not None:
+        _ensure_parent(out_path, "--out")
+    s0 = _initial_schedule(p, args, rpm_bounds)
+    k = args.max_changes
+    t1 = (k + 1) * args.stage + k * args.ramp
+    start = time.perf_counter()
+    try:
+        res = jd.optimise_schedule(
+            p, s0, t1=t1, steps=args.steps, lr=args.lr, horizon=args.horizon, window=args.window,
+            segments=args.segments, n_starts=args.starts, key=jax.random.PRNGKey(args.seed), delta=args.delta,
+            min_stage=min(20.0, 0.5 * args.stage),
+            progress=not (args.quiet or args.json),
+        )
+    except ValueError as e:
+        raise CLIError(" ".join(str(e).split())) from None
+    best = res.best
+    stages, traj = jd.replay_strategy(p, best, t1=t1, return_trajectory=True)
+    wall = time.perf_counter() - start
+    final = res.final
+    record = {
+        "command": [PROG] + list(args.argv),
+        "jaxdrill_version": jd.__version__,
+        "preset": args.preset,
+        "changed": changes,
+        "t1": t1,
+        "initial": s0.to_dict(),
+        "best": best.to_dict(),
+        "best_index": res.best_index,
+        "objective": final["objective"],
+        "score": final["score"],
+        "terms": final["terms"],
+        "stages": stages,
+        "history": np.asarray(res.history).tolist(),
+        "settings": {k_: v for k_, v in res.settings.items() if k_ not in ("objective_kwargs", "replay_kwargs")},
+        "wall_time_s": wall,
+    }
+    files = []
+    if out_path is not None:
+        doc = dict(best.to_dict(), kind="jaxdrill.Schedule", jaxdrill_version=jd.__version__,
+                   objective=_jsonable({k_: record[k_] for k_ in ("command", "preset", "changed", "t1", "objective",
+                                                                 "score", "terms", "stages", "settings")}))
+        try:
+            out_path.write_text(json.dumps(_jsonable(doc), indent=2, ensure_ascii=False), encoding="utf-8")
+        except OSError as e:
+            raise CLIError(f"--out {out_path}: cannot write: {e.strerror or e}") from None
+        files.append(out_path)
+    if plot_path is not None:
+        _ensure_parent(plot_path, "--plot")
+        fig = jd.plot_schedule(p, best, traj, stages=stages,
+                               title=f"Optimised schedule, preset {args.preset}, exact contact")
+        _save_figure(fig, plot_path, "--plot")
+        files.append(plot_path)
+    record["files"] = [str(f) for f in files]
+    ok = all(st["result"] == 0 for st in stages)
+    if args.json:
+        print(json.dumps(_jsonable(record), indent=2, ensure_ascii=False))
+    else:
+        changed = ", ".join(f"{k_}={v:g}" if isinstance(v, float) else f"{k_}={v}" for k_, v in changes.items())
+        print(f"jaxdrill {jd.__version__}: optimise from preset {args.preset}" + (f", changed {changed}" if changed else ""))
+        print(f"  {k} changes, stages of {args.stage:g} s, ramps of {args.ramp:g} s, t1 = {t1:g} s; rpm in "
+              f"{rpm_bounds[0]:g}..{rpm_bounds[1]:g}, W_ob <= {args.wob_max / 1e3:g} kN; wall time {wall:.1f} s")
+        print(res.summary())
+        print(f"best schedule (start {res.best_index}), replayed with exact contact:")
+        print(_stage_table(stages))
+        for f in files:
+            print(f"wrote {f}")
+    return 0 if ok else 1
+
+
+register(
+    "optimise",
+    help="optimise an RPM/WOB schedule by gradient descent through the solver; validate on the exact model",
+    add_arguments=_optimise_arguments,
+    run=_run_optimise,
+    description="Starting from the preset's operating point, optimise the levels and switch times of a "
+    "schedule with at most --max-changes changes (Adam through the smooth-contact solver, several "
+    "starts batched), replay the best one with exact contact and print each stage's critical "
+    "vibrations. Exit code 1 if the replay failed.",
 )
 
 

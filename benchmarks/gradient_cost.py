@@ -1,0 +1,115 @@
+"""Benchmark: the cost of one gradient of the schedule objective against one forward
+evaluation, and (with `--norms`) the gradient norm against the differentiated horizon.
+
+After a warm-up call (compilation excluded), prints the best-of-`--repeats` wall time of
+`jd.schedule_objective` (smooth contact, Dopri5 at rtol 1e-7 by default) and of its gradient with respect to every
+schedule parameter (`jax.value_and_grad`, through diffrax's `RecursiveCheckpointAdjoint`),
+on the same horizon, and their ratio (target: at most 5); also the time of `jd.simulate` of
+the same horizon and schedule at its defaults. The objective's run starts from the default
+initial state, so forward and gradient cover the same `--horizon` seconds.
+
+`--norms`: for each horizon in `--norm-horizons`, the norm of dJ/d(levels) where the
+objective is averaged over the last 20 s of a run of `--norm-t1` s and only the last
+`horizon` seconds are differentiated (the state before comes from an undifferentiated
+warm-up): how the gradient of a chaotic run grows with the differentiated horizon.
+
+    python benchmarks/gradient_cost.py [--horizon 50] [--repeats 3] [--checkpoints N] [--norms]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import numpy as np
+
+import jaxdrill as jd
+
+
+def best_of(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def start_schedule(rpm, wob, t_switch, ramp):
+    return jd.Schedule(rpm=rpm, wob=wob, t_switch=t_switch, ramp=ramp, rpm_bounds=(10.0, 80.0))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--horizon", type=float, default=50.0, help="simulated (and differentiated) seconds")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--rpm", type=float, default=40.0, help="starting level, rev/min (default 40: bounces)")
+    ap.add_argument("--wob", type=float, default=44.76e3, help="starting level, N")
+    ap.add_argument("--checkpoints", type=int, default=None,
+                    help="RecursiveCheckpointAdjoint checkpoints (default: the step budget, no recomputation)")
+    ap.add_argument("--delta", type=float, default=1e-4, help="smooth-contact width, m")
+    ap.add_argument("--solver", default=None, help="objective's solver (default: schedule_objective's)")
+    ap.add_argument("--norms", action="store_true", help="also measure the gradient norm against the horizon")
+    ap.add_argument("--norm-t1", type=float, default=220.0)
+    ap.add_argument("--norm-horizons", default="20,50,100,200")
+    args = ap.parse_args(argv)
+
+    p = jd.presets["mitigation"]
+    h = args.horizon
+    # A schedule with both ramps inside the horizon, so every parameter has a gradient.
+    s = start_schedule([args.rpm, 50.0, 55.0], [args.wob, 70e3, 80e3], [0.2 * h, 0.5 * h], 0.1 * h)
+    prm = jd.schedule_params(s)
+    kw = dict(t1=h, horizon=h, window=0.5 * h, delta=args.delta, checkpoints=args.checkpoints)
+    if args.solver:
+        kw["solver"] = args.solver
+    fwd = jax.jit(lambda q: jd.schedule_objective(q, p, s, **kw)[0])
+    grad = jax.jit(jax.value_and_grad(lambda q: jd.schedule_objective(q, p, s, **kw)[0]))
+    t0 = time.perf_counter()
+    jax.block_until_ready(fwd(prm))
+    c_f = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    jax.block_until_ready(grad(prm))
+    c_g = time.perf_counter() - t0
+    t_f = best_of(lambda: fwd(prm), args.repeats)
+    t_g = best_of(lambda: grad(prm), args.repeats)
+    # The issue's other reading of "one forward simulation": `jd.simulate` of the same
+    # horizon and schedule at its defaults (exact contact, Tsit5 at rtol 1e-8, every 0.01 s).
+    sim = lambda: jd.simulate(p, t1=h, schedule=s).ys  # noqa: E731
+    jax.block_until_ready(sim())
+    t_s = best_of(sim, args.repeats)
+    J, g = grad(prm)
+    print(f"jaxdrill {jd.__version__}, {jax.devices()[0].platform} x{len(jax.devices())}; preset mitigation, "
+          f"schedule rpm {np.asarray(s.rpm).tolist()}, wob {np.asarray(s.wob).tolist()} N, "
+          f"t_switch {np.asarray(s.t_switch).tolist()} s, ramp {0.1 * h:g} s")
+    print(f"horizon {h:g} s, smooth contact delta {args.delta:g} m, {args.solver or 'dopri5'} rtol 1e-7 atol 1e-9, "
+          f"checkpoints {'= step budget' if args.checkpoints is None else args.checkpoints}; best of {args.repeats}")
+    print(f"  forward  (J)          {t_f:8.3f} s   (first call incl. compile {c_f:.1f} s)")
+    print(f"  gradient (J, dJ/dθ)   {t_g:8.3f} s   (first call incl. compile {c_g:.1f} s)")
+    print(f"  ratio gradient/forward {t_g / t_f:6.2f}   (target <= 5; like for like: the same objective)")
+    print(f"  jd.simulate, same horizon and schedule, defaults: {t_s:.3f} s; gradient / that = {t_g / t_s:.2f}")
+    print(f"  J = {float(J):+.5f}; dJ/d rpm = {np.asarray(g['rpm']).round(5).tolist()} per rev/min, "
+          f"dJ/d wob = {np.asarray(g['wob']).round(9).tolist()} per N, dJ/d t_switch = "
+          f"{np.asarray(g['t_switch']).round(5).tolist()} per s")
+
+    if args.norms:
+        horizons = [float(v) for v in args.norm_horizons.split(",")]
+        t1 = args.norm_t1
+        s1 = jd.Schedule(rpm=[args.rpm], wob=[args.wob], t_switch=[], rpm_bounds=(10.0, 80.0))
+        prm1 = jd.schedule_params(s1)
+        print(f"\ngradient norm vs differentiated horizon: constant {args.rpm:g} rpm, {args.wob / 1e3:g} kN, "
+              f"run of {t1:g} s, objective over the last 20 s, delta {args.delta:g} m")
+        print(f"  {'horizon s':>9s} {'J':>9s} {'|dJ/d rpm| (1/rpm)':>19s} {'|dJ/d wob| (1/kN)':>18s} {'grad s':>7s}")
+        for hz in horizons:
+            kwn = dict(t1=t1, horizon=min(hz, t1), window=20.0, delta=args.delta)
+            gf = jax.jit(jax.value_and_grad(lambda q: jd.schedule_objective(q, p, s1, **kwn)[0]))
+            jax.block_until_ready(gf(prm1))
+            t0 = time.perf_counter()
+            Jh, gh = jax.block_until_ready(gf(prm1))
+            dt = time.perf_counter() - t0
+            print(f"  {hz:9g} {float(Jh):+9.4f} {abs(float(gh['rpm'][0])):19.4g} "
+                  f"{1e3 * abs(float(gh['wob'][0])):18.4g} {dt:7.2f}")
+
+
+if __name__ == "__main__":
+    main()

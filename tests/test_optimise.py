@@ -1,0 +1,250 @@
+"""Mitigation: the schedule objective's gradient against finite differences, a small
+optimisation, replay of a saved schedule, and per-stage replay against simulate + classify.
+
+Horizons are short (10-16 s) so that the file runs in about a minute and a half; the
+objective's runs are then not yet chaotic, so finite differences are meaningful.
+"""
+
+import jax
+import numpy as np
+import pytest
+
+import jaxdrill as jd
+from jaxdrill._optimise import _project, _frozen_masks, _to_u, _from_u
+
+P = jd.presets["mitigation"]  # l_dp = 5000 m
+
+
+# --------------------------------------------------------------------------------------
+# Gradient of the objective against central finite differences
+# --------------------------------------------------------------------------------------
+
+# A start that bounces (40 rpm, 44.76 kN under the current defaults), two changes inside
+# the horizon, so every level and switch time moves the objective.
+_S = jd.Schedule(rpm=[40.0, 30.0, 50.0], wob=[44.76e3, 60e3, 70e3], t_switch=[3.0, 8.0], ramp=2.0,
+                 rpm_bounds=(10.0, 80.0))
+# Dopri8 at rtol 1e-11: the solver's error (~1e-11 |J|) divided by the FD step stays far
+# below the 1e-3 checked.
+_TIGHT = dict(solver="dopri8", rtol=1e-11, atol=1e-13)
+# FD steps: the objective is sharply nonlinear in places (the bit leaves the rock), so the
+# central-difference truncation error only falls below 1e-3 for small steps (measured:
+# d/d t_switch[0] is off by 1% at h = 1e-3 s, by 2e-6 at h = 1e-5 s).
+_H = {"rpm": 2e-5, "wob": 2e-2, "t_switch": 2e-5}  # rev/min, N, s
+
+
+def _fd_check(objective, params, names_idx, rel=1e-3):
+    grad = jax.jit(jax.grad(lambda q: objective(q)[0]))(params)
+    f = jax.jit(lambda q: objective(q)[0])
+    for name, i in names_idx:
+        h = _H[name]
+        qp = dict(params, **{name: params[name].at[i].add(h)})
+        qm = dict(params, **{name: params[name].at[i].add(-h)})
+        fd = (float(f(qp)) - float(f(qm))) / (2 * h)
+        g = float(grad[name][i])
+        assert np.isfinite(g) and g != 0.0, (name, i, g)
+        assert g == pytest.approx(fd, rel=rel), (name, i, g, fd)
+
+
+def test_objective_gradient_matches_finite_differences_every_parameter():
+    params = jd.schedule_params(_S)
+    kw = dict(t1=12.0, horizon=12.0, window=6.0, **_TIGHT)
+    J, aux = jax.jit(lambda q: jd.schedule_objective(q, P, _S, **kw))(params)
+    assert int(aux["code"]) == 0
+    assert 0.05 < float(aux["bounce"]) < 1.0  # the bit is off the rock part of the window
+    assert float(aux["violation"]) == 0.0
+    every = [(n, i) for n in ("rpm", "wob", "t_switch") for i in range(params[n].shape[0])]
+    _fd_check(lambda q: jd.schedule_objective(q, P, _S, **kw), params, every)
+
+
+def test_truncated_segments_gradient_matches_finite_differences():
+    """With warm-up (segments starting after t = 0) the gradient ignores the dependence of
+    the warm-up state on the parameters (truncation). The final level acts only after the
+    last switch (t = 8 s); with every segment starting before it the warm-up state does not
+    depend on that level, so there the truncated gradient is the full one."""
+    s = jd.Schedule(rpm=[40.0, 50.0], wob=[44.76e3, 60e3], t_switch=[8.0], ramp=2.0, rpm_bounds=(10.0, 80.0))
+    params = jd.schedule_params(s)
+    # segments [8, 16] and [6, 14]; both start from warm-up states (t > 0)
+    kw = dict(t1=16.0, horizon=8.0, window=2.0, segments=2, **_TIGHT)
+    _fd_check(lambda q: jd.schedule_objective(q, P, s, **kw), params, [("rpm", 1), ("wob", 1)])
+    # ... while the first level acts before the segments start: its gradient is truncated
+    g = jax.jit(jax.grad(lambda q: jd.schedule_objective(q, P, s, **kw)[0]))(params)
+    assert np.isfinite(float(g["rpm"][0]))
+
+
+def test_objective_arguments_are_checked():
+    params = jd.schedule_params(_S)
+    with pytest.raises(ValueError, match="horizon"):
+        jd.schedule_objective(params, P, _S, t1=10.0, horizon=20.0)
+    with pytest.raises(ValueError, match="window"):
+        jd.schedule_objective(params, P, _S, t1=10.0, horizon=5.0, window=6.0)
+    with pytest.raises(ValueError, match="segments"):
+        jd.schedule_objective(params, P, _S, t1=10.0, horizon=5.0, window=5.0, segments=3)
+    with pytest.raises(ValueError, match="bounce_measure"):
+        jd.schedule_objective(params, P, _S, t1=10.0, bounce_measure="area")
+
+
+# --------------------------------------------------------------------------------------
+# Projection onto the bounds
+# --------------------------------------------------------------------------------------
+
+
+def test_projection_lands_inside_every_limit():
+    s = jd.Schedule(rpm=[40.0, 20.0, 40.0, 60.0], wob=[44.76e3, 60e3, 88.96e3, 88.96e3], t_switch=[30.0, 70.0, 110.0],
+                    ramp=4.0, rpm_bounds=(10.0, 80.0), max_rpm_rate=6.0, max_wob_rate=8e3)
+    frozen = _frozen_masks(s, ("rpm[0]", "wob[0]"))
+    rng = np.random.default_rng(1)
+    u0 = _to_u(jd.schedule_params(s))
+    for _ in range(20):
+        u = {k: v + rng.normal(0, 5.0, v.shape) for k, v in u0.items()}
+        q = _from_u(_project(u, s, frozen, 200.0, 20.0, 50.0))
+        s2 = jd.Schedule(rpm=np.asarray(q["rpm"]), wob=np.asarray(q["wob"]), t_switch=np.asarray(q["t_switch"]),
+                         ramp=4.0, rpm_bounds=(10.0, 80.0), max_rpm_rate=6.0, max_wob_rate=8e3)  # checks
+        assert all(float(v) <= 1e-9 for v in s2.violation_dict().values())
+        assert float(q["rpm"][0]) == 40.0 and float(q["wob"][0]) == 44.76e3  # frozen
+        ts = np.asarray(q["t_switch"])
+        assert ts[0] >= 20.0 and np.all(np.diff(ts) >= 24.0 - 1e-9) and ts[-1] + 4.0 <= 150.0 + 1e-9
+
+
+# --------------------------------------------------------------------------------------
+# A small optimisation, and replaying its saved result
+# --------------------------------------------------------------------------------------
+
+_S0 = jd.Schedule(rpm=[40.0, 40.0], wob=[44.76e3, 44.76e3], t_switch=[2.0], ramp=2.0, rpm_bounds=(10.0, 80.0))
+
+
+@pytest.fixture(scope="module")
+def small_run():
+    # Deterministic short objective (no warm-up: horizon = t1), widths wide enough that a
+    # small learning rate descends steadily.
+    return jd.optimise_schedule(
+        P, _S0, t1=10.0, steps=6, lr=0.02, horizon=10.0, window=5.0, segments=1, n_starts=3,
+        weights=jd.ObjectiveWeights(bounce_width=1e-3), delta=3e-4, min_stage=1.0,
+        perturb={"rpm": 5.0, "wob": 5e3, "t_switch": 5.0},
+    )
+
+
+def test_small_optimisation_lowers_objective_and_keeps_bounds(small_run):
+    res = small_run
+    h = res.history
+    assert h.shape == (7, 3) and np.all(np.isfinite(h))
+    mean = h.mean(axis=1)
+    assert mean[-1] < mean[0] - 0.05, mean
+    assert np.all(np.diff(mean) < 5e-3), mean  # monotone on average over the starts
+    assert res.grad_norm.shape == (6, 3) and np.all(np.isfinite(res.grad_norm))
+    for s in res.schedules + res.initial:
+        assert all(float(v) <= 1e-9 for v in s.violation_dict().values())
+        assert float(s.rpm[0]) == 40.0 and float(s.wob[0]) == 44.76e3  # the start is frozen
+        assert 10.0 <= float(np.min(s.rpm)) and float(np.max(s.rpm)) <= 80.0
+        assert float(np.max(s.wob)) <= 88.96e3
+    assert res.best is res.schedules[res.best_index]
+    assert res.final is res.evaluations[res.best_index]
+    assert res.final["score"] == min(e["score"] for e in res.evaluations)
+    assert res.final["code"] == 0 and res.final["final_stage"]["result"] == 0
+    assert "start" in res.summary()
+
+
+def test_replaying_a_saved_schedule_reproduces_the_final_evaluation(small_run, tmp_path):
+    res = small_run
+    path = tmp_path / "schedule.json"
+    res.best.save(path)
+    loaded = jd.Schedule.load(path)
+    np.testing.assert_array_equal(np.asarray(loaded.rpm), np.asarray(res.best.rpm))
+    ev = jd.evaluate_schedule(P, loaded, **res.evaluate_kwargs)
+    assert ev["objective"] == pytest.approx(res.final["objective"], rel=1e-12, abs=1e-15)
+    for k, v in res.final["final_stage"].items():
+        if isinstance(v, float) and np.isfinite(v):
+            assert ev["final_stage"][k] == pytest.approx(v, rel=1e-12, abs=1e-15), k
+        else:
+            assert ev["final_stage"][k] == v, k
+    assert ev["score"] == pytest.approx(res.final["score"], rel=1e-12)
+
+
+def test_optimise_arguments_are_checked():
+    with pytest.raises(ValueError, match="t1"):
+        jd.optimise_schedule(P, _S0, t1=3.0)
+    ok = dict(t1=10.0, horizon=10.0, window=5.0, segments=1, min_stage=1.0)
+    with pytest.raises(ValueError, match="freeze"):
+        jd.optimise_schedule(P, _S0, freeze=("speed",), **ok)
+    with pytest.raises(ValueError, match="steps"):
+        jd.optimise_schedule(P, _S0, steps=-1, **ok)
+    with pytest.raises(ValueError, match="min_stage"):
+        jd.optimise_schedule(P, _S0, t1=10.0, horizon=10.0, window=5.0, min_stage=20.0)
+    with pytest.raises(TypeError, match="schedule0"):
+        jd.optimise_schedule(P, {"rpm": [40.0]}, t1=10.0)
+
+
+# --------------------------------------------------------------------------------------
+# The paper's strategies and their per-stage replay
+# --------------------------------------------------------------------------------------
+
+
+def test_paper_strategies_have_the_papers_levels():
+    a = jd.paper_strategy_rpm()
+    b = jd.paper_strategy_rpm_wob()
+    np.testing.assert_array_equal(np.asarray(a.rpm), [45.0, 20.0, 40.0])
+    np.testing.assert_array_equal(np.asarray(a.wob), [66.72e3] * 3)
+    np.testing.assert_array_equal(np.asarray(b.rpm), [45.0, 20.0, 40.0])
+    np.testing.assert_array_equal(np.asarray(b.wob), [66.72e3, 88.96e3, 88.96e3])
+    np.testing.assert_array_equal(np.asarray(a.t_switch), [150.0, 310.0])  # 150 s stages, 10 s ramps
+    for s in (a, b):
+        assert all(float(v) == 0.0 for v in s.violation_dict().values())  # rates within limits
+    with pytest.raises(ValueError, match="max_rpm_rate"):
+        jd.paper_strategy_rpm(ramp=1.0)  # 25 rpm in 1 s
+    with pytest.raises(ValueError, match="stage"):
+        jd.paper_strategy_rpm(stage=[10.0, -1.0, 10.0])
+
+
+def test_replay_strategy_matches_simulate_and_classify():
+    s = jd.paper_strategy_rpm_wob(rpm0=40.0, wob0=44.76e3, stage=8.0, ramp=5.0)  # 8.84 kN/s
+    t1 = 8.0 * 3 + 2 * 5.0
+    stages, tr = jd.replay_strategy(P, s, t1=t1, return_trajectory=True)
+    assert [st["stage"] for st in stages] == [0, 1, 2]
+    assert [(st["t_start"], st["t_end"]) for st in stages] == [(0.0, 8.0), (13.0, 21.0), (26.0, 34.0)]
+    assert stages[2]["window"] == (30.0, 34.0)  # the last half of the stage
+    assert [round(st["rpm"], 9) for st in stages] == [40.0, 20.0, 40.0]
+    assert [round(st["wob"], 6) for st in stages] == [44.76e3, 88.96e3, 88.96e3]
+    assert stages[2]["max_wob"] == pytest.approx(88.96e3)
+    # the final stage: exactly jd.classify of jd.simulate over its window
+    direct = jd.simulate(P, t1=t1, ts=np.asarray(tr.t), schedule=s)
+    np.testing.assert_array_equal(np.asarray(direct.ys), np.asarray(tr.ys))
+    reg = jd.classify(direct, P, t_transient=30.0)
+    for k in ("off_rock_fraction", "stuck_fraction", "stick_slip_severity", "wall_contact_fraction", "whirl_ratio",
+              "mean_rop", "mean_rop_on_rock", "max_r"):
+        assert stages[2][k] == float(reg.metrics[k]), k
+    assert stages[2]["bit_bounce"] == bool(reg.bit_bounce) and stages[2]["whirl"] == bool(reg.whirl)
+    # the first stage: a run that stops at its end, classified over its last half
+    ts0 = np.asarray(tr.t)[np.asarray(tr.t) <= 8.0 + 1e-9]
+    first = jd.simulate(P, t1=8.0, ts=ts0, schedule=s)
+    reg0 = jd.classify(first, P, t_transient=4.0)
+    assert stages[0]["off_rock_fraction"] == pytest.approx(float(reg0.metrics["off_rock_fraction"]), abs=0.01)
+    assert stages[0]["mean_rop"] == pytest.approx(float(reg0.metrics["mean_rop"]), rel=1e-9)
+    assert stages[0]["stick_slip_severity"] == pytest.approx(float(reg0.metrics["stick_slip_severity"]), rel=1e-3)
+    # settle: classify from t_start + settle
+    st2 = jd.replay_strategy(P, s, t1=t1, settle=1.0)
+    assert st2[2]["window"] == (27.0, 34.0)
+    with pytest.raises(ValueError, match="t1"):
+        jd.replay_strategy(P, s, t1=20.0)
+
+
+# --------------------------------------------------------------------------------------
+# Command line: optimise, then replay with simulate --schedule
+# --------------------------------------------------------------------------------------
+
+
+def test_cli_optimise_then_simulate_schedule(tmp_path, capsys):
+    from jaxdrill.cli import main
+
+    out, fig = tmp_path / "schedule.json", tmp_path / "schedule.png"
+    rc = main(["optimise", "--preset", "mitigation", "--max-changes", "1", "--stage", "12", "--ramp", "4",
+               "--steps", "1", "--starts", "1", "--segments", "2", "--out", str(out), "--plot", str(fig), "--json"])
+    rec = __import__("json").loads(capsys.readouterr().out)
+    assert rc == 0 and out.exists() and fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    s = jd.Schedule.load(out)  # the file is a Schedule (with the run's record under "objective")
+    assert s.t_switch.shape == (1,) and rec["t1"] == 28.0 and len(rec["stages"]) == 2
+    rc = main(["simulate", "--schedule", str(out), "--json"])  # preset and t1 from the file
+    rep = __import__("json").loads(capsys.readouterr().out)
+    assert rc == 0 and rep["preset"] == "mitigation" and rep["t1"] == 28.0
+    assert rep["stages"][-1]["off_rock_fraction"] == rec["stages"][-1]["off_rock_fraction"]
+    assert rep["stages"][-1]["mean_rop"] == rec["stages"][-1]["mean_rop"]
+    assert main(["optimise", "--max-changes", "4"]) == 2
+    assert main(["simulate", "--schedule", str(tmp_path / "missing.json")]) == 2
