@@ -241,3 +241,19 @@ class Timer:
 
     def report(self, script: str):
         print(f"\n[{script}] total {time.perf_counter() - self.t0:.1f} s")
+
+
+def length_figure(doc, argv, name, wob, wob_text, figs):
+    """The reset-vs-previous length sweep figure shared by Figs. 5-6 and 7-8: `wob` in N,
+    `wob_text` its label, `figs` the paper's two figure numbers."""
+    timer = Timer()
+    args = parse_args(doc, small=Resolution(100, 200.0, 100.0), full=Resolution(397, 400.0, 200.0), argv=argv)
+    reset, previous = length_pair(args, name, table3(wob=wob))
+    fig = plots_module().bifurcation_panels(
+        [reset, previous], variables=("z", "phi_dot", "r"),
+        labels=[f"Fig. {figs[0]}: reset initial conditions", f"Fig. {figs[1]}: previous initial conditions"],
+        title=f"Drill-string length sweep, $W_{{ob}}$ = {wob_text}, 30 rpm, $D_w$ = 15 in, $e_o$ = 0.5 in; "
+              f"{window_text(args)}",
+    )
+    save_figure(args, fig, name)
+    timer.report(name)

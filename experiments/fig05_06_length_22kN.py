@@ -26,19 +26,7 @@ NAME = "fig05_06_length_22kN"
 
 
 def main(argv=None):
-    timer = C.Timer()
-    args = C.parse_args(__doc__, small=C.Resolution(100, 200.0, 100.0), full=C.Resolution(397, 400.0, 200.0),
-                        argv=argv)
-    p = C.table3(wob=C.WOB_LOW)
-    reset, previous = C.length_pair(args, NAME, p)
-    plots = C.plots_module()
-    fig = plots.bifurcation_panels(
-        [reset, previous], variables=("z", "phi_dot", "r"),
-        labels=["Fig. 5: reset initial conditions", "Fig. 6: previous initial conditions"],
-        title=f"Drill-string length sweep, $W_{{ob}}$ = 22.24 kN, 30 rpm, $D_w$ = 15 in, $e_o$ = 0.5 in; {C.window_text(args)}",
-    )
-    C.save_figure(args, fig, NAME)
-    timer.report(NAME)
+    C.length_figure(__doc__, argv, NAME, C.WOB_LOW, "22.24 kN", (5, 6))
 
 
 if __name__ == "__main__":

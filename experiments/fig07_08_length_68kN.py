@@ -22,19 +22,7 @@ NAME = "fig07_08_length_68kN"
 
 
 def main(argv=None):
-    timer = C.Timer()
-    args = C.parse_args(__doc__, small=C.Resolution(100, 200.0, 100.0), full=C.Resolution(397, 400.0, 200.0),
-                        argv=argv)
-    p = C.table3(wob=C.WOB_HIGH_LENGTH)
-    reset, previous = C.length_pair(args, NAME, p)
-    plots = C.plots_module()
-    fig = plots.bifurcation_panels(
-        [reset, previous], variables=("z", "phi_dot", "r"),
-        labels=["Fig. 7: reset initial conditions", "Fig. 8: previous initial conditions"],
-        title=f"Drill-string length sweep, $W_{{ob}}$ = 67.72 kN, 30 rpm, $D_w$ = 15 in, $e_o$ = 0.5 in; {C.window_text(args)}",
-    )
-    C.save_figure(args, fig, NAME)
-    timer.report(NAME)
+    C.length_figure(__doc__, argv, NAME, C.WOB_HIGH_LENGTH, "67.72 kN", (7, 8))
 
 
 if __name__ == "__main__":
