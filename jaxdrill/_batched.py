@@ -21,12 +21,12 @@ import jax.numpy as jnp
 import numpy as np
 from diffrax._solver.tsit5 import _Tsit5Interpolation, _tsit5_tableau
 
-from ._classify import classify_window
+from ._classify import classify_window, flat_summary
 from ._inputs import ConstantInput
 from ._params import DrillString, derive
 from ._simulate import MAX_STEPS, NONFINITE, SOLVER_FAILED, SUCCESS, INVALID_PARAMS, _safe_inputs, _safe_params
 from ._simulate import trajectory_from_arrays
-from ._vector_field import DrillStringField, initial_state
+from ._vector_field import DrillStringField
 
 __all__ = ["refill_solve"]
 
@@ -49,7 +49,7 @@ def _where(mask, a, b):
     return jax.tree_util.tree_map(sel, a, b)
 
 
-def refill_solve(p_all: DrillString, y0_all, cfg, lanes: int, _debug: bool = False):
+def refill_solve(p_all: DrillString, y0_all, cfg, lanes: int):
     """Solve every point of the batched `p_all` (leaves of shape (N,)) from `y0_all`
     (N, 9) with `lanes` lanes and lane refill; return the per-point summary dict of
     `jaxdrill._sweep._point` (arrays with leading axis N). Traceable (jit, shard_map)."""
@@ -62,17 +62,22 @@ def refill_solve(p_all: DrillString, y0_all, cfg, lanes: int, _debug: bool = Fal
 
     p_all, valid_all = _safe_params(p_all)
 
-    def make_field(p):
-        inputs, valid = _safe_inputs(ConstantInput.from_params(p), p, p.is_valid())
+    def make_field(p, valid):
+        # An invalid point (already replaced by defaults) is frozen, as in `solve_arrays`.
+        inputs, valid = _safe_inputs(ConstantInput.from_params(p), p, valid)
         return DrillStringField(p=p, coeffs=derive(p), inputs=inputs, delta=jnp.asarray(cfg.delta),
                                 contact=cfg.contact, active=valid)
 
-    fields_all = jax.vmap(make_field)(p_all)
+    fields_all = jax.vmap(make_field)(p_all, valid_all)
 
     # States are kept as (9, lanes) ("structure of arrays"): the vector field then works
     # on contiguous rows, which vectorises far better on the CPU than vmap's (lanes, 9).
     def rhs(field, t, y):
         return field(t, y)
+
+    def classify_lane(p, ys, code):
+        tr = trajectory_from_arrays(p, ts, ys, code, {}, ConstantInput.from_params(p), cfg.contact, cfg.delta)
+        return flat_summary(classify_window(tr, p, cfg.t_transient, cfg.stick_tol, cfg.n_peaks))
 
     def scaled_norm(err, y_a, y_b):
         sc = cfg.atol + cfg.rtol * jnp.maximum(jnp.abs(y_a), jnp.abs(y_b))
@@ -191,17 +196,7 @@ def refill_solve(p_all: DrillString, y0_all, cfg, lanes: int, _debug: bool = Fal
         codes = jnp.where(jnp.all(jnp.isfinite(bufs), axis=(1, 2)) | (codes != SUCCESS), codes, NONFINITE)
         codes = jnp.where(valid_all[jnp.clip(pid, 0, n - 1)], codes, INVALID_PARAMS)
 
-        def one(p, ys, code):
-            inputs = ConstantInput.from_params(p)
-            tr = trajectory_from_arrays(p, ts, ys, code, {}, inputs, cfg.contact, cfg.delta)
-            reg = classify_window(tr, p, cfg.t_transient, cfg.stick_tol, cfg.n_peaks)
-            return reg
-
-        reg = jax.vmap(one)(p_sel, bufs, codes)
-        vals = {f"flag__{k}": getattr(reg, k) for k in ("bit_bounce", "stick_slip", "whirl", "backward_whirl")}
-        vals.update({f"metric__{k}": v for k, v in reg.metrics.items()})
-        vals.update({f"peaks__{k}": v for k, v in reg.peaks.items()})
-        vals.update({f"peakcount__{k}": v for k, v in reg.peak_counts.items()})
+        vals = jax.vmap(classify_lane)(p_sel, bufs, codes)
         vals["result"] = codes
         vals["num_steps"] = state["nst"][sel_c]
         vals["y_final"] = state["y"][:, sel_c].T
@@ -212,16 +207,13 @@ def refill_solve(p_all: DrillString, y0_all, cfg, lanes: int, _debug: bool = Fal
 
     # Output buffers, shaped by one abstract evaluation of the summary.
     def out_template():
-        def one(p, ys):
-            inputs = ConstantInput.from_params(p)
-            tr = trajectory_from_arrays(p, ts, ys, jnp.asarray(0), {}, inputs, cfg.contact, cfg.delta)
-            return classify_window(tr, p, cfg.t_transient, cfg.stick_tol, cfg.n_peaks)
+        shapes = jax.eval_shape(classify_lane, _take(p_all, 0), jnp.zeros((n_save, 9)), jnp.asarray(0))
 
-        reg = jax.eval_shape(one, _take(p_all, 0), jnp.zeros((n_save, 9)))
-        o = {f"flag__{k}": jnp.zeros((n,), bool) for k in ("bit_bounce", "stick_slip", "whirl", "backward_whirl")}
-        o.update({f"metric__{k}": jnp.full((n,), jnp.nan) for k in reg.metrics})
-        o.update({f"peaks__{k}": jnp.full((n,) + v.shape, jnp.nan) for k, v in reg.peaks.items()})
-        o.update({f"peakcount__{k}": jnp.zeros((n,), v.dtype) for k, v in reg.peak_counts.items()})
+        def empty(sd):  # flags False, counts 0, metrics and peaks NaN
+            fill = False if sd.dtype == bool else (0 if jnp.issubdtype(sd.dtype, jnp.integer) else jnp.nan)
+            return jnp.full((n,) + sd.shape, fill, sd.dtype)
+
+        o = {k: empty(sd) for k, sd in shapes.items()}
         o["result"] = jnp.full((n,), SOLVER_FAILED, jnp.int32)
         o["num_steps"] = jnp.zeros((n,), jnp.int32)
         o["y_final"] = jnp.full((n, 9), jnp.nan)
@@ -259,11 +251,5 @@ def refill_solve(p_all: DrillString, y0_all, cfg, lanes: int, _debug: bool = Fal
 
     state, out, executed = jax.lax.while_loop(outer_cond, outer_body, (state, out, executed))
     out["lane_steps_executed"] = jnp.full((n,), executed / n)
-    if _debug:  # the lanes' last save buffers (tests of the dense output)
-        return out, state["buf"]
     return out
 
-
-def default_y0(p_all):
-    """Default initial states (MODEL.md section 5) of a batch of parameters."""
-    return jax.vmap(lambda p: initial_state(p))(p_all)

@@ -100,6 +100,16 @@ class Regime(eqx.Module):
         return out
 
 
+def flat_summary(reg: Regime) -> dict:
+    """The flags, metrics, peaks and peak counts of `reg` as one flat dict with prefixed
+    keys (`flag__`, `metric__`, `peaks__`, `peakcount__`): the per-point record of sweeps."""
+    out = {f"flag__{k}": getattr(reg, k) for k in ("bit_bounce", "stick_slip", "whirl", "backward_whirl")}
+    out.update({f"metric__{k}": v for k, v in reg.metrics.items()})
+    out.update({f"peaks__{k}": v for k, v in reg.peaks.items()})
+    out.update({f"peakcount__{k}": v for k, v in reg.peak_counts.items()})
+    return out
+
+
 def _masked_mean(v, w):
     n = jnp.sum(w, axis=-1)
     return jnp.sum(jnp.where(w, v, 0.0), axis=-1) / jnp.maximum(n, 1)

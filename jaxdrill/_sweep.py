@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
-from ._classify import PEAK_VARIABLES, METRIC_INFO, classify_window
+from ._classify import PEAK_VARIABLES, METRIC_INFO, classify_window, flat_summary
 from ._inputs import ConstantInput
 from ._params import PARAMETER_INFO, DrillString
 from ._progress import Progress
@@ -293,10 +293,7 @@ def _point(p: DrillString, y0, cfg: _Config) -> dict:
     )
     tr = trajectory_from_arrays(p, ts, ys, code, stats, inputs, cfg.contact, cfg.delta)
     reg = classify_window(tr, p, cfg.t_transient, cfg.stick_tol, cfg.n_peaks)
-    out = {f"flag__{k}": getattr(reg, k) for k in FLAG_NAMES}
-    out.update({f"metric__{k}": v for k, v in reg.metrics.items()})
-    out.update({f"peaks__{k}": v for k, v in reg.peaks.items()})
-    out.update({f"peakcount__{k}": v for k, v in reg.peak_counts.items()})
+    out = flat_summary(reg)
     out["result"] = code
     out["num_steps"] = stats["num_steps"]
     out["y_final"] = ys[-1]
