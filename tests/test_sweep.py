@@ -716,6 +716,8 @@ def test_invalid_combination_is_reported_not_raised():
     assert np.all(res.result[~bad] == 0), res.result
     assert res.regime_code()[2, 1] == -1
     assert all(np.isnan(v[2, 1]) for v in res.metrics.values())
+    # The invalid point is frozen, not integrated with substitute values: few steps.
+    assert res.num_steps[2, 1] < 0.5 * res.num_steps[~bad].min(), res.num_steps
     tr, reg = single(P.replace(d_well=0.30, d_co_out=0.28))
     # It bounces, and the default engine is the refill one: solver-accuracy comparison.
     assert_point_close(res, (1, 1), tr, reg, rtol=1e-4, steps_frac=0.25, what="valid neighbour of an invalid point")
