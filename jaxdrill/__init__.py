@@ -47,5 +47,7 @@ from ._optimise import evaluate_schedule as evaluate_schedule
 from ._optimise import optimise_schedule as optimise_schedule
 from ._optimise import OptimiseResult as OptimiseResult
 from ._optimise import plot_schedule as plot_schedule
+from ._sensitivity import sensitivities as sensitivities
+from ._sensitivity import Sensitivities as Sensitivities
 
 __version__ = "0.1.0"

@@ -312,6 +312,29 @@ class ObjectiveWeights(eqx.Module):
     whirl_width: float = 1e-3
 
 
+def smooth_terms(ys, omega, p: DrillString, w: ObjectiveWeights, bounce_measure: str = "indicator"):
+    """Pointwise smooth bit-bounce, stick-slip and whirl measures of saved states.
+
+    `ys` (..., 9) states, `omega` (...) table speed in rad/s at the same times. Returns
+    `(bounce, stick, whirl)`, each of shape `ys.shape[:-1]` (see `schedule_objective`
+    for their definitions and `ObjectiveWeights` for the widths); their means over a
+    window are the differentiable counterparts of `classify`'s time fractions.
+    """
+    z, phi, phid = ys[..., 4], ys[..., 6], ys[..., 7]
+    p_b = z - p.s_o * jnp.sin(p.n_b * phi)
+    if bounce_measure == "indicator":
+        bounce = jax.nn.sigmoid(-p_b / w.bounce_width)
+    else:
+        bounce = w.bounce_width * jax.nn.softplus(-p_b / w.bounce_width) / p.s_o
+    # Where Ω = 0 the ratio is undefined; the `where` keeps both branches finite.
+    rel = phid / jnp.where(omega > 0, omega, 1.0)
+    stick = w.stick_width * jax.nn.softplus((w.stick_tol - rel) / w.stick_width)
+    c_w = (p.d_well - p.d_co_out) / 2
+    r = safe_norm(ys[..., 0], ys[..., 1])
+    whirl = w.whirl_width * jax.nn.softplus((r - c_w) / w.whirl_width) / p.e_o
+    return bounce, stick, whirl
+
+
 class _Shifted(AbstractInput):
     """`inner(t + offset)`: a schedule seen from a solve that starts at t = offset."""
 
@@ -533,17 +556,7 @@ def schedule_objective(
     ts = starts[:, None] + ts_local[None, :]  # (n_seg, n)
 
     omega, wob = jax.vmap(jax.vmap(s))(ts)
-    z, phi, phid = ys[..., 4], ys[..., 6], ys[..., 7]
-    p_b = z - p.s_o * jnp.sin(p.n_b * phi)
-    if bounce_measure == "indicator":
-        bounce = jax.nn.sigmoid(-p_b / w.bounce_width)
-    else:
-        bounce = w.bounce_width * jax.nn.softplus(-p_b / w.bounce_width) / p.s_o
-    rel = phid / jnp.where(omega > 0, omega, 1.0)
-    stick = w.stick_width * jax.nn.softplus((w.stick_tol - rel) / w.stick_width)
-    c_w = (p.d_well - p.d_co_out) / 2
-    r = safe_norm(ys[..., 0], ys[..., 1])
-    whirl = w.whirl_width * jax.nn.softplus((r - c_w) / w.whirl_width) / p.e_o
+    bounce, stick, whirl = smooth_terms(ys, omega, p, w, bounce_measure)
     rop = rate_of_penetration(p.c1, p.c2, wob, omega)
     if rop_ref is None:
         om0, w0 = template(jnp.asarray(0.0))

@@ -1,0 +1,39 @@
+"""Every notebook in `notebooks/` runs top to bottom at the small size.
+
+Each notebook reads `JAXDRILL_NB_SIZE` ("small", the default, or "full") and
+`JAXDRILL_NB_OUT` (where it writes figures and results) in its first code cell; CI runs
+them small, writing into a temporary folder. A notebook that raises fails here with the
+cell's error.
+"""
+
+import pathlib
+import sys
+
+import pytest
+
+nbformat = pytest.importorskip("nbformat")
+nbclient = pytest.importorskip("nbclient")
+
+NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+
+
+def test_there_are_notebooks():
+    assert len(NOTEBOOKS) >= 6, [n.name for n in NOTEBOOKS]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[n.stem for n in NOTEBOOKS])
+def test_notebook_runs(path, tmp_path, monkeypatch):
+    nb = nbformat.read(path, as_version=4)
+    # Committed notebooks carry no outputs: what they show comes from running them.
+    stored = [i for i, c in enumerate(nb.cells) if c.cell_type == "code" and c.get("outputs")]
+    assert not stored, f"{path.name}: cells {stored} have stored outputs (clear them before committing)"
+    monkeypatch.setenv("JAXDRILL_NB_SIZE", "small")
+    monkeypatch.setenv("JAXDRILL_NB_OUT", str(tmp_path))
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    # The kernel must run this interpreter (the environment with jaxdrill installed), not
+    # some other "python3" kernel found on the machine: checked by a cell put first.
+    guard = nbformat.v4.new_code_cell(f"import sys\nassert sys.prefix == {sys.prefix!r}, sys.prefix")
+    nb.cells.insert(0, guard)
+    client = nbclient.NotebookClient(nb, timeout=900, kernel_name="python3",
+                                     resources={"metadata": {"path": str(tmp_path)}})
+    client.execute()  # raises CellExecutionError, with the cell and traceback, on failure
