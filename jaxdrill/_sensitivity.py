@@ -142,7 +142,9 @@ def sensitivities(
         raise ValueError(f"`y0` must be 9 finite numbers (x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt), got {y0}.")
     n = int(round(window / save_dt)) + 1
     ts = jnp.linspace(t1 - window, t1, n)
-    theta = {f: jnp.asarray(getattr(p, f), float) for f in fields}
+    # Reverse mode costs the same for one field or all of them, so the compiled function
+    # always differentiates every field (one compilation serves any `fields`).
+    theta = {f: jnp.asarray(getattr(p, f), float) for f in known}
     measures, code = _measures_and_code(theta, p, y0a, ts, t1, delta, weights, solver, rtol, atol, max_steps)
     code = int(code)
     if code != SUCCESS:

@@ -1,0 +1,68 @@
+"""`jd.sensitivities`: reverse-mode gradients against central finite differences of the
+same measures, and argument errors."""
+
+import numpy as np
+import pytest
+
+import jaxdrill as jd
+
+_FIELDS = ("wob", "rpm", "tau", "l_dp")
+_KW = dict(t1=3.0, window=1.5, solver="dopri8", rtol=1e-11, atol=1e-13, save_dt=0.01)
+
+
+@pytest.fixture(scope="module")
+def point():
+    # bounce_whirl leaves the rock within the first second: bounce > 0 with a gradient.
+    return jd.presets["bounce_whirl"].replace(eps=100.0, tau=10.0)
+
+
+@pytest.fixture(scope="module")
+def sens(point):
+    return jd.sensitivities(point, fields=_FIELDS, **_KW)
+
+
+def _fd(point, field, h):
+    v = float(getattr(point, field))
+    # the same fields as `sens`, so one compiled function serves every call
+    hi = jd.sensitivities(point.replace(**{field: v + h}), fields=_FIELDS, **_KW).values
+    lo = jd.sensitivities(point.replace(**{field: v - h}), fields=_FIELDS, **_KW).values
+    return {m: (hi[m] - lo[m]) / (2 * h) for m in hi}
+
+
+@pytest.mark.parametrize("field,h", [("wob", 5.0), ("rpm", 1e-3), ("tau", 1e-3), ("l_dp", 0.05)])
+def test_gradient_matches_central_differences(point, sens, field, h):
+    assert 0.0 < sens.values["bounce"] < 1.0
+    fd = _fd(point, field, h)
+    for m in ("bounce",):
+        g = sens.gradient[m][field]
+        assert g != 0.0
+        assert g == pytest.approx(fd[m], rel=1e-4, abs=1e-12), (m, field, g, fd[m])
+
+
+def test_scaled_and_ranking(sens, point):
+    for f in sens.fields:
+        assert sens.scaled["bounce"][f] == pytest.approx(float(getattr(point, f)) * sens.gradient["bounce"][f])
+    ranked = sens.ranked("bounce")
+    mags = [abs(v) for _, v in ranked]
+    assert mags == sorted(mags, reverse=True) and len(ranked) == len(_FIELDS)
+    assert "bounce" in sens.table("bounce")
+
+
+def test_every_field_by_default():
+    s = jd.sensitivities(jd.presets["normal"], **_KW)  # same settings: no new compilation
+    assert set(s.fields) == set(jd.DrillString().to_dict()) - {"lateral_stiffness"}
+    assert all(np.isfinite(v) for m in s.gradient for v in s.gradient[m].values())
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(t1=-1.0), "t1"), (dict(t1=2.0, window=3.0), "window"), (dict(fields=("nope",)), "fields"),
+    (dict(y0=[0.0] * 3), "y0"), (dict(save_dt=0.0), "save_dt"),
+])
+def test_bad_arguments(kw, match):
+    with pytest.raises(ValueError, match=match):
+        jd.sensitivities(jd.presets["normal"], **kw)
+
+
+def test_batched_point_refused():
+    with pytest.raises(ValueError, match="single operating point"):
+        jd.sensitivities(jd.DrillString(rpm=np.array([20.0, 30.0])))
