@@ -103,7 +103,9 @@ class Schedule(AbstractInput):
 
     def violation_dict(self) -> dict:
         """Each constraint's violation (0 where it holds), as JAX scalars."""
-        relu = lambda x: jnp.sum(jnp.maximum(x, 0.0))  # noqa: E731
+        # `where`, not `maximum`: JAX gives max(x, 0) the gradient 1/2 at x = 0, which would
+        # push a level that sits exactly on its bound (where projection puts it) inwards.
+        relu = lambda x: jnp.sum(jnp.where(x > 0, x, 0.0))  # noqa: E731
         lo, hi = self.rpm_bounds
         wlo, whi = self.wob_bounds
         d_rpm = jnp.abs(jnp.diff(self.rpm))

@@ -75,6 +75,19 @@ def test_violations_are_traced_numbers():
     assert float(vb["rpm_bounds"]) == pytest.approx(100.0)
 
 
+def test_violation_gradient_is_zero_on_a_bound_and_one_outside():
+    # A level exactly on its bound (where the optimiser's projection puts it) must not be
+    # pushed inwards: the bound's violation has gradient 0 there, 1 per rev/min beyond it.
+    def v(r):
+        sched = jd.Schedule(rpm=r, wob=[6e4, 6e4], t_switch=[10.0], ramp=5.0, rpm_bounds=(10.0, 80.0))
+        return sched.violation_dict()["rpm_bounds"]
+
+    g_on = jax.grad(v)(jnp.array([80.0, 10.0]))
+    g_out = jax.grad(v)(jnp.array([80.5, 9.0]))
+    assert np.asarray(g_on).tolist() == [0.0, 0.0]
+    assert np.asarray(g_out).tolist() == [1.0, -1.0]
+
+
 def test_gradient_wrt_levels_and_switch_times_matches_finite_differences():
     def om(params, t):
         r, ts = params
