@@ -30,6 +30,10 @@ from ._simulate import DEFAULT_DELTA, RESULT_MESSAGES, SUCCESS, solve_arrays
 __all__ = ["sensitivities", "Sensitivities"]
 
 MEASURES = ("bounce", "stick_slip", "whirl")
+# n_b (the number of bit lobes) is a count: its derivative exists in the model's formulas
+# but grows with the accumulated bit angle (∂ sin(n_b φ)/∂n_b = φ cos(n_b φ)) and would top
+# every ranking without meaning. It can still be asked for by name.
+DEFAULT_FIELDS = tuple(f for f in PARAMETER_INFO if f != "n_b")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,7 +116,9 @@ def sensitivities(
     - `t1` (s, default 20): the run, from the initial state (which depends on the fields
       too: MODEL.md section 5, so its dependence is part of the derivative unless `y0` is
       given). `window` (s, default `t1/2`): the measured last part of the run.
-    - `fields`: names to differentiate (default every numeric field of MODEL.md section 4).
+    - `fields`: names to differentiate (default every numeric field of MODEL.md section 4
+      except the lobe count `n_b`, whose derivative grows with the bit angle; name it to
+      include it).
     - `delta` (m): smooth-contact width; `weights`: the widths of the measures
       (`ObjectiveWeights`; only the widths and `stick_tol` are used here).
     - `save_dt`, `solver`, `rtol`, `atol`, `max_steps`: the solve.
@@ -133,7 +139,7 @@ def sensitivities(
     if not (np.isfinite(save_dt) and 0 < save_dt <= window):
         raise ValueError(f"`save_dt` must be in (0, window={window:g}] s, got {save_dt!r}.")
     known = tuple(PARAMETER_INFO)
-    fields = known if fields is None else tuple(fields)
+    fields = DEFAULT_FIELDS if fields is None else tuple(fields)
     bad = [f for f in fields if f not in known]
     if bad or not fields:
         raise ValueError(f"`fields` must be names among {list(known)}, got {list(fields)}.")
@@ -145,11 +151,13 @@ def sensitivities(
     # Reverse mode costs the same for one field or all of them, so the compiled function
     # always differentiates every field (one compilation serves any `fields`).
     theta = {f: jnp.asarray(getattr(p, f), float) for f in known}
-    measures, code = _measures_and_code(theta, p, y0a, ts, t1, delta, weights, solver, rtol, atol, max_steps)
+    # One compiled function gives the values (as aux) and the Jacobian; t1 and delta are
+    # traced, so a new horizon or width does not recompile.
+    jac, (measures, code) = _jacobian(theta, p, y0a, ts, jnp.asarray(t1), jnp.asarray(float(delta)), weights,
+                                      solver, rtol, atol, max_steps)
     code = int(code)
     if code != SUCCESS:
         raise RuntimeError(f"sensitivities: the solve failed: {RESULT_MESSAGES.get(code, code)} (code {code}).")
-    jac = _jacobian(theta, p, y0a, ts, t1, delta, weights, solver, rtol, atol, max_steps)
     values = {m: float(measures[m]) for m in MEASURES}
     gradient = {m: {f: float(jac[m][f]) for f in fields} for m in MEASURES}
     scaled = {m: {f: float(theta[f]) * gradient[m][f] for f in fields} for m in MEASURES}
@@ -171,10 +179,9 @@ def _measures(theta, p, y0, ts, t1, delta, w, solver, rtol, atol, max_steps):
 
 
 @eqx.filter_jit
-def _measures_and_code(theta, p, y0, ts, t1, delta, w, solver, rtol, atol, max_steps):
-    return _measures(theta, p, y0, ts, t1, delta, w, solver, rtol, atol, max_steps)
-
-
-@eqx.filter_jit
 def _jacobian(theta, p, y0, ts, t1, delta, w, solver, rtol, atol, max_steps):
-    return jax.jacrev(lambda th: _measures(th, p, y0, ts, t1, delta, w, solver, rtol, atol, max_steps)[0])(theta)
+    def f(th):
+        m, code = _measures(th, p, y0, ts, t1, delta, w, solver, rtol, atol, max_steps)
+        return m, (m, code)
+
+    return jax.jacrev(f, has_aux=True)(theta)

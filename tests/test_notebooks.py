@@ -29,7 +29,6 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     assert not stored, f"{path.name}: cells {stored} have stored outputs (clear them before committing)"
     monkeypatch.setenv("JAXDRILL_NB_SIZE", "small")
     monkeypatch.setenv("JAXDRILL_NB_OUT", str(tmp_path))
-    monkeypatch.setenv("MPLBACKEND", "Agg")
     # The kernel must run this interpreter (the environment with jaxdrill installed), not
     # some other "python3" kernel found on the machine: checked by a cell put first.
     guard = nbformat.v4.new_code_cell(f"import sys\nassert sys.prefix == {sys.prefix!r}, sys.prefix")
