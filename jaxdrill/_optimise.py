@@ -449,7 +449,9 @@ def schedule_objective(
     rises (measured: 200 checkpoints cost ~1.4x the time of a full set). One gradient
     costs about 9-10 forward evaluations of the same objective on a 2-core CPU
     (`benchmarks/gradient_cost.py`: 0.095 s against 0.010 s for 50 s); per solver step
-    the reverse pass of XLA:CPU is that much dearer than the forward one. `BacksolveAdjoint` (solving the adjoint ODE backwards in time) is unstable
+    the reverse pass of XLA:CPU is that much dearer than the forward one. Forward mode
+    (`diffrax.ForwardMode` with `jax.jacfwd` over the 8 parameters of a 2-change schedule)
+    measured 19.9x, so reverse mode stays the default. `BacksolveAdjoint` (solving the adjoint ODE backwards in time) is unstable
     here: the forward dynamics are chaotic and nonsmooth, so the backward reconstruction
     of the state diverges from the forward orbit and the gradient is wrong.
     """
