@@ -893,10 +893,6 @@ def optimise_schedule(
         u_new = jax.vmap(project)(optax.apply_updates(u, upd))
         return u_new, state, J, aux, gnorm
 
-    @eqx.filter_jit
-    def value(u):
-        return jax.vmap(loss)(u)
-
     state = jax.vmap(opt.init)(u)
     hist, gn, terms_hist = [], [], []
     t_start = time.perf_counter()
@@ -908,7 +904,9 @@ def optimise_schedule(
         if progress:
             print(f"  step {i + 1:3d}/{steps}: J = {np.array2string(hist[-1], precision=4)}, "
                   f"|g| = {np.array2string(gn[-1], precision=3)}", flush=True)
-    J, aux = value(u)
+    # The final objective from one more `step` (its update discarded): the same compiled
+    # function, so no second compilation of the objective (~15 s of CPU here).
+    _, _, J, aux, _ = step(u, state)
     hist.append(np.asarray(J))
     terms_hist.append({k: np.asarray(v) for k, v in aux.items()})
     t_opt = time.perf_counter() - t_start

@@ -242,8 +242,11 @@ def trajectory_from_arrays(p, ts, ys, code, stats, inputs, contact, delta) -> Tr
 
 
 @eqx.filter_jit
-def _solve(p, y0, ts, t1, inputs, delta, contact, solver, rtol, atol, max_steps):
+def _solve(p, y0, use_default_y0, ts, t1, inputs, delta, contact, solver, rtol, atol, max_steps):
     TRACE_COUNT["solve"] += 1  # Python side effect: runs once per trace only
+    # One compilation serves both a given y0 and the default one (a traced switch, not
+    # `y0=None`, which would be a second static configuration).
+    y0 = jnp.where(use_default_y0, initial_state(p, inputs), y0)
     ys, code, stats = solve_arrays(
         p, y0, ts, t1, inputs, contact=contact, delta=delta, solver=solver,
         rtol=rtol, atol=atol, max_steps=max_steps,
@@ -329,7 +332,8 @@ def simulate(
         raise TypeError(f"`schedule` must be a jaxdrill schedule, got {type(schedule).__name__}.")
 
     traj = _solve(
-        p, None if y0 is None else jnp.asarray(y0), jnp.asarray(ts), jnp.asarray(t1f), inputs,
+        p, jnp.zeros(9) if y0 is None else jnp.asarray(y0), jnp.asarray(y0 is None), jnp.asarray(ts),
+        jnp.asarray(t1f), inputs,
         jnp.asarray(float(delta)), contact, solver_obj, float(rtol), float(atol), int(max_steps),
     )
     if not traj.success:

@@ -32,11 +32,11 @@ _TIGHT = dict(solver="dopri8", rtol=1e-11, atol=1e-13)
 _H = {"rpm": 2e-5, "wob": 2e-2, "t_switch": 2e-5}  # rev/min, N, s
 
 
-def _fd_check(objective, params, names_idx, rel=1e-3):
+def _fd_check(objective, params, names_idx, rel=1e-3, steps=None):
     grad = jax.jit(jax.grad(lambda q: objective(q)[0]))(params)
     f = jax.jit(lambda q: objective(q)[0])
     for name, i in names_idx:
-        h = _H[name]
+        h = (steps or _H)[name]
         qp = dict(params, **{name: params[name].at[i].add(h)})
         qm = dict(params, **{name: params[name].at[i].add(-h)})
         fd = (float(f(qp)) - float(f(qm))) / (2 * h)
@@ -69,6 +69,27 @@ def test_truncated_segments_gradient_matches_finite_differences():
     # ... while the first level acts before the segments start: its gradient is truncated
     g = jax.jit(jax.grad(lambda q: jd.schedule_objective(q, P, s, **kw)[0]))(params)
     assert np.isfinite(float(g["rpm"][0]))
+
+
+def test_whirl_term_in_wall_contact_and_its_gradient():
+    # MODEL.md's wall-contact case: the collars start pressed into the wall (x0 = 0.078 m,
+    # consistent stiffness), so the whirl penalty is active; its gradient w.r.t. the levels
+    # must match finite differences like the rest of the objective.
+    p = jd.presets["normal"].replace(lateral_stiffness="consistent")
+    y0 = np.asarray(jd.initial_state(p)).copy()
+    y0[0:4] = [0.078, 0.0, 0.0, 0.2]
+    s = jd.Schedule(rpm=[30.0, 33.0], wob=[44.76e3, 46e3], t_switch=[0.2], ramp=0.5, rpm_bounds=(10.0, 80.0))
+    w = jd.ObjectiveWeights(bounce=0.0, stick_slip=0.0, whirl=1.0, rop=0.0)
+    kw = dict(t1=1.0, horizon=1.0, window=0.5, weights=w, y0=y0, **_TIGHT)
+    params = jd.schedule_params(s)
+    J, aux = jax.jit(lambda q: jd.schedule_objective(q, p, s, **kw))(params)
+    assert int(aux["code"]) == 0
+    assert float(aux["whirl"]) > 0.01 and float(J) == pytest.approx(float(aux["whirl"]))
+    # This objective is smooth on the scale of 1e-3 rpm (no loss of bit contact), so larger
+    # steps keep the solver's error out of the differences (measured: FD at h = 1e-3 rpm
+    # agrees with the gradient to 2e-8).
+    _fd_check(lambda q: jd.schedule_objective(q, p, s, **kw), params, [("rpm", 0), ("rpm", 1), ("wob", 1)],
+              steps={"rpm": 1e-3, "wob": 1.0})
 
 
 def test_objective_arguments_are_checked():

@@ -224,6 +224,11 @@ def test_traces_once_for_new_parameter_values():
     assert TRACE_COUNT["solve"] == n0 + 1
     assert a.success and b.success and c.success
     assert not np.allclose(np.asarray(a.z), np.asarray(b.z))  # the new values were used
+    # A given y0 uses the same compiled solve; the default y0, passed explicitly, gives the
+    # same run as leaving it out.
+    d = jd.simulate(jd.presets["normal"], y0=np.asarray(jd.initial_state(jd.presets["normal"])), **kw)
+    assert TRACE_COUNT["solve"] == n0 + 1
+    np.testing.assert_allclose(np.asarray(d.ys), np.asarray(a.ys), rtol=1e-12, atol=1e-15)
 
 
 # --------------------------------------------------------------------------------------
