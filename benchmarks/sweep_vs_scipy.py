@@ -46,7 +46,11 @@ grid = {"rpm": np.linspace(10, 80, n), "wob": np.linspace(10e3, 100e3, n)}
 t0 = time.perf_counter()
 res = jd.sweep(p, grid, t1=t1, t_transient=t1 / 2, progress=False)
 wall = time.perf_counter() - t0
-print(json.dumps(dict(maxrss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, wall_s=wall,
+# a second run of the same grid, compiled already: the throughput without compile time
+t0 = time.perf_counter()
+jd.sweep(p, grid, t1=t1, t_transient=t1 / 2, progress=False)
+warm = time.perf_counter() - t0
+print(json.dumps(dict(maxrss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, wall_s=wall, warm_s=warm,
                       points=n * n, lane_efficiency=res.meta["lane_efficiency"],
                       failed=int(res.failed.sum()))))
 """
@@ -134,6 +138,14 @@ def main(argv=None):
             print(f"{args.memory_n}x{args.memory_n} grid of {args.t1:.0f} s runs: peak RSS {m['maxrss_mib']:.0f} MiB, "
                   f"{m['wall_s']:.0f} s ({m['points'] / m['wall_s']:.1f} sims/s incl. compile), "
                   f"lane efficiency {m['lane_efficiency']:.2f}, failed points {m['failed']}")
+            rate = m["points"] / m["warm_s"]
+            out["jaxdrill_refill_large_grid"] = rate
+            # The SciPy loops cost the same per point whatever the grid's size (one solve
+            # after another), so their rates on the small grid (the same region of rpm × wob)
+            # stand for the large grid; running them on all 4096 points would take ~70 min.
+            print(f"  the same grid again (compiled): {m['warm_s']:.0f} s, {rate:.1f} sims/s = "
+                  f"{rate / out['scipy_RK45']:.1f}x the SciPy RK45 loop's rate, {rate / out['scipy_LSODA']:.1f}x LSODA's "
+                  f"(SciPy rates from the {args.n}x{args.n} grid)")
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(out, indent=2))
 

@@ -144,7 +144,8 @@ def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=N
             continue
         p, grid, extra = plan[name]
         t0 = time.perf_counter()
-        res[name] = jd.sweep(p, grid, out=out / f"{name}_{tag}.npz", **kw, **extra)
+        # overwrite: a result saved with other settings (e.g. by an older jaxdrill) is replaced
+        res[name] = jd.sweep(p, grid, out=out / f"{name}_{tag}.npz", overwrite=True, **kw, **extra)
         print(f"  {name}: {res[name].result.size} points in {time.perf_counter() - t0:.0f} s", flush=True)
     return res
 

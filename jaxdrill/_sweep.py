@@ -428,7 +428,7 @@ def sweep(
     progress: bool | None = None,
     order: str = "given",
     engine: str = "refill",
-    lanes: int = 64,
+    lanes: int | None = None,
     contact: str = "exact",
     delta: float = 1e-4,
     solver="tsit5",
@@ -452,7 +452,8 @@ def sweep(
       `axis` in order, each point from the previous point's final state; `reverse=True`
       walks it backwards, e.g. a down-sweep of rotary speed).
     - `engine`: "refill" (default; reset mode, Tsit5): each device runs `lanes` lanes and
-      gives a lane the next point as soon as its current one finishes (see `_batched`);
+      gives a lane the next point as soon as its current one finishes (see `_batched`;
+      default `lanes`: about half of a device's share of a chunk, 8 to 64);
       with another `solver` the sweep runs through "vmap";
       "vmap": `vmap` of diffrax solves, every lane of a chunk stepping until the slowest
       finishes. Continue mode always uses vmap + scan.
@@ -495,8 +496,8 @@ def sweep(
         raise ValueError(f"`order` must be 'given' or 'pilot', got {order!r}.")
     if engine not in ("refill", "vmap"):
         raise ValueError(f"`engine` must be 'refill' or 'vmap', got {engine!r}.")
-    if not (isinstance(lanes, (int, np.integer)) and lanes > 0):
-        raise ValueError(f"`lanes` must be a positive integer, got {lanes!r}.")
+    if lanes is not None and not (isinstance(lanes, (int, np.integer)) and lanes > 0):
+        raise ValueError(f"`lanes` must be a positive integer or None, got {lanes!r}.")
     if chunk_size is None:
         chunk_size = 1024 if (engine == "refill" and mode == "reset") else 128
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size > 0):
@@ -512,6 +513,8 @@ def sweep(
 
     shape = tuple(len(v) for v in grid.values())
     n_points = int(np.prod(shape))
+    if lanes is None:
+        lanes = default_lanes(min(n_points, int(chunk_size)), ndev)
     import jaxdrill
 
     # The refill engine implements Tsit5 only; any other solver runs through vmap of diffrax.
@@ -597,6 +600,16 @@ def sweep(
 
 class SweepInterrupted(RuntimeError):
     """Raised when `max_chunks` stops a sweep early (finished chunks are on disk)."""
+
+
+def default_lanes(points_per_chunk: int, ndev: int) -> int:
+    """Refill lanes per device: about half a device's share of a chunk, as a power of two
+    in [8, 64]. With as many lanes as points nothing is left to refill and lanes idle once
+    their point finishes (lane efficiency ~0.4-0.5 measured); fewer lanes refill but each
+    step is dearer per lane. Measured on a 64-point grid over 2 CPU devices (32 points
+    each): 64 lanes 44.9 sims/s, 32: 46.2, 16: 53.3, 8: 45.2, 4: 35.8."""
+    share = max(1, points_per_chunk // max(1, ndev))
+    return int(min(64, max(8, 2 ** int(np.floor(np.log2(max(1, share // 2)))))))
 
 
 def _plan_chunks(p, grid, cfg, mode, axis, reverse, chunk_size, ndev, order, devices):

@@ -606,8 +606,8 @@ def _sweep_arguments(parser: argparse.ArgumentParser) -> None:
                    help="points per compiled call (default 1024 for the refill engine, 128 otherwise)")
     g.add_argument("--engine", choices=("refill", "vmap"), default="refill",
                    help="refill: lanes take the next point when theirs finishes (default); vmap: vmap of diffrax solves")
-    g.add_argument("--lanes", type=_positive_int("--lanes"), default=64,
-                   help="lanes per device of the refill engine (default 64)")
+    g.add_argument("--lanes", type=_positive_int("--lanes"), default=None,
+                   help="lanes per device of the refill engine (default: about half a device's points, 8-64)")
     g.add_argument("--order", choices=("given", "pilot"), default="given",
                    help="pilot: group points of similar step counts into chunks (default given)")
     add_solver_options(parser)

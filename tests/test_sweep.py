@@ -833,3 +833,12 @@ def test_second_continue_sweep_does_not_retrace(up_sweep):
     jd.sweep(P, {"rpm": np.array([25.0, 35.0, 55.0])}, mode="continue", axis="rpm", **KW)
     jd.sweep(P, {"rpm": np.array([25.0, 35.0, 55.0])}, mode="continue", axis="rpm", reverse=True, **KW)
     assert sweep_mod.TRACE_COUNT["chunk"] == n
+
+
+def test_default_lanes_half_a_device_share_within_8_to_64():
+    from jaxdrill._sweep import default_lanes
+
+    assert default_lanes(64, 2) == 16  # 32 points per device: 16 lanes refill
+    assert default_lanes(1024, 2) == 64
+    assert default_lanes(6, 1) == 8 and default_lanes(1, 4) == 8
+    assert default_lanes(100, 1) == 32
