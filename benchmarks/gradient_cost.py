@@ -13,7 +13,10 @@ objective is averaged over the last 20 s of a run of `--norm-t1` s and only the 
 `horizon` seconds are differentiated (the state before comes from an undifferentiated
 warm-up): how the gradient of a chaotic run grows with the differentiated horizon.
 
-    python benchmarks/gradient_cost.py [--horizon 50] [--repeats 3] [--checkpoints N] [--norms]
+Also (`--batches`): the same with several schedules vmapped, as `optimise_schedule` runs its
+starts; both sides batched alike.
+
+    python benchmarks/gradient_cost.py [--horizon 50] [--repeats 3] [--checkpoints N] [--batches 4,16] [--norms]
 """
 
 from __future__ import annotations
@@ -51,6 +54,8 @@ def main(argv=None):
     ap.add_argument("--delta", type=float, default=1e-4, help="smooth-contact width, m")
     ap.add_argument("--solver", default=None, help="objective's solver (default: schedule_objective's)")
     ap.add_argument("--norms", action="store_true", help="also measure the gradient norm against the horizon")
+    ap.add_argument("--batches", type=lambda v: [int(x) for x in v.split(",") if x], default=[4, 16],
+                    help="also time vmapped batches of these sizes (comma-separated; empty: none)")
     ap.add_argument("--norm-t1", type=float, default=220.0)
     ap.add_argument("--norm-horizons", default="20,50,100,200")
     args = ap.parse_args(argv)
@@ -91,6 +96,18 @@ def main(argv=None):
     print(f"  J = {float(J):+.5f}; dJ/d rpm = {np.asarray(g['rpm']).round(5).tolist()} per rev/min, "
           f"dJ/d wob = {np.asarray(g['wob']).round(9).tolist()} per N, dJ/d t_switch = "
           f"{np.asarray(g['t_switch']).round(5).tolist()} per s")
+
+    # The optimiser's form: several starts batched with vmap (both sides batched alike).
+    for b in args.batches:
+        qb = jax.tree_util.tree_map(lambda a: jax.numpy.stack([a * (1 + 1e-3 * i) for i in range(b)]), prm)
+        fwd_b = jax.jit(jax.vmap(lambda q: jd.schedule_objective(q, p, s, **kw)[0]))
+        grad_b = jax.jit(jax.vmap(jax.value_and_grad(lambda q: jd.schedule_objective(q, p, s, **kw)[0])))
+        jax.block_until_ready(fwd_b(qb))
+        jax.block_until_ready(grad_b(qb))
+        tfb = best_of(lambda: fwd_b(qb), args.repeats)
+        tgb = best_of(lambda: grad_b(qb), args.repeats)
+        print(f"  vmapped over {b:2d} schedules: forward {tfb:.3f} s, gradient {tgb:.3f} s, ratio {tgb / tfb:.2f}; "
+              f"per schedule: gradient {tgb / b:.3f} s = {tgb / b / t_f:.2f}x one unbatched forward")
 
     if args.norms:
         horizons = [float(v) for v in args.norm_horizons.split(",")]
