@@ -109,7 +109,8 @@ def _axes(size: str) -> tuple[np.ndarray, np.ndarray]:
     return lengths, rpms
 
 
-def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=None, progress=False) -> dict:
+def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=None, progress=False,
+               stiffness: str = "paper") -> dict:
     """All sweeps the claims need, with `eps` × `tau` as the first two grid axes.
 
     Returns name -> `SweepResult` (arrays indexed [eps, tau, ...]) and "mitigation" ->
@@ -120,14 +121,18 @@ def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=N
     lengths, rpms = _axes(size)
     kw = dict(t1=cfg["t1"], t_transient=cfg["t_transient"], progress=progress)
     et = {"eps": eps, "tau": tau}
-    tag = f"{size}_e{'-'.join(f'{v:g}' for v in eps)}_t{'-'.join(f'{v:g}' for v in tau)}"
+    values = lambda a: "-".join(f"{v:g}" for v in a)  # noqa: E731
+    tag = ("" if stiffness == "paper" else f"{stiffness}_") + f"{size}_e{values(eps)}_t{values(tau)}"
     out = pathlib.Path(out) / "claims_sweeps"
     out.mkdir(parents=True, exist_ok=True)
-    normal = jd.presets["normal"]
+    def preset(name):  # MODEL.md section 3 item 6: "paper" (default) or "consistent" lateral stiffness
+        return jd.presets[name].replace(lateral_stiffness=stiffness)
+
+    normal = preset("normal")
     plan = {
         "normal": (normal, {**et}, {}),
-        "bounce_stickslip": (jd.presets["bounce_stickslip"], {**et}, {}),
-        "bounce_whirl": (jd.presets["bounce_whirl"], {**et}, {}),
+        "bounce_stickslip": (preset("bounce_stickslip"), {**et}, {}),
+        "bounce_whirl": (preset("bounce_whirl"), {**et}, {}),
         "length_reset": (normal, {**et, "wob": [WOB_LOW, WOB_FIG7], "l_dp": lengths}, {}),
         "well26_reset": (normal.replace(d_well=D_WELL_26IN, wob=WOB_LOW), {**et, "l_dp": lengths}, {}),
         "length_prev": (normal, {**et, "wob": [WOB_LOW, WOB_FIG7], "l_dp": lengths}, dict(mode="continue", axis="l_dp")),
@@ -140,7 +145,7 @@ def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=N
     res = {}
     for name in families:
         if name == "mitigation":
-            res[name] = _mitigation(eps, tau, cfg["stage"], out / f"mitigation_{tag}.json")
+            res[name] = _mitigation(eps, tau, cfg["stage"], out / f"mitigation_{tag}.json", stiffness)
             continue
         p, grid, extra = plan[name]
         t0 = time.perf_counter()
@@ -150,12 +155,12 @@ def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=N
     return res
 
 
-def _mitigation(eps, tau, stage, path: pathlib.Path) -> dict:
+def _mitigation(eps, tau, stage, path: pathlib.Path, stiffness: str = "paper") -> dict:
     """Stage records of the paper's two strategies (Figs. 12 and 16) for every (ε, τ)."""
     if path.exists():
         return json.loads(path.read_text())
     t0 = time.perf_counter()
-    p = jd.presets["mitigation"]
+    p = jd.presets["mitigation"].replace(lateral_stiffness=stiffness)
     strategies = {"rpm": jd.paper_strategy_rpm(stage=stage), "rpm_wob": jd.paper_strategy_rpm_wob(stage=stage)}
     t1 = 3 * stage + 2 * 10.0
     out = {}
@@ -315,17 +320,20 @@ def main(argv=None):
     ap.add_argument("--eps", type=float, default=float(jd.DrillString().eps))
     ap.add_argument("--tau", type=float, default=float(jd.DrillString().tau))
     ap.add_argument("--size", choices=list(SIZES), default="default")
+    ap.add_argument("--stiffness", choices=["paper", "consistent"], default="paper",
+                    help="lateral stiffness form (MODEL.md section 3 item 6)")
     ap.add_argument("--out", type=pathlib.Path, default=HERE / "out")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    res = run_sweeps([args.eps], [args.tau], size=args.size, out=args.out)
+    res = run_sweeps([args.eps], [args.tau], size=args.size, out=args.out, stiffness=args.stiffness)
     sc = score(res, args.size)
     md = table(sc)
     print(md)
-    stem = args.out / f"claims_{args.size}_eps{args.eps:g}_tau{args.tau:g}"
+    extra = "" if args.stiffness == "paper" else f"_{args.stiffness}"
+    stem = args.out / f"claims_{args.size}_eps{args.eps:g}_tau{args.tau:g}{extra}"
     stem.with_suffix(".md").write_text(md + "\n")
     stem.with_suffix(".json").write_text(json.dumps(
-        {"eps": args.eps, "tau": args.tau, "size": args.size, "version": jd.__version__,
+        {"eps": args.eps, "tau": args.tau, "size": args.size, "stiffness": args.stiffness, "version": jd.__version__,
          "claims": {k: {"pass": bool(v["pass"][0, 0]), "value": v["value"][0][0]} for k, v in sc.items()},
          "score": int(totals(sc)[0, 0]), "of": len(CLAIMS)}, indent=1))
     print(f"wrote {stem}.md/.json in {time.perf_counter() - t0:.0f} s")
