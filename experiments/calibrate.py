@@ -69,10 +69,10 @@ def main(argv=None):
         print(f"{e:>6g} " + " ".join(f"{int(v):6d}" for v in s1[i]))
 
     # Step 2: the best pairs (ties: closest to the defaults in log distance) plus the defaults.
-    def dist(i, j):
-        return abs(np.log(eps[i] / d_eps)) + abs(np.log((tau[j] + 1e-3) / (d_tau + 1e-3)))
+    def dist(e, t):
+        return abs(np.log(e / d_eps)) + abs(np.log((t + 1e-3) / (d_tau + 1e-3)))
 
-    pairs = sorted(np.ndindex(s1.shape), key=lambda ij: (-s1[ij], dist(*ij)))[: args.top]
+    pairs = sorted(np.ndindex(s1.shape), key=lambda ij: (-s1[ij], dist(eps[ij[0]], tau[ij[1]])))[: args.top]
     chosen = [(float(eps[i]), float(tau[j])) for i, j in pairs]
     if (d_eps, d_tau) not in chosen:
         chosen.append((d_eps, d_tau))
@@ -84,7 +84,7 @@ def main(argv=None):
         full.append({"eps": e, "tau": t, "score": int(C.totals(sc)[0, 0]),
                      "claims": {k: {"pass": bool(v["pass"][0, 0]), "value": v["value"][0][0]} for k, v in sc.items()}})
         print(f"  ε = {e:g}, τ = {t:g}: {full[-1]['score']} of {len(C.CLAIMS)}", flush=True)
-    best = max(full, key=lambda r: (r["score"], -abs(np.log(r["eps"] / d_eps)) - abs(np.log((r["tau"] + 1e-3) / (d_tau + 1e-3)))))
+    best = max(full, key=lambda r: (r["score"], -dist(r["eps"], r["tau"])))
     default = next(r for r in full if (r["eps"], r["tau"]) == (d_eps, d_tau))
     print(f"best: ε = {best['eps']:g}, τ = {best['tau']:g} with {best['score']} of {len(C.CLAIMS)} "
           f"(defaults ε = {d_eps:g}, τ = {d_tau:g}: {default['score']})")

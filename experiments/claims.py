@@ -185,6 +185,11 @@ _STAGE_KEYS = ("bit_bounce", "whirl", "backward_whirl", "stick_slip", "off_rock_
 # ------------------------------------------------------------------------------ scoring
 
 
+def _flags_at(res, *index) -> dict:
+    """The flags of a `SweepResult` at a leading index (e.g. one (ε, τ) pair and WOB)."""
+    return {k: v[index] for k, v in res.flags.items()}
+
+
 def _critical(flags) -> np.ndarray:
     return flags["bit_bounce"] | flags["stick_slip"] | flags["whirl"]
 
@@ -226,7 +231,7 @@ def score(res: dict, size: str = "default") -> dict:
         for j in range(nt):
             for name, want in (("normal", None), ("bounce_stickslip", "stick_slip"), ("bounce_whirl", "backward_whirl")):
                 if name in have:
-                    f = {k: v[i, j] for k, v in res[name].flags.items()}
+                    f = _flags_at(res[name], i, j)
                     ok = not _critical(f) if want is None else (f["bit_bounce"] and f[want])
                     put(name, i, j, ok, _regime(f))
             if "length_reset" in have:
@@ -240,13 +245,13 @@ def score(res: dict, size: str = "default") -> dict:
                 lp = res["length_prev"]
                 if "length_reset" in have:
                     for w, key in ((0, "fig6_fewer"), (1, "fig8_fewer")):
-                        cr = int(_critical({k: v[i, j, w] for k, v in lr.flags.items()}).sum())
-                        cp = int(_critical({k: v[i, j, w] for k, v in lp.flags.items()}).sum())
+                        cr = int(_critical(_flags_at(lr, i, j, w)).sum())
+                        cp = int(_critical(_flags_at(lp, i, j, w)).sum())
                         put(key, i, j, cp < cr, f"critical points: previous {cp}, reset {cr} (of {lengths.size})")
-                crit_p = _critical({k: v[i, j, 0] for k, v in lp.flags.items()})
+                crit_p = _critical(_flags_at(lp, i, j, 0))
                 free = 1 - crit_p[lengths <= 7000.0].mean()
                 put("fig6_extends", i, j, free >= 0.9, f"{100 * free:.0f}% of lengths ≤ 7000 m critical-free")
-                crit_p = _critical({k: v[i, j, 1] for k, v in lp.flags.items()})
+                crit_p = _critical(_flags_at(lp, i, j, 1))
                 free = 1 - crit_p[(lengths >= 1000.0) & (lengths <= 9000.0)].mean()
                 put("fig8_free", i, j, free >= 0.9, f"{100 * free:.0f}% of 1000-9000 m critical-free")
             if "well26_reset" in have:
@@ -258,8 +263,8 @@ def score(res: dict, size: str = "default") -> dict:
                 up, dn = res["rpm_up"], res["rpm_down"]
                 fr = {}
                 for w in (0, 1):
-                    cu = _critical({k: v[i, j, w] for k, v in up.flags.items()})
-                    cd = _critical({k: v[i, j, w] for k, v in dn.flags.items()})
+                    cu = _critical(_flags_at(up, i, j, w))
+                    cd = _critical(_flags_at(dn, i, j, w))
                     fr[w] = (cu, cd)
                 cu, cd = fr[0]
                 r_up = _first_critical(rpms, cu)

@@ -65,7 +65,8 @@ class Sensitivities:
     def table(self, measure: str = "bounce", top: int | None = None) -> str:
         """A text table of the ranked scaled sensitivities of `measure`."""
         rows = self.ranked(measure)[:top]
-        lines = [f"{measure} = {self.values[measure]:.4g}; f·∂/∂f, largest first", f"{'field':>16s} {'f·∂m/∂f':>12s} {'∂m/∂f':>12s} unit of f"]
+        lines = [f"{measure} = {self.values[measure]:.4g}; f·∂/∂f, largest first",
+                 f"{'field':>16s} {'f·∂m/∂f':>12s} {'∂m/∂f':>12s} unit of f"]
         for f, v in rows:
             lines.append(f"{f:>16s} {v:+12.4g} {self.gradient[measure][f]:+12.4g} {PARAMETER_INFO[f][0]}")
         return "\n".join(lines)
@@ -171,9 +172,10 @@ def sensitivities(
 
 def _measures(theta, p, y0, ts, t1, delta, w, solver, rtol, atol, max_steps):
     q = eqx.tree_at(lambda m: [getattr(m, f) for f in theta], p, [theta[f] for f in theta])
-    ys, code, _ = solve_arrays(q, y0, ts, t1, ConstantInput.from_params(q), contact="smooth", delta=delta,
+    inputs = ConstantInput.from_params(q)
+    ys, code, _ = solve_arrays(q, y0, ts, t1, inputs, contact="smooth", delta=delta,
                                solver=solver, rtol=rtol, atol=atol, max_steps=max_steps)
-    omega = jnp.broadcast_to(ConstantInput.from_params(q)(ts[0])[0], ts.shape)
+    omega = jnp.broadcast_to(inputs(ts[0])[0], ts.shape)
     bounce, stick, whirl = smooth_terms(ys, omega, q, w)
     return {"bounce": jnp.mean(bounce), "stick_slip": jnp.mean(stick), "whirl": jnp.mean(whirl)}, code
 

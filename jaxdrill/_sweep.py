@@ -314,7 +314,7 @@ def _mesh(devices):
     return Mesh(np.asarray(devices), ("batch",))
 
 
-def _chunk_fn(cfg: _Config, mode: str, devices: tuple, lanes: int = 64):
+def _chunk_fn(cfg: _Config, mode: str, devices: tuple, lanes: int | None = None):
     """The compiled function for one chunk (cached per configuration and device set).
     `mode`: "reset" (vmap of diffrax solves), "refill" (the lane-refilling engine of
     `_batched`, `lanes` lanes per device) or "continue"."""
@@ -673,7 +673,7 @@ def _pad(tree, n, ndev):
     return (*padded, m)
 
 
-def _run_chunk(p, grid, cfg, mode, chunk, y0_prev, devices, lanes=64) -> dict[str, np.ndarray]:
+def _run_chunk(p, grid, cfg, mode, chunk, y0_prev, devices, lanes=None) -> dict[str, np.ndarray]:
     fn = _chunk_fn(cfg, mode, devices, lanes)
     ndev = len(devices)
     if mode in ("reset", "refill"):
