@@ -2,7 +2,7 @@
 evaluation, and (with `--norms`) the gradient norm against the differentiated horizon.
 
 After a warm-up call (compilation excluded), prints the best-of-`--repeats` wall time of
-`jd.schedule_objective` (smooth contact, Dopri5 at rtol 1e-7 by default) and of its gradient with respect to every
+`jd.optimise.schedule_objective` (smooth contact, Dopri5 at rtol 1e-7 by default) and of its gradient with respect to every
 schedule parameter (`jax.value_and_grad`, through diffrax's `RecursiveCheckpointAdjoint`),
 on the same horizon, and their ratio (target: at most 5); also the time of `jd.simulate` of
 the same horizon and schedule at its defaults. The objective's run starts from the default
@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import diffrax
 import jax
 import numpy as np
 
@@ -64,12 +65,17 @@ def main(argv=None):
     h = args.horizon
     # A schedule with both ramps inside the horizon, so every parameter has a gradient.
     s = start_schedule([args.rpm, 50.0, 55.0], [args.wob, 70e3, 80e3], [0.2 * h, 0.5 * h], 0.1 * h)
-    prm = jd.schedule_params(s)
-    kw = dict(t1=h, horizon=h, window=0.5 * h, delta=args.delta, checkpoints=args.checkpoints)
+    prm = jd.optimise.schedule_params(s)
+    # The objective's solve: its documented gradient settings (SMOOTH) with this run's width,
+    # solver and, if given, a recomputing checkpoint adjoint.
+    settings = jd.solve.SMOOTH.replace(delta=args.delta)
     if args.solver:
-        kw["solver"] = args.solver
-    fwd = jax.jit(lambda q: jd.schedule_objective(q, p, s, **kw)[0])
-    grad = jax.jit(jax.value_and_grad(lambda q: jd.schedule_objective(q, p, s, **kw)[0]))
+        settings = settings.replace(solver=args.solver)
+    if args.checkpoints is not None:
+        settings = settings.replace(adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=args.checkpoints))
+    kw = dict(t1=h, horizon=h, window=0.5 * h, settings=settings)
+    fwd = jax.jit(lambda q: jd.optimise.schedule_objective(q, p, s, **kw)[0])
+    grad = jax.jit(jax.value_and_grad(lambda q: jd.optimise.schedule_objective(q, p, s, **kw)[0]))
     t0 = time.perf_counter()
     jax.block_until_ready(fwd(prm))
     c_f = time.perf_counter() - t0
@@ -100,8 +106,8 @@ def main(argv=None):
     # The optimiser's form: several starts batched with vmap (both sides batched alike).
     for b in args.batches:
         qb = jax.tree_util.tree_map(lambda a: jax.numpy.stack([a * (1 + 1e-3 * i) for i in range(b)]), prm)
-        fwd_b = jax.jit(jax.vmap(lambda q: jd.schedule_objective(q, p, s, **kw)[0]))
-        grad_b = jax.jit(jax.vmap(jax.value_and_grad(lambda q: jd.schedule_objective(q, p, s, **kw)[0])))
+        fwd_b = jax.jit(jax.vmap(lambda q: jd.optimise.schedule_objective(q, p, s, **kw)[0]))
+        grad_b = jax.jit(jax.vmap(jax.value_and_grad(lambda q: jd.optimise.schedule_objective(q, p, s, **kw)[0])))
         jax.block_until_ready(fwd_b(qb))
         jax.block_until_ready(grad_b(qb))
         tfb = best_of(lambda: fwd_b(qb), args.repeats)
@@ -113,13 +119,13 @@ def main(argv=None):
         horizons = [float(v) for v in args.norm_horizons.split(",")]
         t1 = args.norm_t1
         s1 = jd.Schedule(rpm=[args.rpm], wob=[args.wob], t_switch=[], rpm_bounds=(10.0, 80.0))
-        prm1 = jd.schedule_params(s1)
+        prm1 = jd.optimise.schedule_params(s1)
         print(f"\ngradient norm vs differentiated horizon: constant {args.rpm:g} rpm, {args.wob / 1e3:g} kN, "
               f"run of {t1:g} s, objective over the last 20 s, delta {args.delta:g} m")
         print(f"  {'horizon s':>9s} {'J':>9s} {'|dJ/d rpm| (1/rpm)':>19s} {'|dJ/d wob| (1/kN)':>18s} {'grad s':>7s}")
         for hz in horizons:
             kwn = dict(t1=t1, horizon=min(hz, t1), window=20.0, delta=args.delta)
-            gf = jax.jit(jax.value_and_grad(lambda q: jd.schedule_objective(q, p, s1, **kwn)[0]))
+            gf = jax.jit(jax.value_and_grad(lambda q: jd.optimise.schedule_objective(q, p, s1, **kwn)[0]))
             jax.block_until_ready(gf(prm1))
             t0 = time.perf_counter()
             Jh, gh = jax.block_until_ready(gf(prm1))

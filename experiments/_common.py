@@ -54,7 +54,7 @@ DEFAULT_OUT = HERE / "out"
 WOB_LOW = 22.24e3  # N, Figs. 5, 6, 9, 10
 WOB_HIGH_LENGTH = 67.72e3  # N, Figs. 7, 8 (as printed in section 4.1)
 WOB_HIGH_RPM = 66.72e3  # N, Fig. 11 (as printed in section 4.2)
-RPM_TABLE3 = 30.0  # rev/min (= π rad/s; MODEL.md section 3 item 9)
+RPM_TABLE3 = 30.0  # rev/min (= π rad/s; docs/model.md section 3 item 9)
 D_WELL_26IN = 26 * 0.0254  # m (0.6604)
 
 # Units used to print and label the swept axes.
@@ -63,7 +63,7 @@ _AXIS_UNITS = {"l_dp": (1.0, "m"), "rpm": (1.0, "rpm"), "d_well": (1 / 0.0254, "
 
 def table3(**changes) -> jd.DrillString:
     """The base drill string of the paper's parametric analysis (section 4, Table 3):
-    MODEL.md's defaults (e_o = 0.0127 m, D_w = 0.381 m, l_BHA = 300 m, ...) at 30 rpm and
+    docs/model.md's defaults (e_o = 0.0127 m, D_w = 0.381 m, l_BHA = 300 m, ...) at 30 rpm and
     W_ob = 22.24 kN, with `changes` applied."""
     fields = dict(rpm=RPM_TABLE3, wob=WOB_LOW, e_o=0.0127, d_well=0.381)
     fields.update(changes)
@@ -179,7 +179,7 @@ def describe_regimes(res: jd.SweepResult) -> str:
     paper's own bit-bounce criterion, min z < -s_o."""
     ax = res.dims[-1]
     order = " (walked in reverse)" if res.meta.get("reverse") else ""
-    out = [f"  regimes along {ax}{order}:"] + _runs(res, res.regime_code(), jd.REGIME_NAMES)
+    out = [f"  regimes along {ax}{order}:"] + _runs(res, res.regime_code(), jd.sweeps.REGIME_NAMES)
     zb = np.where(res.failed, -1, np.nan_to_num(res.metrics["z_below_so"]).astype(int))
     out += ["  paper's bit-bounce criterion, min z < -s_o:"] + _runs(
         res, zb, {-1: "failed", 0: "no", 1: "yes"})
@@ -210,7 +210,7 @@ def plots_module():
     """`jaxdrill.plots`, checked for the sweep figures the scripts need."""
     from jaxdrill import plots
 
-    missing = [f for f in ("bifurcation", "bifurcation_panels", "select_sweep") if not hasattr(plots, f)]
+    missing = [f for f in ("bifurcation", "bifurcation_panels") if not hasattr(plots, f)]
     if missing:
         raise SystemExit(
             f"jaxdrill.plots has no {', '.join(missing)} yet; the sweep results are saved, rerun "

@@ -1,4 +1,4 @@
-"""Calibrate the paper's unpublished friction constants ε and τ (MODEL.md section 3, item 7)
+"""Calibrate the paper's unpublished friction constants ε and τ (docs/model.md section 3, item 7)
 against the paper's qualitative claims (`claims.py`), touching no published equation or value.
 
 1. Coarse search: every (ε, τ) of a grid at once, as two extra axes of the claims' reset

@@ -125,7 +125,7 @@ def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=N
     tag = ("" if stiffness == "paper" else f"{stiffness}_") + f"{size}_e{values(eps)}_t{values(tau)}"
     out = pathlib.Path(out) / "claims_sweeps"
     out.mkdir(parents=True, exist_ok=True)
-    def preset(name):  # MODEL.md section 3 item 6: "paper" (default) or "consistent" lateral stiffness
+    def preset(name):  # docs/model.md section 3 item 6: "paper" (default) or "consistent" lateral stiffness
         return jd.presets[name].replace(lateral_stiffness=stiffness)
 
     normal = preset("normal")
@@ -161,7 +161,7 @@ def _mitigation(eps, tau, stage, path: pathlib.Path, stiffness: str = "paper") -
         return json.loads(path.read_text())
     t0 = time.perf_counter()
     p = jd.presets["mitigation"].replace(lateral_stiffness=stiffness)
-    strategies = {"rpm": jd.paper_strategy_rpm(stage=stage), "rpm_wob": jd.paper_strategy_rpm_wob(stage=stage)}
+    strategies = {"rpm": jd.optimise.paper_strategy_rpm(stage=stage), "rpm_wob": jd.optimise.paper_strategy_rpm_wob(stage=stage)}
     t1 = 3 * stage + 2 * 10.0
     out = {}
     for name, s in strategies.items():
@@ -326,7 +326,7 @@ def main(argv=None):
     ap.add_argument("--tau", type=float, default=float(jd.DrillString().tau))
     ap.add_argument("--size", choices=list(SIZES), default="default")
     ap.add_argument("--stiffness", choices=["paper", "consistent"], default="paper",
-                    help="lateral stiffness form (MODEL.md section 3 item 6)")
+                    help="lateral stiffness form (docs/model.md section 3 item 6)")
     ap.add_argument("--out", type=pathlib.Path, default=HERE / "out")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()

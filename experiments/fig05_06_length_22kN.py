@@ -3,7 +3,7 @@ W_ob = 22.24 kN.
 
 Section 4.1: e_o = 0.0127 m (0.5 in), D_w = 0.381 m (15 in), W_ob = 22.24 kN, the other
 parameters of Table 3 (30 rpm = π rad/s, l_BHA = 300 m, ...). "Drill-string length" is the
-drill-pipe length `l_dp` (MODEL.md section 3 item 9), swept here from 100 m to 10 000 m.
+drill-pipe length `l_dp` (docs/model.md section 3 item 9), swept here from 100 m to 10 000 m.
 
 - Fig. 5, "reset": every length starts from the default initial state.
 - Fig. 6, "previous": each length starts from the final state of the previous (shorter)

@@ -40,7 +40,7 @@ def main(argv=None):
     down = C.run_sweep(args, f"{NAME}_down", p, grid, mode="continue", axis="rpm", reverse=True)
     plots = C.plots_module()
     for fig_no, wob in ((10, C.WOB_LOW), (11, C.WOB_HIGH_RPM)):
-        u, d = plots.select_sweep(up, wob=wob), plots.select_sweep(down, wob=wob)
+        u, d = up.select(wob=wob), down.select(wob=wob)
         fig = plots.bifurcation_panels(
             [u, d], variables=("z", "r", "phi_dot"), labels=["up-sweep", "down-sweep"], layout="overlay",
             title=(f"Fig. {fig_no}: rotary-speed up- and down-sweeps, $W_{{ob}}$ = {wob / 1e3:.2f} kN, "

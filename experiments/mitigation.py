@@ -45,6 +45,7 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxdrill as jd  # noqa: E402
+from jaxdrill import plots  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
 WOB_LIMIT = 88.96e3  # N
@@ -70,8 +71,8 @@ def strategies(rpm0, wob0, stage, ramp):
     hold = jd.Schedule(rpm=[rpm0] * 3, wob=[wob0] * 3, t_switch=[stage, 2 * stage + ramp], ramp=ramp)
     return {
         "hold": hold,
-        "paper_rpm": jd.paper_strategy_rpm(rpm0=rpm0, wob0=wob0, **kw),
-        "paper_rpm_wob": jd.paper_strategy_rpm_wob(rpm0=rpm0, wob0=wob0, wob_high=WOB_LIMIT, **kw),
+        "paper_rpm": jd.optimise.paper_strategy_rpm(rpm0=rpm0, wob0=wob0, **kw),
+        "paper_rpm_wob": jd.optimise.paper_strategy_rpm_wob(rpm0=rpm0, wob0=wob0, wob_high=WOB_LIMIT, **kw),
     }
 
 
@@ -165,7 +166,7 @@ def main(argv=None):
         for name, s in strategies(rpm0, wob0, args.stage, args.ramp).items():
             stages, tr = jd.replay_strategy(p, s, t1=t1, return_trajectory=True)
             entries[name] = (s, stages, tr, None)
-        s0 = jd.paper_strategy_rpm(rpm0=rpm0, wob0=wob0, stage=args.stage, ramp=args.ramp, rpm_bounds=RPM_BOUNDS,
+        s0 = jd.optimise.paper_strategy_rpm(rpm0=rpm0, wob0=wob0, stage=args.stage, ramp=args.ramp, rpm_bounds=RPM_BOUNDS,
                                    wob_bounds=(0.0, WOB_LIMIT))
         t0 = time.perf_counter()
         res = jd.optimise_schedule(p, s0, t1=t1, steps=args.steps, n_starts=args.starts,
@@ -185,7 +186,7 @@ def main(argv=None):
         for name, (s, stages, tr, w) in entries.items():
             rows.append(row(start, name, s, stages[-1], w))
             if not args.no_figures:
-                fig = jd.plot_schedule(p, s, tr, stages=stages, title=f"start {start}: {name}")
+                fig = plots.plot_schedule(p, s, tr, stages=stages, title=f"start {start}: {name}")
                 fig.savefig(out / f"mitigation_{start}_{name}{tag}.png", dpi=120)
         summary["starts"][start] = {
             "history": np.asarray(res.history).tolist(), "best_index": res.best_index,

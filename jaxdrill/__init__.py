@@ -1,53 +1,71 @@
 """jaxdrill: the four-degree-of-freedom axial-torsional-lateral nonsmooth drill-string model
 (Moraes & Savi's extension of Christoforou & Yigit), simulated with diffrax in float64.
 
-The public API (MODEL.md section 7):
-
 ```python
 import jaxdrill as jd
 p = jd.presets["bounce_whirl"]
 tr = jd.simulate(p, t1=200.0)
 reg = jd.classify(tr, p, t_transient=100.0)
 ```
+
+The package reads as the data flows (docs/model.md is the model's reference):
+`jaxdrill.model` (parameters → coefficients → contact laws → inputs and schedules →
+vector field), `jaxdrill.solve` (settings, simulate, trajectories, result codes),
+`jaxdrill.analysis` (classification, smooth measures, sensitivities), `jaxdrill.sweeps`
+(grids, engines, results), `jaxdrill.optimise` (replay, objective, optimiser),
+`jaxdrill.plots` and `jaxdrill.cli`. The names below are the public API; everything else
+is reachable from its subpackage.
 """
 
 import jax as _jax
 
-# The model needs float64: contact penetrations are ~1e-3 m on states of order 1.
+# float64 is enabled at import, not left to the user (as diffrax does), because the model
+# is wrong without it: contact penetrations of ~1e-5 m ride on states of order 1.
 _jax.config.update("jax_enable_x64", True)
 
-from ._params import DrillString as DrillString
-from ._params import Coefficients as Coefficients
-from ._params import derive as derive
-from ._params import presets as presets
-from ._params import rpm_to_rad_s as rpm_to_rad_s
-from ._contact import friction as friction
-from ._inputs import AbstractInput as AbstractInput
-from ._inputs import ConstantInput as ConstantInput
-from ._vector_field import DrillStringField as DrillStringField
-from ._vector_field import initial_state as initial_state
-from ._simulate import simulate as simulate
-from ._simulate import Trajectory as Trajectory
-from ._simulate import SimulationError as SimulationError
-from ._simulate import RESULT_MESSAGES as RESULT_MESSAGES
-from ._classify import classify as classify
-from ._classify import Regime as Regime
-from ._schedule import Schedule as Schedule
-from ._sweep import sweep as sweep
-from ._sweep import SweepResult as SweepResult
-from ._sweep import SweepInterrupted as SweepInterrupted
-from ._sweep import REGIME_NAMES as REGIME_NAMES
-from ._optimise import replay_strategy as replay_strategy
-from ._optimise import paper_strategy_rpm as paper_strategy_rpm
-from ._optimise import paper_strategy_rpm_wob as paper_strategy_rpm_wob
-from ._optimise import ObjectiveWeights as ObjectiveWeights
-from ._optimise import schedule_params as schedule_params
-from ._optimise import schedule_objective as schedule_objective
-from ._optimise import evaluate_schedule as evaluate_schedule
-from ._optimise import optimise_schedule as optimise_schedule
-from ._optimise import OptimiseResult as OptimiseResult
-from ._optimise import plot_schedule as plot_schedule
-from ._sensitivity import sensitivities as sensitivities
-from ._sensitivity import Sensitivities as Sensitivities
+from .analysis.regime import Regime as Regime
+from .analysis.regime import classify as classify
+from .analysis.sensitivity import sensitivities as sensitivities
+from .model.coefficients import derive as derive
+from .model.params import DrillString as DrillString
+from .model.presets import presets as presets
+from .model.schedule import Schedule as Schedule
+from .model.vector_field import initial_state as initial_state
+from .optimise.optimiser import optimise_schedule as optimise_schedule
+from .optimise.replay import replay_strategy as replay_strategy
+from .solve.results import Trajectory as Trajectory
+from .solve.settings import SolveSettings as SolveSettings
+from .solve.integrate import simulate as simulate
+from .sweeps.result import SweepResult as SweepResult
+from .sweeps.driver import sweep as sweep
 
 __version__ = "0.1.0"
+
+# Names that were top-level before 0.2 and now live in their subpackage: still reachable
+# here, with a DeprecationWarning that says where they went.
+_MOVED = {
+    "Coefficients": "jaxdrill.model", "rpm_to_rad_s": "jaxdrill.model", "friction": "jaxdrill.model",
+    "AbstractInput": "jaxdrill.model", "ConstantInput": "jaxdrill.model", "DrillStringField": "jaxdrill.model",
+    "SimulationError": "jaxdrill.solve", "RESULT_MESSAGES": "jaxdrill.solve",
+    "SweepInterrupted": "jaxdrill.sweeps", "REGIME_NAMES": "jaxdrill.sweeps",
+    "ObjectiveWeights": "jaxdrill.analysis", "Sensitivities": "jaxdrill.analysis",
+    "paper_strategy_rpm": "jaxdrill.optimise", "paper_strategy_rpm_wob": "jaxdrill.optimise",
+    "schedule_params": "jaxdrill.optimise", "schedule_objective": "jaxdrill.optimise",
+    "evaluate_schedule": "jaxdrill.optimise", "OptimiseResult": "jaxdrill.optimise",
+    "plot_schedule": "jaxdrill.plots",
+}
+
+
+def __getattr__(name):
+    if name in _MOVED:
+        import importlib
+        import warnings
+
+        warnings.warn(f"`jaxdrill.{name}` moved to `{_MOVED[name]}.{name}`; the top-level name will be removed.",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module(_MOVED[name]), name)
+    raise AttributeError(f"module 'jaxdrill' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) - {"_jax"})

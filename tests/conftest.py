@@ -23,22 +23,22 @@ import pytest  # noqa: E402
 import jaxdrill as jd  # noqa: E402
 import reference_model as rm  # noqa: E402
 
-# MODEL.md section 5: pin eps and tau, so that a later change of defaults does not move
+# docs/model.md section 5: pin eps and tau, so that a later change of defaults does not move
 # the checks.
 PIN = {"eps": 100.0, "tau": 10.0}
 
 # Tight solves: jaxdrill with Dopri8 (8th order) at rtol 1e-12, atol 1e-14; the reference
-# with scipy's DOP853 at rtol 1e-12, atol 1e-14 (MODEL.md section 5's settings).
+# with scipy's DOP853 at rtol 1e-12, atol 1e-14 (docs/model.md section 5's settings).
 TIGHT = {"solver": "dopri8", "rtol": 1e-12, "atol": 1e-14}
 REF_TIGHT = {"method": "DOP853", "rtol": 1e-12, "atol": 1e-14}
 
 T1 = 5.0
 N_SAVE = 501  # 0.01 s spacing over 5 s
-CHECK_TIMES = (0.5, 1.0, 2.0, 5.0)  # MODEL.md section 5's table times
+CHECK_TIMES = (0.5, 1.0, 2.0, 5.0)  # docs/model.md section 5's table times
 
 
 def save_grid(t1=T1, n=N_SAVE):
-    """`n` uniform save times on [0, t1], with MODEL.md's check times present exactly."""
+    """`n` uniform save times on [0, t1], with docs/model.md's check times present exactly."""
     ts = np.linspace(0.0, t1, n)
     for tc in CHECK_TIMES:
         i = np.argmin(np.abs(ts - tc))
@@ -47,7 +47,7 @@ def save_grid(t1=T1, n=N_SAVE):
     return ts
 
 
-WALL_Y0_LATERAL = (0.078, 0.0, 0.0, 0.2)  # x0, y0, xdot0, ydot0 (MODEL.md section 5)
+WALL_Y0_LATERAL = (0.078, 0.0, 0.0, 0.2)  # x0, y0, xdot0, ydot0 (docs/model.md section 5)
 
 # name -> (preset, overrides, lateral initial state or None for the default state)
 CASES = {
@@ -61,7 +61,7 @@ CASES = {
 def case_params(name):
     """(jaxdrill DrillString, reference-model dict, y0 as numpy) for a named case.
 
-    y0 comes from the reference model's own MODEL.md section 5 initial state, so the
+    y0 comes from the reference model's own docs/model.md section 5 initial state, so the
     jaxdrill run and the reference start from the same numbers (jaxdrill's default state
     is checked against it separately)."""
     preset, over, lateral = CASES[name]

@@ -1,9 +1,9 @@
 """Independent numpy/scipy reference implementation of the jaxdrill model.
 
-Written from /work/shared/MODEL.md (sections 1-5) only; it deliberately imports
+Written from docs/model.md (sections 1-5) only; it deliberately imports
 nothing from jaxdrill.  It is a test oracle and the scipy baseline for benchmarks.
 
-State vector (MODEL.md section 1), Cartesian lateral coordinates:
+State vector (docs/model.md section 1), Cartesian lateral coordinates:
 
     s = [x, y, xd, yd, z, zd, phi, phid, phi_rt]
 
@@ -31,7 +31,7 @@ __all__ = [
 ]
 
 # --------------------------------------------------------------------------
-# Parameters (MODEL.md section 4)
+# Parameters (docs/model.md section 4)
 # --------------------------------------------------------------------------
 
 DEFAULTS = {
@@ -94,7 +94,7 @@ def preset(name, **overrides):
 
 
 # --------------------------------------------------------------------------
-# Derived constants (MODEL.md section 2, eq. 14-22)
+# Derived constants (docs/model.md section 2, eq. 14-22)
 # --------------------------------------------------------------------------
 
 def derived(p):
@@ -206,7 +206,7 @@ def forces(y, p):
 
 
 # --------------------------------------------------------------------------
-# Vector field (MODEL.md section 2)
+# Vector field (docs/model.md section 2)
 # --------------------------------------------------------------------------
 
 def make_rhs(p):
@@ -301,7 +301,7 @@ def rhs(t, y, p):
 
 
 # --------------------------------------------------------------------------
-# Initial state (MODEL.md section 5)
+# Initial state (docs/model.md section 5)
 # --------------------------------------------------------------------------
 
 def initial_state(p):

@@ -1,4 +1,4 @@
-"""classify() (MODEL.md section 6): against an independent numpy computation on real runs,
+"""classify() (docs/model.md section 6): against an independent numpy computation on real runs,
 on a hand-built trajectory with known answers, under vmap, and its argument checks."""
 
 import math
@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
+import jaxdrill.analysis.regime
 import reference_model as rm
 
 from conftest import case_params
@@ -199,7 +200,7 @@ def test_synthetic_backward_whirl():
     # Same as the independent numpy computation, on all five peak series.
     tr = _synthetic()
     w = np.asarray(tr.t) >= 10.0
-    for k in jd._classify.PEAK_VARIABLES:
+    for k in jaxdrill.analysis.regime.PEAK_VARIABLES:
         series = np.asarray(getattr(tr, k))
         if np.ptp(series[w]) <= 1e-12:  # (SI units)
             continue  # constant up to rounding (r, r_dot here): its "maxima" are rounding noise
@@ -257,7 +258,7 @@ def test_classify_under_vmap_synthetic():
     np.testing.assert_array_equal(np.asarray(reg.whirl), [True, True, False])
     np.testing.assert_allclose(np.asarray(reg.metrics["whirl_ratio"][:2]), [-2 / OMEGA, 2 / OMEGA], rtol=1e-9)
     assert np.isnan(float(reg.metrics["whirl_ratio"][2]))
-    assert reg.peaks["z"].shape == (3, jd._classify.DEFAULT_N_PEAKS)
+    assert reg.peaks["z"].shape == (3, jaxdrill.analysis.regime.DEFAULT_N_PEAKS)
 
 
 def test_classify_under_vmap_real_runs(runs):

@@ -5,9 +5,6 @@ pays the JAX import and one compilation (about 3 s each).
 """
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest

@@ -6,14 +6,12 @@ compilation (about 5-10 s on 2 cores). Argument errors are checked in-process th
 """
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 import jaxdrill as jd
+from jaxdrill.sweeps import REGIME_NAMES
 from jaxdrill.cli import main
 
 from _cli_util import is_png, run_cli
@@ -48,7 +46,7 @@ def test_sweep_json(map_run):
     assert out["dims"] == ["rpm", "wob"] and out["shape"] == [2, 2]
     assert out["coords"] == {"rpm": [20.0, 60.0], "wob": [20e3, 80e3]}
     assert out["mode"] == "reset" and out["t1"] == 6.0 and out["t_transient"] == 3.0
-    assert set(out["regime_counts"]) == set(jd.REGIME_NAMES.values())
+    assert set(out["regime_counts"]) == set(REGIME_NAMES.values())
     assert sum(out["regime_counts"].values()) == 4
     assert out["failed_points"] == 0 and out["result_codes"] == {"0": 4}
     assert out["timing"]["computed_points"] == 4 and out["timing"]["wall_s"] > 0
@@ -68,7 +66,7 @@ def test_sweep_out_loads(map_run):
     assert res.peaks["z"].shape[:2] == (2, 2)
     counts = json.loads(proc.stdout)["regime_counts"]
     codes = res.regime_code()
-    assert all(counts[jd.REGIME_NAMES[c]] == int(np.sum(codes == c)) for c in jd.REGIME_NAMES)
+    assert all(counts[REGIME_NAMES[c]] == int(np.sum(codes == c)) for c in REGIME_NAMES)
     assert not (d / "map.npz.parts").exists()  # the chunk store is cleaned up when finished
 
 

@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
-from jaxdrill._optimise import _project, _frozen_masks, _to_u, _from_u
+from jaxdrill.solve import SMOOTH
+from jaxdrill.analysis import ObjectiveWeights
+from jaxdrill.optimise import evaluate_schedule, paper_strategy_rpm, paper_strategy_rpm_wob, schedule_objective, schedule_params
+from jaxdrill.optimise.projection import from_u as _from_u
+from jaxdrill.optimise.projection import frozen_masks as _frozen_masks
+from jaxdrill.optimise.projection import project as _project
+from jaxdrill.optimise.projection import to_u as _to_u
 
 P = jd.presets["mitigation"]  # l_dp = 5000 m
 
@@ -46,14 +52,14 @@ def _fd_check(objective, params, names_idx, rel=1e-3, steps=None):
 
 
 def test_objective_gradient_matches_finite_differences_every_parameter():
-    params = jd.schedule_params(_S)
+    params = schedule_params(_S)
     kw = dict(t1=12.0, horizon=12.0, window=6.0, **_TIGHT)
-    J, aux = jax.jit(lambda q: jd.schedule_objective(q, P, _S, **kw))(params)
+    J, aux = jax.jit(lambda q: schedule_objective(q, P, _S, **kw))(params)
     assert int(aux["code"]) == 0
     assert 0.05 < float(aux["bounce"]) < 1.0  # the bit is off the rock part of the window
     assert float(aux["violation"]) == 0.0
     every = [(n, i) for n in ("rpm", "wob", "t_switch") for i in range(params[n].shape[0])]
-    _fd_check(lambda q: jd.schedule_objective(q, P, _S, **kw), params, every)
+    _fd_check(lambda q: schedule_objective(q, P, _S, **kw), params, every)
 
 
 def test_truncated_segments_gradient_matches_finite_differences():
@@ -62,46 +68,46 @@ def test_truncated_segments_gradient_matches_finite_differences():
     last switch (t = 8 s); with every segment starting before it the warm-up state does not
     depend on that level, so there the truncated gradient is the full one."""
     s = jd.Schedule(rpm=[40.0, 50.0], wob=[44.76e3, 60e3], t_switch=[8.0], ramp=2.0, rpm_bounds=(10.0, 80.0))
-    params = jd.schedule_params(s)
+    params = schedule_params(s)
     # segments [8, 16] and [6, 14]; both start from warm-up states (t > 0)
     kw = dict(t1=16.0, horizon=8.0, window=2.0, segments=2, **_TIGHT)
-    _fd_check(lambda q: jd.schedule_objective(q, P, s, **kw), params, [("rpm", 1), ("wob", 1)])
+    _fd_check(lambda q: schedule_objective(q, P, s, **kw), params, [("rpm", 1), ("wob", 1)])
     # ... while the first level acts before the segments start: its gradient is truncated
-    g = jax.jit(jax.grad(lambda q: jd.schedule_objective(q, P, s, **kw)[0]))(params)
+    g = jax.jit(jax.grad(lambda q: schedule_objective(q, P, s, **kw)[0]))(params)
     assert np.isfinite(float(g["rpm"][0]))
 
 
 def test_whirl_term_in_wall_contact_and_its_gradient():
-    # MODEL.md's wall-contact case: the collars start pressed into the wall (x0 = 0.078 m,
+    # docs/model.md's wall-contact case: the collars start pressed into the wall (x0 = 0.078 m,
     # consistent stiffness), so the whirl penalty is active; its gradient w.r.t. the levels
     # must match finite differences like the rest of the objective.
     p = jd.presets["normal"].replace(lateral_stiffness="consistent")
     y0 = np.asarray(jd.initial_state(p)).copy()
     y0[0:4] = [0.078, 0.0, 0.0, 0.2]
     s = jd.Schedule(rpm=[30.0, 33.0], wob=[44.76e3, 46e3], t_switch=[0.2], ramp=0.5, rpm_bounds=(10.0, 80.0))
-    w = jd.ObjectiveWeights(bounce=0.0, stick_slip=0.0, whirl=1.0, rop=0.0)
+    w = ObjectiveWeights(bounce=0.0, stick_slip=0.0, whirl=1.0, rop=0.0)
     kw = dict(t1=1.0, horizon=1.0, window=0.5, weights=w, y0=y0, **_TIGHT)
-    params = jd.schedule_params(s)
-    J, aux = jax.jit(lambda q: jd.schedule_objective(q, p, s, **kw))(params)
+    params = schedule_params(s)
+    J, aux = jax.jit(lambda q: schedule_objective(q, p, s, **kw))(params)
     assert int(aux["code"]) == 0
     assert float(aux["whirl"]) > 0.01 and float(J) == pytest.approx(float(aux["whirl"]))
     # This objective is smooth on the scale of 1e-3 rpm (no loss of bit contact), so larger
     # steps keep the solver's error out of the differences (measured: FD at h = 1e-3 rpm
     # agrees with the gradient to 2e-8).
-    _fd_check(lambda q: jd.schedule_objective(q, p, s, **kw), params, [("rpm", 0), ("rpm", 1), ("wob", 1)],
+    _fd_check(lambda q: schedule_objective(q, p, s, **kw), params, [("rpm", 0), ("rpm", 1), ("wob", 1)],
               steps={"rpm": 1e-3, "wob": 1.0})
 
 
 def test_objective_arguments_are_checked():
-    params = jd.schedule_params(_S)
+    params = schedule_params(_S)
     with pytest.raises(ValueError, match="horizon"):
-        jd.schedule_objective(params, P, _S, t1=10.0, horizon=20.0)
+        schedule_objective(params, P, _S, t1=10.0, horizon=20.0)
     with pytest.raises(ValueError, match="window"):
-        jd.schedule_objective(params, P, _S, t1=10.0, horizon=5.0, window=6.0)
+        schedule_objective(params, P, _S, t1=10.0, horizon=5.0, window=6.0)
     with pytest.raises(ValueError, match="segments"):
-        jd.schedule_objective(params, P, _S, t1=10.0, horizon=5.0, window=5.0, segments=3)
+        schedule_objective(params, P, _S, t1=10.0, horizon=5.0, window=5.0, segments=3)
     with pytest.raises(ValueError, match="bounce_measure"):
-        jd.schedule_objective(params, P, _S, t1=10.0, bounce_measure="area")
+        schedule_objective(params, P, _S, t1=10.0, bounce_measure="area")
 
 
 # --------------------------------------------------------------------------------------
@@ -114,7 +120,7 @@ def test_projection_lands_inside_every_limit():
                     ramp=4.0, rpm_bounds=(10.0, 80.0), max_rpm_rate=6.0, max_wob_rate=8e3)
     frozen = _frozen_masks(s, ("rpm[0]", "wob[0]"))
     rng = np.random.default_rng(1)
-    u0 = _to_u(jd.schedule_params(s))
+    u0 = _to_u(schedule_params(s))
     for _ in range(20):
         u = {k: v + rng.normal(0, 5.0, v.shape) for k, v in u0.items()}
         q = _from_u(_project(u, s, frozen, 200.0, 20.0, 50.0))
@@ -139,7 +145,7 @@ def small_run():
     # small learning rate descends steadily.
     return jd.optimise_schedule(
         P, _S0, t1=10.0, steps=6, lr=0.02, horizon=10.0, window=5.0, segments=1, n_starts=3,
-        weights=jd.ObjectiveWeights(bounce_width=1e-3), delta=3e-4, min_stage=1.0,
+        weights=ObjectiveWeights(bounce_width=1e-3), train=SMOOTH.replace(delta=3e-4), min_stage=1.0,
         perturb={"rpm": 5.0, "wob": 5e3, "t_switch": 5.0},
     )
 
@@ -164,13 +170,39 @@ def test_small_optimisation_lowers_objective_and_keeps_bounds(small_run):
     assert "start" in res.summary()
 
 
+def test_optimise_result_keeps_the_best_replay(small_run):
+    res = small_run
+    tr = res.trajectory  # the exact replay the final evaluation was classified on
+    assert isinstance(tr, jd.Trajectory) and int(tr.result) == 0
+    assert float(tr.t[-1]) == pytest.approx(10.0)
+    assert all("trajectory" not in e for e in res.evaluations)  # only the best's is kept
+    from jaxdrill.optimise import stage_records
+
+    np.testing.assert_equal(stage_records(tr, P, res.best.stage_intervals(10.0)), res.final["stages"])
+
+
+def test_second_optimisation_does_not_retrace_the_step(small_run):
+    # The jitted step lives at module level with lr and clip_norm traced: another call of
+    # the same shapes (other learning rate, other start values) reuses it.
+    from jaxdrill.optimise.optimiser import TRACE_COUNT
+
+    n = TRACE_COUNT["step"]
+    assert n > 0
+    jd.optimise_schedule(
+        P, _S0, t1=10.0, steps=1, lr=0.05, horizon=10.0, window=5.0, segments=1, n_starts=3,
+        weights=ObjectiveWeights(bounce_width=1e-3), train=SMOOTH.replace(delta=3e-4), min_stage=1.0,
+        perturb={"rpm": 2.0, "wob": 2e3, "t_switch": 1.0}, clip_norm=0.5,
+    )
+    assert TRACE_COUNT["step"] == n
+
+
 def test_replaying_a_saved_schedule_reproduces_the_final_evaluation(small_run, tmp_path):
     res = small_run
     path = tmp_path / "schedule.json"
     res.best.save(path)
     loaded = jd.Schedule.load(path)
     np.testing.assert_array_equal(np.asarray(loaded.rpm), np.asarray(res.best.rpm))
-    ev = jd.evaluate_schedule(P, loaded, **res.evaluate_kwargs)
+    ev = evaluate_schedule(P, loaded, **res.evaluate_kwargs)
     assert ev["objective"] == pytest.approx(res.final["objective"], rel=1e-12, abs=1e-15)
     for k, v in res.final["final_stage"].items():
         if isinstance(v, float) and np.isfinite(v):
@@ -200,8 +232,8 @@ def test_optimise_arguments_are_checked():
 
 
 def test_paper_strategies_have_the_papers_levels():
-    a = jd.paper_strategy_rpm()
-    b = jd.paper_strategy_rpm_wob()
+    a = paper_strategy_rpm()
+    b = paper_strategy_rpm_wob()
     np.testing.assert_array_equal(np.asarray(a.rpm), [45.0, 20.0, 40.0])
     np.testing.assert_array_equal(np.asarray(a.wob), [66.72e3] * 3)
     np.testing.assert_array_equal(np.asarray(b.rpm), [45.0, 20.0, 40.0])
@@ -210,13 +242,13 @@ def test_paper_strategies_have_the_papers_levels():
     for s in (a, b):
         assert all(float(v) == 0.0 for v in s.violation_dict().values())  # rates within limits
     with pytest.raises(ValueError, match="max_rpm_rate"):
-        jd.paper_strategy_rpm(ramp=1.0)  # 25 rpm in 1 s
+        paper_strategy_rpm(ramp=1.0)  # 25 rpm in 1 s
     with pytest.raises(ValueError, match="stage"):
-        jd.paper_strategy_rpm(stage=[10.0, -1.0, 10.0])
+        paper_strategy_rpm(stage=[10.0, -1.0, 10.0])
 
 
 def test_replay_strategy_matches_simulate_and_classify():
-    s = jd.paper_strategy_rpm_wob(rpm0=40.0, wob0=44.76e3, stage=8.0, ramp=5.0)  # 8.84 kN/s
+    s = paper_strategy_rpm_wob(rpm0=40.0, wob0=44.76e3, stage=8.0, ramp=5.0)  # 8.84 kN/s
     t1 = 8.0 * 3 + 2 * 5.0
     stages, tr = jd.replay_strategy(P, s, t1=t1, return_trajectory=True)
     assert [st["stage"] for st in stages] == [0, 1, 2]

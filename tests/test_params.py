@@ -1,4 +1,4 @@
-"""DrillString, presets, derived coefficients (MODEL.md section 4; issue 2 items 2-3)."""
+"""DrillString, presets, derived coefficients (docs/model.md section 4; issue 2 items 2-3)."""
 
 import math
 import warnings
@@ -9,13 +9,17 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
-from jaxdrill._params import PARAMETER_INFO
-from jaxdrill._simulate import INVALID_PARAMS, SUCCESS, solve_arrays
+from jaxdrill.model import ConstantInput, DrillStringField, friction, rpm_to_rad_s
+from jaxdrill.model import PARAMETER_INFO
+from jaxdrill.solve.results import RESULTS
+from jaxdrill.solve.integrate import solve_arrays
+
+INVALID_PARAMS, SUCCESS = RESULTS.INVALID_PARAMS, RESULTS.SUCCESS
 
 from conftest import PIN
 
 # --------------------------------------------------------------------------------------
-# Derived coefficients: MODEL.md section 4's numbers, copied by hand (relative 1e-6).
+# Derived coefficients: docs/model.md section 4's numbers, copied by hand (relative 1e-6).
 # --------------------------------------------------------------------------------------
 
 DERIVED = {
@@ -46,14 +50,14 @@ def test_derived_geometry_and_speed():
     assert float(c.r_co) == pytest.approx(0.2286 / 2, rel=1e-15)
     assert float(c.c_w) == pytest.approx((0.3810 - 0.2286) / 2, rel=1e-14)
     assert float(c.m_l) == pytest.approx(float(c.m_bha + c.m_ad), rel=1e-15)
-    assert float(jd.rpm_to_rad_s(30.0)) == pytest.approx(math.pi, rel=1e-15)
+    assert float(rpm_to_rad_s(30.0)) == pytest.approx(math.pi, rel=1e-15)
 
 
 def test_friction_law():
     # f(v) = (2/pi) atan(eps v) ((mu_e - mu_d)/(1 + tau |v|) + mu_d), odd in v.
     v = np.array([-3.0, -0.01, 0.0, 1e-3, 0.5, 3.14])
     want = (2 / np.pi) * np.arctan(100 * v) * (0.05 / (1 + 10 * np.abs(v)) + 0.30)
-    got = np.asarray(jd.friction(jnp.asarray(v), 100.0, 10.0, 0.35, 0.30))
+    got = np.asarray(friction(jnp.asarray(v), 100.0, 10.0, 0.35, 0.30))
     np.testing.assert_allclose(got, want, rtol=1e-14, atol=0)
 
 
@@ -190,7 +194,7 @@ ALL_FIELDS = sorted(PARAMETER_INFO)
 
 POSITIVE = ["E", "G", "rho", "k_c", "n_b", "l_bha", "l_dp", "d_dp_out", "d_co_out", "d_well", "rpm", "eps"]
 # Fields that may be 0 but not negative: damping, friction, wob, fluid properties, inner
-# diameters (MODEL.md section 4: 0 <= in < out), and the other >= 0 fields.
+# diameters (docs/model.md section 4: 0 <= in < out), and the other >= 0 fields.
 NONNEGATIVE = ["rho_fl", "e_o", "c1", "mu_fl", "mu_e", "mu_d", "c_a", "c_am", "c_d", "zeta",
                "s_o", "d_dp_in", "d_co_in", "wob", "tau"]
 
@@ -297,11 +301,10 @@ def test_rop_nonpositive_warns_and_cut_is_zero(kw):
     assert float(c.delta_c) == 0.0
     assert float(c.cut) == 0.0
     # ... and the cutting term is absent from the bit torque of a simulated state.
-    from jaxdrill._vector_field import forces
-
     y = jnp.asarray(jd.initial_state(p)).at[4].set(2e-3)  # pressed into the rock
-    f = forces(0.0, y, p, c, jd.ConstantInput.from_params(p), "exact", 1e-4)
-    fric = float(jd.friction(y[7], p.eps, p.tau, p.mu_e, p.mu_d))
+    field = DrillStringField(p=p, coeffs=c, inputs=ConstantInput.from_params(p), delta=1e-4, contact="exact")
+    f = field.forces(0.0, y)
+    fric = float(friction(y[7], p.eps, p.tau, p.mu_e, p.mu_d))
     assert float(f.T_ob) == pytest.approx(float(f.F_ob) * (2 / 3) * 0.3810 / 2 * fric, rel=1e-14)
 
 
@@ -320,9 +323,9 @@ _TS = jnp.linspace(0.0, 0.2, 5)
 
 def _lane(field, value, max_steps=4096):
     p = jd.presets["normal"].replace(**{field: value})
-    inputs = jd.ConstantInput.from_params(p)
-    ys, code, stats = solve_arrays(p, None, _TS, 0.2, inputs, max_steps=max_steps)
-    return ys, code, stats["num_steps"]
+    inputs = ConstantInput.from_params(p)
+    sol = solve_arrays(p, None, _TS, 0.2, inputs, jd.SolveSettings(max_steps=max_steps))
+    return sol.ys, sol.code, sol.stats["num_steps"]
 
 
 @pytest.fixture(scope="module")

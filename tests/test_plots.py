@@ -28,7 +28,7 @@ def run():
 
 @pytest.fixture(scope="module")
 def wall_run():
-    # Buckled BHA started against the wall (MODEL.md section 5's wall-contact check).
+    # Buckled BHA started against the wall (docs/model.md section 5's wall-contact check).
     p = jd.DrillString(lateral_stiffness="consistent")
     y0 = np.array(jd.initial_state(p))
     y0[0:4] = [0.078, 0.0, 0.0, 0.2]

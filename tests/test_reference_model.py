@@ -1,6 +1,6 @@
-"""Keeps the numpy/scipy oracle (reference_model.py) honest against MODEL.md.
+"""Keeps the numpy/scipy oracle (reference_model.py) honest against docs/model.md.
 
-All numbers below are copied from /work/shared/MODEL.md (sections 4 and 5).
+All numbers below are copied from docs/model.md (sections 4 and 5).
 """
 
 import os
@@ -12,10 +12,10 @@ import pytest
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import reference_model as rm  # noqa: E402
 
-# MODEL.md section 5 pins eps and tau for the checks.
+# docs/model.md section 5 pins eps and tau for the checks.
 PIN = {"eps": 100.0, "tau": 10.0}
 
-# MODEL.md section 4: derived values for the defaults (relative tolerance 1e-6).
+# docs/model.md section 4: derived values for the defaults (relative tolerance 1e-6).
 DERIVED = {
     "m_a": 159990.2465,
     "m_l": 119367.6144,
@@ -65,7 +65,7 @@ def test_normal_table():
 
 def test_wall_contact_table_short():
     # The normal preset never reaches the wall; this exercises the wall branch
-    # (MODEL.md section 5, third table, t = 0.5 and 1.0, pass at 1e-5).
+    # (docs/model.md section 5, third table, t = 0.5 and 1.0, pass at 1e-5).
     table = [
         [7.742964093e-02, 3.674023848e-03, 2.734002004, 1.463980649],
         [7.724351821e-02, 9.466698825e-04, 2.645516334, 1.060016357],

@@ -22,6 +22,21 @@ def test_levels_and_ramps_match_hand_values():
         assert float(w) == pytest.approx(60e3 + 20e3 * smoothstep_ref((t - 10) / 5), rel=1e-14)
 
 
+def test_ramp_ends_and_stage_intervals_match_hand_values():
+    s = jd.Schedule(rpm=[45.0, 20.0, 40.0], wob=[60e3, 80e3, 80e3], t_switch=[10.0, 30.0], ramp=[5.0, 2.5])
+    ends = s.ramp_ends()
+    assert isinstance(ends, np.ndarray)
+    np.testing.assert_array_equal(ends, [15.0, 32.5])  # 10 + 5, 30 + 2.5
+    # level 0 until ramp 0 starts, level 1 between the ramps, level 2 until t1
+    stages = s.stage_intervals(50.0)
+    assert stages == [(0.0, 10.0), (15.0, 30.0), (32.5, 50.0)]
+    assert all(type(v) is float for st in stages for v in st)  # plain floats (JSON records)
+    # no changes: one stage, the whole run
+    c = jd.Schedule(rpm=[30.0], wob=[60e3], t_switch=[])
+    assert c.ramp_ends().shape == (0,)
+    assert c.stage_intervals(12.0) == [(0.0, 12.0)]
+
+
 def test_phi_rt_closed_form_matches_quadrature_and_simulation():
     s = jd.Schedule(rpm=[45.0, 20.0, 40.0], wob=[66.72e3] * 3, t_switch=[3.0, 8.0], ramp=2.5)
     tq = np.linspace(0, 12.0, 24001)

@@ -1,5 +1,5 @@
 """simulate() against the independent numpy/scipy oracle (tests/reference_model.py) and
-MODEL.md section 5's check tables; outputs, compilation, failure reporting, arguments.
+docs/model.md section 5's check tables; outputs, compilation, failure reporting, arguments.
 
 Solver settings of the comparisons (issue 2: "say which in the test"): jaxdrill runs
 diffrax's Dopri8 (8th-order explicit Runge-Kutta) with a PID controller at rtol 1e-12,
@@ -9,6 +9,7 @@ both integrate through the kinks with step-size control; at these tolerances bot
 accurate to ~1e-10 over 5 s, far inside the 1e-6 being checked.
 """
 
+import dataclasses
 import warnings
 
 import jax
@@ -17,8 +18,10 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
+from jaxdrill.model import ConstantInput, DrillStringField
+from jaxdrill.solve import RESULT_MESSAGES, SimulationError
 import reference_model as rm
-from jaxdrill._simulate import TRACE_COUNT
+from jaxdrill.solve.integrate import TRACE_COUNT
 
 from conftest import CASES, CHECK_TIMES, PIN, TIGHT, case_params, save_grid
 
@@ -66,8 +69,8 @@ def test_vector_field_matches_reference(case):
         p, q = jd.presets["mitigation"].replace(**PIN), rm.preset("mitigation", **PIN)
     else:
         p, q, _ = case_params(case)
-    field = jd.DrillStringField(
-        p=p, coeffs=jd.derive(p), inputs=jd.ConstantInput.from_params(p),
+    field = DrillStringField(
+        p=p, coeffs=jd.derive(p), inputs=ConstantInput.from_params(p),
         delta=jnp.asarray(1e-4), contact="exact",
     )
     f = jax.jit(lambda t, y: field(t, y, None))
@@ -91,7 +94,7 @@ def test_trajectory_matches_reference(case, runs):
     for name, key in COMPARED.items():
         got, want = np.asarray(getattr(tr, name)), ref[key]
         # Relative error <= 1e-6, relative to the value where it is not near a zero
-        # crossing (MODEL.md's criterion |d| <= 1e-6 |ref| + 1e-10) ...
+        # crossing (docs/model.md's criterion |d| <= 1e-6 |ref| + 1e-10) ...
         err = np.abs(got - want)
         assert np.all(err <= 1e-6 * np.abs(want) + 1e-10), (case, name, np.max(err / (np.abs(want) + 1e-10)))
         # ... and relative to the size of the signal, with no absolute floor.
@@ -109,7 +112,7 @@ def test_wall_case_touches_the_wall_and_n_b_case_differs(runs):
 
 
 # --------------------------------------------------------------------------------------
-# (b) MODEL.md section 5's check tables, hard-coded (jaxdrill Dopri8, rtol 1e-12, atol 1e-14)
+# (b) docs/model.md section 5's check tables, hard-coded (jaxdrill Dopri8, rtol 1e-12, atol 1e-14)
 # --------------------------------------------------------------------------------------
 
 # columns: r (m), z (m), phi_dot (rad/s), theta_dot (rad/s) at t = 0.5, 1, 2, 5 s
@@ -143,12 +146,12 @@ def test_model_md_check_table(case, runs):
     idx = [int(np.flatnonzero(t == tc)[0]) for tc in CHECK_TIMES]
     got = np.stack([np.asarray(getattr(tr, n))[idx] for n in COMPARED], axis=1)
     ref = np.asarray(table)
-    # MODEL.md: a solve passes where |d| <= rtol |ref| + 1e-10 (SI units).
+    # docs/model.md: a solve passes where |d| <= rtol |ref| + 1e-10 (SI units).
     assert np.all(np.abs(got - ref) <= rtol * np.abs(ref) + 1e-10), (case, got, ref)
 
 
 def test_check_table_with_default_initial_state():
-    # The normal table again, but through simulate's own default y0 (MODEL.md section 5),
+    # The normal table again, but through simulate's own default y0 (docs/model.md section 5),
     # with only the table times saved.
     p = jd.presets["normal"].replace(**PIN)
     tr = jd.simulate(p, t1=5.0, ts=np.array(CHECK_TIMES), **TIGHT)
@@ -207,6 +210,19 @@ def test_default_save_grid_and_state():
     np.testing.assert_allclose(np.asarray(tr.ys[0]), np.asarray(jd.initial_state(p)), rtol=1e-14, atol=1e-17)
 
 
+def test_take_indexes_every_per_time_field():
+    tr = jd.simulate(jd.presets["normal"], t1=0.05)
+    mask = np.asarray(tr.t) >= 0.02
+    by_mask, by_index, by_slice = tr.take(mask), tr.take(np.flatnonzero(mask)), tr.take(slice(2, None))
+    # Every field but these is per time: a field added later must be taken too.
+    per_time = [f.name for f in dataclasses.fields(tr) if f.name not in ("result", "stats", "contact")]
+    for sub in (by_mask, by_index, by_slice):
+        for name in per_time:
+            np.testing.assert_array_equal(np.asarray(getattr(sub, name)), np.asarray(getattr(tr, name))[2:],
+                                          err_msg=name)
+        assert sub.result is tr.result and sub.stats is tr.stats and sub.contact == tr.contact
+
+
 # --------------------------------------------------------------------------------------
 # (d) Compiles once per static configuration
 # --------------------------------------------------------------------------------------
@@ -244,11 +260,11 @@ def test_max_steps_reported_with_warning():
     assert int(tr.result) == 1
     assert not tr.success
     assert "max_steps" in tr.message
-    assert jd.RESULT_MESSAGES[1] in tr.message
+    assert RESULT_MESSAGES[1] in tr.message
 
 
 def test_max_steps_raises_with_throw():
-    with pytest.raises(jd.SimulationError, match="max_steps"):
+    with pytest.raises(SimulationError, match="max_steps"):
         jd.simulate(jd.presets["normal"], throw=True, **_SHORT)
 
 

@@ -7,7 +7,11 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
-from jaxdrill._simulate import SUCCESS, TRACE_COUNT, solve_arrays
+from jaxdrill.model import ConstantInput, DrillStringField
+from jaxdrill.solve.results import RESULTS
+from jaxdrill.solve.integrate import TRACE_COUNT, solve_arrays
+
+SUCCESS = RESULTS.SUCCESS
 
 from conftest import PIN, TIGHT, case_params, save_grid
 
@@ -50,7 +54,7 @@ def test_smooth_converges_to_exact(runs):
 
 def test_smooth_force_law():
     # delta softplus(pen/delta) >= max(pen, 0), within delta ln 2, and -> max as delta -> 0.
-    from jaxdrill._contact import penetration_force
+    from jaxdrill.model.contact import penetration_force
 
     pen = jnp.linspace(-5e-3, 5e-3, 1001)
     exact = np.asarray(penetration_force(2.5e7, pen, "exact", 1e-4))
@@ -76,13 +80,13 @@ def _mean_penetration(theta):
     (delta = 1e-4 m), from the default initial state (which depends on theta too)."""
     wob, rpm, l_dp = theta[0], theta[1], theta[2]
     p = _BASE.replace(wob=wob, rpm=rpm, l_dp=l_dp)
-    inputs = jd.ConstantInput.from_params(p)
+    inputs = ConstantInput.from_params(p)
     # Dopri8 at rtol 1e-11: the finite differences below need the solve accurate to far
     # better than (FD step)^2-sized changes of the objective.
-    ys, code, _ = solve_arrays(
-        p, None, _TS, 2.0, inputs, contact="smooth", delta=1e-4,
-        solver="dopri8", rtol=1e-11, atol=1e-13, max_steps=8192,
-    )
+    ys, code = solve_arrays(
+        p, None, _TS, 2.0, inputs,
+        jd.SolveSettings(contact="smooth", delta=1e-4, solver="dopri8", rtol=1e-11, atol=1e-13, max_steps=8192),
+    )[1:3]
     p_b = ys[:, 4] - p.s_o * jnp.sin(p.n_b * ys[:, 6])
     return jnp.mean(p_b), code
 
@@ -124,8 +128,8 @@ def test_vector_field_gradient_finite_at_centre(contact, stiffness):
     y = jnp.asarray(jd.initial_state(p)).at[:4].set(0.0)  # x = y = ẋ = ẏ = 0
 
     def field_for(q):
-        return jd.DrillStringField(
-            p=q, coeffs=jd.derive(q), inputs=jd.ConstantInput.from_params(q),
+        return DrillStringField(
+            p=q, coeffs=jd.derive(q), inputs=ConstantInput.from_params(q),
             delta=jnp.asarray(1e-4), contact=contact,
         )
 
@@ -153,8 +157,8 @@ def test_grad_through_a_solve_started_at_the_centre(contact):
 
     def loss(wob):
         p = p0.replace(wob=wob)
-        ys, _, _ = solve_arrays(p, y0, ts, 0.2, jd.ConstantInput.from_params(p), contact=contact,
-                                max_steps=512)
+        ys = solve_arrays(p, y0, ts, 0.2, ConstantInput.from_params(p),
+                          jd.SolveSettings(contact=contact, max_steps=512)).ys
         return jnp.sum(ys[-1, :4] ** 2) + jnp.mean(ys[:, 4])
 
     g = jax.grad(loss)(jnp.asarray(44.763e3))

@@ -33,7 +33,7 @@ Hence:
 Comparisons of two sweeps computed by the same compiled function (resume, reuse, a
 `max_steps` split) are exact.
 
-Only the public arguments of `jd.sweep` are used (plus `jaxdrill._sweep.TRACE_COUNT`, and
+Only the public arguments of `jd.sweep` are used (plus `jaxdrill.sweeps.driver.TRACE_COUNT`, and
 monkeypatching `_run_chunk`/`_chunk_fn` to prove that nothing is computed).
 """
 
@@ -48,8 +48,9 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
-import jaxdrill._sweep as sweep_mod
-from jaxdrill._classify import METRIC_INFO
+from jaxdrill.sweeps import SweepInterrupted
+import jaxdrill.sweeps.driver as sweep_mod
+from jaxdrill.analysis import FLAG_NAMES, METRIC_INFO
 
 P = jd.presets["bounce_whirl"]
 T1, TT, SAVE_DT = 8.0, 4.0, 0.01
@@ -92,7 +93,7 @@ def assert_point_matches(res, index, tr, reg, rtol=RTOL, what=""):
     """Point `index` of a SweepResult equals one single run (tr, reg)."""
     where = f"{what} point {dict(zip(res.dims, index))}"
     assert int(res.result[index]) == int(np.asarray(tr.result)), where
-    for k in sweep_mod.FLAG_NAMES:
+    for k in FLAG_NAMES:
         assert bool(res.flags[k][index]) == bool(getattr(reg, k)), f"{where}: flag {k}"
     assert set(res.metrics) == set(reg.metrics)
     for k, v in reg.metrics.items():
@@ -113,7 +114,7 @@ def assert_point_close(res, index, tr, reg, rtol=1e-4, steps_frac=0.1, what=""):
     save samples, min z to 1e-3 * rtol m), step counts within `steps_frac`."""
     where = f"{what} point {dict(zip(res.dims, index))}"
     assert int(res.result[index]) == int(np.asarray(tr.result)), where
-    for k in sweep_mod.FLAG_NAMES:
+    for k in FLAG_NAMES:
         assert bool(res.flags[k][index]) == bool(getattr(reg, k)), f"{where}: flag {k}"
     for k, v in reg.metrics.items():
         atol = 2.5 / len(TS) if k.endswith("fraction") else (1e-3 * rtol if k == "min_z" else 0)
@@ -284,7 +285,7 @@ def test_result_shapes_and_regime_code(reset_ref):
         assert res.metrics[k].shape == (3, 2)
     for k, v in res.peaks.items():
         assert v.shape == (3, 2, N_PEAKS)
-    for k in sweep_mod.FLAG_NAMES:
+    for k in FLAG_NAMES:
         assert res.flags[k].dtype == bool
     code = (res.flags["bit_bounce"].astype(int) + 2 * res.flags["stick_slip"].astype(int)
             + 4 * res.flags["whirl"].astype(int))
@@ -476,12 +477,12 @@ def _meta_core(meta):
 def test_resume_after_interruption(tmp_path, chunked2_ref):
     out = tmp_path / "resume.npz"
     kw = dict(out=out, **KW2)
-    with pytest.raises(jd.SweepInterrupted):
+    with pytest.raises(SweepInterrupted):
         jd.sweep(P, GRID, max_chunks=1, **kw)
     assert not out.exists()
     assert len(list(parts_dir(out).glob("*.npz"))) == 1
     # A second interruption computes one more chunk only.
-    with pytest.raises(jd.SweepInterrupted):
+    with pytest.raises(SweepInterrupted):
         jd.sweep(P, GRID, max_chunks=1, **kw)
     assert len(list(parts_dir(out).glob("*.npz"))) == 2
     res = jd.sweep(P, GRID, **kw)
@@ -498,7 +499,7 @@ def test_resume_continue_mode(tmp_path, cont2d):
     # Chaining across a resumed boundary uses the final states stored with the chunks.
     out = tmp_path / "cont.npz"
     kw = dict(mode="continue", axis="rpm", chunk_size=2, out=out, **KW)
-    with pytest.raises(jd.SweepInterrupted):
+    with pytest.raises(SweepInterrupted):
         jd.sweep(P, GRID, max_chunks=2, **kw)
     res = jd.sweep(P, GRID, **kw)
     assert res.meta["resumed_chunks"] == 2
@@ -570,7 +571,7 @@ def test_mismatched_sweep_refused_and_file_untouched(finished, monkeypatch, chan
 
 def test_mismatched_sweep_refused_while_parts_pending(tmp_path, monkeypatch):
     out = tmp_path / "pending.npz"
-    with pytest.raises(jd.SweepInterrupted):
+    with pytest.raises(SweepInterrupted):
         jd.sweep(P, GRID, out=out, max_chunks=1, **KW2)
     before = snapshot(parts_dir(out))
     _forbid_compute(monkeypatch)
@@ -629,7 +630,7 @@ def test_overwrite_replaces_a_different_sweep(finished, monkeypatch):
 
 def test_corrupt_chunk_file_refused_then_overwrite_recomputes(tmp_path, chunked2_ref):
     out = tmp_path / "chunkcorrupt.npz"
-    with pytest.raises(jd.SweepInterrupted):
+    with pytest.raises(SweepInterrupted):
         jd.sweep(P, GRID, out=out, max_chunks=2, **KW2)
     (chunk,) = sorted(parts_dir(out).glob("*.npz"))[:1]
     _write_truncated(chunk, chunk)
@@ -836,7 +837,7 @@ def test_second_continue_sweep_does_not_retrace(up_sweep):
 
 
 def test_default_lanes_half_a_device_share_within_8_to_64():
-    from jaxdrill._sweep import default_lanes
+    from jaxdrill.sweeps import default_lanes
 
     assert default_lanes(64, 2) == 16  # 32 points per device: 16 lanes refill
     assert default_lanes(1024, 2) == 64

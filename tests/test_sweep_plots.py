@@ -17,6 +17,7 @@ import pytest
 from matplotlib.collections import PatchCollection
 
 import jaxdrill as jd
+from jaxdrill.sweeps import REGIME_NAMES
 from jaxdrill import plots
 
 T1, T_TR = 6.0, 3.0
@@ -70,10 +71,12 @@ def known(codes, *, backward=None, coords=None, mode="reset", reverse=False, n_p
         pk = rng.normal(size=shape + (n_peaks,)) * 1e-3
         pk[..., -1] = np.nan  # NaN padding, as in a real sweep
         peaks[v] = np.where(ok[..., None], pk, np.nan)
-    return jd.SweepResult(
-        coords=coords, flags=flags, metrics=metrics, peaks=peaks,
-        peak_counts={v: np.where(ok, n_peaks - 1, 0) for v in peaks},
+    record = jd.Regime(
+        **flags, metrics=metrics, peaks=peaks, peak_counts={v: np.where(ok, n_peaks - 1, 0) for v in peaks},
         result=np.where(ok, 0, 3), num_steps=np.full(shape, 100), y_final=np.zeros(shape + (9,)),
+    )
+    return jd.SweepResult(
+        dims=tuple(coords), axes=tuple(coords.values()), record=record,
         meta=dict(params=jd.presets["bounce_whirl"].to_dict(), config=dict(t1=200.0, t_transient=100.0),
                   mode=mode, axis="rpm" if mode == "continue" else None, reverse=reverse),
     )
@@ -115,7 +118,7 @@ def test_regime_map_known():
     assert names[-1].startswith("backward whirl")
     regimes = _legend_names(leg)[:-1]
     present = sorted(set(np.asarray(KNOWN_CODES).ravel()) - {-1}) + [-1]  # failed listed last
-    assert regimes == [jd.REGIME_NAMES[c] for c in present]
+    assert regimes == [REGIME_NAMES[c] for c in present]
     shares = [float(PCT.match(n)["pct"]) for n in names]
     assert shares[0] == pytest.approx(100 * 4 / 12, abs=0.5)  # normal: 4 of 12
 
@@ -145,7 +148,7 @@ def test_regime_map_axes_and_units():
 def test_regime_map_real(real_map, tmp_path):
     fig = plots.regime_map(real_map)
     codes = real_map.regime_code()
-    assert _legend_names(fig.axes[0].get_legend()) == [jd.REGIME_NAMES[c] for c in sorted(np.unique(codes))]
+    assert _legend_names(fig.axes[0].get_legend()) == [REGIME_NAMES[c] for c in sorted(np.unique(codes))]
     fig.savefig(tmp_path / "map.png", dpi=80)
     assert (tmp_path / "map.png").stat().st_size > 5_000
 
@@ -272,7 +275,7 @@ def test_bifurcation_on_given_axes():
 
 
 def test_bifurcation_panels_real(real_map, real_up, tmp_path):
-    reset = plots.select_sweep(real_map, wob=55e3)  # the middle row, by value
+    reset = real_map.select(wob=55e3)  # the middle row, by value
     assert reset.dims == ("rpm",) and reset.meta["params"]["wob"] == 55e3
     fig = plots.bifurcation_panels([reset, real_up])
     assert len(fig.axes) == 6  # 3 variables × (reset, previous)
@@ -296,7 +299,7 @@ def test_bifurcation_panels_real(real_map, real_up, tmp_path):
 
 
 def test_bifurcation_rejects():
-    with pytest.raises(ValueError, match="select_sweep"):
+    with pytest.raises(ValueError, match="select"):
         plots.bifurcation(known(KNOWN_CODES))
     with pytest.raises(ValueError, match="`variable` must be one of"):
         plots.bifurcation(known([0, 1]), "theta")
@@ -308,16 +311,16 @@ def test_bifurcation_rejects():
         plots.bifurcation([known([0, 1])] * 3, layout="overlay")
 
 
-def test_select_sweep():
+def test_sweep_result_select():
     res = known(KNOWN_CODES)
-    row = plots.select_sweep(res, wob=1)
+    row = res.select(wob=1)
     assert row.dims == ("rpm",) and row.shape == (4,)
     np.testing.assert_array_equal(row.regime_code(), np.asarray(KNOWN_CODES)[:, 1])
     assert row.peaks["z"].shape == (4, 4) and row.y_final.shape == (4, 9)
     assert row.meta["selected"] == {"wob": 55e3} and row.meta["params"]["wob"] == 55e3
-    col = plots.select_sweep(res, rpm=33.0)  # nearest value: 33.33 rpm
+    col = res.select(rpm=33.0)  # nearest value: 33.33 rpm
     np.testing.assert_array_equal(col.regime_code(), np.asarray(KNOWN_CODES)[1])
     with pytest.raises(ValueError, match="not swept"):
-        plots.select_sweep(res, l_dp=0)
+        res.select(l_dp=0)
     with pytest.raises(ValueError, match="out of range"):
-        plots.select_sweep(res, wob=3)
+        res.select(wob=3)

@@ -14,6 +14,7 @@ __all__ = [
     "friction",
     "rate_of_penetration",
     "cutting_arm",
+    "cutting",
     "penetration_force",
     "safe_norm",
     "safe_sqrt",
@@ -41,11 +42,29 @@ def friction(v, eps, tau, mu_e, mu_d):
     return (2.0 / jnp.pi) * jnp.arctan(eps * v) * ((mu_e - mu_d) / (1.0 + tau * jnp.abs(v)) + mu_d)
 
 
-def rate_of_penetration(c1, c2, wob, omega):
+def rate_of_penetration(c1, c2, wob, omega, *, clip: bool = True):
     """Average rate of penetration, eq. 9: ROP = c1 W_ob sqrt(Ω) + c2, in m/s, clipped at 0
-    (a negative ROP means the bit does not cut; MODEL.md section 2)."""
+    (a negative ROP means the bit does not cut; docs/model.md section 2). `clip=False`
+    returns the unclipped value (for the construction-time warning)."""
     rop = c1 * wob * safe_sqrt(omega) + c2
-    return jnp.maximum(rop, 0.0)
+    return jnp.maximum(rop, 0.0) if clip else rop
+
+
+def cutting(p, omega, wob):
+    """The cutting terms at the operating point (Ω in rad/s, W_ob in N) of the
+    `DrillString` `p`: `(rop, delta_c, cut)` = ROP of eq. 9 (m/s, clipped at 0), the depth
+    of cut per revolution δ_c = 2π ROP/Ω (eq. 8, m) and the moment arm ζ sqrt(D_w δ_c/2)
+    of eq. 6 (m). Where Ω ≤ 0 (a stopped table) all three are 0.
+
+    The one formula behind `derive`'s operating-point values, the vector field (which
+    evaluates it at Ω(t), W_ob(t) of a schedule), the initial state and the optimiser's
+    ROP normalisation."""
+    # Mask Ω before sqrt and the division, so the branch not taken has finite gradients.
+    moving = omega > 0
+    om = jnp.where(moving, omega, 1.0)
+    rop = jnp.where(moving, rate_of_penetration(p.c1, p.c2, wob, om), 0.0)
+    delta_c = 2.0 * jnp.pi * rop / om
+    return rop, delta_c, cutting_arm(p.zeta, p.d_well, delta_c)
 
 
 def cutting_arm(zeta, d_well, delta_c):

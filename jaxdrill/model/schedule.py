@@ -19,8 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._inputs import AbstractInput
-from ._params import rpm_to_rad_s
+from .inputs import AbstractInput
+from .params import rpm_to_rad_s
 
 __all__ = ["Schedule"]
 
@@ -150,6 +150,19 @@ class Schedule(AbstractInput):
         ts = jnp.concatenate([self.t_switch, self.t_switch + self.ramp])
         return jax.lax.stop_gradient(jnp.sort(ts))
 
+    # -- stages --------------------------------------------------------------------
+
+    def ramp_ends(self) -> np.ndarray:
+        """End times of the ramps in s, shape (K,) (concrete values)."""
+        return np.asarray(self.t_switch) + np.asarray(self.ramp)
+
+    def stage_intervals(self, t1: float) -> list[tuple[float, float]]:
+        """(start, end) in s of each of the K+1 stages: level k holds from the end of ramp
+        k−1 (0 for the first) to the start of ramp k (`t1` for the last)."""
+        starts = [0.0] + [float(v) for v in self.ramp_ends()]
+        ends = [float(v) for v in np.asarray(self.t_switch)] + [float(t1)]
+        return list(zip(starts, ends))
+
     # -- persistence -----------------------------------------------------------------
 
     def to_dict(self) -> dict:
@@ -173,7 +186,7 @@ class Schedule(AbstractInput):
         return cls(**{k: d[k] for k in known if k in d})
 
     def save(self, path) -> None:
-        from . import __version__
+        from .. import __version__
 
         pathlib.Path(path).write_text(json.dumps(dict(self.to_dict(), kind="jaxdrill.Schedule",
                                                       jaxdrill_version=__version__), indent=2))

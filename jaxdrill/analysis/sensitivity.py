@@ -22,10 +22,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._inputs import ConstantInput
-from ._optimise import ObjectiveWeights, smooth_terms
-from ._params import PARAMETER_INFO, DrillString
-from ._simulate import DEFAULT_DELTA, RESULT_MESSAGES, SUCCESS, solve_arrays
+from ..model.inputs import ConstantInput
+from ..model.params import PARAMETER_INFO, DrillString
+from ..solve.results import RESULT_MESSAGES, RESULTS
+from ..solve.settings import SMOOTH, SolveSettings, resolve_settings
+from ..solve.integrate import check_t1, check_y0, solve_arrays
+from .measures import ObjectiveWeights, smooth_terms
 
 __all__ = ["sensitivities", "Sensitivities"]
 
@@ -100,14 +102,11 @@ def sensitivities(
     t1: float = 20.0,
     window: float | None = None,
     fields=None,
-    delta: float = DEFAULT_DELTA,
     weights: ObjectiveWeights = ObjectiveWeights(),
     y0=None,
     save_dt: float = 0.01,
-    solver: str = "dopri5",
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    max_steps: int = 100_000,
+    settings: SolveSettings | None = None,
+    **shortcuts,
 ) -> Sensitivities:
     """Gradients of smooth bounce, stick-slip and whirl measures with respect to the fields
     of `p` (reverse mode through a smooth-contact diffrax solve).
@@ -115,14 +114,18 @@ def sensitivities(
     **Arguments**
     - `p`: the operating point, a scalar `DrillString`.
     - `t1` (s, default 20): the run, from the initial state (which depends on the fields
-      too: MODEL.md section 5, so its dependence is part of the derivative unless `y0` is
+      too: docs/model.md section 5, so its dependence is part of the derivative unless `y0` is
       given). `window` (s, default `t1/2`): the measured last part of the run.
-    - `fields`: names to differentiate (default every numeric field of MODEL.md section 4
+    - `fields`: names to differentiate (default every numeric field of docs/model.md section 4
       except the lobe count `n_b`, whose derivative grows with the bit angle; name it to
       include it).
-    - `delta` (m): smooth-contact width; `weights`: the widths of the measures
-      (`ObjectiveWeights`; only the widths and `stick_tol` are used here).
-    - `save_dt`, `solver`, `rtol`, `atol`, `max_steps`: the solve.
+    - `weights`: the widths of the measures (`ObjectiveWeights`; only the widths and
+      `stick_tol` are used here).
+    - `save_dt`: spacing of the measured samples (s).
+    - `settings`: the solve (default `SMOOTH`: Dopri5, rtol 1e-7, atol 1e-9, smooth
+      contact of width 1e-4 m); its fields also as keyword shortcuts (`delta=`, `rtol=`,
+      `solver=`, ...). The contact must be "smooth" (the exact law has no useful
+      derivative at the switch).
 
     Returns a `Sensitivities`. Raises `ValueError` on bad arguments and `RuntimeError`
     (naming the result code) if the solve fails.
@@ -131,9 +134,10 @@ def sensitivities(
         raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
     if any(np.ndim(getattr(p, f)) != 0 for f in PARAMETER_INFO):
         raise ValueError("`p` must be a single operating point (scalar fields), not a batch.")
-    t1 = float(t1)
-    if not (np.isfinite(t1) and t1 > 0):
-        raise ValueError(f"`t1` must be a finite time > 0 s, got {t1!r}.")
+    settings = resolve_settings(settings, SMOOTH, shortcuts)
+    if settings.contact != "smooth":
+        raise ValueError(f"`contact` must be 'smooth' for sensitivities, got {settings.contact!r}.")
+    t1 = check_t1(t1)
     window = 0.5 * t1 if window is None else float(window)
     if not (0 < window <= t1):
         raise ValueError(f"`window` must be in (0, t1={t1:g}] s, got {window!r}.")
@@ -144,20 +148,20 @@ def sensitivities(
     bad = [f for f in fields if f not in known]
     if bad or not fields:
         raise ValueError(f"`fields` must be names among {list(known)}, got {list(fields)}.")
-    y0a = None if y0 is None else jnp.asarray(y0, float)
-    if y0a is not None and (y0a.shape != (9,) or not bool(jnp.all(jnp.isfinite(y0a)))):
-        raise ValueError(f"`y0` must be 9 finite numbers (x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt), got {y0}.")
+    y0a = check_y0(y0)
+    y0a = None if y0a is None else jnp.asarray(y0a)
     n = int(round(window / save_dt)) + 1
     ts = jnp.linspace(t1 - window, t1, n)
     # Reverse mode costs the same for one field or all of them, so the compiled function
     # always differentiates every field (one compilation serves any `fields`).
     theta = {f: jnp.asarray(getattr(p, f), float) for f in known}
-    # One compiled function gives the values (as aux) and the Jacobian; t1 and delta are
-    # traced, so a new horizon or width does not recompile.
-    jac, (measures, code) = _jacobian(theta, p, y0a, ts, jnp.asarray(t1), jnp.asarray(float(delta)), weights,
-                                      solver, rtol, atol, max_steps)
+    # One compiled function gives the values (as aux) and the Jacobian. The settings'
+    # numbers (tolerances, delta) are traced: a new one does not recompile. The step
+    # budget follows the horizon (`SolveSettings.steps_for`), so a new t1 does.
+    max_steps = settings.steps_for(t1, differentiated=True)
+    jac, (measures, code) = _jacobian(theta, p, y0a, ts, jnp.asarray(t1), weights, settings, max_steps)
     code = int(code)
-    if code != SUCCESS:
+    if code != RESULTS.SUCCESS:
         raise RuntimeError(f"sensitivities: the solve failed: {RESULT_MESSAGES.get(code, code)} (code {code}).")
     values = {m: float(measures[m]) for m in MEASURES}
     gradient = {m: {f: float(jac[m][f]) for f in fields} for m in MEASURES}
@@ -166,24 +170,26 @@ def sensitivities(
         badg = [f for f, v in gradient[m].items() if not np.isfinite(v)]
         if badg:
             raise RuntimeError(f"sensitivities: non-finite gradient of {m} with respect to {badg}.")
-    settings = dict(t1=t1, window=window, delta=float(delta), solver=solver, rtol=rtol, atol=atol, save_dt=save_dt)
-    return Sensitivities(values, gradient, scaled, fields, p.to_dict(), settings)
+    record = dict(t1=t1, window=window, save_dt=save_dt, **settings.to_dict())
+    return Sensitivities(values, gradient, scaled, fields, p.to_dict(), record)
 
 
-def _measures(theta, p, y0, ts, t1, delta, w, solver, rtol, atol, max_steps):
+def _measures(theta, p, y0, ts, t1, w, settings, max_steps):
     q = eqx.tree_at(lambda m: [getattr(m, f) for f in theta], p, [theta[f] for f in theta])
     inputs = ConstantInput.from_params(q)
-    ys, code, _ = solve_arrays(q, y0, ts, t1, inputs, contact="smooth", delta=delta,
-                               solver=solver, rtol=rtol, atol=atol, max_steps=max_steps)
+    # t1 is traced here, so the step budget comes from the caller (concrete);
+    # diffrax's default adjoint checkpoints it.
+    sol = solve_arrays(q, y0, ts, t1, inputs, settings.replace(max_steps=max_steps))
+    ys, code = sol.ys, sol.code
     omega = jnp.broadcast_to(inputs(ts[0])[0], ts.shape)
     bounce, stick, whirl = smooth_terms(ys, omega, q, w)
     return {"bounce": jnp.mean(bounce), "stick_slip": jnp.mean(stick), "whirl": jnp.mean(whirl)}, code
 
 
 @eqx.filter_jit
-def _jacobian(theta, p, y0, ts, t1, delta, w, solver, rtol, atol, max_steps):
+def _jacobian(theta, p, y0, ts, t1, w, settings, max_steps):
     def f(th):
-        m, code = _measures(th, p, y0, ts, t1, delta, w, solver, rtol, atol, max_steps)
+        m, code = _measures(th, p, y0, ts, t1, w, settings, max_steps)
         return m, (m, code)
 
     return jax.jacrev(f, has_aux=True)(theta)

@@ -1,5 +1,10 @@
-"""Critical vibrations (paper section 4; MODEL.md section 6) over a window after the
+"""Critical vibrations (paper section 4; docs/model.md section 6) over a window after the
 transient, as pure JAX functions that work under `jit` and `vmap`.
+
+The `Regime` is also the per-point record of sweeps: one run's flags, metrics, peaks,
+result code, step count and final state, with leading grid axes in a `SweepResult`.
+`point_record` builds it for one solved point (both sweep engines call it), and
+`Regime.to_flat` / `Regime.from_flat` are its one file codec.
 
 Time averages are sample means over the save times in the window, so they are time
 fractions when the save grid is uniform (the default).
@@ -9,15 +14,24 @@ from __future__ import annotations
 
 from typing import Any
 
+import dataclasses
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._params import DrillString
-from ._simulate import RESULT_MESSAGES, SUCCESS, Trajectory
+from ..model.coefficients import derive
+from ..model.params import DrillString
+from ..solve.results import RESULT_MESSAGES, RESULTS, Trajectory
+from ..solve.integrate import trajectory
 
-__all__ = ["classify", "Regime", "PEAK_VARIABLES", "SEVERITY_CONVENTION"]
+__all__ = ["classify", "classify_window", "point_record", "Regime", "FLAG_NAMES", "METRIC_INFO",
+           "PEAK_VARIABLES", "SEVERITY_CONVENTION", "STICK_TOL", "DEFAULT_N_PEAKS"]
+
+SUCCESS = RESULTS.SUCCESS
+FLAG_NAMES = ("bit_bounce", "stick_slip", "whirl", "backward_whirl")
+STICK_TOL = 0.05  # φ̇ ≤ STICK_TOL·Ω counts as stuck (docs/model.md section 6)
 
 PEAK_VARIABLES = ("z", "z_dot", "phi_dot", "r", "r_dot")
 SEVERITY_CONVENTION = "(max φ̇ − min φ̇) / (2 · mean φ̇)"
@@ -44,13 +58,15 @@ METRIC_INFO = {
 
 
 class Regime(eqx.Module):
-    """Critical vibrations of one run (or a batch of runs, with a leading batch shape).
+    """Critical vibrations of one run (or of a batch or grid of runs, with leading axes).
 
     Flags (bool): `bit_bounce`, `stick_slip`, `whirl`, `backward_whirl`.
     `metrics`: dict of the quantities in `METRIC_INFO` (SI units).
     `peaks`: dict variable -> local maxima in the window (first `n_peaks`, NaN-padded),
     for bifurcation diagrams; `peak_counts` holds how many maxima each variable had.
-    `result`: the run's result code; metrics of a failed run are NaN and flags False.
+    `result`: the run's result code (`RESULTS`); metrics of a failed run are NaN and flags
+    False. `num_steps`: solver steps (-1 where unknown). `y_final`: the state (9,) at the
+    end of the classified trajectory (to continue a run from).
     """
 
     bit_bounce: Any
@@ -61,6 +77,8 @@ class Regime(eqx.Module):
     peaks: dict
     peak_counts: dict
     result: Any
+    num_steps: Any
+    y_final: Any
 
     def summary(self) -> str:
         """Readable text summary of a single (unbatched) run."""
@@ -90,24 +108,46 @@ class Regime(eqx.Module):
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
-        """Flags and metrics as plain Python values (for JSON)."""
+        """Flags and metrics as plain Python values (for JSON), metrics in `METRIC_INFO` order."""
         def conv(v):
             a = np.asarray(v)
             return a.item() if a.ndim == 0 else a.tolist()
 
-        out = {k: conv(getattr(self, k)) for k in ("bit_bounce", "stick_slip", "whirl", "backward_whirl", "result")}
-        out["metrics"] = {k: conv(v) for k, v in self.metrics.items()}
+        out = {k: conv(getattr(self, k)) for k in FLAG_NAMES + ("result",)}
+        out["metrics"] = {k: conv(self.metrics[k]) for k in METRIC_INFO if k in self.metrics}
         return out
 
+    # -- the file codec of per-point records (sweep chunks and results) --------------
 
-def flat_summary(reg: Regime) -> dict:
-    """The flags, metrics, peaks and peak counts of `reg` as one flat dict with prefixed
-    keys (`flag__`, `metric__`, `peaks__`, `peakcount__`): the per-point record of sweeps."""
-    out = {f"flag__{k}": getattr(reg, k) for k in ("bit_bounce", "stick_slip", "whirl", "backward_whirl")}
-    out.update({f"metric__{k}": v for k, v in reg.metrics.items()})
-    out.update({f"peaks__{k}": v for k, v in reg.peaks.items()})
-    out.update({f"peakcount__{k}": v for k, v in reg.peak_counts.items()})
-    return out
+    def to_flat(self) -> dict:
+        """Every leaf as numpy under a flat name: the flags, `result`, `num_steps` and
+        `y_final` by their field names; dict entries as `metrics.<name>`,
+        `peaks.<variable>`, `peak_counts.<variable>`."""
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, dict):
+                out.update({f"{f.name}.{k}": np.asarray(x) for k, x in v.items()})
+            else:
+                out[f.name] = np.asarray(v)
+        return out
+
+    @classmethod
+    def from_flat(cls, arrays: dict) -> "Regime":
+        """Inverse of `to_flat` (other keys are ignored)."""
+        kw = {}
+        for f in dataclasses.fields(cls):
+            if f.name in _DICT_FIELDS:
+                prefix = f.name + "."
+                kw[f.name] = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
+            else:
+                kw[f.name] = arrays[f.name]
+        for k in FLAG_NAMES:
+            kw[k] = np.asarray(kw[k]).astype(bool)
+        return cls(**kw)
+
+
+_DICT_FIELDS = ("metrics", "peaks", "peak_counts")
 
 
 def _masked_mean(v, w):
@@ -124,10 +164,12 @@ def _peaks(v, w, n_peaks):
     return vals, jnp.sum(mask)
 
 
-def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=0.05, n_peaks=DEFAULT_N_PEAKS) -> Regime:
-    """Traceable core of `classify` for one unbatched trajectory."""
+def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK_TOL,
+                    n_peaks=DEFAULT_N_PEAKS, coeffs=None) -> Regime:
+    """Traceable core of `classify` for one unbatched trajectory. `coeffs`: `derive(p)`
+    where the caller has it already (a solved field), else derived here."""
     w = tr.t >= t_transient
-    c_w = (p.d_well - p.d_co_out) / 2
+    c_w = (derive(p) if coeffs is None else coeffs).c_w
     area = jnp.pi * p.d_well**2 / 4
 
     on_rock = tr.p_b > 0
@@ -192,7 +234,18 @@ def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=0.05,
         peaks=peaks,
         peak_counts=counts,
         result=tr.result,
+        num_steps=jnp.asarray(tr.stats.get("num_steps", -1)),
+        y_final=tr.ys[-1],
     )
+
+
+def point_record(field, ts, ys, code, num_steps, t_transient, stick_tol=STICK_TOL,
+                 n_peaks=DEFAULT_N_PEAKS) -> Regime:
+    """The per-point record of one solved point (traceable): the forces of the `field`
+    that was solved, at its saved window `ts`/`ys`, classified. Both sweep engines go
+    through here, so their records agree by construction."""
+    tr = trajectory(field, ts, ys, code, {"num_steps": num_steps})
+    return classify_window(tr, field.p, t_transient, stick_tol, n_peaks, field.coeffs)
 
 
 def classify(
@@ -200,7 +253,7 @@ def classify(
     p: DrillString,
     t_transient: float = 100.0,
     *,
-    stick_tol: float = 0.05,
+    stick_tol: float = STICK_TOL,
     n_peaks: int = DEFAULT_N_PEAKS,
 ) -> Regime:
     """Classify the critical vibrations of `traj` over the window t ≥ `t_transient` (s).

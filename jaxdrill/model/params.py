@@ -1,5 +1,4 @@
-"""Drill-string parameters (paper Tables 1-2) and the coefficients derived from them
-(paper eq. 14-22).
+"""Drill-string parameters (paper Tables 1-2; docs/model.md section 4).
 
 `DrillString` is an `eqx.Module` whose numeric fields are float64 JAX arrays, so a
 `DrillString` is a pytree that `jax.vmap` batches and `jax.grad` differentiates. The one
@@ -17,13 +16,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["DrillString", "Coefficients", "derive", "presets", "rpm_to_rad_s", "PARAMETER_INFO"]
+from .contact import rate_of_penetration
+
+__all__ = ["DrillString", "rpm_to_rad_s", "PARAMETER_INFO"]
 
 _TWO_PI_OVER_60 = 2.0 * math.pi / 60.0
 
 
 def rpm_to_rad_s(rpm):
-    """Rotary speed in rev/min -> rad/s (30 rpm = pi rad/s; MODEL.md section 3 item 9)."""
+    """Rotary speed in rev/min -> rad/s (30 rpm = pi rad/s; docs/model.md section 3 item 9)."""
     return rpm * _TWO_PI_OVER_60
 
 
@@ -78,8 +79,8 @@ _LATERAL_STIFFNESS = ("paper", "consistent")
 class DrillString(eqx.Module):
     """Parameters of the four-degree-of-freedom drill-string model, SI units.
 
-    Every field of MODEL.md section 4 by its public name; defaults are the paper's Tables
-    1-2 (with `l_dp = 2000 m`, MODEL.md section 3 item 9). `rpm` is in rev/min, everything
+    Every field of docs/model.md section 4 by its public name; defaults are the paper's Tables
+    1-2 (with `l_dp = 2000 m`, docs/model.md section 3 item 9). `rpm` is in rev/min, everything
     else SI. `lateral_stiffness` is "paper" (eq. 19 as printed, the default) or
     "consistent" (the dimensionally consistent form).
 
@@ -211,7 +212,8 @@ def _check_concrete(values: dict[str, np.ndarray]) -> None:
     pair("d_co_out", "d_well", np.less, "<")
     pair("mu_d", "mu_e", np.less_equal, "<=")
 
-    rop = values["c1"] * values["wob"] * np.sqrt(values["rpm"] * _TWO_PI_OVER_60) + values["c2"]
+    rop = np.asarray(rate_of_penetration(values["c1"], values["c2"], values["wob"],
+                                         rpm_to_rad_s(values["rpm"]), clip=False))
     if np.any(rop <= 0):
         warnings.warn(
             f"Rate of penetration (eq. 9) is <= 0 (ROP = {np.min(rop):.3g} m/s at "
@@ -220,95 +222,3 @@ def _check_concrete(values: dict[str, np.ndarray]) -> None:
             RuntimeWarning,
             stacklevel=4,
         )
-
-
-class Coefficients(eqx.Module):
-    """Lumped coefficients derived from a `DrillString` (paper eq. 14-22), SI units.
-
-    Operating-point values (`omega`, `rop`, `delta_c`, `cut`) are for the constant `rpm`
-    and `wob` of the `DrillString`; under a schedule they follow Ω(t), W_ob(t).
-    """
-
-    m_bha: Any  # kg, collar mass (eq. 14)
-    m_ad: Any  # kg, fluid added mass (eq. 15)
-    m_a: Any  # kg, axial mass (eq. 16)
-    m_l: Any  # kg, lateral mass (eq. 17)
-    J: Any  # kg m^2, torsional inertia (eq. 18)
-    k_a: Any  # N/m, axial stiffness of the drill pipe (eq. 20)
-    k_t: Any  # N m/rad, torsional stiffness of the drill pipe (eq. 21)
-    I: Any  # m^4, collar second moment of area
-    c_h: Any  # kg/m, hydrodynamic drag coefficient (eq. 22)
-    c_t: Any  # N m s, torsional viscous damping
-    omega: Any  # rad/s, rotary-table speed
-    rop: Any  # m/s, rate of penetration (eq. 9), clipped at 0
-    delta_c: Any  # m, depth of cut per revolution 2π ROP/Ω
-    cut: Any  # m, cutting moment arm ζ sqrt(D_w δ_c / 2) (eq. 6)
-    r_w: Any  # m, well radius D_w/2
-    r_co: Any  # m, collar radius De_co/2
-    c_w: Any  # m, radial clearance (D_w - De_co)/2
-
-
-def derive(p: DrillString) -> Coefficients:
-    """Coefficients of eq. 14-22 for the parameters `p` (works under jit/vmap/grad)."""
-    from ._contact import cutting_arm, rate_of_penetration
-
-    pi = jnp.pi
-    area_co = p.d_co_out**2 - p.d_co_in**2
-    area_dp = p.d_dp_out**2 - p.d_dp_in**2
-    m_bha = p.rho * pi * area_co * p.l_bha / 4
-    m_ad = p.rho_fl * pi * (p.d_co_in**2 + p.c_am * p.d_co_out**2) * p.l_bha / 4
-    m_a = m_bha + m_ad + p.rho * pi * area_dp * p.l_dp / 12
-    m_l = m_bha + m_ad
-    J = (
-        p.rho * pi * (p.d_co_out**4 - p.d_co_in**4) * p.l_bha / 32
-        + p.rho * pi * (p.d_dp_out**4 - p.d_dp_in**4) * p.l_dp / 96
-    )
-    k_a = p.E * pi * area_dp / (4 * p.l_dp)
-    k_t = p.G * pi * (p.d_dp_out**4 - p.d_dp_in**4) / (32 * p.l_dp)
-    I = pi * (p.d_co_out**4 - p.d_co_in**4) / 64
-    c_h = 2 * p.rho_fl * p.c_d * p.d_co_out * p.l_bha / (3 * pi)
-    c_t = pi * p.mu_fl * p.l_bha * p.d_co_out**3 / (2 * (p.d_well - p.d_co_out))
-    omega = p.omega
-    rop = rate_of_penetration(p.c1, p.c2, p.wob, omega)
-    delta_c = 2 * pi * rop / omega
-    return Coefficients(
-        m_bha=m_bha,
-        m_ad=m_ad,
-        m_a=m_a,
-        m_l=m_l,
-        J=J,
-        k_a=k_a,
-        k_t=k_t,
-        I=I,
-        c_h=c_h,
-        c_t=c_t,
-        omega=omega,
-        rop=rop,
-        delta_c=delta_c,
-        cut=cutting_arm(p.zeta, p.d_well, delta_c),
-        r_w=p.d_well / 2,
-        r_co=p.d_co_out / 2,
-        c_w=(p.d_well - p.d_co_out) / 2,
-    )
-
-
-def _make_presets() -> dict[str, DrillString]:
-    return {
-        # Table 2: normal operation.
-        "normal": DrillString(),
-        # Section 3.2: bit-bounce with stick-slip.
-        "bounce_stickslip": DrillString(l_dp=5000.0, rpm=20.0),
-        # Section 3.3: bit-bounce with whirl.
-        "bounce_whirl": DrillString(l_dp=5000.0, rpm=40.0),
-        # Section 5, Fig. 13: the mitigation study's starting point.
-        "mitigation": DrillString(l_dp=5000.0, rpm=45.0, wob=66.72e3),
-    }
-
-
-class _Presets(dict):
-    def __missing__(self, key):
-        raise KeyError(f"Unknown preset {key!r}; available presets: {sorted(self)}.")
-
-
-presets: dict[str, DrillString] = _Presets(_make_presets())
-presets.__doc__ = "The paper's named operating points (MODEL.md section 4), as DrillStrings."

@@ -1,0 +1,17 @@
+"""Analysis of runs: critical vibrations (`classify`, the per-point `Regime` record),
+smooth differentiable measures of them, and parameter sensitivities."""
+
+from .regime import DEFAULT_N_PEAKS as DEFAULT_N_PEAKS
+from .regime import FLAG_NAMES as FLAG_NAMES
+from .regime import METRIC_INFO as METRIC_INFO
+from .regime import PEAK_VARIABLES as PEAK_VARIABLES
+from .regime import SEVERITY_CONVENTION as SEVERITY_CONVENTION
+from .regime import STICK_TOL as STICK_TOL
+from .regime import Regime as Regime
+from .regime import classify as classify
+from .regime import classify_window as classify_window
+from .regime import point_record as point_record
+from .measures import ObjectiveWeights as ObjectiveWeights
+from .measures import smooth_terms as smooth_terms
+from .sensitivity import Sensitivities as Sensitivities
+from .sensitivity import sensitivities as sensitivities

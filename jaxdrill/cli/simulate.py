@@ -1,0 +1,150 @@
+"""`jaxdrill simulate`: one operating point (or a saved schedule), its critical vibrations,
+optional figures and saved arrays."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+import jaxdrill as jd
+
+from ..optimise.replay import stage_records
+from .common import (
+    DEFAULT_T1, CLIError, add_parameter_options, add_solver_options, check_figure_path, ensure_parent,
+    figure_title, flags, jsonable, nonneg_float, parameters_from_args, positive_float, preset_text, register,
+    record_head, run_title, settings_text, solve_settings, stage_table, transient, write_figures,
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_parameter_options(parser)
+    parser.add_argument("--t1", type=positive_float("--t1"), default=None,
+                        help=f"simulated time in s (default {DEFAULT_T1:g}; with --schedule, the t1 saved in "
+                        "the file, else the last ramp's end + 150 s)")
+    parser.add_argument("--t-transient", type=nonneg_float("--t-transient"), default=None,
+                        help="transient excluded from the classification, s (default min(100, t1/2); with "
+                        "--schedule, the final stage's last half)")
+    parser.add_argument("--schedule", metavar="SCHEDULE.json", default=None,
+                        help="replay a saved schedule (jd.Schedule.save, `jaxdrill optimise --out`) in place of "
+                        "constant rpm/wob; also prints each stage's critical vibrations. Without --preset/--set, "
+                        "the preset and changes saved by `jaxdrill optimise` are used")
+    add_solver_options(parser)
+    out = parser.add_argument_group("output")
+    out.add_argument("--plot", metavar="OUT.png", default=None,
+                     help="write the phase portraits to OUT.png and the time histories to OUT_time.png")
+    out.add_argument("--save", metavar="RUN.npz", default=None,
+                     help="write the trajectory arrays and JSON metadata (key 'metadata') to an .npz")
+    out.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
+
+
+def _time_path(phase_path: Path) -> Path:
+    """`out.png` -> `out_time.png`."""
+    return phase_path.with_name(f"{phase_path.stem}_time{phase_path.suffix}")
+
+
+def _load_schedule_file(args: argparse.Namespace):
+    """(schedule, the file's `objective` record or {}) for `simulate --schedule`."""
+    try:
+        schedule = jd.Schedule.load(args.schedule)
+        record = json.loads(Path(args.schedule).read_text()).get("objective") or {}
+    except (ValueError, TypeError, OSError) as e:
+        raise CLIError(f"--schedule {args.schedule}: {' '.join(str(e).split())}") from None
+    return schedule, record if isinstance(record, dict) else {}
+
+
+def run(args: argparse.Namespace) -> int:
+    schedule, stage_list = None, None
+    if args.schedule:
+        schedule, saved = _load_schedule_file(args)
+        given = any(a == "--preset" or a.startswith("--preset=") or a == "--set" or a.startswith("--set=")
+                    for a in args.argv)
+        if not given and saved.get("preset") in jd.presets:
+            # Replay on the drill string the schedule was optimised for.
+            args.preset = saved["preset"]
+            args.set = [f"{k}={v}" for k, v in (saved.get("changed") or {}).items()]
+        ends = schedule.ramp_ends()
+        last = float(ends[-1]) if ends.size else 0.0
+        if args.t1 is None:
+            args.t1 = float(saved.get("t1") or last + 150.0)
+        if args.t1 <= last:
+            raise CLIError(f"--t1 ({args.t1:g} s) must be after the schedule's last ramp (ends at {last:g} s)")
+        stage_list = schedule.stage_intervals(args.t1)
+        if args.t_transient is None:
+            args.t_transient = 0.5 * sum(stage_list[-1])
+    elif args.t1 is None:
+        args.t1 = DEFAULT_T1
+    p, changes = parameters_from_args(args)
+    t_tr = transient(args.t1, args.t_transient)
+    plot_path = check_figure_path(args.plot, "--plot") if args.plot else None
+    save_path = None
+    if args.save:
+        save_path = Path(args.save if args.save.endswith(".npz") else args.save + ".npz")
+
+    settings = solve_settings(args)
+    start = time.perf_counter()
+    traj = jd.simulate(p, t1=args.t1, schedule=schedule, settings=settings)
+    regime = jd.classify(traj, p, t_tr)
+    regime_dict = regime.to_dict()  # blocks until the computation is done
+    wall = time.perf_counter() - start
+
+    record = {
+        **record_head(args, changes, p),
+        "t1": args.t1,
+        "t_transient": t_tr,
+        "solver": settings.to_dict(),
+        "flags": flags(regime),
+        "metrics": regime_dict["metrics"],
+        "result": int(np.asarray(traj.result)),
+        "success": traj.success,
+        "message": traj.message,
+        "num_steps": int(np.asarray(traj.stats["num_steps"])),
+        "wall_time_s": wall,
+    }
+    if schedule is not None:
+        record["schedule"] = dict(schedule.to_dict(), file=str(args.schedule))
+        record["stages"] = stage_records(traj, p, stage_list)
+    files = []
+    if save_path is not None:
+        ensure_parent(save_path, "--save")
+        meta = json.dumps(jsonable(record), ensure_ascii=False)
+        try:
+            np.savez(save_path, metadata=np.array(meta), **traj.to_dict())
+        except OSError as e:
+            raise CLIError(f"--save {save_path}: cannot write: {e.strerror or e}") from None
+        files.append(save_path)
+    if plot_path is not None:
+        files += write_figures(traj, p, regime, t_tr, plot_path, _time_path(plot_path),
+                               figure_title(args.preset, changes, p), "--plot")
+    record["files"] = [str(f) for f in files]
+
+    if args.json:
+        print(json.dumps(jsonable(record), indent=2, ensure_ascii=False))
+    else:
+        print(f"jaxdrill {jd.__version__}: preset {preset_text(args.preset, changes, ', changed ')}")
+        print(f"  {run_title(p)}{' (rpm, W_ob from --schedule)' if schedule is not None else ''}, t1 = {args.t1:g} s, "
+              f"window t >= {t_tr:g} s, {settings_text(settings)}")
+        print(f"  wall time {wall:.2f} s (including compilation), {record['num_steps']} solver steps, "
+              f"result: {traj.message}")
+        print(regime.summary())
+        if schedule is not None:
+            print(f"  schedule {args.schedule}: rpm {np.asarray(schedule.rpm).tolist()}, wob (kN) "
+                  f"{(np.asarray(schedule.wob) / 1e3).round(3).tolist()}, t_switch (s) {np.asarray(schedule.t_switch).tolist()}, "
+                  f"ramps (s) {np.asarray(schedule.ramp).tolist()}")
+            print(stage_table(record["stages"]))
+        for f in files:
+            print(f"wrote {f}")
+    return 0 if traj.success else 1
+
+
+register(
+    "simulate",
+    help="simulate one operating point and classify its critical vibrations",
+    add_arguments=add_arguments,
+    run=run,
+    description="Simulate one operating point (a preset with optional --set changes), print the "
+    "critical vibrations found after the transient, and optionally plot and save the run.",
+)

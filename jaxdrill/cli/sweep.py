@@ -1,0 +1,223 @@
+"""`jaxdrill sweep`: a grid of operating points, regime counts, a saved (resumable) result
+and its maps or bifurcation diagrams."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import jaxdrill as jd
+
+from ..model import PARAMETER_INFO
+from ..sweeps import REGIME_NAMES
+from .common import (
+    DEFAULT_T1, PROG, CLIError, add_parameter_options, add_solver_options, check_figure_path, ensure_parent,
+    jsonable, nonneg_float, parameters_from_args, positive_float, positive_int, preset_text, register,
+    field_assignment, record_head, settings_text, solve_settings, sweep_figures, transient,
+)
+
+
+def _parse_grid(items: list[str]) -> dict[str, np.ndarray]:
+    """`--grid FIELD=START:STOP:N` (N values, np.linspace) or `FIELD=v1,v2,...` (SI units,
+    rpm in rev/min), repeatable; the grid is their Cartesian product, in the order given."""
+    grid: dict[str, np.ndarray] = {}
+    for item in items:
+        name, spec = field_assignment(item, "--grid", PARAMETER_INFO,
+                                      "FIELD=START:STOP:N or FIELD=v1,v2,... (e.g. --grid rpm=10:80:64)",
+                                      "a numeric DrillString field")
+        if name in grid:
+            raise CLIError(f"--grid {item}: {name} is already swept by an earlier --grid")
+        unit = PARAMETER_INFO[name][0]
+        if ":" in spec:
+            parts = spec.split(":")
+            if len(parts) != 3:
+                raise CLIError(f"--grid {item}: a range is START:STOP:N (three parts), got {len(parts)}")
+            try:
+                start, stop = float(parts[0]), float(parts[1])
+            except ValueError:
+                raise CLIError(f"--grid {item}: START and STOP must be numbers ({unit})") from None
+            try:
+                n = int(parts[2])
+            except ValueError:
+                raise CLIError(f"--grid {item}: N must be an integer number of values, got {parts[2]!r}") from None
+            if n < 1:
+                raise CLIError(f"--grid {item}: N must be >= 1, got {n}")
+            values = np.linspace(start, stop, n)
+        else:
+            try:
+                values = np.array([float(v) for v in spec.split(",")])
+            except ValueError:
+                raise CLIError(f"--grid {item}: values must be numbers ({unit}) separated by commas") from None
+        if not np.all(np.isfinite(values)):
+            raise CLIError(f"--grid {item}: values must be finite")
+        grid[name] = values
+    if not grid:
+        raise CLIError("--grid is required (e.g. --grid rpm=10:80:64 --grid wob=10e3:100e3:64)")
+    return grid
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_parameter_options(parser)
+    g = parser.add_argument_group("grid")
+    g.add_argument("--grid", action="append", default=[], metavar="FIELD=START:STOP:N",
+                   help="swept field: N values from START to STOP, or FIELD=v1,v2,... (SI, rpm in rev/min; "
+                   "repeatable: the grid is the Cartesian product)")
+    g.add_argument("--t1", type=positive_float("--t1"), default=DEFAULT_T1,
+                   help=f"simulated time per point in s (default {DEFAULT_T1:g})")
+    g.add_argument("--t-transient", type=nonneg_float("--t-transient"), default=None,
+                   help="start of the classification window, s (default min(100, t1/2))")
+    g.add_argument("--mode", choices=("reset", "continue"), default="reset",
+                   help="reset: every point from the default initial state; continue: walk --axis, each "
+                   "point from the previous point's final state (default reset)")
+    g.add_argument("--axis", metavar="FIELD", default=None,
+                   help="the field walked in continue mode (default the only one of a 1-D grid)")
+    g.add_argument("--reverse", action="store_true", help="walk --axis backwards (e.g. a down-sweep)")
+    g.add_argument("--chunk-size", type=positive_int("--chunk-size"), default=None,
+                   help="points per compiled call (default 1024 for the refill engine, 128 otherwise)")
+    g.add_argument("--engine", choices=("auto", "refill", "vmap"), default="auto",
+                   help="refill: lanes take the next point when theirs finishes; vmap: vmap of diffrax solves; "
+                   "auto (default): refill for reset mode, vmap for continue mode")
+    g.add_argument("--lanes", type=positive_int("--lanes"), default=None,
+                   help="lanes per device of the refill engine (default: about half a device's points, 8-64)")
+    g.add_argument("--order", choices=("given", "pilot"), default="given",
+                   help="pilot: group points of similar step counts into chunks (default given)")
+    add_solver_options(parser)
+    out = parser.add_argument_group("output")
+    out.add_argument("--out", metavar="MAP.npz", default=None,
+                     help="save the result (.npz with JSON metadata); finished chunks are kept in "
+                     "MAP.npz.parts/ so an interrupted run resumes when rerun")
+    out.add_argument("--overwrite", action="store_true", help="replace an --out file of a different sweep")
+    out.add_argument("--plot", metavar="MAP.png", default=None,
+                     help="2-D grid: regime map to MAP.png and severity maps to MAP_severity.png; "
+                     "1-D grid: bifurcation diagrams (z, phi_dot, r) to MAP.png")
+    out.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
+    out.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _npz_path(text: str) -> Path:
+    return Path(text if text.endswith(".npz") else text + ".npz")
+
+
+def _regime_counts(res) -> dict:
+    codes = res.regime_code()
+    return {REGIME_NAMES[k]: int(np.sum(codes == k)) for k in sorted(REGIME_NAMES)}
+
+
+def _sweep_error(e: Exception) -> CLIError:
+    # The package names keyword arguments; the command line names options.
+    msg = " ".join(str(e).split())
+    for a, b in (("Pass overwrite=True", "Pass --overwrite"), ("pass overwrite=True", "pass --overwrite"),
+                 ("unless `overwrite=True`", "unless --overwrite")):
+        msg = msg.replace(a, b)
+    return CLIError(msg)
+
+
+def run(args: argparse.Namespace) -> int:
+    p, changes = parameters_from_args(args)
+    grid = _parse_grid(args.grid)
+    both = sorted(set(grid) & set(changes))
+    if both:
+        raise CLIError(f"{', '.join(both)} given both to --set and to --grid; choose one")
+    t_tr = transient(args.t1, args.t_transient)
+    axis = args.axis
+    if args.mode != "continue":
+        if axis is not None or args.reverse:
+            raise CLIError("--axis and --reverse need --mode continue")
+    else:
+        if axis is None:
+            if len(grid) != 1:
+                raise CLIError(f"--mode continue needs --axis FIELD, one of {', '.join(grid)}")
+            axis = next(iter(grid))
+        if axis not in grid:
+            raise CLIError(f"--axis {axis}: not a swept field; the grid sweeps {', '.join(grid)}")
+    plot_path = check_figure_path(args.plot, "--plot") if args.plot else None
+    out_path = _npz_path(args.out) if args.out else None
+    before = None
+    if out_path is not None:
+        ensure_parent(out_path, "--out")
+        before = out_path.stat().st_mtime_ns if out_path.exists() else None
+
+    settings = solve_settings(args)
+    start = time.perf_counter()
+    try:
+        res = jd.sweep(
+            p, grid, t1=args.t1, t_transient=t_tr, mode=args.mode, axis=axis, reverse=args.reverse,
+            chunk_size=args.chunk_size, engine=None if args.engine == "auto" else args.engine, lanes=args.lanes,
+            out=out_path, overwrite=args.overwrite, progress=False if args.quiet else None, order=args.order,
+            settings=settings,
+        )
+    except (ValueError, TypeError) as e:
+        raise _sweep_error(e) from None
+    except KeyboardInterrupt:
+        if out_path is not None:
+            print(f"{PROG}: finished chunks are kept in {out_path}.parts/; rerun the same command to resume",
+                  file=sys.stderr)
+        raise
+
+    wall = time.perf_counter() - start
+    # `jd.sweep` returns a finished result of the same sweep from --out without computing.
+    reused = before is not None and out_path.exists() and out_path.stat().st_mtime_ns == before
+    files = [out_path] if out_path is not None and not reused else []
+    if plot_path is not None:
+        files += sweep_figures(res, plot_path, "--plot", what=preset_text(args.preset, changes))
+
+    n_failed = int(np.sum(res.failed))
+    if args.json:
+        meta = res.meta
+        record = {
+            **record_head(args, changes, p),
+            "dims": list(res.dims),
+            "shape": list(res.shape),
+            "coords": {k: np.asarray(v).tolist() for k, v in res.coords.items()},
+            "mode": args.mode,
+            "axis": axis,
+            "reverse": args.reverse,
+            "order": args.order,
+            "chunk_size": args.chunk_size,
+            "t1": args.t1,
+            "t_transient": t_tr,
+            "solver": settings.to_dict(),
+            "engine": res.meta["config"].get("engine"),
+            "regime_counts": _regime_counts(res),
+            "failed_points": n_failed,
+            "result_codes": {str(int(c)): int(np.sum(res.result == c)) for c in np.unique(res.result)},
+            "timing": meta.get("timing", {}),
+            "lane_efficiency": meta.get("lane_efficiency"),
+            "resumed_chunks": meta.get("resumed_chunks", 0),
+            "reused_result": reused,
+            "wall_time_s": wall,
+            "out": str(out_path) if out_path is not None else None,
+            "files": [str(f) for f in files],
+        }
+        print(json.dumps(jsonable(record), indent=2, ensure_ascii=False))
+    else:
+        print(f"jaxdrill {jd.__version__}: sweep of preset {preset_text(args.preset, changes, ', changed ')}")
+        walk = f", walking {axis}{' backwards' if args.reverse else ''}" if args.mode == "continue" else ""
+        print(f"  {settings_text(settings)}, engine {res.meta['config'].get('engine')}, "
+              f"chunks of {args.chunk_size or 'default size'}, "
+              f"order {args.order}{walk}")
+        print(res.summary())
+        if reused:
+            print(f"  (the finished result of this sweep was read from {out_path}: nothing computed; "
+                  "timing above is from its run)")
+        elif meta_resumed := res.meta.get("resumed_chunks", 0):
+            print(f"  resumed: {meta_resumed} finished chunks read from {out_path}.parts/")
+        for f in files:
+            print(f"wrote {f}")
+    return 0 if n_failed == 0 else 1
+
+
+register(
+    "sweep",
+    help="simulate a grid of operating points; regime counts, saved result, maps or bifurcation diagrams",
+    add_arguments=add_arguments,
+    run=run,
+    description="Simulate every point of the Cartesian product of the --grid values in vmapped, "
+    "compiled chunks, classify each point's critical vibrations after the transient and print the "
+    "regime counts. Exit code 1 if some point's solve failed (its code is in the result).",
+)

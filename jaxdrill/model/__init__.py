@@ -1,0 +1,19 @@
+"""The model: parameters → derived coefficients → contact laws → inputs → vector field
+(docs/model.md sections 1-5)."""
+
+from .coefficients import Coefficients as Coefficients
+from .coefficients import derive as derive
+from .contact import cutting as cutting
+from .contact import friction as friction
+from .contact import penetration_force as penetration_force
+from .inputs import AbstractInput as AbstractInput
+from .inputs import ConstantInput as ConstantInput
+from .params import PARAMETER_INFO as PARAMETER_INFO
+from .params import DrillString as DrillString
+from .params import rpm_to_rad_s as rpm_to_rad_s
+from .presets import presets as presets
+from .schedule import Schedule as Schedule
+from .vector_field import STATE_NAMES as STATE_NAMES
+from .vector_field import DrillStringField as DrillStringField
+from .vector_field import Forces as Forces
+from .vector_field import initial_state as initial_state

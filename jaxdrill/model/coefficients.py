@@ -1,0 +1,68 @@
+"""Lumped coefficients derived from a `DrillString` (paper eq. 14-22; docs/model.md
+section 4)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .contact import cutting
+from .params import DrillString
+
+__all__ = ["Coefficients", "derive"]
+
+
+class Coefficients(eqx.Module):
+    """Lumped coefficients derived from a `DrillString` (paper eq. 14-22), SI units.
+
+    The operating-point values (`omega`, `rop`, `delta_c`, `cut`) are those of the
+    `DrillString`'s constant `rpm` and `wob`, for reports; the vector field evaluates the
+    same formula (`contact.cutting`) at the inputs Ω(t), W_ob(t) it is given.
+    """
+
+    m_bha: Any  # kg, collar mass (first term of eq. 14-15)
+    m_ad: Any  # kg, fluid added mass (second term of eq. 14-15)
+    m_a: Any  # kg, axial mass (eq. 14)
+    m_l: Any  # kg, lateral mass (eq. 15)
+    J: Any  # kg m^2, torsional inertia (eq. 16)
+    k_a: Any  # N/m, axial stiffness of the drill pipe (eq. 17)
+    k_t: Any  # N m/rad, torsional stiffness of the drill pipe (eq. 18)
+    I: Any  # m^4, collar second moment of area (eq. 20)
+    c_h: Any  # kg/m, hydrodynamic drag coefficient (eq. 21)
+    c_t: Any  # N m s, torsional viscous damping (eq. 22)
+    omega: Any  # rad/s, rotary-table speed
+    rop: Any  # m/s, rate of penetration (eq. 9), clipped at 0
+    delta_c: Any  # m, depth of cut per revolution 2π ROP/Ω
+    cut: Any  # m, cutting moment arm ζ sqrt(D_w δ_c / 2) (eq. 6)
+    r_w: Any  # m, well radius D_w/2
+    r_co: Any  # m, collar radius De_co/2
+    c_w: Any  # m, radial clearance (D_w - De_co)/2
+
+
+def derive(p: DrillString) -> Coefficients:
+    """Coefficients of eq. 14-22 for the parameters `p` (works under jit/vmap/grad)."""
+    pi = jnp.pi
+    area_co = p.d_co_out**2 - p.d_co_in**2
+    area_dp = p.d_dp_out**2 - p.d_dp_in**2
+    m_bha = p.rho * pi * area_co * p.l_bha / 4
+    m_ad = p.rho_fl * pi * (p.d_co_in**2 + p.c_am * p.d_co_out**2) * p.l_bha / 4
+    m_a = m_bha + m_ad + p.rho * pi * area_dp * p.l_dp / 12
+    m_l = m_bha + m_ad
+    J = (
+        p.rho * pi * (p.d_co_out**4 - p.d_co_in**4) * p.l_bha / 32
+        + p.rho * pi * (p.d_dp_out**4 - p.d_dp_in**4) * p.l_dp / 96
+    )
+    k_a = p.E * pi * area_dp / (4 * p.l_dp)
+    k_t = p.G * pi * (p.d_dp_out**4 - p.d_dp_in**4) / (32 * p.l_dp)
+    I = pi * (p.d_co_out**4 - p.d_co_in**4) / 64
+    c_h = 2 * p.rho_fl * p.c_d * p.d_co_out * p.l_bha / (3 * pi)
+    c_t = pi * p.mu_fl * p.l_bha * p.d_co_out**3 / (2 * (p.d_well - p.d_co_out))
+    omega = p.omega
+    rop, delta_c, cut = cutting(p, omega, p.wob)
+    return Coefficients(
+        m_bha=m_bha, m_ad=m_ad, m_a=m_a, m_l=m_l, J=J, k_a=k_a, k_t=k_t, I=I, c_h=c_h, c_t=c_t,
+        omega=omega, rop=rop, delta_c=delta_c, cut=cut,
+        r_w=p.d_well / 2, r_co=p.d_co_out / 2, c_w=(p.d_well - p.d_co_out) / 2,
+    )

@@ -1,0 +1,163 @@
+"""The equations of motion (paper eq. 1-4, corrected as in docs/model.md section 3) as a
+diffrax vector field, in Cartesian lateral coordinates, and the default initial state.
+
+State `y` (9 numbers, docs/model.md section 1): x, y, ẋ, ẏ (m, m/s; geometric centre of
+the collars), z, ż (m, m/s; bit, positive downward), φ, φ̇ (rad, rad/s; bit), φ_rt (rad;
+table). The first axis of `y` is the state; further axes (lanes) broadcast, so the same
+field serves one run and a structure-of-arrays batch of shape (9, lanes).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from .coefficients import Coefficients, derive
+from .contact import cutting, friction, penetration_force, safe_norm
+from .inputs import AbstractInput, ConstantInput
+from .params import DrillString
+
+__all__ = ["Forces", "DrillStringField", "initial_state", "STATE_NAMES"]
+
+STATE_NAMES = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt")
+
+
+class Forces(NamedTuple):
+    """Contact forces and kinematics at one state (SI units)."""
+
+    F_ob: Any  # N, bit-rock normal force (eq. 5)
+    T_ob: Any  # N m, bit torque (eq. 6)
+    F_cr: Any  # N, wall normal force (eq. 10)
+    F_ct: Any  # N, wall friction force (eq. 11)
+    k_r: Any  # N/m, lateral stiffness (eq. 19)
+    p_b: Any  # m, bit penetration z - s_o sin(n_b φ)
+    r: Any  # m, radial displacement
+    V: Any  # m/s, speed of the geometric centre
+    r_theta_dot: Any  # m/s, tangential velocity r θ̇
+    sin_d: Any  # sin(φ − θ)
+    cos_d: Any  # cos(φ − θ)
+    omega: Any  # rad/s, table speed at this time
+    wob: Any  # N, weight on bit at this time
+    rop: Any  # m/s, eq. 9 at this time
+
+
+class DrillStringField(eqx.Module):
+    """Vector field dy/dt = f(t, y) of the drill string, a diffrax-style callable
+    `field(t, y, args)` (args unused).
+
+    - `p`, `coeffs`: the parameters and their derived coefficients (`derive(p)`), computed
+      once per run;
+    - `inputs`: Ω(t), W_ob(t) (a `ConstantInput` or a `Schedule`);
+    - `delta` (m): width of the smooth contact surrogate (used when `contact="smooth"`);
+    - `contact`: "exact" or "smooth" (static: it selects a different graph);
+    - `active`: None (always active) or a boolean array; where False the state is frozen
+      (zero vector field), which is how an invalid lane of a batch is parked.
+    """
+
+    p: DrillString
+    coeffs: Coefficients
+    inputs: AbstractInput
+    delta: Any
+    contact: str = eqx.field(static=True, default="exact")
+    active: Any = None
+
+    def forces(self, t, y) -> Forces:
+        """The contact laws and kinematics of docs/model.md section 2 at time `t`, state `y`."""
+        p, c = self.p, self.coeffs
+        x, yy, xd, yd, z, zd, phi, phid, _ = (y[i] for i in range(9))
+        omega, wob = self.inputs(t)
+
+        r = safe_norm(x, yy)
+        # θ is undefined at the centre: mask before dividing so gradients stay finite there.
+        has_r = r > 0
+        r_s = jnp.where(has_r, r, 1.0)
+        sphi, cphi = jnp.sin(phi), jnp.cos(phi)
+        sin_d = jnp.where(has_r, (x * sphi - yy * cphi) / r_s, 0.0)
+        cos_d = jnp.where(has_r, (x * cphi + yy * sphi) / r_s, 1.0)
+        r_theta_dot = jnp.where(has_r, (x * yd - yy * xd) / r_s, 0.0)
+        V = safe_norm(xd, yd)
+
+        # Cutting (eq. 8-9) follows the operating inputs.
+        rop, _, cut = cutting(p, omega, wob)
+
+        # Bit-rock contact (eq. 5-6, corrected sign of the contact condition: section 3 item 5).
+        p_b = z - p.s_o * jnp.sin(p.n_b * phi)
+        F_ob = penetration_force(p.k_c, p_b, self.contact, self.delta)
+        T_ob = F_ob * ((2.0 / 3.0) * c.r_w * friction(phid, p.eps, p.tau, p.mu_e, p.mu_d) + cut)
+
+        # Wall contact (eq. 10-13).
+        F_cr = penetration_force(p.k_c, r - c.c_w, self.contact, self.delta)
+        v_rel = r_theta_dot + c.r_co * phid
+        F_ct = friction(v_rel, p.eps, p.tau, p.mu_e, p.mu_d) * F_cr
+
+        # Lateral stiffness of the compressed, twisted BHA (eq. 19; section 3 item 6).
+        L = p.l_bha
+        pi = jnp.pi
+        if p.lateral_stiffness == "paper":
+            k_r = p.E * c.I * pi**4 / (2 * L**2) - T_ob * pi**3 / (2 * L**3) - F_ob * pi**2 / (2 * L)
+        else:
+            k_r = p.E * c.I * pi**4 / (2 * L**3) - T_ob * pi**3 / (2 * L**2) - F_ob * pi**2 / (2 * L)
+        return Forces(F_ob, T_ob, F_cr, F_ct, k_r, p_b, r, V, r_theta_dot, sin_d, cos_d, omega, wob, rop)
+
+    def __call__(self, t, y, args=None):
+        p, c = self.p, self.coeffs
+        f = self.forces(t, y)
+        x, yy, xd, yd, z, zd, phi, phid, phi_rt = (y[i] for i in range(9))
+        sphi, cphi = jnp.sin(phi), jnp.cos(phi)
+        r_s = jnp.where(f.r > 0, f.r, 1.0)
+        ux = jnp.where(f.r > 0, x / r_s, 0.0)
+        uy = jnp.where(f.r > 0, yy / r_s, 0.0)
+
+        # Torsion first (eq. 4, section 3 items 3-4): the lateral equations need φ̈.
+        phidd = (
+            -c.c_t * phid
+            - c.k_t * (phi - phi_rt)
+            - f.T_ob
+            + p.e_o * c.c_h * f.V * (yd * cphi - xd * sphi)
+            - f.F_cr * p.e_o * f.sin_d
+            - f.F_ct * (c.r_co - p.e_o * f.cos_d)
+        ) / c.J
+        # Lateral (eq. 1-2 in Cartesian form, section 3 items 1-2).
+        m = c.m_l
+        xdd = (
+            -f.k_r * x - c.c_h * f.V * xd - f.F_cr * ux + f.F_ct * uy
+            + m * p.e_o * (phid**2 * cphi + phidd * sphi)
+        ) / m
+        ydd = (
+            -f.k_r * yy - c.c_h * f.V * yd - f.F_cr * uy - f.F_ct * ux
+            + m * p.e_o * (phid**2 * sphi - phidd * cphi)
+        ) / m
+        # Axial (eq. 3).
+        zdd = (f.wob - f.F_ob - p.c_a * zd - c.k_a * z) / c.m_a
+        dy = jnp.stack([xd, yd, xdd, ydd, zd, zdd, phid, phidd, jnp.broadcast_to(f.omega, phid.shape)])
+        if self.active is None:  # a structural switch (no leaf), so no select in the graph
+            return dy
+        return jnp.where(self.active, dy, 0.0)
+
+
+def initial_state(p: DrillString, inputs: AbstractInput | None = None):
+    """Default initial state of docs/model.md section 5 (steady drilling as a first guess).
+
+    Returns the 9-vector [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt] (SI units). With a schedule the
+    operating point at t = 0 is used.
+    """
+    c = derive(p)
+    if inputs is None:
+        inputs = ConstantInput.from_params(p)
+    omega, wob = inputs(jnp.asarray(0.0))
+    _, _, cut = cutting(p, omega, wob)
+    z_s = wob / (c.k_a + p.k_c)
+    T0 = p.k_c * z_s * ((2.0 / 3.0) * c.r_w * friction(omega, p.eps, p.tau, p.mu_e, p.mu_d) + cut)
+    phi0 = -T0 / c.k_t
+    # Undamped linear forced response of the axial mode in contact, clipped (resonance).
+    A = p.k_c * p.s_o / (c.k_a + p.k_c - c.m_a * (p.n_b * omega) ** 2)
+    A = jnp.clip(A, -10 * p.s_o, 10 * p.s_o)
+    z0 = z_s + A * jnp.sin(p.n_b * phi0)
+    zd0 = A * p.n_b * omega * jnp.cos(p.n_b * phi0)
+    x0 = -p.e_o * jnp.cos(phi0)
+    y0 = -p.e_o * jnp.sin(phi0)
+    xd0 = -omega * y0
+    yd0 = omega * x0
+    return jnp.stack([x0, y0, xd0, yd0, z0, zd0, phi0, omega, jnp.zeros_like(phi0)])

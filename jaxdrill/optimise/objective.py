@@ -1,0 +1,300 @@
+"""The differentiable objective of a schedule: smooth bit-bounce, stick-slip and whirl
+penalties minus a drilling-efficiency term, plus a penalty of the schedule's constraint
+violations, through short smooth-contact solves (see `schedule_objective`).
+
+**Gradients on long chaotic horizons** (measured with `benchmarks/gradient_cost.py
+--norms`: preset mitigation held at 40 rpm and 44.76 kN, which bounces; objective averaged
+over the last 20 s of a 220 s run with the default weights, Dopri5 at rtol 1e-7,
+delta = 1e-4 m; 2-core CPU). The bouncing regimes are chaotic, so a perturbation grows
+roughly like exp(λ t), and so does the gradient of a time average with the length `T` of
+the differentiated horizon:
+
+    T (s)                 20       50       100      200
+    |dJ/d rpm| (1/rpm)    0.072    1.6e4    1.2e9    2.3e10
+    |dJ/d W_ob| (1/kN)    0.019    5.1e4    1.8e9    5.7e10
+
+(λ ≈ 0.2-0.3 /s, saturating by 200 s). Such gradients describe individual unpredictable
+orbits, not the statistics: even at T = 2-20 s the per-segment gradient of the bounce
+fraction has a standard deviation 3-30 times its mean across 24 segments of one run, with
+no consistent sign. In a regime that stays on the rock the gradient does not grow with T
+(a stable orbit; the same measurement at 55 rpm and 80 kN gives |dJ/d rpm| = 0.00495 and
+|dJ/d W_ob| = 0.0068 /kN for every T from 20 to 200 s). Hence the segments: each one
+starts from the state of an undifferentiated warm-up solve (`stop_gradient`, truncated
+backpropagation) and only `horizon` seconds are differentiated (`optimise_schedule`
+explains the rest of the remedy).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..analysis.measures import BOUNCE_MEASURES, ObjectiveWeights, smooth_terms
+from ..model.contact import cutting
+from ..model.inputs import AbstractInput
+from ..model.params import DrillString
+from ..model.schedule import Schedule
+from ..model.vector_field import initial_state
+from ..solve.results import RESULTS
+from ..solve.settings import SMOOTH, SolveSettings, resolve_settings
+from ..solve.integrate import solve_arrays
+
+__all__ = ["schedule_objective", "schedule_params", "with_params", "reference_rop", "violation_penalty"]
+
+
+def schedule_params(schedule: Schedule) -> dict:
+    """The differentiable parameters of `schedule`: `{"rpm": (K+1,) rev/min, "wob": (K+1,)
+    N, "t_switch": (K,) s}` (ramp durations and limits stay with the schedule)."""
+    if not isinstance(schedule, Schedule):
+        raise TypeError(f"`schedule` must be a jaxdrill.Schedule, got {type(schedule).__name__}.")
+    return {"rpm": schedule.rpm, "wob": schedule.wob, "t_switch": schedule.t_switch}
+
+
+def with_params(template: Schedule, params: dict) -> Schedule:
+    """`template` with its levels and switch times replaced by `params`, without the
+    construction checks (so a finite-difference probe at a bound does not raise; the
+    violations are penalised instead)."""
+    return eqx.tree_at(
+        lambda s: (s.rpm, s.wob, s.t_switch), template,
+        (jnp.asarray(params["rpm"], float), jnp.asarray(params["wob"], float),
+         jnp.asarray(params["t_switch"], float)),
+    )
+
+
+class _Shifted(AbstractInput):
+    """`inner(t + offset)`: a schedule seen from a solve that starts at t = offset."""
+
+    inner: AbstractInput
+    offset: Any
+
+    def __call__(self, t):
+        return self.inner(t + self.offset)
+
+    @property
+    def jump_ts(self):
+        j = self.inner.jump_ts
+        return None if j is None else j - jax.lax.stop_gradient(self.offset)
+
+
+def reference_rop(p: DrillString, schedule: Schedule):
+    """The ROP normalisation of the objective (m/s): eq. 9 at the schedule's first level."""
+    om0, w0 = schedule(jnp.asarray(0.0))
+    return cutting(p, om0, w0)[0]
+
+
+def violation_penalty(s: Schedule):
+    """Σ (v_k / scale_k)² over `Schedule.violation_dict()`: squared, so that its gradient is
+    zero on the boundary (the projection puts levels exactly on their bounds, where the
+    subgradient of max(x, 0) that JAX takes, 1/2, would otherwise push them inwards)."""
+    v = s.violation_dict()
+    scale = {"finite": 1.0, "rpm_bounds": 1.0, "wob_bounds": 1e3, "ramp": 1.0, "t_switch": 1.0,
+             "max_rpm_rate": s.max_rpm_rate, "max_wob_rate": s.max_wob_rate}
+    return sum((v[k] / scale[k]) ** 2 for k in v)
+
+
+def schedule_objective(
+    params: dict,
+    p: DrillString,
+    template: Schedule,
+    *,
+    t1: float,
+    horizon: float | None = None,
+    window: float | None = None,
+    segments: int = 1,
+    stage_weights: Sequence[float] | None = None,
+    stage_ends: Sequence[float] | None = None,
+    weights: ObjectiveWeights = ObjectiveWeights(),
+    bounce_measure: str = "indicator",
+    rop_ref=None,
+    y0=None,
+    save_dt: float = 0.02,
+    settings: SolveSettings | None = None,
+    **shortcuts,
+):
+    """Differentiable objective of a schedule's levels and switch times (smooth contact).
+
+    `J = bounce·B + stick_slip·S + whirl·R − rop·ROP/ROP_ref + violation·V`, the means
+    taken over the save times of the measured windows (see `horizon`, `window`,
+    `segments`), where
+
+    - B: mean sigmoid(−p_b/w_b) (smooth fraction of time off the rock, p_b = z − s_o
+      sin(n_b φ)); or with `bounce_measure="depth"` mean w_b·softplus(−p_b/w_b)/s_o;
+    - S: mean w_s·softplus((tol − φ̇/Ω)/w_s) (smooth stick-slip shortfall);
+    - R: mean w_r·softplus((r − c_w)/w_r)/e_o (smooth wall penetration, whirl);
+    - ROP: mean of eq. 9 at the scheduled Ω(t), W_ob(t); ROP_ref = `rop_ref` (m/s) or
+      eq. 9 at the template's first level;
+    - V: the sum of squared, normalised `Schedule.violation_dict()` entries (see
+      `ObjectiveWeights`).
+
+    **Arguments**
+    - `params`: `{"rpm": (K+1,), "wob": (K+1,), "t_switch": (K,)}` (rev/min, N, s), e.g.
+      `schedule_params(schedule)`; every entry is differentiable.
+    - `p`: the `DrillString`; `template`: a `Schedule` of the same shape giving the ramp
+      durations and the limits.
+    - `t1`: end of the run in s.
+    - `horizon` (s, default `t1`): the length of each differentiated segment;
+      `window` (s, default `horizon / 2`): its measured last part; `segments` (default 1):
+      the number of segments, ending at `t1`, `t1 − window`, `t1 − 2 window`, ... so that
+      their windows tile the last `segments · window` seconds. A segment that starts after
+      t = 0 starts from the state of an undifferentiated warm-up solve from the initial
+      state (`stop_gradient`: truncated backpropagation, see the module docstring), so
+      its gradient only sees the last `horizon` seconds.
+    - `stage_weights` (default: the final stage only): one weight per stage (K+1); a
+      stage k < K with weight > 0 gets its own `segments` segments ending where its ramp
+      starts (at the schedule's `t_switch[k]`, not differentiated, or at `stage_ends[k]`
+      s if given), and J sums the stages' terms times their weights. This lets the
+      intermediate levels, which act long before the final stage, get a gradient. (A
+      segment that would start before t = 0 starts there, shorter.)
+    - `weights`: an `ObjectiveWeights`. `y0`: the state at t = 0 (default docs/model.md
+      section 5). `save_dt`: sample spacing of the windows in s.
+    - `settings`: the solves (default `SMOOTH`: Dopri5, rtol 1e-7, atol 1e-9, smooth
+      contact of width `delta` = 1e-4 m; a larger `delta` is smoother), or its fields as
+      keyword shortcuts. The segments' step budget is `settings.steps_for(horizon,
+      differentiated=True)` (400 per simulated second + 2000 unless `max_steps` is set)
+      and their adjoint `settings.adjoint`, by default
+      `diffrax.RecursiveCheckpointAdjoint` with a checkpoint per step (no recomputation).
+
+    Returns `(J, aux)`: `aux` holds the final stage's terms (`bounce`, `stick_slip`,
+    `whirl`, `rop` in m/s, `rop_ratio`), `violation`, `stage_bounce` (the bounce term of
+    each weighted stage) and the solver's result `code` (0 = success; a failed solve gives
+    a finite but meaningless J, so check it).
+
+    Why `RecursiveCheckpointAdjoint`: it differentiates the discretised solve exactly
+    (discretise-then-optimise), so the gradient is the true gradient of the computed J,
+    which finite differences can check; with `checkpoints` = the step budget it stores
+    every step (memory ~ steps × solver state) and recomputes nothing; with fewer
+    checkpoints (down to O(log steps), diffrax's default) memory falls and recomputation
+    rises (measured: 200 checkpoints cost ~1.4x the time of a full set). One gradient
+    costs about 9-10 forward evaluations of the same objective on a 2-core CPU
+    (`benchmarks/gradient_cost.py`: 0.095 s against 0.010 s for 50 s); per solver step
+    the reverse pass of XLA:CPU is that much dearer than the forward one. Forward mode
+    (`diffrax.ForwardMode` with `jax.jacfwd` over the 8 parameters of a 2-change schedule)
+    measured 19.9x, so reverse mode stays the default. `BacksolveAdjoint` (solving the adjoint ODE backwards in time) is unstable
+    here: the forward dynamics are chaotic and nonsmooth, so the backward reconstruction
+    of the state diverges from the forward orbit and the gradient is wrong.
+    """
+    t1 = float(t1)
+    horizon = t1 if horizon is None else float(horizon)
+    window = 0.5 * horizon if window is None else float(window)
+    segments = int(segments)
+    if not (0 < horizon <= t1):
+        raise ValueError(f"`horizon` must be in (0, t1={t1:g}] s, got {horizon!r}.")
+    if not (0 < window <= horizon):
+        raise ValueError(f"`window` must be in (0, horizon={horizon:g}] s, got {window!r}.")
+    if segments < 1:
+        raise ValueError(f"`segments` must be >= 1, got {segments}.")
+    settings = resolve_settings(settings, SMOOTH, shortcuts)
+    if bounce_measure not in BOUNCE_MEASURES:
+        raise ValueError(f"`bounce_measure` must be 'indicator' or 'depth', got {bounce_measure!r}.")
+    k_changes = template.t_switch.shape[0]
+    # Groups of segments: the final stage (ending at t1) and, with `stage_weights`, the
+    # stages before it (ending where their ramp starts, at `stage_ends`).
+    if stage_weights is None:
+        stage_weights = (0.0,) * k_changes + (1.0,)
+    stage_weights = tuple(float(v) for v in stage_weights)
+    if len(stage_weights) != k_changes + 1 or any(v < 0 or not np.isfinite(v) for v in stage_weights):
+        raise ValueError(f"`stage_weights` must be {k_changes + 1} numbers >= 0 (one per stage), got {stage_weights}.")
+    if stage_ends is not None:
+        stage_ends = tuple(float(v) for v in np.ravel(stage_ends))
+        if len(stage_ends) != k_changes:
+            raise ValueError(f"`stage_ends` must hold {k_changes} times (s), got {stage_ends}.")
+    groups = [k for k in range(k_changes + 1) if stage_weights[k] > 0]
+    if not groups:
+        raise ValueError("`stage_weights` must give some stage a weight > 0.")
+    offsets = window * np.arange(segments)
+    w = weights
+    s = with_params(template, params)
+    y_init = initial_state(p, s) if y0 is None else jnp.asarray(y0, float)
+
+    # Segment ends: the final stage's are fixed (t1, t1 − window, ...); an earlier stage's
+    # end where its ramp starts, at the schedule's own switch time (or `stage_ends`),
+    # with the placement not differentiated (it says where to measure, not what).
+    static_starts, traced_ends = [], []
+    for k in groups:
+        if k == k_changes:
+            st = t1 - offsets - horizon
+            if st[-1] < -1e-9:
+                raise ValueError(f"`segments` must fit: {segments} segments of {horizon:g} s, {window:g} s apart, "
+                                 f"ending at t1 = {t1:g} s, would start at {float(st[-1]):g} s (before t = 0).")
+            static_starts.append(np.maximum(st, 0.0))
+        else:
+            base = stage_ends[k] if stage_ends is not None else jax.lax.stop_gradient(s.t_switch[k])
+            traced_ends.append(base - offsets)
+    n_traced = sum(e.shape[0] for e in traced_ends)
+    final_starts = static_starts[0] if static_starts else np.zeros(0)
+
+    # Segment start states: a fixed start at t = 0 keeps the gradient; every other one comes
+    # from one warm-up solve that is not differentiated (truncation; module docstring).
+    code = jnp.asarray(RESULTS.SUCCESS)
+    warm = []  # start times solved by the warm-up
+    if n_traced:
+        warm.append(jnp.maximum(jnp.concatenate(traced_ends) - horizon, 0.0))
+    later = final_starts[final_starts > 0]
+    if later.size:
+        warm.append(jnp.asarray(later))
+    y_traced, y_later = None, None
+    if warm:
+        tw = jnp.concatenate(warm)
+        order = jnp.argsort(tw)
+        warm_up = solve_arrays(p, jax.lax.stop_gradient(y_init), tw[order], jnp.max(tw), jax.lax.stop_gradient(s),
+                               settings)
+        ys_w = jax.lax.stop_gradient(warm_up.ys)[jnp.argsort(order)]
+        code = warm_up.code
+        y_traced, y_later = ys_w[:n_traced], ys_w[n_traced:]
+    # the order of the segments below: the earlier stages' (in `groups` order), then the final stage's
+    y_starts, t_starts = [], []
+    if n_traced:
+        y_starts.append(y_traced)
+        t_starts.append(tw[:n_traced])
+    if final_starts.size:
+        later_i = iter(range(later.size))
+        rows = [y_later[next(later_i)] if st > 0 else y_init for st in final_starts]
+        y_starts.append(jnp.stack(rows))
+        t_starts.append(jnp.asarray(final_starts))
+    y_starts = jnp.concatenate(y_starts)
+    starts = jnp.concatenate(t_starts)
+    group_sizes = [segments] * len(groups)
+
+    n = int(round(window / save_dt)) + 1
+    ts_local = jnp.linspace(horizon - window, horizon, n)
+
+    def segment(y_a, t_a):
+        sol = solve_arrays(p, y_a, ts_local, horizon, _Shifted(s, t_a), settings, differentiated=True)
+        return sol.ys, sol.code
+
+    if y_starts.shape[0] == 1:
+        # One segment: no vmap (a batched while loop costs more than a plain one).
+        ys, codes = jax.tree_util.tree_map(lambda a: a[None], segment(y_starts[0], starts[0]))
+    else:
+        ys, codes = jax.vmap(segment)(y_starts, starts)  # (n_seg, n, 9)
+    code = jnp.where(code == RESULTS.SUCCESS, jnp.max(codes), code)
+    ts = starts[:, None] + ts_local[None, :]  # (n_seg, n)
+
+    omega, wob = jax.vmap(jax.vmap(s))(ts)
+    bounce, stick, whirl = smooth_terms(ys, omega, p, w, bounce_measure)
+    rop = cutting(p, omega, wob)[0]
+    if rop_ref is None:
+        rop_ref = reference_rop(p, template)
+    rop_ref = jax.lax.stop_gradient(jnp.maximum(jnp.asarray(rop_ref, float), 1e-6))
+
+    J = 0.0
+    per_stage = []
+    i0 = 0
+    for k, size in zip(groups, group_sizes):
+        sl = slice(i0, i0 + size)
+        i0 += size
+        terms = {"bounce": jnp.mean(bounce[sl]), "stick_slip": jnp.mean(stick[sl]), "whirl": jnp.mean(whirl[sl]),
+                 "rop": jnp.mean(rop[sl])}
+        J = J + stage_weights[k] * (w.bounce * terms["bounce"] + w.stick_slip * terms["stick_slip"]
+                                    + w.whirl * terms["whirl"] - w.rop * terms["rop"] / rop_ref)
+        per_stage.append(terms)
+    viol = violation_penalty(s)
+    J = J + w.violation * viol
+    final = per_stage[-1]
+    aux = {**final, "rop_ratio": final["rop"] / rop_ref, "violation": viol, "code": code,
+           "stage_bounce": jnp.stack([t["bounce"] for t in per_stage])}
+    return J, aux

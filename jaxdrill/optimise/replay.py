@@ -1,0 +1,176 @@
+"""Replaying operating schedules on the exact model, stage by stage, and the paper's two
+hand-made mitigation strategies (section 5, Figs. 12 and 16).
+
+`replay_strategy` simulates a `Schedule` (exact contact by default) and classifies each
+stage (the interval between two ramps) over its last half: off-rock fraction, whirl,
+stick-slip, mean ROP. `stage_records` gives the same records for an already simulated run.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from ..analysis.regime import STICK_TOL, classify
+from ..model.params import DrillString
+from ..model.schedule import Schedule
+from ..solve.results import Trajectory
+from ..solve.settings import SolveSettings
+from ..solve.integrate import simulate
+
+__all__ = ["replay_strategy", "stage_records", "paper_strategy_rpm", "paper_strategy_rpm_wob", "PAPER_RPM_START",
+           "PAPER_RPM_LOW", "PAPER_RPM_FINAL", "PAPER_WOB", "PAPER_WOB_HIGH", "DEFAULT_STAGE", "DEFAULT_RAMP"]
+
+# The paper's values (section 4.3), SI units.
+PAPER_RPM_START = 45.0  # rev/min
+PAPER_RPM_LOW = 20.0
+PAPER_RPM_FINAL = 40.0
+PAPER_WOB = 66.72e3  # N
+PAPER_WOB_HIGH = 88.96e3  # N (also the mechanical WOB limit used unless stated)
+DEFAULT_STAGE = 150.0  # s per stage
+DEFAULT_RAMP = 10.0  # s per ramp
+
+
+def _strategy(rpm, wob, stage, ramp, kwargs) -> Schedule:
+    stage = np.broadcast_to(np.asarray(stage, float), (3,))
+    if np.any(stage <= 0):
+        raise ValueError(f"`stage` lengths must be > 0 s, got {stage.tolist()}.")
+    ramp = float(ramp)
+    t_switch = [stage[0], stage[0] + ramp + stage[1]]
+    return Schedule(rpm=rpm, wob=wob, t_switch=t_switch, ramp=ramp, **kwargs)
+
+
+def paper_strategy_rpm(*, rpm0: float = PAPER_RPM_START, wob0: float = PAPER_WOB, rpm_low: float = PAPER_RPM_LOW,
+                       rpm_final: float = PAPER_RPM_FINAL, stage=DEFAULT_STAGE, ramp: float = DEFAULT_RAMP,
+                       **schedule_kwargs) -> Schedule:
+    """The paper's first strategy (Fig. 12): `rpm0` → `rpm_low` → `rpm_final` rev/min at a
+    constant W_ob = `wob0` N (default 45 → 20 → 40 rpm at 66.72 kN).
+
+    `stage`: the length of each of the three stages in s (a number or three numbers;
+    default 150 s); `ramp`: the duration of each ramp in s (default 10 s: 2.5 rev/min per s,
+    within the default `max_rpm_rate`). The run ends at `t1 = sum(stage) + 2 ramp`.
+    `schedule_kwargs` go to `Schedule` (bounds and limits)."""
+    return _strategy([rpm0, rpm_low, rpm_final], [wob0] * 3, stage, ramp, schedule_kwargs)
+
+
+def paper_strategy_rpm_wob(*, rpm0: float = PAPER_RPM_START, wob0: float = PAPER_WOB, rpm_low: float = PAPER_RPM_LOW,
+                           rpm_final: float = PAPER_RPM_FINAL, wob_high: float = PAPER_WOB_HIGH, stage=DEFAULT_STAGE,
+                           ramp: float = DEFAULT_RAMP, **schedule_kwargs) -> Schedule:
+    """The paper's second strategy (Fig. 16): `rpm0` → `rpm_low` rev/min with W_ob raised
+    from `wob0` to `wob_high` N in the same ramp, then → `rpm_final` at `wob_high`
+    (default 45 → 20 → 40 rpm, 66.72 → 88.96 kN). `stage`, `ramp`, `schedule_kwargs` as
+    in `paper_strategy_rpm` (22.24 kN in 10 s is 2.2 kN/s, within `max_wob_rate`)."""
+    return _strategy([rpm0, rpm_low, rpm_final], [wob0, wob_high, wob_high], stage, ramp, schedule_kwargs)
+
+
+
+def _end_index(t: np.ndarray, t_end: float) -> int:
+    return int(np.searchsorted(t, t_end + 1e-9, side="right"))
+
+
+def _stage_record(k, start, end, w0, tr: Trajectory, p: DrillString, stick_tol: float) -> dict:
+    t = np.asarray(tr.t)
+    i1 = _end_index(t, end)
+    # Classify the run up to the stage's end over t >= w0: exactly what classify gives for
+    # a run that stops at `end` (the samples before w0 only matter for peak detection).
+    reg = classify(tr.take(slice(0, i1)), p, t_transient=float(w0), stick_tol=stick_tol)
+    m = {k_: float(np.asarray(v)) for k_, v in reg.metrics.items()}
+    in_stage = (t >= start - 1e-9) & (t <= end + 1e-9)
+    omega = np.asarray(tr.omega)[in_stage]
+    wob = np.asarray(tr.wob)[in_stage]
+    return {
+        "stage": k,
+        "t_start": float(start),
+        "t_end": float(end),
+        "window": (float(w0), float(end)),
+        "rpm": float(np.mean(omega)) * 60.0 / (2 * np.pi),
+        "wob": float(np.mean(wob)),
+        "max_wob": float(np.max(np.asarray(tr.wob)[:i1])),  # N, up to the stage's end
+        "bit_bounce": bool(reg.bit_bounce),
+        "off_rock_fraction": m["off_rock_fraction"],
+        "z_below_so": bool(m["z_below_so"]),
+        "whirl": bool(reg.whirl),
+        "backward_whirl": bool(reg.backward_whirl),
+        "wall_contact_fraction": m["wall_contact_fraction"],
+        "whirl_ratio": m["whirl_ratio"],
+        "max_r": m["max_r"],
+        "stick_slip": bool(reg.stick_slip),
+        "stick_slip_severity": m["stick_slip_severity"],
+        "stuck_fraction": m["stuck_fraction"],
+        "mean_rop": m["mean_rop"],
+        "mean_rop_on_rock": m["mean_rop_on_rock"],
+        "mse": m["mse"],
+        "result": int(np.asarray(tr.result)),
+    }
+
+
+def replay_strategy(
+    p: DrillString,
+    schedule: Schedule,
+    *,
+    t1: float,
+    stages: Sequence[tuple[float, float]] | None = None,
+    settle: float | None = None,
+    save_dt: float = 0.01,
+    stick_tol: float = STICK_TOL,
+    y0=None,
+    settings: SolveSettings | None = None,
+    return_trajectory: bool = False,
+    **shortcuts,
+):
+    """Simulate `schedule` from the default initial state up to `t1` (s) and classify each
+    stage.
+
+    **Arguments**
+    - `p`: the `DrillString` (its `rpm`, `wob` are replaced by the schedule's).
+    - `schedule`: a `Schedule`; `t1` (s) must lie after its last ramp.
+    - `stages`: the stages as `(t_start, t_end)` pairs in s; default the intervals between
+      ramps (stage k holds level k).
+    - `settle`: each stage is classified over `[t_start + settle, t_end]`; default `None`
+      classifies over the stage's last half (the axial mode decays in ~80 s, so a level
+      change needs time to show its regime).
+    - `save_dt`: save spacing in s (time fractions are sample fractions).
+    - `stick_tol`: φ̇ ≤ stick_tol·Ω counts as stuck.
+    - `y0`: the state at t = 0 (default docs/model.md section 5).
+    - `settings`: the solve (default `EXACT`, the validation model), or its fields as
+      keyword shortcuts (`contact="smooth"`, `rtol=`, ...), as in `jd.simulate`.
+
+    Returns a list of dicts, one per stage: `stage`, `t_start`, `t_end`, `window`, the
+    stage's mean `rpm` (rev/min) and `wob` (N), `max_wob` (N, up to the stage's end),
+    bit-bounce (`bit_bounce`, `off_rock_fraction`, `z_below_so`), whirl (`whirl`,
+    `backward_whirl`, `wall_contact_fraction`, `whirl_ratio`, `max_r` in m), stick-slip
+    (`stick_slip`, `stick_slip_severity` = (max φ̇ − min φ̇)/(2 mean φ̇), `stuck_fraction`),
+    drilling (`mean_rop`, eq. 9 in m/s; `mean_rop_on_rock`; `mse` in Pa) and the solver's
+    `result` code. With `return_trajectory=True`, returns `(stages, trajectory)`.
+    """
+    if not isinstance(schedule, Schedule):
+        raise TypeError(f"`schedule` must be a jaxdrill.Schedule, got {type(schedule).__name__}.")
+    t1 = float(t1)
+    last = float(np.max(schedule.ramp_ends())) if schedule.t_switch.shape[0] else 0.0
+    if not np.isfinite(t1) or t1 <= last:
+        raise ValueError(f"`t1` must be after the schedule's last ramp (ends at {last:g} s), got {t1!r}.")
+    if stages is None:
+        stages = schedule.stage_intervals(t1)
+    else:
+        stages = [(float(a), float(b)) for a, b in stages]
+        for a, b in stages:
+            if not (0 <= a < b <= t1):
+                raise ValueError(f"`stages` must be (t_start, t_end) pairs with 0 <= t_start < t_end <= t1, got ({a}, {b}).")
+    if settle is not None and settle < 0:
+        raise ValueError(f"`settle` must be >= 0 s or None, got {settle!r}.")
+    n = int(round(t1 / save_dt)) + 1
+    ts = np.linspace(0.0, t1, n)
+    tr = simulate(p, t1=t1, ts=ts, y0=y0, schedule=schedule, settings=settings, **shortcuts)
+    out = stage_records(tr, p, stages, settle=settle, stick_tol=stick_tol)
+    return (out, tr) if return_trajectory else out
+
+
+def stage_records(tr: Trajectory, p: DrillString, stages, *, settle=None, stick_tol=STICK_TOL) -> list[dict]:
+    """`replay_strategy`'s per-stage records of an already simulated run `tr`; `stages`:
+    (t_start, t_end) pairs in s (e.g. `Schedule.stage_intervals(t1)`)."""
+    out = []
+    for k, (a, b) in enumerate(stages):
+        w0 = 0.5 * (a + b) if settle is None else min(a + settle, b)
+        out.append(_stage_record(k, a, b, w0, tr, p, stick_tol))
+    return out

@@ -1,0 +1,66 @@
+"""Figures of a simulated run: the paper's four-panel phase portraits (Figs. 2-4) and
+stacked time histories, with units on every axis and the critical levels drawn in.
+
+Every function takes a `Trajectory` and the `DrillString` it was simulated with, returns a
+`matplotlib.figure.Figure` and accepts `window=(t_start, t_end)` (s) to restrict the data
+drawn. Figures are built with the object-oriented API on `matplotlib.figure.Figure`
+directly, never through `pyplot`, so nothing is registered in pyplot's global state and the
+functions work under any backend (Agg included) and in threads. Save with
+`fig.savefig("out.png", dpi=150)`; in Jupyter a returned figure displays itself.
+
+```python
+import jaxdrill as jd
+from jaxdrill import plots
+p = jd.presets["bounce_whirl"]
+tr = jd.simulate(p, t1=200.0)
+plots.phase_portraits(tr, p, t_transient=100.0).savefig("phase.png", dpi=150)
+plots.time_histories(tr, p, t_transient=100.0).savefig("time.png", dpi=150)
+```
+
+Units drawn: displacements in mm, velocities in mm/s, angular speeds in rad/s, angles in
+rad, forces in kN, torques in kN m, time in s.
+
+Figures of a sweep (`jd.sweep` -> `SweepResult`), same conventions:
+
+```python
+rpm = np.linspace(10, 80, 64)
+up = jd.sweep(p, {"rpm": rpm}, t1=200.0, mode="continue")
+down = jd.sweep(p, {"rpm": rpm}, t1=200.0, mode="continue", reverse=True)
+plots.bifurcation_panels([up, down]).savefig("bif.png", dpi=150)      # Figs. 10-11
+res = jd.sweep(p, {"rpm": rpm, "wob": np.linspace(10e3, 100e3, 64)}, t1=200.0)
+plots.regime_map(res).savefig("map.png", dpi=150)
+plots.severity_maps(res).savefig("severity.png", dpi=150)
+plots.bifurcation(res.select(wob=22.24e3), "phi_dot")   # one row of a 2-D sweep
+```
+
+Swept coordinates are drawn in user units: rpm in rev/min, W_ob in kN, lengths and
+diameters in m (`units={"d_well": "in"}` for inches); metrics: fractions in %, ROP in m/h,
+MSE in MPa.
+
+The figure of a replayed operating schedule (Figs. 12-17):
+
+```python
+from jaxdrill.optimise import paper_strategy_rpm
+schedule = paper_strategy_rpm()
+stages, tr = jd.replay_strategy(jd.presets["mitigation"], schedule, t1=470.0, return_trajectory=True)
+plots.plot_schedule(jd.presets["mitigation"], schedule, tr, stages=stages).savefig("schedule.png", dpi=150)
+```
+
+Modules, each one figure family read top to bottom: `trajectory` (phase portraits, time
+histories), `bifurcation`, `maps` (regime and severity maps), `schedule`; `style` holds
+the colours, units and helpers they share.
+"""
+
+from .bifurcation import bifurcation as bifurcation
+from .bifurcation import bifurcation_panels as bifurcation_panels
+from .maps import regime_map as regime_map
+from .maps import severity_maps as severity_maps
+from .schedule import plot_schedule as plot_schedule
+from .trajectory import phase_portraits as phase_portraits
+from .trajectory import time_histories as time_histories
+
+__all__ = [
+    "phase_portraits", "time_histories",
+    "bifurcation", "bifurcation_panels", "regime_map", "severity_maps",
+    "plot_schedule",
+]

@@ -1,0 +1,435 @@
+"""Figures of one simulated run (a `Trajectory` and the `DrillString` it was simulated
+with): the paper's four-panel phase portraits (Figs. 2-4) and stacked time histories.
+
+The data flow of both figures: check the inputs, resolve the drawn window (save times in
+`window` or after `t_transient`, finite state only), classify that window unless a
+`Regime` is given, take the named arrays as numpy, draw, and name the critical vibrations
+in a box under the panels.
+
+Units drawn: displacements in mm, velocities in mm/s, angular speeds in rad/s, angles in
+rad, forces in kN, torques in kN m, time in s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from ..analysis.regime import STICK_TOL, Regime, classify
+from ..model import DrillString, derive
+from ..solve.results import Trajectory
+from .style import CRITICAL, CURVE, FONT, REFERENCE, SHADE, TABLE, hline, run_title, scalar, style_axes, wall_visible
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _check_inputs(traj, p):
+    if not isinstance(traj, Trajectory):
+        raise TypeError(f"`traj` must be a jaxdrill.Trajectory, got {type(traj).__name__}.")
+    if not isinstance(p, DrillString):
+        raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
+    t = np.asarray(traj.t)
+    if t.ndim != 1:
+        raise ValueError(
+            f"`traj` must be a single (unbatched) trajectory, but `traj.t` has shape {t.shape}."
+        )
+    for name in ("rpm", "wob", "l_dp", "s_o"):
+        if np.ndim(getattr(p, name)) != 0:
+            raise ValueError(f"`p` must be a single (unbatched) DrillString, but `p.{name}` is batched.")
+    return t
+
+
+def _finite(traj):
+    return np.all(np.isfinite(np.asarray(traj.ys)), axis=-1)
+
+
+def _default_transient(t):
+    """min(100 s, half the run): the CLI's default transient."""
+    return float(min(100.0, 0.5 * (t[-1] - t[0]) + t[0]))
+
+
+def _resolve_window(t, window, t_start_default, finite=None):
+    """The (t_start, t_end) of the data drawn, and the mask of save times inside it (and,
+    with `finite`, where the state is finite: a failed solve saves inf after the failure)."""
+    if window is None:
+        lo, hi = t_start_default, float(t[-1])
+    else:
+        try:
+            lo, hi = (float(v) for v in window)
+        except (TypeError, ValueError):
+            raise ValueError(f"`window` must be a pair (t_start, t_end) in s, got {window!r}.") from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ValueError(f"`window` must be finite with t_start < t_end, got {window!r}.")
+    mask = (t >= lo) & (t <= hi)
+    if not np.any(mask):
+        raise ValueError(
+            f"no save time to draw in t = {lo:g}..{hi:g} s (from `window` or `t_transient`; "
+            f"the run covers {t[0]:g}..{t[-1]:g} s)."
+        )
+    if finite is not None:
+        mask = mask & finite
+        if not np.any(mask):
+            raise ValueError(
+                f"the trajectory has no finite state in the window ({lo:g}, {hi:g}) s "
+                "(the solve failed before it; see `traj.message`)."
+            )
+    return lo, hi, mask
+
+
+def _arrays(traj, mask):
+    """The trajectory's named arrays as numpy, restricted to `mask`."""
+    d = traj.to_dict()
+    return {k: (v[mask] if np.ndim(v) == 1 and v.shape[0] == mask.shape[0] else v) for k, v in d.items()}
+
+
+def _regime_for(traj, p, regime, t_transient, mask):
+    if regime is not None:
+        if not isinstance(regime, Regime):
+            raise TypeError(f"`regime` must be a jaxdrill.Regime, got {type(regime).__name__}.")
+        return regime
+    sub = traj.take(mask)  # so that `classify` sees only the window
+    return classify(sub, p, float(np.asarray(sub.t)[0]))
+
+
+def _regime_text(regime: Regime) -> tuple[str, bool]:
+    """One line naming the critical vibrations (and their sizes); True if any were found."""
+    code = int(np.asarray(regime.result))
+    if code != 0:
+        return "run failed: " + regime.summary().removeprefix("run failed: "), True
+    m = {k: scalar(v) for k, v in regime.metrics.items()}
+    parts = []
+    if bool(regime.bit_bounce):
+        parts.append(f"bit-bounce (off rock {100 * m['off_rock_fraction']:.1f} %, min z = {1e3 * m['min_z']:.2f} mm)")
+    if bool(regime.stick_slip):
+        parts.append(
+            f"stick-slip (stuck {100 * m['stuck_fraction']:.1f} %, severity {m['stick_slip_severity']:.2f})"
+        )
+    if bool(regime.whirl):
+        kind = "backward" if bool(regime.backward_whirl) else "forward"
+        parts.append(
+            f"{kind} whirl (wall contact {100 * m['wall_contact_fraction']:.1f} %, "
+            f"θ̇/Ω = {m['whirl_ratio']:+.2f})"
+        )
+    if not parts:
+        return (
+            f"Critical vibrations: none, normal drilling (min z = {1e3 * m['min_z']:.2f} mm, "
+            f"φ̇ {m['min_phi_dot']:.2f}..{m['max_phi_dot']:.2f} rad/s, max r = {1e3 * m['max_r']:.1f} mm)",
+            False,
+        )
+    return "Critical vibrations: " + "; ".join(parts), True
+
+
+def _wrap(text: str, width: int = 105) -> str:
+    """Break a "head: a; b; c" line at its "; " separators so it fits the figure width."""
+    if len(text) <= width:
+        return text
+    lines, cur = [], ""
+    for part in text.split("; "):
+        cand = part if not cur else cur + "; " + part
+        if cur and len(cand) > width:
+            lines.append(cur + ";")
+            cur = part
+        else:
+            cur = cand
+    lines.append(cur)
+    return "\n".join(lines)
+
+
+def _regime_box(fig, regime):
+    """The critical vibrations found, in a box under the panels (room kept by the layout)."""
+    text, critical = _regime_text(regime)
+    color = CRITICAL if critical else "#1e8449"
+    fig.supxlabel(
+        _wrap(text), fontsize=FONT, color=color, linespacing=1.4,
+        bbox=dict(boxstyle="round,pad=0.4", fc="white", ec=color, lw=0.8),
+    )
+
+
+# Drawn above the curves, like `style.hline`.
+def _vline(ax, x, color, ls, label):
+    ax.axvline(x, color=color, ls=ls, lw=1.1, label=label, zorder=3)
+
+
+def _headroom(ax, fraction):
+    """Extend the y range upward so a legend at the top does not cover the data."""
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, hi + fraction * (hi - lo))
+
+
+def _shade(ax, t, mask, key, label=None):
+    """Shade the spans of t where mask holds (full axes height)."""
+    if not np.any(mask):
+        return False
+    color, alpha = SHADE[key]
+    ax.fill_between(
+        t, 0, 1, where=mask, step="mid", transform=ax.get_xaxis_transform(),
+        color=color, alpha=alpha, lw=0, label=label, zorder=0.5,
+    )
+    return True
+
+
+def _wall_note(ax, c_w_mm, where="top"):
+    y, va = (0.97, "top") if where == "top" else (0.03, "bottom")
+    ax.text(
+        0.98, y, f"wall r = c_w = {c_w_mm:.1f} mm (off scale)", transform=ax.transAxes,
+        ha="right", va=va, fontsize=FONT - 1.5, color=CRITICAL,
+        bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8),
+    )
+
+
+def _legend(ax, **kw):
+    h, _ = ax.get_legend_handles_labels()
+    if h:
+        opts = dict(fontsize=FONT - 1.5, framealpha=0.85, loc="best", handlelength=1.8)
+        opts.update(kw)
+        ax.legend(**opts)
+
+
+def _break_wraps(theta_wrapped, *others):
+    """Insert NaN where the wrapped angle jumps by 2π so lines do not cross the panel."""
+    jumps = np.flatnonzero(np.abs(np.diff(theta_wrapped)) > math.pi) + 1
+    out = [np.insert(np.asarray(theta_wrapped, float), jumps, np.nan)]
+    out += [np.insert(np.asarray(o, float), jumps, np.nan) for o in others]
+    return out
+
+
+def _whirl_speed_limits(ax, thd, om):
+    """Robust y-limits for θ̇: it spikes as the orbit passes close to the well centre
+    (θ̇ = r θ̇ / r with r → 0), and one spike would flatten the rest. Notes the clipping."""
+    thd = np.asarray(thd)[np.isfinite(thd)]
+    if thd.size == 0:
+        return
+    lo, hi = np.percentile(thd, [0.5, 99.5])
+    lo, hi = min(lo, 0.0, om), max(hi, 0.0, om)
+    pad = 0.08 * (hi - lo if hi > lo else 1.0)
+    lo, hi = lo - pad, hi + pad
+    if thd.min() < lo or thd.max() > hi:
+        ax.set_ylim(lo, hi)
+        ax.text(
+            0.01, 0.03, f"clipped: θ̇ spikes to {thd.min():.3g}..{thd.max():.3g} rad/s near r ≈ 0",
+            transform=ax.transAxes, ha="left", va="bottom", fontsize=FONT - 1.5, color=REFERENCE,
+            bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8),
+        )
+
+
+def _omega_level(omega):
+    """A single Ω (rad/s) for reference lines: the value if constant, else its mean."""
+    lo, hi = float(np.min(omega)), float(np.max(omega))
+    return 0.5 * (lo + hi), hi - lo > 1e-9 * max(abs(hi), 1.0)
+
+
+# ----------------------------------------------------------------------- phase portraits
+
+
+def phase_portraits(
+    traj: Trajectory,
+    p: DrillString,
+    *,
+    t_transient: float | None = None,
+    regime: Regime | None = None,
+    title: str | None = None,
+    window: tuple[float, float] | None = None,
+) -> Figure:
+    """The paper's four phase spaces (Figs. 2-4) of the motion after the transient.
+
+    Panels: (a) axial z (mm) against ż (mm/s), with the rock-surface band |z| ≤ s_o, the
+    level z = 0 and the paper's bit-bounce level z = −s_o; (b) torsional, the twist
+    φ_rt − φ (rad) on the abscissa and the bit speed φ̇ (rad/s) on the ordinate, with the
+    stick level φ̇ = 0 and φ̇ = Ω; (c) radial r (mm) against ṙ (mm/s), with the wall r = c_w
+    drawn when the orbit comes within half the clearance of it (else noted as off scale);
+    (d) whirl angle θ (wrapped to [0, 2π), rad) against whirl speed θ̇ (rad/s), with
+    θ̇ = Ω (forward synchronous whirl) and θ̇ = 0 (below it: backward whirl).
+
+    **Arguments**
+    - `traj`, `p`: a single run and its parameters.
+    - `t_transient`: start of the drawn (and classified) window in s; default
+      min(100 s, half the run).
+    - `regime`: the run's `Regime`; default `jd.classify` over the drawn window.
+    - `title`: first line of the figure title; default the operating point.
+    - `window`: `(t_start, t_end)` in s; overrides `t_transient` as the drawn window.
+
+    Returns a `matplotlib.figure.Figure` with four axes.
+    """
+    t = _check_inputs(traj, p)
+    t_tr = _default_transient(t) if t_transient is None else float(t_transient)
+    lo, hi, mask = _resolve_window(t, window, t_tr, _finite(traj))
+    regime = _regime_for(traj, p, regime, t_tr if window is None else lo, mask)
+    a = _arrays(traj, mask)
+
+    s_o = 1e3 * scalar(p.s_o)
+    c_w = 1e3 * scalar(derive(p).c_w)
+    om, om_varies = _omega_level(a["omega"])
+
+    fig = Figure(figsize=(9.0, 7.6), layout="constrained")
+    axs = fig.subplots(2, 2)
+    (ax_a, ax_b), (ax_c, ax_d) = axs
+    kw = dict(color=CURVE, lw=0.6, zorder=2)
+
+    # (a) axial
+    ax_a.axvspan(-s_o, s_o, color="#f3e5d0", alpha=0.7, lw=0, zorder=0.5,
+                 label=f"rock surface |z| ≤ s_o = {s_o:g} mm")
+    _vline(ax_a, 0.0, REFERENCE, ":", "z = 0")
+    _vline(ax_a, -s_o, CRITICAL, "--", "z = −s_o (bit-bounce)")
+    ax_a.plot(1e3 * a["z"], 1e3 * a["z_dot"], **kw)
+    ax_a.set_xlabel("bit displacement z (mm)", fontsize=FONT)
+    ax_a.set_ylabel("axial velocity ż (mm/s)", fontsize=FONT)
+
+    # (b) torsional: the twist φ_rt − φ on the abscissa, as in the paper's Figs. 2b-4b
+    # (its reference [17]). The printed text says "(φ̇_rt − φ̇) ... instead of φ̇", but Ω − φ̇
+    # against φ̇ is a straight line for constant Ω; the twist is bounded and informative.
+    hline(ax_b, 0.0, CRITICAL, "--", "φ̇ = 0 (stick)")
+    hline(ax_b, om, TABLE, "-.", f"φ̇ = Ω = {om:.3g} rad/s" + (" (mean)" if om_varies else ""))
+    ax_b.plot(a["phi_rt"] - a["phi"], a["phi_dot"], **kw)
+    ax_b.set_xlabel("twist φ_rt − φ (rad)", fontsize=FONT)
+    ax_b.set_ylabel("bit speed φ̇ (rad/s)", fontsize=FONT)
+
+    # (c) radial
+    r_mm, rd_mm = 1e3 * a["r"], 1e3 * a["r_dot"]
+    ax_c.plot(r_mm, rd_mm, **kw)
+    if wall_visible(float(np.nanmax(r_mm)), c_w):
+        ax_c.axvspan(c_w, max(float(np.nanmax(r_mm)), c_w) * 1.02, color=SHADE["wall"][0],
+                     alpha=0.12, lw=0, zorder=0.5)
+        _vline(ax_c, c_w, CRITICAL, "--", f"r = c_w = {c_w:.1f} mm (wall)")
+    else:
+        _wall_note(ax_c, c_w)
+    ax_c.set_xlabel("radial displacement r (mm)", fontsize=FONT)
+    ax_c.set_ylabel("radial velocity ṙ (mm/s)", fontsize=FONT)
+
+    # (d) whirl angle
+    th = np.mod(a["theta"], 2 * math.pi)
+    th_line, thd_line = _break_wraps(th, a["theta_dot"])
+    hline(ax_d, om, TABLE, "-.", f"θ̇ = Ω = {om:.3g} rad/s" + (" (mean)" if om_varies else ""))
+    hline(ax_d, 0.0, CRITICAL, "--", "θ̇ = 0 (backward below)")
+    ax_d.plot(th_line, thd_line, **kw)
+    ax_d.set_xlim(0, 2 * math.pi)
+    _whirl_speed_limits(ax_d, a["theta_dot"], om)
+    ax_d.set_xticks([0, math.pi / 2, math.pi, 3 * math.pi / 2, 2 * math.pi],
+                    ["0", "π/2", "π", "3π/2", "2π"])
+    ax_d.set_xlabel("whirl angle θ (rad, mod 2π)", fontsize=FONT)
+    ax_d.set_ylabel("whirl speed θ̇ (rad/s)", fontsize=FONT)
+
+    for ax, letter, name in zip(axs.flat, "abcd", ("axial", "torsional", "radial", "whirl angle")):
+        style_axes(ax)
+        ax.set_title(f"({letter}) {name}", fontsize=FONT + 1, loc="left")
+        n = len(ax.get_legend_handles_labels()[0])
+        if n:
+            _headroom(ax, 0.09 * ((n + 1) // 2) + 0.04)
+            _legend(ax, loc="upper center", ncol=2)
+
+    head = title if title is not None else run_title(p)
+    fig.suptitle(f"{head}   [t = {lo:g}..{float(a['t'][-1]):g} s]", fontsize=FONT + 2)
+    _regime_box(fig, regime)
+    return fig
+
+
+# ------------------------------------------------------------------------ time histories
+
+
+def time_histories(
+    traj: Trajectory,
+    p: DrillString,
+    *,
+    t_transient: float | None = None,
+    regime: Regime | None = None,
+    title: str | None = None,
+    window: tuple[float, float] | None = None,
+) -> Figure:
+    """Stacked time histories sharing the time axis t (s).
+
+    Panels, top to bottom: z (mm) with z = −s_o and the spans with the bit off the rock
+    (p_b ≤ 0) shaded; φ̇ (rad/s) with Ω(t) and the stuck spans (φ̇ ≤ 0.05 Ω) shaded; r (mm)
+    with the wall r = c_w (when the orbit comes within half the clearance of it, else noted
+    as off scale) and the wall-contact spans shaded; θ̇ (rad/s) with Ω(t) and 0; the bit
+    force F_ob (kN); the bit torque T_ob (kN m). The transient (t < `t_transient`) is
+    shaded grey on every panel.
+
+    **Arguments**
+    - `traj`, `p`: a single run and its parameters.
+    - `t_transient`: end of the transient in s; default min(100 s, half the run); 0 for none.
+    - `regime`: the run's `Regime` (named in the title); default `jd.classify` over
+      t ≥ `t_transient` within the window.
+    - `title`: first line of the figure title; default the operating point.
+    - `window`: `(t_start, t_end)` in s; default the whole run.
+
+    Returns a `matplotlib.figure.Figure` with six stacked axes.
+    """
+    t_all = _check_inputs(traj, p)
+    t_tr = _default_transient(t_all) if t_transient is None else float(t_transient)
+    lo, hi, mask = _resolve_window(t_all, window, float(t_all[0]), _finite(traj))
+    after = mask & (t_all >= t_tr)
+    if regime is None and not np.any(after):
+        after = mask  # the window lies inside the transient: classify what is drawn
+    regime = _regime_for(traj, p, regime, t_tr, after)
+    a = _arrays(traj, mask)
+    t = a["t"]
+
+    s_o = 1e3 * scalar(p.s_o)
+    c_w = 1e3 * scalar(derive(p).c_w)
+    om = a["omega"]
+
+    fig = Figure(figsize=(9.0, 11.0), layout="constrained")
+    axs = fig.subplots(6, 1, sharex=True)
+    ax_z, ax_p, ax_r, ax_th, ax_f, ax_t = axs
+    kw = dict(color=CURVE, lw=0.6, zorder=2)
+    transient = t < t_tr
+    for ax in axs:
+        _shade(ax, t, transient, "transient")
+
+    # z
+    _shade(ax_z, t, a["p_b"] <= 0, "off_rock", "bit off rock (p_b ≤ 0)")
+    hline(ax_z, -s_o, CRITICAL, "--", "z = −s_o")
+    ax_z.plot(t, 1e3 * a["z"], **kw)
+    hline(ax_z, 0.0, REFERENCE, ":", None)
+    ax_z.set_ylabel("z (mm)", fontsize=FONT)
+
+    # φ̇ and Ω
+    _shade(ax_p, t, a["phi_dot"] <= STICK_TOL * om, "stuck", f"stuck (φ̇ ≤ {STICK_TOL:g} Ω)")
+    ax_p.plot(t, a["phi_dot"], label="bit φ̇", **kw)
+    ax_p.plot(t, om, color=TABLE, ls="-.", lw=1.1, label="table Ω(t)", zorder=3)
+    hline(ax_p, 0.0, CRITICAL, "--", "φ̇ = 0")
+    ax_p.set_ylabel("φ̇ (rad/s)", fontsize=FONT)
+
+    # r and the wall
+    r_mm = 1e3 * a["r"]
+    _shade(ax_r, t, r_mm > c_w, "wall", "wall contact (r > c_w)")
+    ax_r.plot(t, r_mm, **kw)
+    if wall_visible(float(np.nanmax(r_mm)), c_w):
+        hline(ax_r, c_w, CRITICAL, "--", f"wall r = c_w = {c_w:.1f} mm")
+    else:
+        _wall_note(ax_r, c_w, where="bottom")
+    ax_r.set_ylabel("r (mm)", fontsize=FONT)
+
+    # θ̇
+    ax_th.plot(t, a["theta_dot"], label="whirl θ̇", **kw)
+    ax_th.plot(t, om, color=TABLE, ls="-.", lw=1.1, label="Ω(t)", zorder=3)
+    hline(ax_th, 0.0, CRITICAL, "--", "θ̇ = 0")
+    ax_th.set_ylabel("θ̇ (rad/s)", fontsize=FONT)
+    _whirl_speed_limits(ax_th, a["theta_dot"], float(np.max(om)))
+
+    # bit force and torque
+    ax_f.plot(t, 1e-3 * a["F_ob"], **kw)
+    hline(ax_f, 1e-3 * float(np.mean(a["wob"])), TABLE, "-.", "W_ob")
+    ax_f.set_ylabel("F_ob (kN)", fontsize=FONT)
+    ax_t.plot(t, 1e-3 * a["T_ob"], **kw)
+    ax_t.set_ylabel("T_ob (kN m)", fontsize=FONT)
+    ax_t.set_xlabel("time t (s)", fontsize=FONT)
+    ax_t.set_xlim(float(t[0]), float(t[-1]))
+
+    for ax in axs:
+        style_axes(ax)
+        ax.yaxis.set_label_coords(-0.06, 0.5)  # aligned labels whatever the tick widths
+    if np.any(transient):
+        ax_z.plot([], [], color=SHADE["transient"][0], alpha=0.8, lw=6,
+                  label=f"transient (t < {t_tr:g} s)")
+    for ax in axs:
+        n = len(ax.get_legend_handles_labels()[0])
+        if n:
+            _headroom(ax, 0.25)
+            _legend(ax, loc="upper right", ncol=n)
+
+    head = title if title is not None else run_title(p)
+    fig.suptitle(f"{head}   [t = {lo:g}..{float(t[-1]):g} s]", fontsize=FONT + 2)
+    _regime_box(fig, regime)
+    return fig

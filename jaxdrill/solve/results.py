@@ -1,0 +1,142 @@
+"""What a solve returns: result codes (`RESULTS`) and the `Trajectory` of a run."""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+from typing import Any
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["RESULTS", "RESULT_MESSAGES", "SimulationError", "Trajectory", "TIME_FIELDS"]
+
+
+class RESULTS(enum.IntEnum):
+    """Outcome of one solve. Stored as plain integers (so they vmap, and sweeps save them
+    in `.npz` files); `RESULTS(code).message` says what happened."""
+
+    NOT_COMPUTED = -1  # a point left to another part of a multi-process sweep
+    SUCCESS = 0
+    MAX_STEPS = 1
+    NONFINITE = 2
+    SOLVER_FAILED = 3
+    INVALID_PARAMS = 4
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self]
+
+
+_MESSAGES = {
+    RESULTS.NOT_COMPUTED: "not computed (left to another part of the sweep)",
+    RESULTS.SUCCESS: "success",
+    RESULTS.MAX_STEPS: "the solver hit `max_steps` before t1 (raise max_steps, loosen rtol/atol, or shorten t1)",
+    RESULTS.NONFINITE: "the state became non-finite (NaN or inf)",
+    RESULTS.SOLVER_FAILED: "the solver failed (step size collapsed or another diffrax error)",
+    RESULTS.INVALID_PARAMS: "invalid parameter values (see DrillString's checks); the point was not solved",
+}
+# code -> message, for the codes a solve can return (0-4).
+RESULT_MESSAGES = {int(k): v for k, v in _MESSAGES.items() if k >= 0}
+
+
+def describe(codes) -> str:
+    """The messages of the distinct result codes in `codes`, joined by '; '."""
+    uniq = np.unique(np.asarray(codes))
+    return "; ".join(_MESSAGES.get(int(k), f"unknown code {int(k)}") for k in uniq)
+
+
+class SimulationError(RuntimeError):
+    """Raised by `simulate(..., throw=True)` when the solve does not succeed."""
+
+
+# Fields of a `Trajectory` indexed by save time (first axis after any batch axes).
+TIME_FIELDS = ("t", "ys", "F_ob", "T_ob", "F_cr", "F_ct", "p_b", "omega", "wob", "rop")
+
+
+class Trajectory(eqx.Module):
+    """A simulated run at its save times `t` (s).
+
+    States: `x, y` (m), `x_dot, y_dot` (m/s), `z` (m), `z_dot` (m/s), `phi` (rad),
+    `phi_dot` (rad/s), `phi_rt` (rad). Derived: `r` (m), `theta` (rad), `r_dot` (m/s),
+    `theta_dot` (rad/s). Forces: `F_ob` (N), `T_ob` (N m), `F_cr`, `F_ct` (N); `p_b` (m),
+    the bit's penetration. Operating inputs at `t`: `omega` (rad/s), `wob` (N), `rop`
+    (m/s). `result` is the integer result code (`RESULTS`); `stats` holds the solver's
+    step counts.
+    """
+
+    t: Any
+    ys: Any
+    F_ob: Any
+    T_ob: Any
+    F_cr: Any
+    F_ct: Any
+    p_b: Any
+    omega: Any
+    wob: Any
+    rop: Any
+    result: Any
+    stats: dict
+    contact: str = eqx.field(static=True, default="exact")
+
+    def _col(self, i):
+        return self.ys[..., i]
+
+    x = property(lambda s: s._col(0))
+    y = property(lambda s: s._col(1))
+    x_dot = property(lambda s: s._col(2))
+    y_dot = property(lambda s: s._col(3))
+    z = property(lambda s: s._col(4))
+    z_dot = property(lambda s: s._col(5))
+    phi = property(lambda s: s._col(6))
+    phi_dot = property(lambda s: s._col(7))
+    phi_rt = property(lambda s: s._col(8))
+
+    @property
+    def r(self):
+        return jnp.hypot(self.x, self.y)
+
+    @property
+    def theta(self):
+        """Whirl angle θ = atan2(y, x) (rad), unwrapped along time."""
+        return jnp.unwrap(jnp.arctan2(self.y, self.x), axis=-1)
+
+    @property
+    def r_dot(self):
+        r = self.r
+        return jnp.where(r > 0, (self.x * self.x_dot + self.y * self.y_dot) / jnp.where(r > 0, r, 1.0), 0.0)
+
+    @property
+    def theta_dot(self):
+        r2 = self.x**2 + self.y**2
+        return jnp.where(r2 > 0, (self.x * self.y_dot - self.y * self.x_dot) / jnp.where(r2 > 0, r2, 1.0), 0.0)
+
+    @property
+    def y_final(self):
+        """The last saved state (9,), e.g. to continue a run."""
+        return self.ys[..., -1, :]
+
+    @property
+    def success(self) -> bool:
+        return bool(np.all(np.asarray(self.result) == RESULTS.SUCCESS))
+
+    @property
+    def message(self) -> str:
+        return describe(self.result)
+
+    def take(self, index) -> "Trajectory":
+        """The trajectory at the save times `index` (integer indices, a slice or a boolean
+        mask over `t`), e.g. a classification window; result, stats and contact kept."""
+        if not isinstance(index, slice):
+            index = np.asarray(index)
+            if index.dtype == bool:
+                index = np.flatnonzero(index)
+        return dataclasses.replace(self, **{k: getattr(self, k)[index] for k in TIME_FIELDS})
+
+    def to_dict(self) -> dict[str, np.ndarray]:
+        """Every named array as numpy (for saving with `np.savez`)."""
+        names = ["t", "x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt",
+                 "r", "theta", "r_dot", "theta_dot", "F_ob", "T_ob", "F_cr", "F_ct", "p_b",
+                 "omega", "wob", "rop", "result"]
+        return {n: np.asarray(getattr(self, n)) for n in names}

@@ -1,0 +1,9 @@
+"""Sweeps over grids of operating points: planning, the two batched engines (vmap of
+diffrax solves, and the lane-refilling integrator), resumable chunk files, and the
+`SweepResult` pytree of per-point records."""
+
+from .plan import default_lanes as default_lanes
+from .result import REGIME_NAMES as REGIME_NAMES
+from .result import SweepResult as SweepResult
+from .driver import SweepInterrupted as SweepInterrupted
+from .driver import sweep as sweep

@@ -1,0 +1,358 @@
+"""`sweep`: whole grids of operating points (RPM×WOB, length, well diameter, ...) in one
+compiled, device-sharded call per chunk, keeping only the per-point records.
+
+Data flow: grid -> flat list of points -> chunks of `chunk_size` points -> each chunk
+solved under `shard_map` over the local devices by one engine -> per-point `Regime`
+records (flags, metrics, peaks, result code, steps, final state) -> one `SweepResult`.
+Dense trajectories exist only inside a chunk, on the window's save grid.
+
+Engines (`engine=`): "refill" (`refill.py`: lanes take the next point as soon as theirs
+finishes; reset mode, explicit RK solvers) and "vmap" (`vmap` of diffrax solves, every
+lane stepping until the slowest finishes). `engine=None` takes "refill" where it applies
+and "vmap" otherwise, and records which one ran; an explicit engine that cannot run the
+request raises `ValueError`.
+
+Two ways to start each point (the paper's "reset" and "previous"):
+- `mode="reset"`: every point from the default initial state (docs/model.md section 5);
+- `mode="continue"`: walk `axis` in order (or reversed), each point starting from the
+  previous point's final state; a `lax.scan` over that axis, `vmap` across the others.
+"""
+
+from __future__ import annotations
+
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
+
+from ..analysis.regime import STICK_TOL, point_record
+from ..model.params import DrillString
+from ..model.vector_field import initial_state
+from ..solve.settings import EXACT, SolveSettings, resolve_settings
+from ..solve.integrate import build_field, check_t1, solve_arrays, start_state
+from .plan import batched_params, check_grid, default_lanes, fingerprint, pad_lanes, plan_chunks
+from .progress import Progress
+from .refill import RefillConfig, check_refill_solver, refill_solve
+from .result import SweepResult, empty_flat
+from .store import ChunkStore
+
+__all__ = ["sweep", "SweepInterrupted", "TRACE_COUNT"]
+
+TRACE_COUNT = {"chunk": 0}  # traces of chunk functions (tests check no retracing)
+_COMPILED: dict = {}
+
+
+class SweepInterrupted(RuntimeError):
+    """Raised when `max_chunks` stops a sweep early (finished chunks are on disk)."""
+
+
+class _Config(eqx.Module):
+    """The static part of a sweep's configuration (with the settings' static part, the
+    key of one compiled function): horizon, window grid, classification."""
+
+    t1: float
+    t_transient: float
+    save_dt: float
+    stick_tol: float
+    n_peaks: int
+
+    @property
+    def n_save(self) -> int:
+        return max(int(round((self.t1 - self.t_transient) / self.save_dt)) + 1, 2)
+
+    @property
+    def ts(self):
+        return jnp.linspace(self.t_transient, self.t1, self.n_save)
+
+
+def _point(p: DrillString, y0, settings: SolveSettings, cfg: _Config):
+    """Solve one point from y0 (None: the default state) and reduce it to its record."""
+    sol = solve_arrays(p, y0, cfg.ts, cfg.t1, None, settings)
+    return point_record(sol.field, cfg.ts, sol.ys, sol.code, sol.stats["num_steps"], cfg.t_transient,
+                        cfg.stick_tol, cfg.n_peaks)
+
+
+def _chunk_fn(cfg: _Config, static, mode: str, devices: tuple, lanes: int | None = None):
+    """The compiled function of one chunk, cached per configuration, engine and device
+    set. `static` is the static part of the `SolveSettings` (its numbers are arguments)."""
+    key = (cfg, static, mode, devices, lanes if mode == "refill" else None)
+    if key in _COMPILED:
+        return _COMPILED[key]
+    mesh = Mesh(np.asarray(devices), ("batch",))
+    spec, rep = PartitionSpec("batch"), PartitionSpec()
+
+    if mode == "reset":
+
+        def body(p, dyn):
+            TRACE_COUNT["chunk"] += 1
+            s = eqx.combine(dyn, static)
+            return jax.vmap(lambda pp: _point(pp, None, s, cfg))(p)
+
+        in_specs, out_spec = (spec, rep), spec
+    elif mode == "refill":
+
+        def body(p, dyn):
+            TRACE_COUNT["chunk"] += 1
+            s = eqx.combine(dyn, static)
+            fields = jax.vmap(lambda pp: build_field(pp, None, s))(p)
+            y0 = jax.vmap(lambda f: start_state(f, None))(fields)
+            rc = RefillConfig(t1=cfg.t1, t_transient=cfg.t_transient, n_save=cfg.n_save, stick_tol=cfg.stick_tol,
+                              n_peaks=cfg.n_peaks, max_steps=s.steps_for(cfg.t1), lanes=lanes)
+            rec, executed = refill_solve(fields, y0, s, rc)
+            # Per device: lane-steps executed, repeated per point (summed back on the host).
+            return rec, jnp.full(y0.shape[:1], executed / y0.shape[0])
+
+        in_specs, out_spec = (spec, rep), (spec, spec)
+    else:
+        # p: leaves (seg, lanes); y0: (lanes, 9). Scan along the axis, vmap across lanes.
+        def body(p, y0, dyn):
+            TRACE_COUNT["chunk"] += 1
+            s = eqx.combine(dyn, static)
+
+            def step(y, p_k):
+                # Continue from the previous final state where it is finite, else reset.
+                y_def = jax.vmap(initial_state)(p_k)
+                y_in = jnp.where(jnp.all(jnp.isfinite(y), axis=-1, keepdims=True), y, y_def)
+                rec = jax.vmap(lambda pp, yy: _point(pp, yy, s, cfg))(p_k, y_in)
+                return rec.y_final, rec
+
+            return jax.lax.scan(step, y0, p)[1]
+
+        in_specs, out_spec = (PartitionSpec(None, "batch"), spec, rep), PartitionSpec(None, "batch")
+    fn = jax.jit(jax.shard_map(body, mesh=mesh, in_specs=in_specs, out_specs=out_spec, check_vma=False))
+    _COMPILED[key] = fn
+    return fn
+
+
+def _run_chunk(p, grid, cfg, settings, mode, chunk, y0_prev, devices, lanes=None):
+    """One chunk: (flat record arrays with leading axis = its points, lane-steps executed)."""
+    dyn, static = eqx.partition(settings, eqx.is_array)
+    fn = _chunk_fn(cfg, static, mode, devices, lanes)
+    ndev = len(devices)
+    idx = chunk["idx"]
+    if mode in ("reset", "refill"):
+        pb = pad_lanes(batched_params(p, grid, idx), len(idx), ndev)
+        out = fn(pb, dyn)
+        rec, executed = out if mode == "refill" else (out, None)
+        flat = {k: v[: len(idx)] for k, v in rec.to_flat().items()}
+        return flat, (None if executed is None else float(np.sum(np.asarray(executed))))
+    seg, lanes_ = idx.shape
+    pb = batched_params(p, grid, idx.ravel())
+    pb = jax.tree_util.tree_map(lambda a: a.reshape(seg, lanes_), pb)
+    y0 = jax.vmap(initial_state)(jax.tree_util.tree_map(lambda a: a[0], pb)) if y0_prev is None else jnp.asarray(y0_prev)
+    pb, y0 = pad_lanes(pb, lanes_, ndev, axis=1), pad_lanes(y0, lanes_, ndev)
+    rec = fn(pb, y0, dyn)
+    flat = {k: v[:, :lanes_].reshape((seg * lanes_,) + v.shape[2:]) for k, v in rec.to_flat().items()}
+    return flat, None
+
+
+def _pilot_order(p, grid, cfg, settings, idx, devices):
+    """Short runs (10% of the horizon, coarse save grid) to estimate each point's step
+    count; points sorted by it so that lanes of a chunk finish together."""
+    t_p = max(min(cfg.t1, 10.0), 0.1 * cfg.t1)
+    pcfg = _Config(t1=t_p, t_transient=0.5 * t_p, save_dt=0.5 * t_p / 4, stick_tol=cfg.stick_tol, n_peaks=2)
+    flat, _ = _run_chunk(p, grid, pcfg, settings, "reset", dict(idx=idx), None, devices)
+    return idx[np.argsort(-flat["num_steps"], kind="stable")]
+
+
+def _choose_engine(engine, mode, settings) -> str:
+    if engine not in (None, "refill", "vmap"):
+        raise ValueError(f"`engine` must be 'refill', 'vmap' or None (automatic), got {engine!r}.")
+    if engine == "refill":
+        if mode != "reset":
+            raise ValueError("engine='refill' runs reset-mode sweeps only (mode='continue' walks an axis with "
+                             "vmap + scan); pass engine='vmap' or engine=None.")
+        check_refill_solver(settings)
+        return "refill"
+    if engine is None and mode == "reset":
+        try:
+            check_refill_solver(settings)
+            return "refill"
+        except ValueError:
+            return "vmap"
+    return "vmap"
+
+
+def sweep(
+    p: DrillString,
+    grid: dict,
+    *,
+    t1: float = 200.0,
+    t_transient: float = 100.0,
+    mode: str = "reset",
+    axis: str | None = None,
+    reverse: bool = False,
+    chunk_size: int | None = None,
+    out=None,
+    overwrite: bool = False,
+    progress: bool | None = None,
+    order: str = "given",
+    engine: str | None = None,
+    lanes: int | None = None,
+    settings: SolveSettings | None = None,
+    save_dt: float = 0.01,
+    stick_tol: float = STICK_TOL,
+    n_peaks: int = 32,
+    devices=None,
+    max_chunks: int | None = None,
+    part: tuple[int, int] | None = None,
+    **shortcuts,
+) -> SweepResult:
+    """Simulate every point of the Cartesian product of `grid` and classify each.
+
+    **Arguments**
+    - `p`: base `DrillString`; `grid` maps field names to 1-D values, e.g.
+      `{"rpm": np.linspace(10, 80, 64), "wob": np.linspace(10e3, 100e3, 64)}`.
+    - `t1`, `t_transient`: horizon and start of the classification window (s).
+    - `mode`: "reset" (every point from the default initial state) or "continue" (walk
+      `axis` in order, each point from the previous point's final state; `reverse=True`
+      walks it backwards, e.g. a down-sweep of rotary speed).
+    - `engine`: None (default: "refill" for reset mode with an explicit Runge-Kutta
+      solver, else "vmap"), "refill" (each device runs `lanes` lanes and gives a lane the
+      next point as soon as its current one finishes; default `lanes`: about half of a
+      device's share of a chunk, 8 to 64) or "vmap" (`vmap` of diffrax solves, every lane
+      of a chunk stepping until the slowest finishes). `res.meta["config"]["engine"]`
+      records the engine that ran.
+    - `chunk_size`: points per compiled call (default 1024 for "refill", 128 for "vmap"
+      and "continue"); memory holds one chunk's (vmap) or `lanes`' (refill) dense window.
+      In "continue" mode it bounds lanes × axis steps per call.
+    - `out`: path of a `.npz` result. Finished chunks go to `<out>.parts/` as they finish
+      (atomically) and a rerun of the same sweep reuses them; a mismatched or corrupt file
+      is refused with `ValueError` unless `overwrite=True`.
+    - `progress`: progress bar over chunks (default: only on a terminal).
+    - `order`: "given", or "pilot": a short pilot run of every point estimates its step
+      count and points are grouped into chunks by it (better lane efficiency).
+    - `settings`: a `SolveSettings` (default `EXACT`), or its fields as keyword shortcuts
+      (`rtol=`, `solver=`, `contact=`, ...). `save_dt`: spacing (s) of the window's save
+      grid; `stick_tol`, `n_peaks` (maxima kept per variable): the classification.
+    - `devices` (default all local devices): across which each chunk is sharded;
+      `max_chunks` stops after that many new chunks (for tests of resumption).
+    - `part=(k, n)`: compute only part k of n (one process of a multi-host run; see the
+      README): the result holds code -1 ("not computed") elsewhere, and
+      `SweepResult.merge` joins the n parts.
+
+    Failed points keep their result code and NaN metrics; the other points stand.
+    """
+    t_start = time.perf_counter()
+    if not isinstance(p, DrillString):
+        raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
+    settings = resolve_settings(settings, EXACT, shortcuts)
+    grid = check_grid(p, grid)
+    t1, t_transient = check_t1(t1), float(t_transient)
+    if not (0 <= t_transient < t1):
+        raise ValueError(f"`t_transient` must be in [0, t1={t1}) s, got {t_transient}.")
+    if mode not in ("reset", "continue"):
+        raise ValueError(f"`mode` must be 'reset' or 'continue', got {mode!r}.")
+    if mode == "continue":
+        if axis is None and len(grid) == 1:
+            axis = next(iter(grid))
+        if axis not in grid:
+            raise ValueError(f"`axis` must name a grid field for mode='continue', got {axis!r} (grid: {list(grid)}).")
+    if order not in ("given", "pilot"):
+        raise ValueError(f"`order` must be 'given' or 'pilot', got {order!r}.")
+    kind = _choose_engine(engine, mode, settings)
+    if lanes is not None and not (isinstance(lanes, (int, np.integer)) and lanes > 0):
+        raise ValueError(f"`lanes` must be a positive integer or None, got {lanes!r}.")
+    if chunk_size is None:
+        chunk_size = 1024 if kind == "refill" else 128
+    if not (isinstance(chunk_size, (int, np.integer)) and chunk_size > 0):
+        raise ValueError(f"`chunk_size` must be a positive integer, got {chunk_size!r}.")
+    if not (save_dt > 0 and save_dt <= t1 - t_transient):
+        raise ValueError(f"`save_dt` must be in (0, t1 - t_transient], got {save_dt}.")
+    if not (0 <= stick_tol < 1):
+        raise ValueError(f"`stick_tol` must be in [0, 1), got {stick_tol!r}.")
+    devices = tuple(jax.local_devices() if devices is None else devices)
+    ndev = len(devices)
+    cfg = _Config(t1=t1, t_transient=t_transient, save_dt=float(save_dt), stick_tol=float(stick_tol),
+                  n_peaks=int(n_peaks))
+
+    shape = tuple(len(v) for v in grid.values())
+    n_points = int(np.prod(shape))
+    if lanes is None:
+        lanes = default_lanes(min(n_points, int(chunk_size)), ndev)
+    from .. import __version__
+
+    config_meta = dict(engine=kind, lanes=int(lanes) if kind == "refill" else None, t1=t1, t_transient=t_transient,
+                       save_dt=save_dt, stick_tol=stick_tol, n_peaks=n_peaks, **settings.to_dict())
+    order_idx = None
+    if mode == "reset" and order == "pilot" and n_points > chunk_size:
+        order_idx = _pilot_order(p, grid, cfg, settings, np.arange(n_points), devices)
+    plan = plan_chunks(grid, mode, axis, reverse, int(chunk_size), order_idx)
+    meta = dict(params=p.to_dict(), grid={k: v.tolist() for k, v in grid.items()}, config=config_meta, mode=mode,
+                axis=axis, reverse=bool(reverse), order=order, version=__version__)
+    meta["fingerprint"] = fp = fingerprint(dict(meta, chunks=[c["key"] for c in plan]))
+
+    if part is not None:
+        k_part, n_part = (int(part[0]), int(part[1])) if len(part) == 2 else (-1, -1)
+        if not (n_part >= 1 and 0 <= k_part < n_part):
+            raise ValueError(f"`part` must be (k, n) with 0 <= k < n, got {part!r}.")
+        if not any(c["block"] % n_part == k_part for c in plan):
+            raise ValueError(f"`part`={part}: this sweep has only {len(plan)} chunks; use fewer parts or smaller chunks.")
+        meta["part"] = [k_part, n_part]
+    store = None
+    if out is not None:
+        import pathlib
+
+        store_fp = fp if part is None else f"{fp}-part{k_part}of{n_part}"
+        store = ChunkStore(pathlib.Path(out), store_fp, overwrite)
+        if store.has_final():  # the finished sweep is on disk: nothing to compute
+            done = SweepResult.load(store.out)
+            done.meta["reused"] = True
+            return done
+
+    # The chunk function: vmap of diffrax solves ("reset"), the refill engine, or the walk.
+    fn_kind = "continue" if mode == "continue" else ("refill" if kind == "refill" else "reset")
+    # Per-point buffers, flat in C order over the grid.
+    buffers: dict[str, np.ndarray] | None = None
+    filled = np.zeros(n_points, bool)
+    lane_stats = []
+    computed = new_chunks = 0
+    with Progress(len(plan), f"sweep {n_points} pts", enabled=progress) as bar:
+        for ci, chunk in enumerate(plan):
+            if part is not None and chunk["block"] % n_part != k_part:
+                continue
+            flat = store.load_chunk(ci) if store is not None else None
+            executed = None
+            if flat is None:
+                if max_chunks is not None and new_chunks >= max_chunks:
+                    break
+                y0 = None
+                if mode == "continue" and chunk["prev"] is not None:
+                    y0 = buffers["y_final"][np.asarray(chunk["prev"])]
+                flat, executed = _run_chunk(p, grid, cfg, settings, fn_kind, chunk, y0, devices, int(lanes))
+                flat = {k: np.asarray(v) for k, v in flat.items()}
+                if executed is not None:
+                    flat["__lane_steps_executed__"] = np.asarray(executed)
+                computed += chunk["idx"].size
+                new_chunks += 1
+                if store is not None:
+                    store.save_chunk(ci, flat)
+            executed = flat.pop("__lane_steps_executed__", None)
+            if buffers is None:
+                buffers = empty_flat(flat, n_points)
+            rows = chunk["idx"].ravel()
+            for k, v in flat.items():
+                buffers[k][rows] = v
+            filled[rows] = True
+            steps = flat["num_steps"]
+            # vmap: every lane steps as long as the slowest; refill: as counted.
+            ex = float(np.max(steps) * steps.size) if executed is None else float(executed)
+            lane_stats.append((float(np.sum(steps)), ex))
+            bar.update(1)
+    if part is None and not np.all(filled):
+        raise SweepInterrupted(f"sweep stopped after {new_chunks} new chunks (max_chunks); rerun to resume.")
+
+    wall = time.perf_counter() - t_start
+    needed = sum(a for a, _ in lane_stats)
+    executed = sum(b for _, b in lane_stats)
+    meta["lane_efficiency"] = needed / executed if executed else float("nan")
+    meta["lane_efficiency_per_chunk"] = [a / b if b else float("nan") for a, b in lane_stats]
+    meta["timing"] = dict(wall_s=wall, computed_points=computed,
+                          sims_per_s=computed / wall if computed else float("nan"), devices=ndev)
+    res = SweepResult.from_flat(grid, buffers, meta)
+    if store is not None:
+        store.finish(res)
+    return res

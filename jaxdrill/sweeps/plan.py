@@ -1,0 +1,114 @@
+"""Planning a sweep: the grid's values checked once, the points of the Cartesian product
+as batched `DrillString`s, and their division into chunks (reset: runs of flat indices;
+continue: segments of walks along one axis)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..model.params import PARAMETER_INFO, DrillString
+from .store import json_default
+
+__all__ = ["check_grid", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "pad_lanes"]
+
+
+def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
+    """`grid` as field -> float64 1-D arrays, every value validated (the clear error comes
+    before anything is computed)."""
+    if not isinstance(grid, dict) or not grid:
+        raise ValueError(f"`grid` must be a non-empty dict field -> 1-D values, got {grid!r}.")
+    out = {}
+    for name, vals in grid.items():
+        if name not in PARAMETER_INFO:
+            raise ValueError(f"`grid` key {name!r} is not a DrillString field; known: {sorted(PARAMETER_INFO)}.")
+        v = np.asarray(vals, dtype=np.float64)
+        if v.ndim != 1 or v.size == 0:
+            raise ValueError(f"`grid[{name!r}]` must be a non-empty 1-D array, got shape {v.shape}.")
+        out[name] = v
+        for x in np.unique(v):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)  # ROP <= 0: reported by the record
+                    p.replace(**{name: float(x)})
+            except ValueError as e:
+                raise ValueError(f"`grid[{name!r}]` contains an invalid value: {e}") from None
+    return out
+
+
+def batched_params(p: DrillString, grid: dict[str, np.ndarray], idx: np.ndarray) -> DrillString:
+    """DrillString whose every numeric leaf has shape (len(idx),): the points `idx` of the
+    flattened Cartesian product (C order over the grid's axes)."""
+    shape = tuple(len(v) for v in grid.values())
+    sub = np.unravel_index(idx, shape)
+    fields = {n: np.full(len(idx), float(np.asarray(getattr(p, n)))) for n in PARAMETER_INFO}
+    for k, (n, v) in enumerate(grid.items()):
+        fields[n] = v[sub[k]]
+    # Built without re-validating each lane (values were checked in `check_grid`):
+    # equinox's tree_unflatten bypasses __init__.
+    leaves = [jnp.asarray(fields[n]) for n in PARAMETER_INFO]
+    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(p), leaves)
+
+
+def plan_chunks(grid, mode, axis, reverse, chunk_size, order_idx=None) -> list[dict]:
+    """List of chunks: each has `idx` (flat point indices; (seg, lanes) in continue mode),
+    `prev` (flat indices whose final states start it, or None), `block` (the unit of
+    work of one process in a multi-process sweep) and a `key` for the fingerprint.
+    `order_idx`: the reset-mode order of the points (default the grid's)."""
+    shape = tuple(len(v) for v in grid.values())
+    n = int(np.prod(shape))
+    chunks = []
+    if mode == "reset":
+        idx = np.arange(n) if order_idx is None else order_idx
+        for s in range(0, n, chunk_size):
+            part = idx[s:s + chunk_size]
+            chunks.append(dict(idx=part, prev=None, key=[int(part[0]), int(len(part))], block=len(chunks)))
+        return chunks
+    ax = list(grid).index(axis)
+    walk = np.moveaxis(np.arange(n).reshape(shape), ax, 0).reshape(shape[ax], -1)  # (n_axis, n_other)
+    if reverse:
+        walk = walk[::-1]
+    n_axis, n_other = walk.shape
+    lanes = min(n_other, chunk_size)
+    seg = max(1, chunk_size // lanes)
+    for b in range(0, n_other, lanes):
+        prev = None
+        for s in range(0, n_axis, seg):
+            part = walk[s:s + seg, b:b + lanes]
+            chunks.append(dict(idx=part, prev=prev, key=[int(part[0, 0]), list(part.shape)], block=b // lanes))
+            prev = part[-1]
+    return chunks
+
+
+def fingerprint(obj) -> str:
+    """A short hash of a JSON-able description of a sweep (its identity on disk)."""
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=json_default).encode()).hexdigest()[:20]
+
+
+def default_lanes(points_per_chunk: int, ndev: int) -> int:
+    """Refill lanes per device: about half a device's share of a chunk, as a power of two
+    in [8, 64]. With as many lanes as points nothing is left to refill and lanes idle once
+    their point finishes (lane efficiency ~0.4-0.5 measured); fewer lanes refill but each
+    step is dearer per lane. Measured on a 64-point grid over 2 CPU devices (32 points
+    each): 64 lanes 44.9 sims/s, 32: 46.2, 16: 53.3, 8: 45.2, 4: 35.8."""
+    share = max(1, points_per_chunk // max(1, ndev))
+    return int(min(64, max(8, 2 ** int(np.floor(np.log2(max(1, share // 2)))))))
+
+
+def pad_lanes(tree, n: int, ndev: int, axis: int = 0):
+    """Pad `axis` of every leaf to a multiple of the device count by repeating the last
+    entry (the padding is computed and dropped)."""
+    m = (-n) % ndev
+    if m == 0:
+        return tree
+
+    def pad(a):
+        last = jax.lax.slice_in_dim(a, a.shape[axis] - 1, a.shape[axis], axis=axis)
+        return jnp.concatenate([a, jnp.repeat(last, m, axis=axis)], axis=axis)
+
+    return jax.tree_util.tree_map(pad, tree)

@@ -1,0 +1,250 @@
+"""`SweepResult`: the per-point records of a whole grid, as one pytree.
+
+Its fields are listed once, here: the grid's axis names (`dims`) and values (`axes`), one
+`Regime` record whose every leaf has the grid's shape in front (flags, metrics, peaks,
+result codes, step counts, final states), and the metadata. Merging the parts of a
+multi-process sweep, selecting a sub-grid and assembling chunks are tree maps over the
+record; saving and loading go through the record's one codec (`Regime.to_flat`).
+"""
+
+from __future__ import annotations
+
+import pathlib
+from typing import Any
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from ..analysis.regime import FLAG_NAMES, Regime
+from ..solve.results import RESULT_MESSAGES, RESULTS
+from .store import atomic_savez, load_npz
+
+__all__ = ["SweepResult", "REGIME_NAMES", "FORMAT_VERSION"]
+
+# Categorical regime code = 1·bit_bounce + 2·stick_slip + 4·whirl; -1 for failed points.
+REGIME_NAMES = {
+    -1: "failed",
+    0: "normal",
+    1: "bit-bounce",
+    2: "stick-slip",
+    3: "bit-bounce + stick-slip",
+    4: "whirl",
+    5: "bit-bounce + whirl",
+    6: "stick-slip + whirl",
+    7: "bit-bounce + stick-slip + whirl",
+}
+FORMAT_VERSION = 2  # 2: the record's flat names (`metrics.mse`); 1: prefixes (`metric__mse`)
+_V1_PREFIXES = {"flag__": "", "metric__": "metrics.", "peaks__": "peaks.", "peakcount__": "peak_counts."}
+
+
+class SweepResult(eqx.Module):
+    """Summaries of every point of a sweep, as numpy arrays of the grid's shape.
+
+    - `dims`: the swept field names, in the grid's order; `coords`: dict field -> 1-D
+      values (the axes).
+    - `record`: the per-point `Regime` (flags, metrics, peaks, peak counts, result code,
+      solver steps, final state), every leaf with the grid's shape in front. Shortcuts:
+      `flags` (dict of the four flags), `metrics` (every metric of `jaxdrill.classify`;
+      NaN where a point failed), `peaks` (variable -> local maxima in the window, grid +
+      (n_peaks,), NaN-padded), `peak_counts`, `result` (0 = success; `RESULTS`),
+      `num_steps`, `y_final` (grid + (9,)).
+    - `meta`: base parameters, configuration, mode, package version, timing, lane
+      efficiency.
+    """
+
+    dims: tuple = eqx.field(static=True)
+    axes: tuple
+    record: Regime
+    meta: dict = eqx.field(static=True)
+
+    # -- views -----------------------------------------------------------------------
+
+    @property
+    def coords(self) -> dict:
+        return dict(zip(self.dims, self.axes))
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return tuple(len(v) for v in self.axes)
+
+    @property
+    def flags(self) -> dict:
+        return {k: getattr(self.record, k) for k in FLAG_NAMES}
+
+    metrics = property(lambda s: s.record.metrics)
+    peaks = property(lambda s: s.record.peaks)
+    peak_counts = property(lambda s: s.record.peak_counts)
+    result = property(lambda s: s.record.result)
+    num_steps = property(lambda s: s.record.num_steps)
+    y_final = property(lambda s: s.record.y_final)
+
+    @property
+    def failed(self) -> np.ndarray:
+        """Points that were computed and did not succeed."""
+        return (self.result != RESULTS.SUCCESS) & (self.result != RESULTS.NOT_COMPUTED)
+
+    @property
+    def computed(self) -> np.ndarray:
+        return self.result != RESULTS.NOT_COMPUTED
+
+    # -- operations (tree maps over the record) --------------------------------------
+
+    @classmethod
+    def merge(cls, parts: list["SweepResult"]) -> "SweepResult":
+        """Join the parts of one sweep computed by several processes (`sweep(part=...)`)."""
+        if not parts:
+            raise ValueError("`merge` needs at least one SweepResult.")
+        fps = {r.meta.get("fingerprint") for r in parts}
+        if len(fps) != 1:
+            raise ValueError(f"`merge`: the parts come from different sweeps (fingerprints {sorted(map(str, fps))}).")
+        rec = parts[0].record
+        for r in parts[1:]:
+            m = r.computed
+
+            def pick(a, b, m=m):
+                return np.where(m.reshape(m.shape + (1,) * (a.ndim - m.ndim)), b, a)
+
+            rec = jax.tree_util.tree_map(pick, rec, r.record)
+        meta = dict(parts[0].meta)
+        meta.pop("part", None)
+        out = SweepResult(dims=parts[0].dims, axes=parts[0].axes, record=rec, meta=meta)
+        missing = int(np.sum(~out.computed))
+        if missing:
+            raise ValueError(f"`merge`: {missing} points are in none of the parts.")
+        return out
+
+    def select(self, **fixed) -> "SweepResult":
+        """The sub-sweep with some axes fixed, e.g. `res.select(wob=3)` (index 3 of the
+        wob axis) or `res.select(wob=22.24e3)` (the wob value nearest 22.24 kN, SI).
+
+        An `int` selects by index, a `float` by nearest value (SI units). The fixed axes are
+        dropped; their values go into `meta["params"]` (so titles and reference lines use
+        them) and are listed in `meta["selected"]`. Use it to draw a bifurcation diagram
+        from a 2-D sweep.
+        """
+        index, chosen = [], {}
+        for d, c in zip(self.dims, self.axes):
+            if d not in fixed:
+                index.append(slice(None))
+                continue
+            v, c = fixed.pop(d), np.asarray(c, float)
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise TypeError(f"`{d}` must be an index (int) or a value (float), got {v!r}.")
+            if isinstance(v, (int, np.integer)):
+                if not -len(c) <= v < len(c):
+                    raise ValueError(f"`{d}` index {v} out of range for an axis of {len(c)} values.")
+                i = int(v) % len(c)
+            else:
+                i = int(np.argmin(np.abs(c - float(v))))
+            index.append(i)
+            chosen[d] = float(c[i])
+        if fixed:
+            raise ValueError(f"{sorted(fixed)} not swept; the sweep's axes are {list(self.dims)}.")
+        ix = tuple(index)
+        meta = dict(self.meta)
+        meta["params"] = dict(meta.get("params", {}), **chosen)
+        meta["selected"] = dict(meta.get("selected", {}), **chosen)
+        keep = [k for k, d in enumerate(self.dims) if d not in chosen]
+        return SweepResult(dims=tuple(self.dims[k] for k in keep), axes=tuple(self.axes[k] for k in keep),
+                           record=jax.tree_util.tree_map(lambda a: a[ix], self.record), meta=meta)
+
+    def regime_code(self) -> np.ndarray:
+        """Categorical regime per point (see `REGIME_NAMES`): 1·bounce + 2·stick + 4·whirl,
+        -1 for failed or not computed points."""
+        f = self.flags
+        code = f["bit_bounce"].astype(int) + 2 * f["stick_slip"].astype(int) + 4 * f["whirl"].astype(int)
+        return np.where(self.failed | ~self.computed, -1, code)
+
+    def point(self, index) -> dict:
+        """Coordinates, flags and metrics of one point, by grid index tuple."""
+        index = tuple(np.atleast_1d(index))
+        out = {d: float(self.coords[d][i]) for d, i in zip(self.dims, index)}
+        out.update({k: bool(v[index]) for k, v in self.flags.items()})
+        out.update({k: float(v[index]) for k, v in self.metrics.items()})
+        out["result"] = int(self.result[index])
+        return out
+
+    def summary(self) -> str:
+        n = int(np.prod(self.shape))
+        codes = self.regime_code()
+        lines = [
+            f"sweep over {' x '.join(f'{d}[{len(v)}]' for d, v in self.coords.items())} = {n} points"
+            f" ({self.meta.get('mode', 'reset')} mode, t1={self.meta['config']['t1']} s,"
+            f" window t >= {self.meta['config']['t_transient']} s)"
+        ]
+        for k in sorted(REGIME_NAMES):
+            c = int(np.sum(codes == k))
+            if c:
+                lines.append(f"  {REGIME_NAMES[k]:32s} {c:6d} ({100 * c / n:5.1f}%)")
+        if np.any(self.failed):
+            for code in np.unique(self.result[self.failed]):
+                lines.append(f"  failed with code {int(code)}: {RESULT_MESSAGES.get(int(code), '?')}"
+                             f" ({int(np.sum(self.result == code))} points)")
+        t = self.meta.get("timing", {})
+        if t:
+            lines.append(
+                f"  {t.get('computed_points', 0)} points computed in {t.get('wall_s', 0):.1f} s"
+                f" ({t.get('sims_per_s', float('nan')):.1f} sims/s), lane efficiency "
+                f"{self.meta.get('lane_efficiency', float('nan')):.2f}"
+            )
+        return "\n".join(lines)
+
+    # -- persistence -----------------------------------------------------------------
+
+    def save(self, path) -> pathlib.Path:
+        """Write to `path` (.npz with a JSON metadata entry), atomically."""
+        path = pathlib.Path(path)
+        arrays = self.record.to_flat()
+        arrays.update({f"coord__{d}": np.asarray(v) for d, v in self.coords.items()})
+        meta = dict(self.meta, dims=list(self.dims), format_version=FORMAT_VERSION)
+        atomic_savez(path, arrays, meta)
+        return path
+
+    @classmethod
+    def load(cls, path) -> "SweepResult":
+        """Read a file written by `save` (this format or the previous one)."""
+        arrays, meta = load_npz(path)
+        try:
+            dims = tuple(meta["dims"])
+            axes = tuple(arrays.pop(f"coord__{d}") for d in dims)
+            if meta.get("format_version", 1) < 2:
+                arrays = _from_v1(arrays)
+            record = Regime.from_flat(arrays)
+        except KeyError as e:
+            raise ValueError(f"{path} is not a complete jaxdrill sweep file (missing {e}).") from None
+        return cls(dims=dims, axes=axes, record=record, meta=meta)
+
+    @classmethod
+    def from_flat(cls, grid: dict, flat: dict, meta: dict) -> "SweepResult":
+        """Assemble a result from flat per-point arrays in C order over `grid` (the
+        codec's names, as the sweep's chunks hold them)."""
+        shape = tuple(len(v) for v in grid.values())
+        record = Regime.from_flat(flat)
+        record = jax.tree_util.tree_map(lambda a: np.asarray(a).reshape(shape + np.shape(a)[1:]), record)
+        record = eqx.tree_at(lambda r: (r.result, r.num_steps), record,
+                             (record.result.astype(np.int64), record.num_steps.astype(np.int64)))
+        return cls(dims=tuple(grid), axes=tuple(np.asarray(v) for v in grid.values()), record=record, meta=meta)
+
+
+def _from_v1(arrays: dict) -> dict:
+    """Names of format 1 (`flag__bit_bounce`, `metric__mse`, ...) -> the record's names."""
+    out = {}
+    for k, v in arrays.items():
+        for old, new in _V1_PREFIXES.items():
+            if k.startswith(old):
+                k = new + k[len(old):]
+                break
+        out[k] = v
+    return out
+
+
+def empty_flat(template: dict[str, Any], n: int) -> dict[str, np.ndarray]:
+    """Flat per-point buffers for `n` points shaped like one chunk's `template` arrays:
+    flags False, codes -1 (not computed), everything else NaN."""
+    out = {}
+    for k, v in template.items():
+        v = np.asarray(v)
+        fill = False if v.dtype == bool else (-1 if np.issubdtype(v.dtype, np.integer) else np.nan)
+        out[k] = np.full((n,) + v.shape[1:], fill, dtype=v.dtype)
+    return out
