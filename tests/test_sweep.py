@@ -11,9 +11,10 @@ and tiny grids, so that compilation (5-10 s per static configuration and chunk s
 
 Engines. `engine="vmap"` runs `simulate`'s own diffrax solve under `vmap`, so it is
 compared with a loop of `simulate` + `classify` at 1e-10. `engine="refill"` (the default
-in reset mode) is a separate Tsit5 implementation with its own step-size control; it is
-compared with the loop at solver tolerance (1e-6 on smooth points), and with itself
-across lane counts and chunkings at 1e-12.
+in reset mode) is a separate batched integrator of the same method (read from the solver's
+tableau, with diffrax's controller rules; `tests/test_engines.py` checks it for every
+explicit RK solver); it is compared with the loop at solver tolerance (1e-6 on smooth
+points), and with itself across lane counts and chunkings at 1e-12.
 
 Why two grids. A vmapped solve rounds differently from an unbatched one (last-ulp
 differences in XLA's batched code). Where the bit leaves and hits the rock (exact,

@@ -194,7 +194,8 @@ def add_solver_options(parser: argparse.ArgumentParser, default: SolveSettings =
     g.add_argument("--rtol", type=positive_float("--rtol"), default=None, help=f"relative tolerance (default {d['rtol']:g})")
     g.add_argument("--atol", type=positive_float("--atol"), default=None, help=f"absolute tolerance (default {d['atol']:g})")
     g.add_argument("--max-steps", type=positive_int("--max-steps"), default=None,
-                   help=f"solver step budget per run (default {DEFAULT_MAX_STEPS} for a forward run)")
+                   help=f"step budget of one solve (default automatic: {DEFAULT_MAX_STEPS} for a forward run, "
+                   "400 per simulated second + 2000 for a differentiated one)")
 
 
 def settings_text(s: SolveSettings) -> str:

@@ -20,6 +20,7 @@ Two ways to start each point (the paper's "reset" and "previous"):
 
 from __future__ import annotations
 
+import pathlib
 import time
 
 import equinox as eqx
@@ -294,8 +295,6 @@ def sweep(
         meta["part"] = [k_part, n_part]
     store = None
     if out is not None:
-        import pathlib
-
         store_fp = fp if part is None else f"{fp}-part{k_part}of{n_part}"
         store = ChunkStore(pathlib.Path(out), store_fp, overwrite)
         if store.has_final():  # the finished sweep is on disk: nothing to compute
