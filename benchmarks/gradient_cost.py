@@ -17,6 +17,7 @@ Also (`--batches`): the same with several schedules vmapped, as `optimise_schedu
 starts; both sides batched alike.
 
     python benchmarks/gradient_cost.py [--horizon 50] [--repeats 3] [--checkpoints N] [--batches 4,16] [--norms]
+        [--adjoint checkpoint|backsolve|forward] [--fd]
 """
 
 from __future__ import annotations
@@ -41,7 +42,37 @@ def best_of(fn, repeats):
 
 
 def start_schedule(rpm, wob, t_switch, ramp):
-    return jd.Schedule(rpm=rpm, wob=wob, t_switch=t_switch, ramp=ramp, rpm_bounds=(10.0, 80.0))
+    # Ramps scale with the horizon; rate limits loose enough for short horizons (5 s: 0.5 s ramps).
+    return jd.Schedule(rpm=rpm, wob=wob, t_switch=t_switch, ramp=ramp, rpm_bounds=(10.0, 80.0),
+                       max_rpm_rate=1e3, max_wob_rate=1e6)
+
+
+def _flat(g):
+    return np.concatenate([np.ravel(np.asarray(g[k])) for k in ("rpm", "wob", "t_switch")])
+
+
+def check_gradient(g, prm, fwd, objective, reference, kw, adjoint):
+    """Relative error of the gradient `g` against central differences of the forward
+    objective (steps 1e-3 rev/min, 1 N, 1e-4 s, each parameter in turn), and, for another
+    adjoint, against the checkpoint adjoint's gradient of the same objective."""
+    steps = {"rpm": 1e-3, "wob": 1.0, "t_switch": 1e-4}
+    fd = {k: np.zeros(np.shape(v)) for k, v in prm.items()}
+    for k, v in prm.items():
+        for i in range(np.size(v)):
+            e = np.zeros(np.shape(v))
+            e.flat[i] = steps[k]
+            hi = {**prm, k: v + e}
+            lo = {**prm, k: v - e}
+            fd[k].flat[i] = (float(fwd(hi)) - float(fwd(lo))) / (2 * steps[k])
+    ga, gf = _flat(g), _flat(fd)
+    scale = np.maximum(np.abs(gf), 1e-12)
+    print(f"  vs central differences: max relative error {np.max(np.abs(ga - gf) / scale):.2e} "
+          f"(per parameter {np.round(np.abs(ga - gf) / scale, 6).tolist()})")
+    if adjoint != "checkpoint":
+        gr = jax.jit(jax.grad(lambda q: objective(q, dict(kw, settings=reference))))(prm)
+        gc = _flat(gr)
+        print(f"  vs the checkpoint adjoint's gradient: max relative error "
+              f"{np.max(np.abs(ga - gc) / np.maximum(np.abs(gc), 1e-12)):.2e}")
 
 
 def main(argv=None):
@@ -52,6 +83,13 @@ def main(argv=None):
     ap.add_argument("--wob", type=float, default=44.76e3, help="starting level, N")
     ap.add_argument("--checkpoints", type=int, default=None,
                     help="RecursiveCheckpointAdjoint checkpoints (default: the step budget, no recomputation)")
+    ap.add_argument("--adjoint", choices=("checkpoint", "backsolve", "forward"), default="checkpoint",
+                    help="how the gradient is computed: reverse mode through the stored steps "
+                    "(RecursiveCheckpointAdjoint, default), the continuous adjoint solved backwards in time "
+                    "(BacksolveAdjoint), or forward mode (ForwardMode + jax.jacfwd over the parameters)")
+    ap.add_argument("--fd", action="store_true",
+                    help="also compare the gradient with central differences of the same objective (and, for "
+                    "another --adjoint, with the checkpoint adjoint's gradient)")
     ap.add_argument("--delta", type=float, default=1e-4, help="smooth-contact width, m")
     ap.add_argument("--solver", default=None, help="objective's solver (default: schedule_objective's)")
     ap.add_argument("--norms", action="store_true", help="also measure the gradient norm against the horizon")
@@ -73,9 +111,21 @@ def main(argv=None):
         settings = settings.replace(solver=args.solver)
     if args.checkpoints is not None:
         settings = settings.replace(adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=args.checkpoints))
+    reference = settings  # the checkpoint adjoint: the exact derivative of the discretised solve
+    if args.adjoint == "backsolve":
+        settings = settings.replace(adjoint=diffrax.BacksolveAdjoint())
+    elif args.adjoint == "forward":
+        settings = settings.replace(adjoint=diffrax.ForwardMode())
     kw = dict(t1=h, horizon=h, window=0.5 * h, settings=settings)
-    fwd = jax.jit(lambda q: jd.optimise.schedule_objective(q, p, s, **kw)[0])
-    grad = jax.jit(jax.value_and_grad(lambda q: jd.optimise.schedule_objective(q, p, s, **kw)[0]))
+
+    def objective(q, kw=kw):
+        return jd.optimise.schedule_objective(q, p, s, **kw)[0]
+
+    fwd = jax.jit(objective)
+    if args.adjoint == "forward":  # one tangent per parameter (8 for this schedule)
+        grad = jax.jit(lambda q: (objective(q), jax.jacfwd(objective)(q)))
+    else:
+        grad = jax.jit(jax.value_and_grad(objective))
     t0 = time.perf_counter()
     jax.block_until_ready(fwd(prm))
     c_f = time.perf_counter() - t0
@@ -94,7 +144,7 @@ def main(argv=None):
           f"schedule rpm {np.asarray(s.rpm).tolist()}, wob {np.asarray(s.wob).tolist()} N, "
           f"t_switch {np.asarray(s.t_switch).tolist()} s, ramp {0.1 * h:g} s")
     print(f"horizon {h:g} s, smooth contact delta {args.delta:g} m, {args.solver or 'dopri5'} rtol 1e-7 atol 1e-9, "
-          f"checkpoints {'= step budget' if args.checkpoints is None else args.checkpoints}; best of {args.repeats}")
+          f"adjoint {args.adjoint}, checkpoints {'= step budget' if args.checkpoints is None else args.checkpoints}; best of {args.repeats}")
     print(f"  forward  (J)          {t_f:8.3f} s   (first call incl. compile {c_f:.1f} s)")
     print(f"  gradient (J, dJ/dθ)   {t_g:8.3f} s   (first call incl. compile {c_g:.1f} s)")
     print(f"  ratio gradient/forward {t_g / t_f:6.2f}   (target <= 5; like for like: the same objective)")
@@ -102,6 +152,8 @@ def main(argv=None):
     print(f"  J = {float(J):+.5f}; dJ/d rpm = {np.asarray(g['rpm']).round(5).tolist()} per rev/min, "
           f"dJ/d wob = {np.asarray(g['wob']).round(9).tolist()} per N, dJ/d t_switch = "
           f"{np.asarray(g['t_switch']).round(5).tolist()} per s")
+    if args.fd:
+        check_gradient(g, prm, fwd, objective, reference, kw, args.adjoint)
 
     # The optimiser's form: several starts batched with vmap (both sides batched alike).
     for b in args.batches:

@@ -34,7 +34,8 @@ from ..model.params import DrillString
 from ..model.vector_field import initial_state
 from ..solve.settings import EXACT, SolveSettings, resolve_settings
 from ..solve.integrate import build_field, check_t1, solve_arrays, start_state
-from .plan import batched_params, check_grid, default_lanes, fingerprint, pad_lanes, plan_chunks
+from .plan import (batched_params, check_grid, default_chunk_size, default_lanes, fingerprint, pad_lanes,
+                   plan_chunks)
 from .progress import Progress
 from .refill import RefillConfig, check_refill_solver, refill_solve
 from .result import SweepResult, empty_flat
@@ -217,8 +218,9 @@ def sweep(
       device's share of a chunk, 8 to 64) or "vmap" (`vmap` of diffrax solves, every lane
       of a chunk stepping until the slowest finishes). `res.meta["config"]["engine"]`
       records the engine that ran.
-    - `chunk_size`: points per compiled call (default 1024 for "refill", 128 for "vmap"
-      and "continue"); memory holds one chunk's (vmap) or `lanes`' (refill) dense window.
+    - `chunk_size`: points per compiled call (default on the CPU 1024 for "refill", 128 for
+      "vmap" and "continue", 64x that on an accelerator); memory holds one chunk's (vmap) or
+      `lanes`' (refill) dense window.
       In "continue" mode it bounds lanes × axis steps per call.
     - `out`: path of a `.npz` result. Finished chunks go to `<out>.parts/` as they finish
       (atomically) and a rerun of the same sweep reuses them; a mismatched or corrupt file
@@ -257,15 +259,16 @@ def sweep(
     kind = _choose_engine(engine, mode, settings)
     if lanes is not None and not (isinstance(lanes, (int, np.integer)) and lanes > 0):
         raise ValueError(f"`lanes` must be a positive integer or None, got {lanes!r}.")
+    devices = tuple(jax.local_devices() if devices is None else devices)
+    platform = devices[0].platform
     if chunk_size is None:
-        chunk_size = 1024 if kind == "refill" else 128
+        chunk_size = default_chunk_size(kind, platform)
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size > 0):
         raise ValueError(f"`chunk_size` must be a positive integer, got {chunk_size!r}.")
     if not (save_dt > 0 and save_dt <= t1 - t_transient):
         raise ValueError(f"`save_dt` must be in (0, t1 - t_transient], got {save_dt}.")
     if not (0 <= stick_tol < 1):
         raise ValueError(f"`stick_tol` must be in [0, 1), got {stick_tol!r}.")
-    devices = tuple(jax.local_devices() if devices is None else devices)
     ndev = len(devices)
     cfg = _Config(t1=t1, t_transient=t_transient, save_dt=float(save_dt), stick_tol=float(stick_tol),
                   n_peaks=int(n_peaks))
@@ -273,7 +276,7 @@ def sweep(
     shape = tuple(len(v) for v in grid.values())
     n_points = int(np.prod(shape))
     if lanes is None:
-        lanes = default_lanes(min(n_points, int(chunk_size)), ndev)
+        lanes = default_lanes(min(n_points, int(chunk_size)), ndev, platform)
     from .. import __version__
 
     config_meta = dict(engine=kind, lanes=int(lanes) if kind == "refill" else None, t1=t1, t_transient=t_transient,

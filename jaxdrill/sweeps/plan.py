@@ -15,7 +15,8 @@ import numpy as np
 from ..model.params import PARAMETER_INFO, DrillString
 from .store import json_default
 
-__all__ = ["check_grid", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "pad_lanes"]
+__all__ = ["check_grid", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "default_chunk_size",
+           "pad_lanes"]
 
 
 def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
@@ -90,14 +91,24 @@ def fingerprint(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=json_default).encode()).hexdigest()[:20]
 
 
-def default_lanes(points_per_chunk: int, ndev: int) -> int:
+def default_lanes(points_per_chunk: int, ndev: int, platform: str = "cpu") -> int:
     """Refill lanes per device: about half a device's share of a chunk, as a power of two
-    in [8, 64]. With as many lanes as points nothing is left to refill and lanes idle once
-    their point finishes (lane efficiency ~0.4-0.5 measured); fewer lanes refill but each
-    step is dearer per lane. Measured on a 64-point grid over 2 CPU devices (32 points
-    each): 64 lanes 44.9 sims/s, 32: 46.2, 16: 53.3, 8: 45.2, 4: 35.8."""
+    in [8, 64] on the CPU ([256, 32768] on an accelerator, which needs thousands of lanes
+    to fill; not yet measured there). With as many lanes as points nothing is left to
+    refill and lanes idle once their point finishes (lane efficiency ~0.4-0.5 measured);
+    fewer lanes refill but each step is dearer per lane. Measured on a 64-point grid over
+    2 CPU devices (32 points each): 64 lanes 44.9 sims/s, 32: 46.2, 16: 53.3, 8: 45.2,
+    4: 35.8."""
+    lo, hi = (8, 64) if platform == "cpu" else (256, 32768)
     share = max(1, points_per_chunk // max(1, ndev))
-    return int(min(64, max(8, 2 ** int(np.floor(np.log2(max(1, share // 2)))))))
+    return int(min(hi, max(lo, 2 ** int(np.floor(np.log2(max(1, share // 2)))))))
+
+
+def default_chunk_size(engine: str, platform: str = "cpu") -> int:
+    """Points per compiled call: on the CPU 1024 for the refill engine (memory holds only
+    the lanes' windows) and 128 for vmap (every point's window); on an accelerator 64x that."""
+    size = 1024 if engine == "refill" else 128
+    return size if platform == "cpu" else 64 * size
 
 
 def pad_lanes(tree, n: int, ndev: int, axis: int = 0):

@@ -1,0 +1,231 @@
+"""Benchmark: the same grid of operating points through jaxdrill, a hand-written numba
+loop and SciPy, side by side (the "engine speed" issue, item 1).
+
+What is measured: points per second (wall clock) for a 16×16 grid, rpm 15–75 × W_ob 15–95 kN
+on preset `bounce_whirl` (l_dp = 5000 m), every point from the default steady start to
+t1 = 50 s, classified over t ≥ 25 s sampled every 0.01 s, rtol 1e-8, atol 1e-10:
+
+- jaxdrill `jd.sweep` (refill engine, Tsit5) on 1 and on 2 CPU devices
+  (`--xla_force_host_platform_device_count=2` is set below, before JAX starts);
+- `benchmarks/numba_engine.py`: the same equations, Tsit5 with diffrax's tableau, error
+  norm, I-controller and initial step, summaries on the fly at the save times; one `@njit`
+  loop on 1 core and a `prange` loop on 2 threads;
+- SciPy `solve_ivp` loops, RK45 and LSODA (`tests/reference_model.solve`, saving the window
+  only, no classification), on the first `--scipy-points` points (or, `--scipy-spread`, as
+  many spread evenly over the grid: the first ones are the cheap lowest-rpm row),
+  extrapolated per point.
+
+Every engine is warmed up first (JIT compile time excluded; the warm-up times are printed),
+then the engines are timed in turn, round-robin, for `--repeats` rounds, and the best time
+of each is kept, so that a passing load on the machine hits all engines alike. Also
+printed: the mean step count per point, jaxdrill's lane efficiency, CPU time / wall time
+(the cores each engine kept busy), the ratios and the flags' agreement numba vs jaxdrill.
+
+    python benchmarks/engines.py [--n 16] [--t1 50] [--t-transient 25] [--repeats 3]
+                                 [--scipy-points 16] [--scipy-spread] [--json OUT]
+
+numba is not a jaxdrill dependency; it is in the `bench` extra: `pip install -e '.[bench]'`.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import pathlib  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "tests"))
+import reference_model as ref  # noqa: E402
+
+import jax  # noqa: E402
+
+import jaxdrill as jd  # noqa: E402
+
+import numba  # noqa: E402
+import numba_engine as ne  # noqa: E402
+
+
+def _timed(fn):
+    """(result, wall s, CPU s of this process) of fn()."""
+    c0, t0 = time.process_time(), time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0, time.process_time() - c0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=16, help="grid is n × n (rpm × W_ob)")
+    ap.add_argument("--t1", type=float, default=50.0, help="horizon (s)")
+    ap.add_argument("--t-transient", type=float, default=25.0, help="start of the classified window (s)")
+    ap.add_argument("--save-dt", type=float, default=0.01, help="spacing of the window's samples (s)")
+    ap.add_argument("--rtol", type=float, default=1e-8)
+    ap.add_argument("--atol", type=float, default=1e-10)
+    ap.add_argument("--repeats", type=int, default=3, help="round-robin rounds; the best time of each engine is kept")
+    ap.add_argument("--scipy-points", type=int, default=16, help="SciPy loops run the first K points only")
+    ap.add_argument("--scipy-spread", action="store_true",
+                    help="SciPy loops run K points spread evenly over the grid instead of the first K")
+    ap.add_argument("--threads", type=int, default=2, help="numba threads of the parallel loop (default 2)")
+    ap.add_argument("--numba-serial-points", type=int, default=None,
+                    help="the 1-core numba loop runs K points spread over the grid (default all), extrapolated")
+    ap.add_argument("--lanes", type=int, default=None, help="jd.sweep lanes per device (default: its own)")
+    ap.add_argument("--chunk-size", type=int, default=None, help="jd.sweep points per call (default: its own)")
+    ap.add_argument("--json", type=str, default=None, help="also write the figures to this JSON file")
+    args = ap.parse_args(argv)
+
+    n, t1, tt = args.n, args.t1, args.t_transient
+    grid = {"rpm": np.linspace(15.0, 75.0, n), "wob": np.linspace(15e3, 95e3, n)}
+    npts = n * n
+    p = jd.presets["bounce_whirl"]
+    points = ne.points_from_grid(ref.preset("bounce_whirl"), grid)  # jd.sweep's point order
+    k_sp = min(args.scipy_points, npts)
+    sp_idx = (np.linspace(0, npts - 1, k_sp).round().astype(int) if args.scipy_spread else np.arange(k_sp))
+    ts = ne.save_times(t1, tt, args.save_dt)
+    devs = jax.devices()
+    threads = min(args.threads, numba.config.NUMBA_NUM_THREADS)
+    numba.set_num_threads(threads)
+    kw = dict(t1=t1, t_transient=tt, save_dt=args.save_dt, rtol=args.rtol, atol=args.atol)
+    jkw = {k: v for k, v in (("lanes", args.lanes), ("chunk_size", args.chunk_size)) if v is not None}
+    k_nb = npts if args.numba_serial_points is None else min(args.numba_serial_points, npts)
+    nb_idx = np.linspace(0, npts - 1, k_nb).round().astype(int)
+
+    print(time.strftime("started %Y-%m-%d %H:%M:%S %Z"), f"load average {os.getloadavg()[0]:.2f} "
+          f"on {os.cpu_count()} CPUs (the machine is shared: others' work may slow any engine)")
+    print(f"grid {n}x{n} = {npts} points (rpm 15..75, W_ob 15..95 kN, preset bounce_whirl, l_dp 5000 m), "
+          f"t1 = {t1} s, window t >= {tt} s every {args.save_dt} s ({ts.size} samples), "
+          f"rtol {args.rtol}, atol {args.atol}")
+    print(f"versions: jax {jax.__version__}, jaxdrill {jd.__version__}, numba {numba.__version__}; "
+          f"{len(devs)} JAX {devs[0].platform} devices ({devs[0].device_kind}), numba threads {threads}")
+
+    def jd_run(nd):
+        return lambda: jd.sweep(p, grid, progress=False, devices=devs[:nd], **kw, **jkw)
+
+    def nb_run(parallel):
+        pts = points if parallel else [points[i] for i in nb_idx]
+        return lambda: ne.sweep_numba(pts, parallel=parallel, threads=threads, **kw)
+
+    def sp_run(method):
+        def run():
+            nfev = []
+            for i in sp_idx:
+                q = points[i]
+                nfev.append(ref.solve(q, ts, method=method, rtol=args.rtol, atol=args.atol)["nfev"])
+            return np.asarray(nfev)
+        return run
+
+    # name -> (run, points it covers, warm-up)
+    engines = {"jaxdrill 1 device": (jd_run(1), npts, jd_run(1))}
+    if len(devs) > 1:
+        engines["jaxdrill 2 devices"] = (jd_run(2), npts, jd_run(2))
+    engines["numba 1 core"] = (nb_run(False), k_nb,
+                               lambda: ne.sweep_numba(points[:2], parallel=False, **dict(kw, t1=1.0, t_transient=0.5)))
+    engines[f"numba {threads} cores"] = (nb_run(True), npts,
+                                         lambda: ne.sweep_numba(points[:2], parallel=True, threads=threads,
+                                                                **dict(kw, t1=1.0, t_transient=0.5)))
+    for method in ("RK45", "LSODA"):
+        engines[f"SciPy {method}"] = (sp_run(method), k_sp,
+                                      lambda m=method: ref.solve(points[0], np.linspace(0.0, 1.0, 11), method=m,
+                                                                 rtol=args.rtol, atol=args.atol))
+
+    # Warm-up: compiles (jaxdrill: the very configuration timed below, so the timed calls
+    # hit the compiled chunk; numba: a short run compiles the kernels, whose types do not
+    # depend on t1 or the grid).
+    warm = {}
+    for name, (_, _, w) in engines.items():
+        _, dt, _ = _timed(w)
+        warm[name] = dt
+    print("warm-up (compile + first run, excluded from the timings): "
+          + ", ".join(f"{k} {v:.1f} s" for k, v in warm.items()) + f"; numba threading layer {numba.threading_layer()}")
+
+    best = {k: np.inf for k in engines}
+    cpu = {}
+    last = {}
+    for r in range(args.repeats):
+        for name, (run, _, _) in engines.items():
+            out, dt, dc = _timed(run)
+            if dt < best[name]:
+                best[name], cpu[name] = dt, dc
+            last[name] = out
+        print(f"  round {r + 1}/{args.repeats}: " + ", ".join(f"{k} {best[k]:.2f} s" for k in engines), flush=True)
+
+    rate = {k: engines[k][1] / best[k] for k in engines}
+    res1 = last["jaxdrill 1 device"]
+    # the whole grid's numba results (the parallel loop gives the serial one's bit for bit)
+    nb1 = last[f"numba {threads} cores"]
+    steps = {k: float(np.mean(np.asarray(last[k].num_steps))) for k in engines if k.startswith("jaxdrill")}
+    steps.update({k: float(np.mean(last[k]["num_steps"])) for k in engines if k.startswith("numba")})
+    print()
+    print(f"{'engine':22s} {'points':>6s} {'best s':>8s} {'points/s':>9s} {'CPU/wall':>8s}  steps per point (mean)")
+    for k in engines:
+        if k in steps:
+            extra = f"{steps[k]:.0f}"
+            if k.startswith("jaxdrill"):
+                extra += f"   lane efficiency {last[k].meta['lane_efficiency']:.2f}"
+        else:
+            nfev = float(np.mean(last[k]))
+            extra = f"nfev {nfev:.0f}" + (f" (~{(nfev - 2) / 6:.0f} steps)" if k.endswith("RK45") else "")
+        print(f"{k:22s} {engines[k][1]:6d} {best[k]:8.2f} {rate[k]:9.1f} {cpu[k] / best[k]:8.2f}  {extra}")
+    fails = {k: int(np.sum(np.asarray(last[k].result) != 0)) for k in engines if k.startswith("jaxdrill")}
+    fails.update({k: int(np.sum(last[k]["result"] != 0)) for k in engines if k.startswith("numba")})
+    print("failed points: " + ", ".join(f"{k} {v}" for k, v in fails.items()))
+    which = "points spread over the grid" if args.scipy_spread else "points"
+    print(f"(SciPy rates from {'' if args.scipy_spread else 'the first '}{k_sp} {which}, extrapolated per point; "
+          f"SciPy solves only, no classification; numba and jaxdrill include the summaries)")
+    # The first K points are one edge of the grid (lowest rpm), whose cost need not be the
+    # grid's average: the numba steps there against the grid's mean show the bias.
+    sub = float(np.mean(nb1["num_steps"][sp_idx]))
+    print(f"(numba steps per point on those {k_sp} points: {sub:.0f}, on the whole grid: "
+          f"{float(np.mean(nb1['num_steps'])):.0f}, ratio {sub / float(np.mean(nb1['num_steps'])):.2f})")
+
+    print()
+    ratios = {}
+    pairs = [("jaxdrill 1 device", "numba 1 core")]
+    if "jaxdrill 2 devices" in engines:
+        pairs.append(("jaxdrill 2 devices", f"numba {threads} cores"))
+    for a, b in pairs:
+        ratios[f"{a} / {b}"] = rate[a] / rate[b]
+    for m in ("RK45", "LSODA"):
+        ratios[f"jaxdrill 1 device / SciPy {m}"] = rate["jaxdrill 1 device"] / rate[f"SciPy {m}"]
+        if "jaxdrill 2 devices" in engines:
+            ratios[f"jaxdrill 2 devices / SciPy {m}"] = rate["jaxdrill 2 devices"] / rate[f"SciPy {m}"]
+        ratios[f"numba 1 core / SciPy {m}"] = rate["numba 1 core"] / rate[f"SciPy {m}"]
+    for k, v in ratios.items():
+        print(f"ratio {k:38s} {v:8.2f}x")
+
+    # Regime agreement: the four flags of every point, numba 1 core vs jaxdrill 1 device.
+    jf = {k: np.asarray(res1.flags[k]).ravel() for k in ne.FLAG_NAMES}
+    same = np.all([jf[k] == nb1["flags"][k] for k in ne.FLAG_NAMES], axis=0)
+    calm = ~jf["bit_bounce"] & ~nb1["flags"]["bit_bounce"]
+    print(f"regime agreement numba vs jaxdrill: {100 * same.mean():.1f}% of points have equal flags "
+          f"({100 * same[calm].mean() if calm.any() else float('nan'):.1f}% of the {calm.sum()} points where neither "
+          f"bounces; chaotic bouncing points may differ); bit-bounce at {jf['bit_bounce'].sum()} (jaxdrill) / "
+          f"{nb1['flags']['bit_bounce'].sum()} (numba) points")
+    mp_j = np.asarray(res1.metrics["mean_phi_dot"]).ravel()
+    rel = np.abs(nb1["metrics"]["mean_phi_dot"] - mp_j) / np.abs(mp_j)
+    sj = np.asarray(res1.num_steps).ravel()
+    print(f"mean bit speed, numba vs jaxdrill: median relative difference {np.median(rel):.1e} "
+          f"({np.median(rel[calm]) if calm.any() else float('nan'):.1e} where neither bounces); "
+          f"step counts: identical at {np.sum(nb1['num_steps'] == sj)} of {npts} points, "
+          f"mean numba/jaxdrill {np.mean(nb1['num_steps'] / sj):.3f}")
+    print(time.strftime("finished %H:%M:%S"), f"load average {os.getloadavg()[0]:.2f}")
+
+    if args.json:
+        out = dict(config=dict(vars(args), points=npts), time=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                   points_per_s=rate, best_s=best, cpu_over_wall={k: cpu[k] / best[k] for k in engines},
+                   warmup_s=warm, steps_mean=steps, scipy_subset_steps_over_grid=sub / float(np.mean(nb1["num_steps"])),
+                   ratios=ratios, flags_agreement=float(same.mean()),
+                   flags_agreement_not_bouncing=float(same[calm].mean()) if calm.any() else None,
+                   lane_efficiency={k: last[k].meta["lane_efficiency"] for k in engines if k.startswith("jaxdrill")})
+        pathlib.Path(args.json).write_text(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
