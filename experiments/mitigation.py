@@ -175,9 +175,8 @@ def main(argv=None):
         print(res.summary())
         print(f"  optimisation wall time {wall:.1f} s ({res.wall_time['optimise']:.1f} s of Adam steps incl. "
               f"compilation, {res.wall_time['evaluate']:.1f} s evaluating the starts on the exact model)")
-        stages, tr = jd.replay_strategy(p, res.best, t1=t1, return_trajectory=True)
-        # the replay reproduces the optimiser's final evaluation
-        assert all(stages[-1][k] == res.final["final_stage"][k] for k in ("off_rock_fraction", "mean_rop", "max_wob"))
+        # the optimiser's own exact-model replay of the best schedule (no second solve)
+        stages, tr = res.final["stages"], res.trajectory
         entries["optimised"] = (res.best, stages, tr, wall)
         (out / f"mitigation_{start}_optimised{tag}.json").write_text(
             json.dumps(dict(res.best.to_dict(), kind="jaxdrill.Schedule", jaxdrill_version=jd.__version__,
