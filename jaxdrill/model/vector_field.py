@@ -137,13 +137,14 @@ class DrillStringField(eqx.Module):
         return jnp.where(self.active, dy, 0.0)
 
 
-def initial_state(p: DrillString, inputs: AbstractInput | None = None):
+def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: Coefficients | None = None):
     """Default initial state of docs/model.md section 5 (steady drilling as a first guess).
 
     Returns the 9-vector [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt] (SI units). With a schedule the
-    operating point at t = 0 is used.
+    operating point at t = 0 is used. `coeffs`: `derive(p)` where the caller has it already
+    (a built vector field), else derived here.
     """
-    c = derive(p)
+    c = derive(p) if coeffs is None else coeffs
     if inputs is None:
         inputs = ConstantInput.from_params(p)
     omega, wob = inputs(jnp.asarray(0.0))

@@ -69,7 +69,7 @@ def start_state(field: DrillStringField, y0):
     """`y0` (or the default initial state where `y0` is None), replaced by a finite default
     state where the lane is invalid: under `vmap` an invalid lane then costs a few steps
     instead of running the whole batch to `max_steps`."""
-    own = initial_state(field.p, field.inputs) if y0 is None else jnp.asarray(y0, dtype=jnp.float64)
+    own = initial_state(field.p, field.inputs, field.coeffs) if y0 is None else jnp.asarray(y0, dtype=jnp.float64)
     parked = initial_state(DrillString(lateral_stiffness=field.p.lateral_stiffness))
     return jnp.where(field.active & jnp.all(jnp.isfinite(own)), own, parked)
 
@@ -148,7 +148,7 @@ def _solve(p, y0, use_default_y0, ts, t1, inputs, settings):
     # One compilation serves both a given y0 and the default one (a traced switch, not
     # `y0=None`, which would be a second static configuration).
     field = build_field(p, inputs, settings)
-    y0 = jnp.where(use_default_y0, initial_state(field.p, field.inputs), y0)
+    y0 = jnp.where(use_default_y0, initial_state(field.p, field.inputs, field.coeffs), y0)
     sol = run_field(field, y0, ts, t1, settings)
     return trajectory(field, ts, sol.ys, sol.code, sol.stats)
 
