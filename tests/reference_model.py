@@ -304,8 +304,11 @@ def rhs(t, y, p):
 # Initial state (docs/model.md section 5)
 # --------------------------------------------------------------------------
 
-def initial_state(p):
+def initial_state(p, start="steady"):
+    """A named start of docs/model.md section 5: "steady", "wall" or "rest"."""
     d = derived(p)
+    if start == "rest":
+        return np.array([0.0, 0.0, 0.0, 0.0, p["wob"] / (d["k_a"] + float(p["k_c"])), 0.0, 0.0, 0.0, 0.0])
     omega, k_a, k_c, k_t = d["omega"], d["k_a"], float(p["k_c"]), d["k_t"]
     s_o, n_b, e_o = float(p["s_o"]), float(p["n_b"]), float(p["e_o"])
     z_s = p["wob"] / (k_a + k_c)
@@ -315,10 +318,14 @@ def initial_state(p):
     A = min(max(A, -10.0 * s_o), 10.0 * s_o)
     z0 = z_s + A * math.sin(n_b * phi0)
     zd0 = A * n_b * omega * math.cos(n_b * phi0)
-    x0 = -e_o * math.cos(phi0)
-    y0 = -e_o * math.sin(phi0)
-    xd0 = -omega * y0
-    yd0 = omega * x0
+    if start == "wall":  # polar form of the contract: r = c_w, θ = φ0 + π, θ' = -Ω
+        r, th, thd = (float(p["d_well"]) - float(p["d_co_out"])) / 2.0, phi0 + math.pi, -omega
+    elif start == "steady":
+        r, th, thd = e_o, phi0 + math.pi, omega
+    else:
+        raise ValueError(f"unknown start {start!r}")
+    x0, y0 = r * math.cos(th), r * math.sin(th)
+    xd0, yd0 = -r * thd * math.sin(th), r * thd * math.cos(th)
     return np.array([x0, y0, xd0, yd0, z0, zd0, phi0, omega, 0.0])
 
 

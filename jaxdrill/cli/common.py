@@ -21,6 +21,7 @@ import jaxdrill as jd
 from .. import plots
 from ..model import PARAMETER_INFO
 from ..plots.style import run_title, sweep_title
+from ..model.vector_field import STARTS
 from ..solve.settings import DEFAULT_MAX_STEPS, EXACT, SOLVERS, SolveSettings
 
 __all__ = [
@@ -196,6 +197,14 @@ def add_solver_options(parser: argparse.ArgumentParser, default: SolveSettings =
     g.add_argument("--max-steps", type=positive_int("--max-steps"), default=None,
                    help=f"step budget of one solve (default automatic: {DEFAULT_MAX_STEPS} for a forward run, "
                    "400 per simulated second + 2000 for a differentiated one)")
+
+
+def add_start_option(parser: argparse.ArgumentParser) -> None:
+    """`--start steady|wall|rest`: the named start state of docs/model.md section 5."""
+    parser.add_argument("--start", choices=STARTS, default="steady",
+                        help="start state (docs/model.md section 5): steady drilling (default), collars on the "
+                        "wall whirling backward, or the string at rest; the model is multistable, so the start "
+                        "can decide the regime")
 
 
 def settings_text(s: SolveSettings) -> str:

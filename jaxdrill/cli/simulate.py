@@ -14,7 +14,7 @@ import jaxdrill as jd
 
 from ..optimise.replay import stage_records
 from .common import (
-    DEFAULT_T1, CLIError, add_parameter_options, add_solver_options, check_figure_path, ensure_parent,
+    DEFAULT_T1, CLIError, add_parameter_options, add_solver_options, add_start_option, check_figure_path, ensure_parent,
     figure_title, flags, jsonable, nonneg_float, parameters_from_args, positive_float, preset_text, register,
     record_head, run_title, settings_text, solve_settings, stage_table, transient, write_figures,
 )
@@ -32,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="replay a saved schedule (jd.Schedule.save, `jaxdrill optimise --out`) in place of "
                         "constant rpm/wob; also prints each stage's critical vibrations. Without --preset/--set, "
                         "the preset and changes saved by `jaxdrill optimise` are used")
+    add_start_option(parser)
     add_solver_options(parser)
     out = parser.add_argument_group("output")
     out.add_argument("--plot", metavar="OUT.png", default=None,
@@ -86,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
 
     settings = solve_settings(args)
     start = time.perf_counter()
-    traj = jd.simulate(p, t1=args.t1, schedule=schedule, settings=settings)
+    traj = jd.simulate(p, t1=args.t1, schedule=schedule, settings=settings, start=args.start)
     regime = jd.classify(traj, p, t_tr)
     regime_dict = regime.to_dict()  # blocks until the computation is done
     wall = time.perf_counter() - start
@@ -95,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
         **record_head(args, changes, p),
         "t1": args.t1,
         "t_transient": t_tr,
+        "start": args.start,
         "solver": settings.to_dict(),
         "flags": flags(regime),
         "metrics": regime_dict["metrics"],
@@ -126,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"jaxdrill {jd.__version__}: preset {preset_text(args.preset, changes, ', changed ')}")
         print(f"  {run_title(p)}{' (rpm, W_ob from --schedule)' if schedule is not None else ''}, t1 = {args.t1:g} s, "
-              f"window t >= {t_tr:g} s, {settings_text(settings)}")
+              f"{args.start} start, window t >= {t_tr:g} s, {settings_text(settings)}")
         print(f"  wall time {wall:.2f} s (including compilation), {record['num_steps']} solver steps, "
               f"result: {traj.message}")
         print(regime.summary())

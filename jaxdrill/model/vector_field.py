@@ -19,7 +19,7 @@ from .contact import cutting, friction, penetration_force, safe_norm
 from .inputs import AbstractInput, ConstantInput
 from .params import DrillString
 
-__all__ = ["Forces", "DrillStringField", "initial_state", "STATE_NAMES"]
+__all__ = ["Forces", "DrillStringField", "initial_state", "check_start", "STARTS", "STATE_NAMES"]
 
 STATE_NAMES = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt")
 
@@ -137,19 +137,44 @@ class DrillStringField(eqx.Module):
         return jnp.where(self.active, dy, 0.0)
 
 
-def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: Coefficients | None = None):
-    """Default initial state of docs/model.md section 5 (steady drilling as a first guess).
+STARTS = ("steady", "wall", "rest")
 
-    Returns the 9-vector [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt] (SI units). With a schedule the
-    operating point at t = 0 is used. `coeffs`: `derive(p)` where the caller has it already
-    (a built vector field), else derived here.
+
+def check_start(start) -> str:
+    """`start` if it names a start state of docs/model.md section 5, else a `ValueError`."""
+    if start not in STARTS:
+        raise ValueError(f"`start` must be one of {', '.join(map(repr, STARTS))}, got {start!r}.")
+    return start
+
+
+def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: Coefficients | None = None,
+                  start: str = "steady"):
+    """A named initial state of docs/model.md section 5 (SI units).
+
+    Returns the 9-vector [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt]. With a schedule the operating
+    point at t = 0 is used. `coeffs`: `derive(p)` where the caller has it already (a built
+    vector field), else derived here. `start`:
+
+    - "steady" (default): a first guess at steady drilling, the collars on the
+      self-centred orbit (r = e_o) turning with the table;
+    - "wall": as "steady", but the collars' centre on the wall (r = c_w, zero penetration)
+      opposite the mass centre, θ₀ = φ₀ + π, whirling backward at θ̇₀ = −Ω;
+    - "rest": the string at rest on the rock (x = y = ẋ = ẏ = 0, z = W_ob/(k_a + k_c),
+      ż = φ = φ̇ = φ_rt = 0) while the table turns at Ω from t = 0.
+
+    The model is multistable (docs/model.md section 5b): the start decides, at many
+    operating points, whether a run whirls or bounces.
     """
+    check_start(start)
     c = derive(p) if coeffs is None else coeffs
     if inputs is None:
         inputs = ConstantInput.from_params(p)
     omega, wob = inputs(jnp.asarray(0.0))
-    _, _, cut = cutting(p, omega, wob)
     z_s = wob / (c.k_a + p.k_c)
+    if start == "rest":
+        zero = jnp.zeros_like(z_s)
+        return jnp.stack([zero, zero, zero, zero, z_s, zero, zero, zero, zero])
+    _, _, cut = cutting(p, omega, wob)
     T0 = p.k_c * z_s * ((2.0 / 3.0) * c.r_w * friction(omega, p.eps, p.tau, p.mu_e, p.mu_d) + cut)
     phi0 = -T0 / c.k_t
     # Undamped linear forced response of the axial mode in contact, clipped (resonance).
@@ -157,8 +182,15 @@ def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: C
     A = jnp.clip(A, -10 * p.s_o, 10 * p.s_o)
     z0 = z_s + A * jnp.sin(p.n_b * phi0)
     zd0 = A * p.n_b * omega * jnp.cos(p.n_b * phi0)
-    x0 = -p.e_o * jnp.cos(phi0)
-    y0 = -p.e_o * jnp.sin(phi0)
-    xd0 = -omega * y0
-    yd0 = omega * x0
+    if start == "wall":
+        # Opposite the mass centre (θ₀ = φ₀ + π), on the wall, rolling backward (θ̇₀ = −Ω).
+        x0 = -c.c_w * jnp.cos(phi0)
+        y0 = -c.c_w * jnp.sin(phi0)
+        xd0 = omega * y0
+        yd0 = -omega * x0
+    else:
+        x0 = -p.e_o * jnp.cos(phi0)
+        y0 = -p.e_o * jnp.sin(phi0)
+        xd0 = -omega * y0
+        yd0 = omega * x0
     return jnp.stack([x0, y0, xd0, yd0, z0, zd0, phi0, omega, jnp.zeros_like(phi0)])

@@ -22,7 +22,7 @@ import numpy as np
 from ..model.coefficients import derive
 from ..model.inputs import AbstractInput, ConstantInput
 from ..model.params import DrillString
-from ..model.vector_field import DrillStringField, initial_state
+from ..model.vector_field import DrillStringField, check_start, initial_state
 from .results import RESULTS, SimulationError, Trajectory
 from .settings import EXACT, SolveSettings, resolve_settings
 
@@ -143,12 +143,12 @@ def trajectory(field: DrillStringField, ts, ys, code, stats) -> Trajectory:
 
 
 @eqx.filter_jit
-def _solve(p, y0, use_default_y0, ts, t1, inputs, settings):
+def _solve(p, y0, use_default_y0, ts, t1, inputs, settings, start):
     TRACE_COUNT["solve"] += 1  # Python side effect: runs once per trace only
-    # One compilation serves both a given y0 and the default one (a traced switch, not
-    # `y0=None`, which would be a second static configuration).
+    # One compilation serves both a given y0 and the named start (a traced switch, not
+    # `y0=None`, which would be a second static configuration); `start` is static.
     field = build_field(p, inputs, settings)
-    y0 = jnp.where(use_default_y0, initial_state(field.p, field.inputs, field.coeffs), y0)
+    y0 = jnp.where(use_default_y0, initial_state(field.p, field.inputs, field.coeffs, start), y0)
     sol = run_field(field, y0, ts, t1, settings)
     return trajectory(field, ts, sol.ys, sol.code, sol.stats)
 
@@ -182,6 +182,7 @@ def simulate(
     t1: float,
     ts=None,
     y0=None,
+    start: str | None = None,
     settings: SolveSettings | None = None,
     schedule: AbstractInput | None = None,
     throw: bool = False,
@@ -193,8 +194,10 @@ def simulate(
     - `p`: the `DrillString`.
     - `t1`: final time in s (> 0).
     - `ts`: save times in s, non-decreasing, within [0, t1]; default every 0.01 s.
-    - `y0`: initial state, the 9 numbers [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt] (SI); default
-      docs/model.md section 5 (`jd.initial_state(p)`).
+    - `y0`: initial state, the 9 numbers [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt] (SI); or
+    - `start`: a named start of docs/model.md section 5, "steady" (the default), "wall"
+      (collars on the wall, whirling backward) or "rest" (`jd.initial_state(p, start=...)`).
+      Give `y0` or `start`, not both.
     - `settings`: a `SolveSettings` (default `EXACT`: Tsit5, rtol 1e-8, atol 1e-10, exact
       contact); any of its fields may be given as a keyword shortcut instead, e.g.
       `contact="smooth"`, `rtol=1e-10`, `solver="dopri8"`.
@@ -219,12 +222,15 @@ def simulate(
             f"`ts` must be finite, non-decreasing and within [0, t1={t1f}], got [{ts[0]}, ..., {ts[-1]}]."
         )
     y0 = check_y0(y0)
+    if y0 is not None and start is not None:
+        raise ValueError(f"Give `y0` or `start`, not both (got start={start!r} and a y0).")
+    start = check_start("steady" if start is None else start)
     inputs = ConstantInput.from_params(p) if schedule is None else schedule
     if not isinstance(inputs, AbstractInput):
         raise TypeError(f"`schedule` must be a jaxdrill schedule, got {type(schedule).__name__}.")
 
     traj = _solve(p, jnp.zeros(9) if y0 is None else jnp.asarray(y0), jnp.asarray(y0 is None), jnp.asarray(ts),
-                  jnp.asarray(t1f), inputs, settings)
+                  jnp.asarray(t1f), inputs, settings, start)
     if not traj.success:
         msg = f"simulate: {traj.message} (result code {np.asarray(traj.result).tolist()})."
         if throw:
