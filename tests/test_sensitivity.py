@@ -50,7 +50,7 @@ def test_scaled_and_ranking(sens, point):
 
 def test_every_field_by_default():
     s = jd.sensitivities(jd.presets["normal"], **_KW)  # same settings: no new compilation
-    assert set(s.fields) == set(jd.DrillString().to_dict()) - {"lateral_stiffness", "n_b"}
+    assert set(s.fields) == set(jd.DrillString().to_dict()) - {"lateral_stiffness", "start", "n_b"}
     assert all(np.isfinite(v) for m in s.gradient for v in s.gradient[m].values())
 
 

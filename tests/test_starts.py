@@ -95,3 +95,16 @@ def test_cli_simulate_start():
     assert out["start"] == "rest"
     bad = run_cli("simulate", "--preset", "normal", "--t1", "2", "--start", "spin")
     assert bad.returncode == 2 and "--start" in bad.stderr and "spin" in bad.stderr
+
+
+def test_drillstring_start_field():
+    p = jd.presets["normal"].replace(start="wall")
+    assert p.start == "wall" and p.to_dict()["start"] == "wall"
+    np.testing.assert_array_equal(np.asarray(jd.initial_state(p)), np.asarray(jd.initial_state(p, start="wall")))
+    a = jd.simulate(p, t1=1.0)
+    np.testing.assert_allclose(np.asarray(a.ys[0]), np.asarray(jd.initial_state(p, start="wall")), rtol=1e-13)
+    # an explicit start overrides the DrillString's own
+    b = jd.simulate(p, t1=1.0, start="steady")
+    np.testing.assert_allclose(np.asarray(b.ys[0]), np.asarray(jd.initial_state(p, start="steady")), rtol=1e-13)
+    with pytest.raises(ValueError, match="`start` must be one of"):
+        jd.DrillString(start="spinning")

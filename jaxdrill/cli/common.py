@@ -201,10 +201,10 @@ def add_solver_options(parser: argparse.ArgumentParser, default: SolveSettings =
 
 def add_start_option(parser: argparse.ArgumentParser) -> None:
     """`--start steady|wall|rest`: the named start state of docs/model.md section 5."""
-    parser.add_argument("--start", choices=STARTS, default="steady",
-                        help="start state (docs/model.md section 5): steady drilling (default), collars on the "
-                        "wall whirling backward, or the string at rest; the model is multistable, so the start "
-                        "can decide the regime")
+    parser.add_argument("--start", choices=STARTS, default=None,
+                        help="start state (docs/model.md section 5): steady drilling, collars on the wall whirling "
+                        "backward, or the string at rest (default: the preset's own start); the model is "
+                        "multistable, so the start can decide the regime")
 
 
 def settings_text(s: SolveSettings) -> str:

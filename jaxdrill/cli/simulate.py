@@ -86,8 +86,9 @@ def run(args: argparse.Namespace) -> int:
         save_path = Path(args.save if args.save.endswith(".npz") else args.save + ".npz")
 
     settings = solve_settings(args)
+    start_state = args.start or p.start
     start = time.perf_counter()
-    traj = jd.simulate(p, t1=args.t1, schedule=schedule, settings=settings, start=args.start)
+    traj = jd.simulate(p, t1=args.t1, schedule=schedule, settings=settings, start=start_state)
     regime = jd.classify(traj, p, t_tr)
     regime_dict = regime.to_dict()  # blocks until the computation is done
     wall = time.perf_counter() - start
@@ -96,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         **record_head(args, changes, p),
         "t1": args.t1,
         "t_transient": t_tr,
-        "start": args.start,
+        "start": start_state,
         "solver": settings.to_dict(),
         "flags": flags(regime),
         "metrics": regime_dict["metrics"],
@@ -128,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"jaxdrill {jd.__version__}: preset {preset_text(args.preset, changes, ', changed ')}")
         print(f"  {run_title(p)}{' (rpm, W_ob from --schedule)' if schedule is not None else ''}, t1 = {args.t1:g} s, "
-              f"{args.start} start, window t >= {t_tr:g} s, {settings_text(settings)}")
+              f"{start_state} start, window t >= {t_tr:g} s, {settings_text(settings)}")
         print(f"  wall time {wall:.2f} s (including compilation), {record['num_steps']} solver steps, "
               f"result: {traj.message}")
         print(regime.summary())

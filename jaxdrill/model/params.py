@@ -2,7 +2,8 @@
 
 `DrillString` is an `eqx.Module` whose numeric fields are float64 JAX arrays, so a
 `DrillString` is a pytree that `jax.vmap` batches and `jax.grad` differentiates. The one
-non-numeric field, `lateral_stiffness`, is static: it selects a different graph.
+non-numeric fields, `lateral_stiffness` and `start`, are static: they select a different
+graph.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 
 from .contact import rate_of_penetration
 
-__all__ = ["DrillString", "rpm_to_rad_s", "PARAMETER_INFO"]
+__all__ = ["DrillString", "rpm_to_rad_s", "PARAMETER_INFO", "START_STATES", "STATIC_FIELDS"]
 
 _TWO_PI_OVER_60 = 2.0 * math.pi / 60.0
 
@@ -74,6 +75,10 @@ PARAMETER_INFO: dict[str, tuple[str, str, str]] = {
 }
 
 _LATERAL_STIFFNESS = ("paper", "consistent")
+# The named start states of docs/model.md section 5 (built by `initial_state`).
+START_STATES = ("steady", "wall", "rest")
+# The static (string) fields and their allowed values.
+STATIC_FIELDS = {"lateral_stiffness": _LATERAL_STIFFNESS, "start": START_STATES}
 
 
 class DrillString(eqx.Module):
@@ -82,7 +87,9 @@ class DrillString(eqx.Module):
     Every field of docs/model.md section 4 by its public name; defaults are the paper's Tables
     1-2 (with `l_dp = 2000 m`, docs/model.md section 3 item 9). `rpm` is in rev/min, everything
     else SI. `lateral_stiffness` is "paper" (eq. 19 as printed, the default) or
-    "consistent" (the dimensionally consistent form).
+    "consistent" (the dimensionally consistent form). `start` names the default start
+    state of runs of this drill string (docs/model.md section 5: "steady", the default,
+    "wall" or "rest"; `simulate`, `sweep` and `initial_state` use it unless told otherwise).
 
     Construction with concrete values checks every field and raises `ValueError` naming
     the field and its value. Under `jit`/`vmap` the values are traced: `simulate` then
@@ -125,13 +132,12 @@ class DrillString(eqx.Module):
     eps: Any = _num(100.0)
     tau: Any = _num(10.0)
     lateral_stiffness: str = eqx.field(default="paper", static=True)
+    start: str = eqx.field(default="steady", static=True)
 
     def __check_init__(self):
-        if self.lateral_stiffness not in _LATERAL_STIFFNESS:
-            raise ValueError(
-                f"`lateral_stiffness` must be one of {_LATERAL_STIFFNESS}, "
-                f"got {self.lateral_stiffness!r}."
-            )
+        for name, allowed in STATIC_FIELDS.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"`{name}` must be one of {allowed}, got {getattr(self, name)!r}.")
         values = {}
         for name in PARAMETER_INFO:
             v = getattr(self, name)
@@ -144,14 +150,13 @@ class DrillString(eqx.Module):
 
     def replace(self, **changes) -> "DrillString":
         """A copy with some fields changed (validated like a new `DrillString`)."""
-        unknown = sorted(set(changes) - set(PARAMETER_INFO) - {"lateral_stiffness"})
+        unknown = sorted(set(changes) - set(PARAMETER_INFO) - set(STATIC_FIELDS))
         if unknown:
             raise ValueError(
                 f"Unknown DrillString field(s) {unknown}; known fields: "
-                f"{sorted(PARAMETER_INFO) + ['lateral_stiffness']}."
+                f"{sorted(PARAMETER_INFO) + sorted(STATIC_FIELDS)}."
             )
-        fields = {n: getattr(self, n) for n in PARAMETER_INFO}
-        fields["lateral_stiffness"] = self.lateral_stiffness
+        fields = {n: getattr(self, n) for n in (*PARAMETER_INFO, *STATIC_FIELDS)}
         fields.update(changes)
         return DrillString(**fields)
 
@@ -161,7 +166,8 @@ class DrillString(eqx.Module):
         for n in PARAMETER_INFO:
             a = np.asarray(getattr(self, n))
             out[n] = a.item() if a.ndim == 0 else a.tolist()
-        out["lateral_stiffness"] = self.lateral_stiffness
+        for n in STATIC_FIELDS:
+            out[n] = getattr(self, n)
         return out
 
     @property

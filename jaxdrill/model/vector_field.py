@@ -17,7 +17,7 @@ import jax.numpy as jnp
 from .coefficients import Coefficients, derive
 from .contact import cutting, friction, penetration_force, safe_norm
 from .inputs import AbstractInput, ConstantInput
-from .params import DrillString
+from .params import START_STATES, DrillString
 
 __all__ = ["Forces", "DrillStringField", "initial_state", "check_start", "STARTS", "STATE_NAMES"]
 
@@ -137,7 +137,7 @@ class DrillStringField(eqx.Module):
         return jnp.where(self.active, dy, 0.0)
 
 
-STARTS = ("steady", "wall", "rest")
+STARTS = START_STATES
 
 
 def check_start(start) -> str:
@@ -148,14 +148,15 @@ def check_start(start) -> str:
 
 
 def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: Coefficients | None = None,
-                  start: str = "steady"):
+                  start: str | None = None):
     """A named initial state of docs/model.md section 5 (SI units).
 
     Returns the 9-vector [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt]. With a schedule the operating
     point at t = 0 is used. `coeffs`: `derive(p)` where the caller has it already (a built
-    vector field), else derived here. `start`:
+    vector field), else derived here. `start` (default `p.start`, itself "steady" unless
+    the `DrillString` says otherwise):
 
-    - "steady" (default): a first guess at steady drilling, the collars on the
+    - "steady": a first guess at steady drilling, the collars on the
       self-centred orbit (r = e_o) turning with the table;
     - "wall": as "steady", but the collars' centre on the wall (r = c_w, zero penetration)
       opposite the mass centre, θ₀ = φ₀ + π, whirling backward at θ̇₀ = −Ω;
@@ -165,7 +166,7 @@ def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: C
     The model is multistable (docs/model.md section 5b): the start decides, at many
     operating points, whether a run whirls or bounces.
     """
-    check_start(start)
+    start = check_start(p.start if start is None else start)
     c = derive(p) if coeffs is None else coeffs
     if inputs is None:
         inputs = ConstantInput.from_params(p)

@@ -39,7 +39,7 @@ def _safe_params(p: DrillString):
     """Replace the fields of invalid lanes by defaults so a bad lane cannot poison the
     solve with NaN; the lane is then reported as INVALID_PARAMS."""
     valid = p.is_valid()
-    default = DrillString(lateral_stiffness=p.lateral_stiffness)
+    default = DrillString(lateral_stiffness=p.lateral_stiffness, start=p.start)
     safe = jax.tree_util.tree_map(lambda a, d: jnp.where(valid, a, d), p, default)
     return safe, valid
 
@@ -195,9 +195,10 @@ def simulate(
     - `t1`: final time in s (> 0).
     - `ts`: save times in s, non-decreasing, within [0, t1]; default every 0.01 s.
     - `y0`: initial state, the 9 numbers [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt] (SI); or
-    - `start`: a named start of docs/model.md section 5, "steady" (the default), "wall"
-      (collars on the wall, whirling backward) or "rest" (`jd.initial_state(p, start=...)`).
-      Give `y0` or `start`, not both.
+    - `start`: a named start of docs/model.md section 5, "steady", "wall" (collars on the
+      wall, whirling backward) or "rest" (`jd.initial_state(p, start=...)`); default
+      `p.start` ("steady" unless the `DrillString` says otherwise). Give `y0` or `start`,
+      not both.
     - `settings`: a `SolveSettings` (default `EXACT`: Tsit5, rtol 1e-8, atol 1e-10, exact
       contact); any of its fields may be given as a keyword shortcut instead, e.g.
       `contact="smooth"`, `rtol=1e-10`, `solver="dopri8"`.
@@ -224,7 +225,7 @@ def simulate(
     y0 = check_y0(y0)
     if y0 is not None and start is not None:
         raise ValueError(f"Give `y0` or `start`, not both (got start={start!r} and a y0).")
-    start = check_start("steady" if start is None else start)
+    start = check_start(p.start if start is None else start)
     inputs = ConstantInput.from_params(p) if schedule is None else schedule
     if not isinstance(inputs, AbstractInput):
         raise TypeError(f"`schedule` must be a jaxdrill schedule, got {type(schedule).__name__}.")
