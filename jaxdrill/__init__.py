@@ -28,6 +28,7 @@ from .analysis.regime import classify as classify
 from .analysis.sensitivity import sensitivities as sensitivities
 from .model.coefficients import derive as derive
 from .model.params import DrillString as DrillString
+from .model.perturbation import Perturbation as Perturbation
 from .model.presets import presets as presets
 from .model.schedule import Schedule as Schedule
 from .model.vector_field import initial_state as initial_state
@@ -38,6 +39,8 @@ from .solve.settings import SolveSettings as SolveSettings
 from .solve.integrate import simulate as simulate
 from .sweeps.result import SweepResult as SweepResult
 from .sweeps.driver import sweep as sweep
+from .sweeps.basin import basin_stability as basin_stability
+from .sweeps.basin import whirl_threshold as whirl_threshold
 
 __version__ = "0.1.0"
 

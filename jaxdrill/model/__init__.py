@@ -9,7 +9,10 @@ from .contact import penetration_force as penetration_force
 from .inputs import AbstractInput as AbstractInput
 from .inputs import ConstantInput as ConstantInput
 from .params import PARAMETER_INFO as PARAMETER_INFO
+from .params import START_STATES as START_STATES
 from .params import DrillString as DrillString
+from .perturbation import Perturbation as Perturbation
+from .perturbation import perturb_states as perturb_states
 from .params import rpm_to_rad_s as rpm_to_rad_s
 from .presets import presets as presets
 from .schedule import Schedule as Schedule

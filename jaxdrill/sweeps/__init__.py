@@ -7,3 +7,7 @@ from .result import REGIME_NAMES as REGIME_NAMES
 from .result import SweepResult as SweepResult
 from .driver import SweepInterrupted as SweepInterrupted
 from .driver import sweep as sweep
+from .basin import BasinResult as BasinResult
+from .basin import WhirlThreshold as WhirlThreshold
+from .basin import basin_stability as basin_stability
+from .basin import whirl_threshold as whirl_threshold

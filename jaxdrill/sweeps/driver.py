@@ -31,7 +31,7 @@ from jax.sharding import Mesh, PartitionSpec
 
 from ..analysis.regime import STICK_TOL, point_record
 from ..model.params import DrillString
-from ..model.vector_field import initial_state
+from ..model.vector_field import check_start, initial_state
 from ..solve.settings import EXACT, SolveSettings, resolve_settings
 from ..solve.integrate import build_field, check_t1, solve_arrays, start_state
 from .plan import (batched_params, check_grid, default_chunk_size, default_lanes, fingerprint, pad_lanes,
@@ -70,8 +70,18 @@ class _Config(eqx.Module):
         return jnp.linspace(self.t_transient, self.t1, self.n_save)
 
 
-def _point(p: DrillString, y0, settings: SolveSettings, cfg: _Config):
-    """Solve one point from y0 (None: the default state) and reduce it to its record."""
+def _given_or_default(field, y0, use_y0):
+    """The point's own start `y0` where `use_y0`, else the field's named start (`p.start`);
+    one compiled function serves both (a traced switch)."""
+    return start_state(field, jnp.where(use_y0, y0, initial_state(field.p, field.inputs, field.coeffs)))
+
+
+def _point(p: DrillString, y0, settings: SolveSettings, cfg: _Config, use_y0=None):
+    """Solve one point from y0 (None: the default state; with `use_y0`, y0 where it is
+    True) and reduce it to its record."""
+    if use_y0 is not None:
+        field = build_field(p, None, settings)
+        y0 = _given_or_default(field, y0, use_y0)
     sol = solve_arrays(p, y0, cfg.ts, cfg.t1, None, settings)
     return point_record(sol.field, cfg.ts, sol.ys, sol.code, sol.stats["num_steps"], cfg.t_transient,
                         cfg.stick_tol, cfg.n_peaks)
@@ -88,26 +98,26 @@ def _chunk_fn(cfg: _Config, static, mode: str, devices: tuple, lanes: int | None
 
     if mode == "reset":
 
-        def body(p, dyn):
+        def body(p, y0, use_y0, dyn):
             TRACE_COUNT["chunk"] += 1
             s = eqx.combine(dyn, static)
-            return jax.vmap(lambda pp: _point(pp, None, s, cfg))(p)
+            return jax.vmap(lambda pp, yy, uu: _point(pp, yy, s, cfg, uu))(p, y0, use_y0)
 
-        in_specs, out_spec = (spec, rep), spec
+        in_specs, out_spec = (spec, spec, spec, rep), spec
     elif mode == "refill":
 
-        def body(p, dyn):
+        def body(p, y0_given, use_y0, dyn):
             TRACE_COUNT["chunk"] += 1
             s = eqx.combine(dyn, static)
             fields = jax.vmap(lambda pp: build_field(pp, None, s))(p)
-            y0 = jax.vmap(lambda f: start_state(f, None))(fields)
+            y0 = jax.vmap(_given_or_default)(fields, y0_given, use_y0)
             rc = RefillConfig(t1=cfg.t1, t_transient=cfg.t_transient, n_save=cfg.n_save, stick_tol=cfg.stick_tol,
                               n_peaks=cfg.n_peaks, max_steps=s.steps_for(cfg.t1), lanes=lanes)
             rec, executed = refill_solve(fields, y0, s, rc)
             # Per device: lane-steps executed, repeated per point (summed back on the host).
             return rec, jnp.full(y0.shape[:1], executed / y0.shape[0])
 
-        in_specs, out_spec = (spec, rep), (spec, spec)
+        in_specs, out_spec = (spec, spec, spec, rep), (spec, spec)
     else:
         # p: leaves (seg, lanes); y0: (lanes, 9). Scan along the axis, vmap across lanes.
         def body(p, y0, dyn):
@@ -130,14 +140,18 @@ def _chunk_fn(cfg: _Config, static, mode: str, devices: tuple, lanes: int | None
 
 
 def _run_chunk(p, grid, cfg, settings, mode, chunk, y0_prev, devices, lanes=None):
-    """One chunk: (flat record arrays with leading axis = its points, lane-steps executed)."""
+    """One chunk: (flat record arrays with leading axis = its points, lane-steps executed).
+    `y0_prev`: in reset mode the chunk's own start states (len(idx), 9) or None (each
+    point's named start); in continue mode the previous points' final states."""
     dyn, static = eqx.partition(settings, eqx.is_array)
     fn = _chunk_fn(cfg, static, mode, devices, lanes)
     ndev = len(devices)
     idx = chunk["idx"]
     if mode in ("reset", "refill"):
         pb = pad_lanes(batched_params(p, grid, idx), len(idx), ndev)
-        out = fn(pb, dyn)
+        use = np.full(len(idx), y0_prev is not None)
+        y0c = np.zeros((len(idx), 9)) if y0_prev is None else np.asarray(y0_prev, dtype=np.float64)
+        out = fn(pb, pad_lanes(jnp.asarray(y0c), len(idx), ndev), pad_lanes(jnp.asarray(use), len(idx), ndev), dyn)
         rec, executed = out if mode == "refill" else (out, None)
         flat = {k: v[: len(idx)] for k, v in rec.to_flat().items()}
         return flat, (None if executed is None else float(np.sum(np.asarray(executed))))
@@ -151,13 +165,31 @@ def _run_chunk(p, grid, cfg, settings, mode, chunk, y0_prev, devices, lanes=None
     return flat, None
 
 
-def _pilot_order(p, grid, cfg, settings, idx, devices):
+def _pilot_order(p, grid, cfg, settings, idx, devices, y0_all=None):
     """Short runs (10% of the horizon, coarse save grid) to estimate each point's step
     count; points sorted by it so that lanes of a chunk finish together."""
     t_p = max(min(cfg.t1, 10.0), 0.1 * cfg.t1)
     pcfg = _Config(t1=t_p, t_transient=0.5 * t_p, save_dt=0.5 * t_p / 4, stick_tol=cfg.stick_tol, n_peaks=2)
-    flat, _ = _run_chunk(p, grid, pcfg, settings, "reset", dict(idx=idx), None, devices)
+    y0 = None if y0_all is None else y0_all[idx]
+    flat, _ = _run_chunk(p, grid, pcfg, settings, "reset", dict(idx=idx), y0, devices)
     return idx[np.argsort(-flat["num_steps"], kind="stable")]
+
+
+def _check_point_starts(y0, shape, mode):
+    """`y0` (grid shape + (9,)) as a flat (n_points, 9) float64 array, or None."""
+    if y0 is None:
+        return None
+    if mode != "reset":
+        raise ValueError("`y0` per point applies to mode='reset' (a walk starts from the previous point); "
+                         "use `start=` for mode='continue'.")
+    a = np.asarray(y0, dtype=np.float64)
+    if a.shape != tuple(shape) + (9,):
+        raise ValueError(f"`y0` must have the grid's shape + (9,) = {tuple(shape) + (9,)}, got {a.shape}.")
+    bad = ~np.all(np.isfinite(a), axis=-1)
+    if np.any(bad):
+        first = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"`y0` must be finite; the start of grid point {first} is {a[first].tolist()}.")
+    return a.reshape(-1, 9)
 
 
 def _choose_engine(engine, mode, settings) -> str:
@@ -201,6 +233,8 @@ def sweep(
     devices=None,
     max_chunks: int | None = None,
     part: tuple[int, int] | None = None,
+    start: str | None = None,
+    y0=None,
     **shortcuts,
 ) -> SweepResult:
     """Simulate every point of the Cartesian product of `grid` and classify each.
@@ -209,7 +243,7 @@ def sweep(
     - `p`: base `DrillString`; `grid` maps field names to 1-D values, e.g.
       `{"rpm": np.linspace(10, 80, 64), "wob": np.linspace(10e3, 100e3, 64)}`.
     - `t1`, `t_transient`: horizon and start of the classification window (s).
-    - `mode`: "reset" (every point from the default initial state) or "continue" (walk
+    - `mode`: "reset" (every point from its start state) or "continue" (walk
       `axis` in order, each point from the previous point's final state; `reverse=True`
       walks it backwards, e.g. a down-sweep of rotary speed).
     - `engine`: None (default: "refill" for reset mode with an explicit Runge-Kutta
@@ -231,6 +265,11 @@ def sweep(
     - `settings`: a `SolveSettings` (default `EXACT`), or its fields as keyword shortcuts
       (`rtol=`, `solver=`, `contact=`, ...). `save_dt`: spacing (s) of the window's save
       grid; `stick_tol`, `n_peaks` (maxima kept per variable): the classification.
+    - `start`: the named start state of every point ("steady", "wall" or "rest";
+      docs/model.md section 5); default `p.start`. In continue mode it starts each walk.
+      Or `y0`: every point's own start, an array of shape grid shape + (9,) (reset mode;
+      a grid may carry an index axis `"sample"`, values 0..n−1, for several starts per
+      operating point, as `basin_stability` does).
     - `devices` (default all local devices): across which each chunk is sharded;
       `max_chunks` stops after that many new chunks (for tests of resumption).
     - `part=(k, n)`: compute only part k of n (one process of a multi-host run; see the
@@ -256,6 +295,10 @@ def sweep(
             raise ValueError(f"`axis` must name a grid field for mode='continue', got {axis!r} (grid: {list(grid)}).")
     if order not in ("given", "pilot"):
         raise ValueError(f"`order` must be 'given' or 'pilot', got {order!r}.")
+    if y0 is not None and start is not None:
+        raise ValueError(f"Give `y0` or `start`, not both (got start={start!r} and a y0 array).")
+    if start is not None:
+        p = p.replace(start=check_start(start))
     kind = _choose_engine(engine, mode, settings)
     if lanes is not None and not (isinstance(lanes, (int, np.integer)) and lanes > 0):
         raise ValueError(f"`lanes` must be a positive integer or None, got {lanes!r}.")
@@ -275,15 +318,18 @@ def sweep(
 
     shape = tuple(len(v) for v in grid.values())
     n_points = int(np.prod(shape))
+    y0_all = _check_point_starts(y0, shape, mode)
     if lanes is None:
         lanes = default_lanes(min(n_points, int(chunk_size)), ndev, platform)
     from .. import __version__
 
     config_meta = dict(engine=kind, lanes=int(lanes) if kind == "refill" else None, t1=t1, t_transient=t_transient,
+                       start="y0" if y0_all is not None else p.start,
+                       y0_sha=None if y0_all is None else fingerprint(y0_all.tolist()),
                        save_dt=save_dt, stick_tol=stick_tol, n_peaks=n_peaks, **settings.to_dict())
     order_idx = None
     if mode == "reset" and order == "pilot" and n_points > chunk_size:
-        order_idx = _pilot_order(p, grid, cfg, settings, np.arange(n_points), devices)
+        order_idx = _pilot_order(p, grid, cfg, settings, np.arange(n_points), devices, y0_all)
     plan = plan_chunks(grid, mode, axis, reverse, int(chunk_size), order_idx)
     meta = dict(params=p.to_dict(), grid={k: v.tolist() for k, v in grid.items()}, config=config_meta, mode=mode,
                 axis=axis, reverse=bool(reverse), order=order, version=__version__)
@@ -321,10 +367,10 @@ def sweep(
             if flat is None:
                 if max_chunks is not None and new_chunks >= max_chunks:
                     break
-                y0 = None
+                y0c = None if y0_all is None else y0_all[chunk["idx"]]
                 if mode == "continue" and chunk["prev"] is not None:
-                    y0 = buffers["y_final"][np.asarray(chunk["prev"])]
-                flat, executed = _run_chunk(p, grid, cfg, settings, fn_kind, chunk, y0, devices, int(lanes))
+                    y0c = buffers["y_final"][np.asarray(chunk["prev"])]
+                flat, executed = _run_chunk(p, grid, cfg, settings, fn_kind, chunk, y0c, devices, int(lanes))
                 flat = {k: np.asarray(v) for k, v in flat.items()}
                 if executed is not None:
                     flat["__lane_steps_executed__"] = np.asarray(executed)

@@ -15,8 +15,13 @@ import numpy as np
 from ..model.params import PARAMETER_INFO, DrillString
 from .store import json_default
 
-__all__ = ["check_grid", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "default_chunk_size",
+__all__ = ["INDEX_AXES", "check_grid", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "default_chunk_size",
            "pad_lanes"]
+
+
+# Grid axes that index points without setting a DrillString field (several starts per
+# operating point: `basin_stability`).
+INDEX_AXES = ("sample",)
 
 
 def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
@@ -26,6 +31,12 @@ def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
         raise ValueError(f"`grid` must be a non-empty dict field -> 1-D values, got {grid!r}.")
     out = {}
     for name, vals in grid.items():
+        if name in INDEX_AXES:
+            v = np.asarray(vals, dtype=np.float64)
+            if v.ndim != 1 or v.size == 0 or np.any(v != np.round(v)) or np.any(v < 0):
+                raise ValueError(f"`grid[{name!r}]` (an index axis) must be non-negative integers, got {vals!r}.")
+            out[name] = v
+            continue
         if name not in PARAMETER_INFO:
             raise ValueError(f"`grid` key {name!r} is not a DrillString field; known: {sorted(PARAMETER_INFO)}.")
         v = np.asarray(vals, dtype=np.float64)
@@ -49,7 +60,8 @@ def batched_params(p: DrillString, grid: dict[str, np.ndarray], idx: np.ndarray)
     sub = np.unravel_index(idx, shape)
     fields = {n: np.full(len(idx), float(np.asarray(getattr(p, n)))) for n in PARAMETER_INFO}
     for k, (n, v) in enumerate(grid.items()):
-        fields[n] = v[sub[k]]
+        if n in PARAMETER_INFO:  # index axes ("sample") label points, they set no field
+            fields[n] = v[sub[k]]
     # Built without re-validating each lane (values were checked in `check_grid`):
     # equinox's tree_unflatten bypasses __init__.
     leaves = [jnp.asarray(fields[n]) for n in PARAMETER_INFO]

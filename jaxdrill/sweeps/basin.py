@@ -1,0 +1,268 @@
+"""Basin stability and whirl thresholds (docs/model.md section 5b): the model is
+multistable, so a driller's question is not only "what does this operating point do" but
+"how likely is it to end in bit-bounce or whirl after a disturbance, and how large a
+disturbance does it take".
+
+- `basin_stability`: every grid point started `n` times from kicked copies of a start
+  state (`Perturbation`), all as one `sweep` over the grid plus an index axis `"sample"`
+  (chunked, resumable with `out=`, sharded like any sweep); per point the probability of
+  each regime with a Wilson score interval.
+- `whirl_threshold`: per grid point, the smallest radial lateral velocity kick of the
+  start that ends in whirl, by a bisection vectorised over the grid (one sweep per
+  halving), beside the linear estimate ω_n (c_w − e_o).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..model.params import DrillString
+from ..model.perturbation import Perturbation, perturb_states
+from ..model.vector_field import DrillStringField, check_start, initial_state
+from ..model.coefficients import derive
+from ..model.inputs import ConstantInput
+from ..solve.settings import EXACT
+from .plan import batched_params, check_grid
+from .result import SweepResult
+from .driver import sweep
+
+__all__ = ["BasinResult", "basin_stability", "WhirlThreshold", "whirl_threshold", "grid_starts", "wilson_interval"]
+
+# The regimes whose probabilities are reported: the four flags and "normal" (none of them).
+BASIN_REGIMES = ("bit_bounce", "stick_slip", "whirl", "backward_whirl", "normal")
+
+
+def wilson_interval(k, n, level: float = 0.95):
+    """Wilson score interval (lo, hi) of a binomial proportion k/n (arrays broadcast);
+    NaN where n = 0."""
+    z = _normal_quantile(0.5 + level / 2)
+    k, n = np.asarray(k, float), np.asarray(n, float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ph = k / n
+        den = 1 + z**2 / n
+        mid = (ph + z**2 / (2 * n)) / den
+        half = z * np.sqrt(ph * (1 - ph) / n + z**2 / (4 * n**2)) / den
+    return np.clip(mid - half, 0.0, 1.0), np.clip(mid + half, 0.0, 1.0)
+
+
+def _normal_quantile(q: float) -> float:
+    # Bisection on erf: exact to double precision, no SciPy needed for one number.
+    lo, hi = -10.0, 10.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if 0.5 * (1 + math.erf(mid / math.sqrt(2))) < q:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def grid_starts(p: DrillString, grid: dict, start: str | None = None) -> np.ndarray:
+    """The named start (default `p.start`) of every grid point, shape grid shape + (9,)."""
+    grid = check_grid(p, grid)
+    start = check_start(p.start if start is None else start)
+    shape = tuple(len(v) for v in grid.values())
+    pb = batched_params(p, grid, np.arange(int(np.prod(shape))))
+    y0 = jax.jit(jax.vmap(lambda q: initial_state(q, None, None, start)))(pb)
+    return np.asarray(y0).reshape(shape + (9,))
+
+
+@dataclasses.dataclass
+class BasinResult:
+    """Regime probabilities of a basin-stability run. `sweep` is the raw `SweepResult`
+    over the grid plus a last axis `"sample"`; everything else is computed from it."""
+
+    sweep: SweepResult
+
+    @property
+    def dims(self) -> tuple:
+        return self.sweep.dims[:-1]
+
+    @property
+    def coords(self) -> dict:
+        return {d: v for d, v in self.sweep.coords.items() if d != "sample"}
+
+    @property
+    def config(self) -> dict:
+        return self.sweep.meta["basin"]
+
+    def counts(self) -> tuple[dict, np.ndarray]:
+        """({regime: number of samples ending in it}, number of successful samples)."""
+        ok = ~self.sweep.failed & self.sweep.computed
+        f = self.sweep.flags
+        none = ~(f["bit_bounce"] | f["stick_slip"] | f["whirl"])
+        flags = {**{k: f[k] for k in BASIN_REGIMES[:-1]}, "normal": none}
+        return {k: np.sum(v & ok, axis=-1) for k, v in flags.items()}, np.sum(ok, axis=-1)
+
+    def probability(self, regime: str) -> np.ndarray:
+        """Fraction of the successful samples of each grid point that end in `regime`
+        (one of `BASIN_REGIMES`; NaN where none succeeded)."""
+        if regime not in BASIN_REGIMES:
+            raise ValueError(f"`regime` must be one of {BASIN_REGIMES}, got {regime!r}.")
+        k, n = self.counts()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(n > 0, k[regime] / np.maximum(n, 1), np.nan)
+
+    def interval(self, regime: str, level: float = 0.95):
+        """Wilson score interval (lo, hi) of `probability(regime)` at confidence `level`."""
+        self.probability(regime)  # validates the name
+        k, n = self.counts()
+        return wilson_interval(k[regime], n, level)
+
+    def summary(self) -> str:
+        c = self.config
+        lines = [f"basin stability: {int(np.prod([len(v) for v in self.coords.values()]))} points x n = {c['n']} "
+                 f"kicked copies of the {c['start']} start (seed {c['seed']}); perturbation {c['perturbation']}"]
+        for r in BASIN_REGIMES:
+            pr = self.probability(r)
+            lines.append(f"  P({r}): min {np.nanmin(pr):.2f}, mean {np.nanmean(pr):.2f}, max {np.nanmax(pr):.2f}")
+        return "\n".join(lines)
+
+    def save(self, path):
+        """Write the raw sweep (with the basin configuration in its metadata)."""
+        return self.sweep.save(path)
+
+    @classmethod
+    def load(cls, path) -> BasinResult:
+        res = SweepResult.load(path)
+        if "basin" not in res.meta or res.dims[-1:] != ("sample",):
+            raise ValueError(f"{path} is a sweep file but not a basin-stability result.")
+        return cls(res)
+
+    def plot(self, regime: str = "whirl", ax=None):
+        from ..plots.basin import plot_probability_map
+
+        return plot_probability_map(self, regime, ax=ax)
+
+
+def basin_stability(
+    p: DrillString,
+    grid: dict,
+    *,
+    n: int = 32,
+    perturbation: Perturbation = Perturbation(),
+    seed: int = 0,
+    start: str | None = None,
+    t1: float = 200.0,
+    t_transient: float | None = None,
+    **sweep_kw,
+) -> BasinResult:
+    """Probability of each regime at every point of `grid` when its start state (named
+    `start`, default `p.start`) is disturbed by random kicks (`perturbation`).
+
+    Every point is run `n` times, from `perturb_states(y0, perturbation, n, seed, i)` (i:
+    the point's flat index in C order), as one `sweep` over `grid` plus an index axis
+    `"sample"`; `**sweep_kw` go to `sweep` (`out=` to resume, `progress`, `devices`,
+    `settings`, ...). `t_transient` defaults to t1/2. Returns a `BasinResult`
+    (`probability`, `interval`, `save`/`load`, `plot`).
+    """
+    n = int(n)
+    if n < 1:
+        raise ValueError(f"`n` must be a positive integer, got {n}.")
+    if not isinstance(perturbation, Perturbation):
+        raise TypeError(f"`perturbation` must be a jaxdrill Perturbation, got {type(perturbation).__name__}.")
+    if "sample" in grid:
+        raise ValueError("`grid` must not have a 'sample' axis: basin_stability adds it.")
+    y0 = grid_starts(p, grid, start)
+    shape = y0.shape[:-1]
+    flat = y0.reshape(-1, 9)
+    kicked = np.stack([perturb_states(flat[i], perturbation, n, seed, i) for i in range(flat.shape[0])])
+    full = dict(grid, sample=np.arange(n))
+    t_tr = 0.5 * float(t1) if t_transient is None else t_transient
+    res = sweep(p, full, t1=t1, t_transient=t_tr, y0=kicked.reshape(shape + (n, 9)), **sweep_kw)
+    res.meta["basin"] = dict(n=n, seed=int(seed), start=check_start(p.start if start is None else start),
+                             perturbation=perturbation.to_dict())
+    return BasinResult(res)
+
+
+@dataclasses.dataclass
+class WhirlThreshold:
+    """Per grid point, the bracket [lo, hi] (m/s) of the smallest radial lateral velocity
+    kick that ends in whirl (hi = NaN: no whirl up to `v_max`; lo = hi = 0: whirls unkicked),
+    and `linear` = ω_n (c_w − e_o), the estimate of an undamped linear lateral mode of
+    natural frequency ω_n = sqrt(k_r/m_l) (k_r at the start's bit load)."""
+
+    coords: dict
+    lo: np.ndarray
+    hi: np.ndarray
+    linear: np.ndarray
+    start: str
+    v_max: float
+
+    @property
+    def estimate(self) -> np.ndarray:
+        return 0.5 * (self.lo + self.hi)
+
+    def plot(self, ax=None):
+        from ..plots.basin import plot_threshold_map
+
+        return plot_threshold_map(self, ax=ax)
+
+
+def _linear_threshold(p, grid, y0):
+    shape = y0.shape[:-1]
+    pb = batched_params(p, grid, np.arange(int(np.prod(shape))))
+
+    def one(q, y):
+        field = DrillStringField(p=q, coeffs=derive(q), inputs=ConstantInput.from_params(q), delta=EXACT.delta)
+        f = field.forces(jnp.asarray(0.0), y)
+        c = field.coeffs
+        return jnp.sqrt(jnp.maximum(f.k_r, 0.0) / c.m_l) * (c.c_w - q.e_o)
+
+    return np.asarray(jax.jit(jax.vmap(one))(pb, jnp.asarray(y0.reshape(-1, 9)))).reshape(shape)
+
+
+def whirl_threshold(
+    p: DrillString,
+    grid: dict,
+    *,
+    v_max: float = 0.1,
+    iterations: int = 8,
+    start: str | None = None,
+    t1: float = 100.0,
+    t_transient: float | None = None,
+    **sweep_kw,
+) -> WhirlThreshold:
+    """The smallest radial velocity kick (m/s; outward, along the collars' offset from the
+    well axis) added to the start (default `p.start`) that makes the run whirl, at every
+    point of `grid`, bracketed by `iterations` bisection sweeps in [0, `v_max`] (after one
+    sweep at 0 and one at `v_max`). A point counts as whirling when `Regime.whirl` holds in
+    the window t >= t_transient (default t1/2). Returns a `WhirlThreshold`."""
+    if not (v_max > 0 and np.isfinite(v_max)):
+        raise ValueError(f"`v_max` must be a speed > 0 m/s, got {v_max!r}.")
+    if int(iterations) < 1:
+        raise ValueError(f"`iterations` must be >= 1, got {iterations!r}.")
+    start = check_start(p.start if start is None else start)
+    grid_c = check_grid(p, grid)
+    y0 = grid_starts(p, grid_c, start)
+    r = np.hypot(y0[..., 0], y0[..., 1])
+    ux = np.where(r > 0, y0[..., 0] / np.where(r > 0, r, 1.0), 1.0)
+    uy = np.where(r > 0, y0[..., 1] / np.where(r > 0, r, 1.0), 0.0)
+    t_tr = 0.5 * float(t1) if t_transient is None else t_transient
+    sweep_kw.setdefault("progress", False)
+
+    def whirls(v):
+        y = y0.copy()
+        y[..., 2] += v * ux
+        y[..., 3] += v * uy
+        res = sweep(p, grid_c, t1=t1, t_transient=t_tr, y0=y, **sweep_kw)
+        return res.flags["whirl"] & ~res.failed
+
+    shape = y0.shape[:-1]
+    at0, atmax = whirls(np.zeros(shape)), whirls(np.full(shape, float(v_max)))
+    lo, hi = np.zeros(shape), np.full(shape, float(v_max))
+    active = ~at0 & atmax
+    for _ in range(int(iterations)):
+        mid = 0.5 * (lo + hi)
+        w = whirls(np.where(active, mid, 0.0))
+        hi = np.where(active & w, mid, hi)
+        lo = np.where(active & ~w, mid, lo)
+    hi = np.where(at0, 0.0, np.where(atmax, hi, np.nan))
+    lo = np.where(at0, 0.0, np.where(atmax, lo, float(v_max)))
+    return WhirlThreshold(coords={k: np.asarray(v) for k, v in grid_c.items()}, lo=lo, hi=hi,
+                          linear=_linear_threshold(p, grid_c, y0), start=start, v_max=float(v_max))
