@@ -65,7 +65,9 @@ def case_params(name):
     jaxdrill run and the reference start from the same numbers (jaxdrill's default state
     is checked against it separately)."""
     preset, over, lateral = CASES[name]
-    p = jd.presets[preset].replace(**PIN, **over)
+    # The cases start from the steady state of docs/model.md section 5 (given as y0; the
+    # DrillString says so too, so that cases stack under vmap whatever their preset's start).
+    p = jd.presets[preset].replace(**PIN, **over, start="steady")
     q = rm.preset(preset, **PIN, **over)
     y0 = rm.initial_state(q)
     if lateral is not None:

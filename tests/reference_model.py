@@ -318,14 +318,17 @@ def initial_state(p, start="steady"):
     A = min(max(A, -10.0 * s_o), 10.0 * s_o)
     z0 = z_s + A * math.sin(n_b * phi0)
     zd0 = A * n_b * omega * math.cos(n_b * phi0)
-    if start == "wall":  # polar form of the contract: r = c_w, θ = φ0 + π, θ' = -Ω
+    if start == "steady":
+        x0 = -e_o * math.cos(phi0)
+        y0 = -e_o * math.sin(phi0)
+        xd0 = -omega * y0
+        yd0 = omega * x0
+    elif start == "wall":  # polar form of the contract: r = c_w, θ = φ0 + π, θ' = -Ω
         r, th, thd = (float(p["d_well"]) - float(p["d_co_out"])) / 2.0, phi0 + math.pi, -omega
-    elif start == "steady":
-        r, th, thd = e_o, phi0 + math.pi, omega
+        x0, y0 = r * math.cos(th), r * math.sin(th)
+        xd0, yd0 = -r * thd * math.sin(th), r * thd * math.cos(th)
     else:
         raise ValueError(f"unknown start {start!r}")
-    x0, y0 = r * math.cos(th), r * math.sin(th)
-    xd0, yd0 = -r * thd * math.sin(th), r * thd * math.cos(th)
     return np.array([x0, y0, xd0, yd0, z0, zd0, phi0, omega, 0.0])
 
 

@@ -13,7 +13,7 @@ from jaxdrill.analysis import FLAG_NAMES, Regime
 from jaxdrill.solve import EXACT, SMOOTH, RESULTS
 from jaxdrill.solve.integrate import TRACE_COUNT
 
-P = jd.presets["bounce_whirl"]
+P = jd.presets["bounce_whirl"].replace(start="steady")  # bouncing points, on-centre start
 # No contact switching within the run (rpm 60-80 at 50-60 kN: the bit stays on the rock),
 # so two integrators agree to their tolerance and flags must agree exactly.
 GRID = {"rpm": np.array([60.0, 80.0]), "wob": np.array([50e3, 60e3])}

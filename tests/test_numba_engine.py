@@ -150,7 +150,7 @@ def test_numba_matches_jd_sweep():
     diffrax's Tsit5 step sequence); bouncing points have metrics to 1e-6, but their final
     states carry ~1e-7 relative errors after the impacts (up to ~2.5x the pointwise rule for
     ż), so those are compared at rtol 1e-12, where the rule holds."""
-    base = jd.presets["bounce_whirl"]
+    base = jd.presets["bounce_whirl"].replace(start="steady")  # numba starts from the steady state
     grid = {"rpm": np.array([40.0, 60.0, 80.0]), "wob": np.array([44.763e3, 50e3])}
     res = jd.sweep(base, grid, t1=T1, t_transient=TT, rtol=RTOL, atol=ATOL, progress=False)
     got = ne.sweep_numba(ne.points_from_grid(rm.preset("bounce_whirl"), grid), T1, TT, rtol=RTOL, atol=ATOL)

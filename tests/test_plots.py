@@ -21,7 +21,7 @@ UNIT = re.compile(r"\((mm|mm/s|rad/s|rad|rad, mod 2π|s|kN|kN m)\)")
 @pytest.fixture(scope="module")
 def run():
     # The run test_cli.py also makes directly: one compilation serves both files.
-    p = jd.presets["bounce_whirl"].replace(wob=50e3)
+    p = jd.presets["bounce_whirl"].replace(wob=50e3, start="steady")
     tr = jd.simulate(p, t1=10.0)
     return tr, p
 

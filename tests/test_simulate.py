@@ -38,7 +38,8 @@ COMPARED = {"r": "r", "z": "z", "phi_dot": "phid", "theta_dot": "theta_dot"}
 def test_default_initial_state_matches_reference(name, stiffness):
     p = jd.presets[name].replace(lateral_stiffness=stiffness)
     q = rm.preset(name, lateral_stiffness=stiffness)
-    np.testing.assert_allclose(np.asarray(jd.initial_state(p)), rm.initial_state(q), rtol=1e-13, atol=1e-16)
+    # the preset's own start (bounce_whirl: "wall", bounce_stickslip: "rest")
+    np.testing.assert_allclose(np.asarray(jd.initial_state(p)), rm.initial_state(q, p.start), rtol=1e-13, atol=1e-16)
 
 
 def _probe_states(q):
@@ -236,7 +237,7 @@ def test_traces_once_for_new_parameter_values():
     assert TRACE_COUNT["solve"] == n0 + 1
     b = jd.simulate(jd.presets["normal"].replace(wob=50e3, l_dp=2500.0, rpm=35.0), **kw)
     # Different values of t1 and ts (same shapes) do not retrace either.
-    c = jd.simulate(jd.presets["bounce_whirl"], **dict(kw, t1=0.4, ts=np.linspace(0, 0.4, 7)))
+    c = jd.simulate(jd.presets["bounce_whirl"].replace(start="steady"), **dict(kw, t1=0.4, ts=np.linspace(0, 0.4, 7)))
     assert TRACE_COUNT["solve"] == n0 + 1
     assert a.success and b.success and c.success
     assert not np.allclose(np.asarray(a.z), np.asarray(b.z))  # the new values were used

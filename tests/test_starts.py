@@ -76,7 +76,7 @@ def test_wall_start_whirls_backward_where_steady_does_not():
     # wall rolling backward with slip (θ̇/Ω ≈ −1.3), the steady start never touches it.
     p = jd.presets["bounce_whirl"]
     wall = jd.classify(jd.simulate(p, t1=60.0, start="wall"), p, 30.0)
-    steady = jd.classify(jd.simulate(p, t1=60.0), p, 30.0)
+    steady = jd.classify(jd.simulate(p, t1=60.0, start="steady"), p, 30.0)
     assert bool(wall.whirl) and bool(wall.backward_whirl)
     assert float(wall.metrics["wall_contact_fraction"]) > 0.9
     assert -1.5 < float(wall.metrics["whirl_ratio"]) < -1.1

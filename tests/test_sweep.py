@@ -53,7 +53,7 @@ from jaxdrill.sweeps import SweepInterrupted
 import jaxdrill.sweeps.driver as sweep_mod
 from jaxdrill.analysis import FLAG_NAMES, METRIC_INFO
 
-P = jd.presets["bounce_whirl"]
+P = jd.presets["bounce_whirl"].replace(start="steady")  # bouncing, on-centre: non-chaotic over short runs
 T1, TT, SAVE_DT = 8.0, 4.0, 0.01
 # The sweep's save grid: linspace(t_transient, t1, round((t1 - t_transient)/save_dt) + 1).
 TS = np.linspace(TT, T1, int(round((T1 - TT) / SAVE_DT)) + 1)
@@ -311,7 +311,7 @@ _SHARD_SCRIPT = textwrap.dedent(
 
     assert jax.local_device_count() == 4, jax.devices()
     out = pathlib.Path(sys.argv[1])
-    P = jd.presets["bounce_whirl"]
+    P = jd.presets["bounce_whirl"].replace(start="steady")
     kw = dict(t1={T1}, t_transient={TT}, progress=False)
     # Grids without contact switching (see the test module's docstring): 2 lanes per
     # device and 8 lanes on one device then agree to ~1e-12.

@@ -148,7 +148,10 @@ def test_regime_map_axes_and_units():
 def test_regime_map_real(real_map, tmp_path):
     fig = plots.regime_map(real_map)
     codes = real_map.regime_code()
-    assert _legend_names(fig.axes[0].get_legend()) == [REGIME_NAMES[c] for c in sorted(np.unique(codes))]
+    want = [REGIME_NAMES[c] for c in sorted(np.unique(codes))]
+    if real_map.flags["backward_whirl"].any():  # the preset starts on the wall: marked cells
+        want.append("backward whirl")
+    assert _legend_names(fig.axes[0].get_legend()) == want
     fig.savefig(tmp_path / "map.png", dpi=80)
     assert (tmp_path / "map.png").stat().st_size > 5_000
 

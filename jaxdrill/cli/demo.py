@@ -17,7 +17,7 @@ from .common import (
 
 DEMO_PRESETS = ("normal", "bounce_stickslip", "bounce_whirl")
 
-_TABLE_COLUMNS = ("preset", "rpm", "wob (kN)", "l_dp (m)", "flags", "off-rock %", "stuck %",
+_TABLE_COLUMNS = ("preset", "start", "rpm", "wob (kN)", "l_dp (m)", "flags", "off-rock %", "stuck %",
                   "max r (mm)", "ROP (m/h)", "MSE (MPa)")
 
 
@@ -40,7 +40,7 @@ def _flag_names(regime) -> str:
 def _demo_row(name, p, regime) -> tuple[list[str], dict]:
     m = {k: float(v) for k, v in regime.to_dict()["metrics"].items()}
     row = [
-        name, f"{float(p.rpm):g}", f"{float(p.wob) / 1e3:.2f}", f"{float(p.l_dp):g}", _flag_names(regime),
+        name, p.start, f"{float(p.rpm):g}", f"{float(p.wob) / 1e3:.2f}", f"{float(p.l_dp):g}", _flag_names(regime),
         fmt(100 * m["off_rock_fraction"], ".1f"), fmt(100 * m["stuck_fraction"], ".1f"),
         fmt(1e3 * m["max_r"], ".2f"), fmt(3600 * m["mean_rop"], ".2f"), fmt(m["mse"] / 1e6, ".1f"),
     ]
@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         ok &= traj.success
         rows.append(row)
         records.append({
-            "preset": name, "parameters": p.to_dict(), "flags": flags(regime), "metrics": metrics,
+            "preset": name, "start": p.start, "parameters": p.to_dict(), "flags": flags(regime), "metrics": metrics,
             "result": int(traj.result), "message": traj.message,
             "files": [f.name for f in files], "wall_time_s": time.perf_counter() - t0,
         })
@@ -77,9 +77,11 @@ def run(args: argparse.Namespace) -> int:
     md = [
         "# jaxdrill demo: the paper's three typical responses",
         "",
-        f"Each preset simulated for t1 = {t1:g} s from the default initial state (docs/model.md section 5), "
+        f"Each preset simulated for t1 = {t1:g} s from its own start state (column start; docs/model.md "
+        f"section 5: steady drilling, collars on the wall whirling backward, or the string at rest), "
         f"exact contact, Tsit5 at rtol 1e-8; critical vibrations classified over t >= {t_tr:g} s. "
-        "Flags and percentages are outcomes of the model, not promises of the presets.",
+        "The model is multistable: from another start the same operating point can drill normally, "
+        "bounce or whirl (`jaxdrill simulate --preset NAME --start steady|wall|rest`).",
         "",
         table,
         "",

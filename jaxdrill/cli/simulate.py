@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
 
     settings = solve_settings(args)
     start_state = args.start or p.start
+    p = p.replace(start=start_state)  # records and figure titles name the start that ran
     start = time.perf_counter()
     traj = jd.simulate(p, t1=args.t1, schedule=schedule, settings=settings, start=start_state)
     regime = jd.classify(traj, p, t_tr)

@@ -75,10 +75,11 @@ def wall_visible(r_max, c_w) -> bool:
 
 
 def run_title(p: DrillString) -> str:
-    """The default title of a run's figure: its operating point (l_dp in m, rpm, W_ob in kN)."""
+    """The default title of a run's figure: its operating point (l_dp in m, rpm, W_ob in kN)
+    and its start state (docs/model.md section 5: the model is multistable)."""
     return (
         f"l_dp = {scalar(p.l_dp):g} m, {scalar(p.rpm):g} rpm, "
-        f"W_ob = {scalar(p.wob) / 1e3:.2f} kN"
+        f"W_ob = {scalar(p.wob) / 1e3:.2f} kN, {p.start} start"
     )
 
 
