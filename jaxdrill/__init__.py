@@ -5,7 +5,8 @@
 import jaxdrill as jd
 p = jd.presets["bounce_whirl"]
 tr = jd.simulate(p, t1=200.0)
-reg = jd.classify(tr, p, t_transient=100.0)
+reg = jd.classify(tr, p)          # window t >= min(100 s, t1/2)
+jd.PARAMETER_INFO["wob"].unit     # 'N': every field's unit, default, valid range
 ```
 
 The package reads as the data flows (docs/model.md is the model's reference):
@@ -27,6 +28,7 @@ from .analysis.regime import Regime as Regime
 from .analysis.regime import classify as classify
 from .analysis.sensitivity import sensitivities as sensitivities
 from .model.coefficients import derive as derive
+from .model.params import PARAMETER_INFO as PARAMETER_INFO
 from .model.params import DrillString as DrillString
 from .model.presets import presets as presets
 from .model.schedule import Schedule as Schedule

@@ -108,15 +108,20 @@ def test_sweep_continue_text_summary(tmp_path):
     assert "points computed in" in out and "lane efficiency" in out
     assert f"wrote {tmp_path / 'bif.png'}" in out
     assert _is_png(tmp_path / "bif.png")
-    assert proc.stderr == ""  # not a terminal: no progress bar
+    # Not a terminal: the header, then plain progress lines over points (no bar redraws).
+    lines = proc.stderr.splitlines()
+    assert lines[0].startswith("jaxdrill sweep: rpm[2] = 2 points, continue mode"), proc.stderr
+    assert "0/2" in lines[1] and "2/2" in lines[-1] and "\r" not in proc.stderr
 
 
 BAD_SWEEP = [
     (["--grid", "rpm=10:80"], "START:STOP:N"),
     (["--grid", "rpm=10:80:x"], "integer"),
     (["--grid", "rpm=10:80:0"], ">= 1"),
-    (["--grid", "rpm=fast:80:3"], "numbers"),
-    (["--grid", "rpm=10,x"], "numbers"),
+    (["--grid", "rpm=fast:80:3"], "rpm='fast': needs a finite number"),
+    (["--grid", "rpm=10,x"], "rpm='x': needs a finite number"),
+    (["--grid", "rpm=10kN,20"], "'kN' is a unit of force"),
+    (["--grid", "wob=10kN:100ft:3"], "wob='100ft'"),
     (["--grid", "rpm"], "FIELD=START:STOP:N"),
     (["--grid", "rpmm=1,2"], "did you mean 'rpm'"),
     (["--grid", "lateral_stiffness=1,2"], "numeric"),

@@ -10,6 +10,7 @@ from .regime import STICK_TOL as STICK_TOL
 from .regime import Regime as Regime
 from .regime import classify as classify
 from .regime import classify_window as classify_window
+from .regime import default_t_transient as default_t_transient
 from .regime import point_record as point_record
 from .measures import ObjectiveWeights as ObjectiveWeights
 from .measures import smooth_terms as smooth_terms

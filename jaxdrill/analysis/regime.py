@@ -26,7 +26,7 @@ from ..model.params import DrillString
 from ..solve.results import RESULT_MESSAGES, RESULTS, Trajectory
 from ..solve.integrate import trajectory
 
-__all__ = ["classify", "classify_window", "point_record", "Regime", "FLAG_NAMES", "METRIC_INFO",
+__all__ = ["default_t_transient", "classify", "classify_window", "point_record", "Regime", "FLAG_NAMES", "METRIC_INFO",
            "PEAK_VARIABLES", "SEVERITY_CONVENTION", "STICK_TOL", "DEFAULT_N_PEAKS"]
 
 SUCCESS = RESULTS.SUCCESS
@@ -36,6 +36,20 @@ STICK_TOL = 0.05  # φ̇ ≤ STICK_TOL·Ω counts as stuck (docs/model.md sectio
 PEAK_VARIABLES = ("z", "z_dot", "phi_dot", "r", "r_dot")
 SEVERITY_CONVENTION = "(max φ̇ − min φ̇) / (2 · mean φ̇)"
 DEFAULT_N_PEAKS = 64
+
+MAX_DEFAULT_TRANSIENT = 100.0  # s: the axial mode decays in ~80 s (docs/model.md section 6)
+
+
+def default_t_transient(t1, t_transient=None):
+    """The start of the classification window in s: `t_transient` if given, else the one
+    default rule of the package, min(100 s, t1/2) (`classify`, `sweep` and the command line
+    all use it). Works on traced `t1` too."""
+    if t_transient is not None:
+        return t_transient
+    if isinstance(t1, jax.core.Tracer):
+        return jnp.minimum(MAX_DEFAULT_TRANSIENT, 0.5 * t1)
+    return min(MAX_DEFAULT_TRANSIENT, 0.5 * float(t1))
+
 
 # name -> (unit, description); the order is the order of `Regime.metrics`.
 METRIC_INFO = {
@@ -251,12 +265,14 @@ def point_record(field, ts, ys, code, num_steps, t_transient, stick_tol=STICK_TO
 def classify(
     traj: Trajectory,
     p: DrillString,
-    t_transient: float = 100.0,
+    t_transient: float | None = None,
     *,
     stick_tol: float = STICK_TOL,
     n_peaks: int = DEFAULT_N_PEAKS,
 ) -> Regime:
-    """Classify the critical vibrations of `traj` over the window t ≥ `t_transient` (s).
+    """Classify the critical vibrations of `traj` over the window t ≥ `t_transient` (s);
+    `t_transient=None` (default) is min(100 s, t1/2) with t1 the trajectory's last save
+    time (`default_t_transient`).
 
     - Bit-bounce: the bit leaves the rock (p_b = z − s_o sin(n_b φ) ≤ 0) in the window;
       also the paper's own flag min z < −s_o.
@@ -269,6 +285,9 @@ def classify(
 
     Works on a batch of trajectories too when called under `jax.vmap`.
     """
+    if t_transient is None:
+        t_transient = default_t_transient(traj.t[..., -1] if isinstance(traj.t, jax.core.Tracer)
+                                          else float(np.max(np.asarray(traj.t)[..., -1])))
     if not isinstance(traj.t, jax.core.Tracer) and not isinstance(t_transient, jax.core.Tracer):
         t_np = np.asarray(traj.t)
         tt = float(t_transient)

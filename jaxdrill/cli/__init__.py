@@ -19,7 +19,7 @@ adds its options to an `argparse` parser and a function `run(args) -> int`, regi
 with `register(...)`. The helpers in `jaxdrill.cli.common` (`add_parameter_options`,
 `parameters_from_args`, `add_solver_options`, `solve_settings`, `CLIError`, ...) are
 meant to be shared by them; each of the built-in subcommands is one module of this
-package (`simulate`, `demo`, `sweep`, `plot_sweep`, `optimise`).
+package (`simulate`, `demo`, `sweep`, `plot_sweep`, `optimise`, `info`: params and presets).
 
 Exit codes: 0 success; 1 a run failed (solver result code not 0); 2 bad arguments (one
 line `jaxdrill: error: ...` on stderr, no traceback).
@@ -46,7 +46,7 @@ from .common import register as register
 from .common import solve_settings as solve_settings
 
 # Importing a subcommand module registers it; this order is the order of `jaxdrill --help`.
-from . import simulate, demo, sweep, plot_sweep, optimise  # noqa: F401
+from . import simulate, demo, sweep, plot_sweep, optimise, info  # noqa: F401
 
 __all__ = [
     "main", "Subcommand", "SUBCOMMANDS", "register", "CLIError",

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Callable
@@ -19,17 +20,19 @@ from matplotlib.figure import Figure
 import jaxdrill as jd
 
 from .. import plots
+from ..analysis.regime import default_t_transient
 from ..model import PARAMETER_INFO
+from ..model.units import parse_quantity
 from ..plots.style import run_title, sweep_title
 from ..solve.settings import DEFAULT_MAX_STEPS, EXACT, SOLVERS, SolveSettings
 
 __all__ = [
     "PROG", "DEFAULT_T1", "QUICK_T1", "DPI",
     "CLIError", "Parser", "Subcommand", "SUBCOMMANDS", "register",
-    "add_parameter_options", "parameters_from_args", "field_assignment", "record_head", "add_solver_options", "solve_settings", "settings_text",
+    "add_parameter_options", "parameters_from_args", "field_assignment", "quantity", "record_head", "add_solver_options", "solve_settings", "settings_text",
     "checked_number", "positive_float", "nonneg_float", "positive_int", "transient",
-    "jsonable", "flags", "fmt", "markdown_table", "stage_table", "preset_text", "run_title", "sweep_title",
-    "figure_title", "check_figure_path", "ensure_parent", "save_figure", "write_figures", "sweep_figures",
+    "jsonable", "flags", "fmt", "markdown_table", "number_list", "time_span", "stage_table", "preset_text", "run_title", "sweep_title",
+    "figure_title", "check_figure_path", "add_mkdir_option", "output_path", "ensure_parent", "save_figure", "write_figures", "sweep_figures",
 ]
 
 PROG = "jaxdrill"
@@ -100,8 +103,9 @@ def positive_int(name):
 
 
 def transient(t1: float, t_transient: float | None) -> float:
-    """The classification window's start: `--t-transient`, default min(100, t1/2)."""
-    tt = min(100.0, t1 / 2) if t_transient is None else t_transient
+    """The classification window's start: `--t-transient`, default min(100, t1/2)
+    (`jaxdrill.analysis.default_t_transient`, the package's one rule)."""
+    tt = default_t_transient(t1, t_transient)
     if tt >= t1:
         raise CLIError(f"--t-transient ({tt:g} s) must be shorter than --t1 ({t1:g} s)")
     return tt
@@ -118,8 +122,9 @@ def add_parameter_options(parser: argparse.ArgumentParser, *, default_preset: st
     )
     parser.add_argument(
         "--set", dest="set", action="append", default=[], metavar="FIELD=VALUE",
-        help="change one DrillString field, SI units, rpm in rev/min (repeatable), "
-        "e.g. --set rpm=45 --set wob=66.72e3",
+        help="change one DrillString field (repeatable, each field once), SI units and rpm in rev/min, "
+        "or with a unit suffix: --set rpm=45 --set wob=66.72kN (or 15klbf) --set l_dp=5000ft "
+        "(`jaxdrill params` lists fields, units and suffixes)",
     )
 
 
@@ -143,18 +148,27 @@ def field_assignment(item: str, option: str, known, form: str, what: str) -> tup
 def _parse_set(items: list[str]) -> dict:
     known = sorted(PARAMETER_INFO) + ["lateral_stiffness"]
     changes: dict = {}
+    given: dict = {}
     for item in items:
         name, value = field_assignment(item, "--set", known, "FIELD=VALUE (e.g. --set rpm=45)",
                                        "a DrillString field")
+        if name in given:
+            raise CLIError(f"--set {item}: {name} is already set by --set {given[name]}; give each field once")
+        given[name] = item
         if name == "lateral_stiffness":
             changes[name] = value
             continue
-        try:
-            changes[name] = float(value)
-        except ValueError:
-            unit = PARAMETER_INFO[name][0]
-            raise CLIError(f"--set {item}: {name} needs a number ({unit}), got {value!r}") from None
+        changes[name] = quantity(name, value, f"--set {item}")
     return changes
+
+
+def quantity(name: str, text: str, option: str) -> float:
+    """`text` with an optional unit suffix (`66.72kN`, `5000ft`, `45rpm`) in the model's unit
+    of the field `name` (`jaxdrill.model.units.parse_quantity`); errors name `option`."""
+    try:
+        return parse_quantity(name, text)
+    except ValueError as e:
+        raise CLIError(f"{option}: {str(e).rstrip('.')}") from None
 
 
 def record_head(args: argparse.Namespace, changes: dict, p=None) -> dict:
@@ -251,11 +265,33 @@ def markdown_table(head, rows: list[list[str]]) -> str:
     return "\n".join([line(head), sep] + [line(r) for r in rows])
 
 
+def number_list(values, digits: int) -> str:
+    """`values` as "[a, b, c]" with at most `digits` decimals each (trailing zeros dropped),
+    for text summaries: [35.36, 20, 40.5], not [35.359571449231126, 20.0, 40.5]."""
+    import numpy as np
+
+    return "[" + ", ".join(_short(float(v), digits) for v in np.ravel(np.asarray(values, dtype=float))) + "]"
+
+
+def _short(v: float, digits: int) -> str:
+    if not math.isfinite(v):
+        return "n/a"
+    text = f"{v:.{digits}f}"
+    text = text.rstrip("0").rstrip(".") if "." in text else text
+    return "0" if text in ("-0", "") else text
+
+
+def time_span(a: float, b: float, digits: int = 1) -> str:
+    """A time interval in s as "a-b" with `digits` decimals ("0.0-40.9", "100.0-140.9")."""
+    return f"{a:.{digits}f}-{b:.{digits}f}"
+
+
 def stage_table(stages: list[dict]) -> str:
-    """Per-stage critical vibrations as a Markdown table (`replay_strategy`'s records)."""
+    """Per-stage critical vibrations as a Markdown table (`replay_strategy`'s records);
+    times to 0.1 s."""
     head = ("stage", "t (s)", "window (s)", "rpm", "wob (kN)", "off-rock %", "wall %", "whirl ratio",
             "stuck %", "severity", "ROP (m/h)")
-    rows = [[str(st["stage"]), f"{st['t_start']:g}-{st['t_end']:g}", f"{st['window'][0]:g}-{st['window'][1]:g}",
+    rows = [[str(st["stage"]), time_span(st["t_start"], st["t_end"]), time_span(*st["window"]),
              f"{st['rpm']:.2f}", f"{st['wob'] / 1e3:.2f}", fmt(100 * st["off_rock_fraction"], ".1f"),
              fmt(100 * st["wall_contact_fraction"], ".1f"), fmt(st["whirl_ratio"], "+.3f"),
              fmt(100 * st["stuck_fraction"], ".1f"), fmt(st["stick_slip_severity"], ".3f"),
@@ -286,6 +322,40 @@ def check_figure_path(path: str, option: str) -> Path:
     if ext not in supported:
         raise CLIError(f"{option} {path}: unsupported figure format {ext or '(none)'!r}; use one of {', '.join(sorted(supported))}")
     return out
+
+
+def add_mkdir_option(parser) -> None:
+    """`--mkdir`: create missing output folders (without it, a missing folder is an error)."""
+    parser.add_argument("--mkdir", action="store_true",
+                        help="create the folders of the output files if missing (default: a missing folder is an error)")
+
+
+def output_path(text: str, option: str, mkdir: bool = False, *, suffix: str | None = None,
+                figure: bool = False) -> Path:
+    """The output file of `option`, checked before anything is computed: `suffix` appended
+    if missing, a format matplotlib writes (`figure=True`), not an existing directory, its
+    folder present (created with `mkdir`) and writable. Errors are `CLIError`s naming the
+    option, the path and the cause."""
+    if text.endswith(("/", os.sep)) or Path(text).is_dir():
+        example = Path(text) / ("out" + (suffix or (".png" if figure else "")))
+        raise CLIError(f"{option} {text}: is a directory; name a file in it, e.g. {example}")
+    path = Path(text if suffix is None or text.endswith(suffix) else text + suffix)
+    if figure:
+        check_figure_path(str(path), option)
+    folder = path.parent
+    if not folder.exists():
+        if not mkdir:
+            raise CLIError(f"{option} {path}: folder {folder} does not exist (create it, or pass --mkdir)")
+        ensure_parent(path, option)
+    elif not folder.is_dir():
+        raise CLIError(f"{option} {path}: {folder} is not a folder")
+    probe = folder / f".{path.name}.probe{os.getpid()}"
+    try:
+        probe.touch()
+        probe.unlink()
+    except OSError as e:
+        raise CLIError(f"{option} {path}: cannot write in {folder}: {e.strerror or e}") from None
+    return path
 
 
 def ensure_parent(path: Path, option: str) -> None:

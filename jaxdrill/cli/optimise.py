@@ -7,7 +7,6 @@ import argparse
 import json
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -16,9 +15,9 @@ import jaxdrill as jd
 from .. import plots
 from ..solve.settings import SMOOTH
 from .common import (
-    CLIError, add_parameter_options, add_solver_options, check_figure_path, checked_number, ensure_parent, jsonable,
-    parameters_from_args, positive_float, positive_int, preset_text, register, save_figure, solve_settings,
-    record_head, stage_table,
+    CLIError, add_mkdir_option, add_parameter_options, add_solver_options, checked_number, ensure_parent, jsonable,
+    output_path, parameters_from_args, positive_float, positive_int, preset_text, record_head, register, save_figure,
+    solve_settings, stage_table,
 )
 
 
@@ -68,6 +67,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="write the best schedule (readable by jd.Schedule.load and `simulate --schedule`)")
     out.add_argument("--plot", metavar="SCHEDULE.png", default=None,
                      help="the best schedule replayed on the exact model: schedule on top, responses below")
+    add_mkdir_option(out)
     out.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
     out.add_argument("--quiet", action="store_true", help="no per-step progress lines")
 
@@ -95,10 +95,8 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"--max-changes {args.max_changes}: at most 3 changes are allowed (the field-manual rule)")
     p, changes = parameters_from_args(args)
     rpm_bounds = _parse_bounds(args.rpm_bounds, "--rpm-bounds")
-    plot_path = check_figure_path(args.plot, "--plot") if args.plot else None
-    out_path = Path(args.out) if args.out else None
-    if out_path is not None:
-        ensure_parent(out_path, "--out")
+    plot_path = output_path(args.plot, "--plot", args.mkdir, figure=True) if args.plot else None
+    out_path = output_path(args.out, "--out", args.mkdir) if args.out else None
     s0 = _initial_schedule(p, args, rpm_bounds)
     k = args.max_changes
     t1 = (k + 1) * args.stage + k * args.ramp

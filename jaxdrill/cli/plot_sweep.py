@@ -7,7 +7,7 @@ import argparse
 import jaxdrill as jd
 
 from .. import plots
-from .common import CLIError, check_figure_path, ensure_parent, register, save_figure, sweep_figures
+from .common import CLIError, add_mkdir_option, ensure_parent, output_path, register, save_figure, sweep_figures
 
 
 def _parse_select(items: list[str]) -> dict:
@@ -41,17 +41,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "stick_slip_severity, whirl_ratio, mean_rop, mse)")
     parser.add_argument("--x", default=None, metavar="FIELD", help="maps: the field on the horizontal axis")
     parser.add_argument("--title", default=None, help="figure title (default: from the saved metadata)")
+    add_mkdir_option(parser)
 
 
 def run(args: argparse.Namespace) -> int:
-    plot_path = check_figure_path(args.plot, "--plot")
+    plot_path = output_path(args.plot, "--plot", args.mkdir, figure=True)
     select = _parse_select(args.select)
     results = []
     for name in args.results:
         try:
             res = jd.SweepResult.load(name)
-        except (OSError, ValueError, KeyError) as e:
-            raise CLIError(f"{name}: {' '.join(str(e).split())}") from None
+        except OSError as e:  # missing, a directory, unreadable: the path is in `name`
+            raise CLIError(f"{name}: {e.strerror or e}") from None
+        except (ValueError, KeyError) as e:  # the message names the path and what the file is
+            raise CLIError(' '.join(str(e).split())) from None
         if select:
             unknown = sorted(set(select) - set(res.dims))
             if unknown:

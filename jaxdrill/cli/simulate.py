@@ -14,8 +14,8 @@ import jaxdrill as jd
 
 from ..optimise.replay import stage_records
 from .common import (
-    DEFAULT_T1, CLIError, add_parameter_options, add_solver_options, check_figure_path, ensure_parent,
-    figure_title, flags, jsonable, nonneg_float, parameters_from_args, positive_float, preset_text, register,
+    DEFAULT_T1, CLIError, add_mkdir_option, add_parameter_options, add_solver_options, figure_title, flags,
+    jsonable, nonneg_float, number_list, output_path, parameters_from_args, positive_float, preset_text, register,
     record_head, run_title, settings_text, solve_settings, stage_table, transient, write_figures,
 )
 
@@ -37,7 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--plot", metavar="OUT.png", default=None,
                      help="write the phase portraits to OUT.png and the time histories to OUT_time.png")
     out.add_argument("--save", metavar="RUN.npz", default=None,
-                     help="write the trajectory arrays and JSON metadata (key 'metadata') to an .npz")
+                     help="write the trajectory arrays and JSON metadata (key 'metadata') to an .npz "
+                     "(read it with jd.Trajectory.load)")
+    add_mkdir_option(out)
     out.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
 
 
@@ -79,14 +81,15 @@ def run(args: argparse.Namespace) -> int:
         args.t1 = DEFAULT_T1
     p, changes = parameters_from_args(args)
     t_tr = transient(args.t1, args.t_transient)
-    plot_path = check_figure_path(args.plot, "--plot") if args.plot else None
-    save_path = None
-    if args.save:
-        save_path = Path(args.save if args.save.endswith(".npz") else args.save + ".npz")
+    plot_path = output_path(args.plot, "--plot", args.mkdir, figure=True) if args.plot else None
+    save_path = output_path(args.save, "--save", args.mkdir, suffix=".npz") if args.save else None
 
     settings = solve_settings(args)
     start = time.perf_counter()
-    traj = jd.simulate(p, t1=args.t1, schedule=schedule, settings=settings)
+    try:
+        traj = jd.simulate(p, t1=args.t1, schedule=schedule, settings=settings)
+    except ValueError as e:  # e.g. a save grid too large for memory
+        raise CLIError(" ".join(str(e).split()).replace("`t1`", "--t1")) from None
     regime = jd.classify(traj, p, t_tr)
     regime_dict = regime.to_dict()  # blocks until the computation is done
     wall = time.perf_counter() - start
@@ -109,12 +112,10 @@ def run(args: argparse.Namespace) -> int:
         record["stages"] = stage_records(traj, p, stage_list)
     files = []
     if save_path is not None:
-        ensure_parent(save_path, "--save")
-        meta = json.dumps(jsonable(record), ensure_ascii=False)
         try:
-            np.savez(save_path, metadata=np.array(meta), **traj.to_dict())
+            traj.save(save_path, meta=jsonable(record))
         except OSError as e:
-            raise CLIError(f"--save {save_path}: cannot write: {e.strerror or e}") from None
+            raise CLIError(f"--save {save_path}: {e.strerror or e}") from None
         files.append(save_path)
     if plot_path is not None:
         files += write_figures(traj, p, regime, t_tr, plot_path, _time_path(plot_path),
@@ -131,9 +132,9 @@ def run(args: argparse.Namespace) -> int:
               f"result: {traj.message}")
         print(regime.summary())
         if schedule is not None:
-            print(f"  schedule {args.schedule}: rpm {np.asarray(schedule.rpm).tolist()}, wob (kN) "
-                  f"{(np.asarray(schedule.wob) / 1e3).round(3).tolist()}, t_switch (s) {np.asarray(schedule.t_switch).tolist()}, "
-                  f"ramps (s) {np.asarray(schedule.ramp).tolist()}")
+            print(f"  schedule {args.schedule}: rpm {number_list(schedule.rpm, 2)}, wob (kN) "
+                  f"{number_list(np.asarray(schedule.wob) / 1e3, 2)}, t_switch (s) {number_list(schedule.t_switch, 1)}, "
+                  f"ramps (s) {number_list(schedule.ramp, 1)}")
             print(stage_table(record["stages"]))
         for f in files:
             print(f"wrote {f}")

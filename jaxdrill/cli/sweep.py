@@ -7,7 +7,6 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -16,15 +15,16 @@ import jaxdrill as jd
 from ..model import PARAMETER_INFO
 from ..sweeps import REGIME_NAMES
 from .common import (
-    DEFAULT_T1, PROG, CLIError, add_parameter_options, add_solver_options, check_figure_path, ensure_parent,
-    jsonable, nonneg_float, parameters_from_args, positive_float, positive_int, preset_text, register,
-    field_assignment, record_head, settings_text, solve_settings, sweep_figures, transient,
+    DEFAULT_T1, PROG, CLIError, add_mkdir_option, add_parameter_options, add_solver_options, jsonable,
+    nonneg_float, output_path, parameters_from_args, positive_float, positive_int, preset_text, quantity,
+    register, field_assignment, record_head, settings_text, solve_settings, sweep_figures, transient,
 )
 
 
 def _parse_grid(items: list[str]) -> dict[str, np.ndarray]:
-    """`--grid FIELD=START:STOP:N` (N values, np.linspace) or `FIELD=v1,v2,...` (SI units,
-    rpm in rev/min), repeatable; the grid is their Cartesian product, in the order given."""
+    """`--grid FIELD=START:STOP:N` (N values, np.linspace) or `FIELD=v1,v2,...`, values in the
+    model's units (SI, rpm in rev/min) or with unit suffixes (`wob=10kN:100kN:64`,
+    `l_dp=3000ft,5000ft`), repeatable; the grid is their Cartesian product, in the order given."""
     grid: dict[str, np.ndarray] = {}
     for item in items:
         name, spec = field_assignment(item, "--grid", PARAMETER_INFO,
@@ -32,29 +32,21 @@ def _parse_grid(items: list[str]) -> dict[str, np.ndarray]:
                                       "a numeric DrillString field")
         if name in grid:
             raise CLIError(f"--grid {item}: {name} is already swept by an earlier --grid")
-        unit = PARAMETER_INFO[name][0]
+        option = f"--grid {item}"
         if ":" in spec:
             parts = spec.split(":")
             if len(parts) != 3:
-                raise CLIError(f"--grid {item}: a range is START:STOP:N (three parts), got {len(parts)}")
-            try:
-                start, stop = float(parts[0]), float(parts[1])
-            except ValueError:
-                raise CLIError(f"--grid {item}: START and STOP must be numbers ({unit})") from None
+                raise CLIError(f"{option}: a range is START:STOP:N (three parts), got {len(parts)}")
+            start, stop = quantity(name, parts[0], option), quantity(name, parts[1], option)
             try:
                 n = int(parts[2])
             except ValueError:
-                raise CLIError(f"--grid {item}: N must be an integer number of values, got {parts[2]!r}") from None
+                raise CLIError(f"{option}: N must be an integer number of values, got {parts[2]!r}") from None
             if n < 1:
-                raise CLIError(f"--grid {item}: N must be >= 1, got {n}")
+                raise CLIError(f"{option}: N must be >= 1, got {n}")
             values = np.linspace(start, stop, n)
         else:
-            try:
-                values = np.array([float(v) for v in spec.split(",")])
-            except ValueError:
-                raise CLIError(f"--grid {item}: values must be numbers ({unit}) separated by commas") from None
-        if not np.all(np.isfinite(values)):
-            raise CLIError(f"--grid {item}: values must be finite")
+            values = np.array([quantity(name, v, option) for v in spec.split(",")])
         grid[name] = values
     if not grid:
         raise CLIError("--grid is required (e.g. --grid rpm=10:80:64 --grid wob=10e3:100e3:64)")
@@ -65,12 +57,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_parameter_options(parser)
     g = parser.add_argument_group("grid")
     g.add_argument("--grid", action="append", default=[], metavar="FIELD=START:STOP:N",
-                   help="swept field: N values from START to STOP, or FIELD=v1,v2,... (SI, rpm in rev/min; "
-                   "repeatable: the grid is the Cartesian product)")
+                   help="swept field: N values from START to STOP, or FIELD=v1,v2,... (SI, rpm in rev/min, or "
+                   "with unit suffixes: wob=10kN:100kN:64, l_dp=3000ft,5000ft; repeatable: the grid is the "
+                   "Cartesian product)")
     g.add_argument("--t1", type=positive_float("--t1"), default=DEFAULT_T1,
                    help=f"simulated time per point in s (default {DEFAULT_T1:g})")
     g.add_argument("--t-transient", type=nonneg_float("--t-transient"), default=None,
                    help="start of the classification window, s (default min(100, t1/2))")
+    g.add_argument("--save-dt", type=positive_float("--save-dt"), default=0.01,
+                   help="spacing of the classification window's save grid in s (default 0.01)")
     g.add_argument("--mode", choices=("reset", "continue"), default="reset",
                    help="reset: every point from the default initial state; continue: walk --axis, each "
                    "point from the previous point's final state (default reset)")
@@ -95,12 +90,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--plot", metavar="MAP.png", default=None,
                      help="2-D grid: regime map to MAP.png and severity maps to MAP_severity.png; "
                      "1-D grid: bifurcation diagrams (z, phi_dot, r) to MAP.png")
+    add_mkdir_option(out)
     out.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
-    out.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def _npz_path(text: str) -> Path:
-    return Path(text if text.endswith(".npz") else text + ".npz")
+    out.add_argument("--quiet", action="store_true",
+                     help="no progress (default: a header and a bar on a terminal, a line every 10 %% or 10 s "
+                     "otherwise, on stderr)")
 
 
 def _regime_counts(res) -> dict:
@@ -112,7 +106,8 @@ def _sweep_error(e: Exception) -> CLIError:
     # The package names keyword arguments; the command line names options.
     msg = " ".join(str(e).split())
     for a, b in (("Pass overwrite=True", "Pass --overwrite"), ("pass overwrite=True", "pass --overwrite"),
-                 ("unless `overwrite=True`", "unless --overwrite")):
+                 ("unless `overwrite=True`", "unless --overwrite"), ("`save_dt`", "--save-dt"),
+                 ("`chunk_size`", "--chunk-size"), ("`lanes`", "--lanes"), ("`t1`", "--t1")):
         msg = msg.replace(a, b)
     return CLIError(msg)
 
@@ -135,11 +130,10 @@ def run(args: argparse.Namespace) -> int:
             axis = next(iter(grid))
         if axis not in grid:
             raise CLIError(f"--axis {axis}: not a swept field; the grid sweeps {', '.join(grid)}")
-    plot_path = check_figure_path(args.plot, "--plot") if args.plot else None
-    out_path = _npz_path(args.out) if args.out else None
+    plot_path = output_path(args.plot, "--plot", args.mkdir, figure=True) if args.plot else None
+    out_path = output_path(args.out, "--out", args.mkdir, suffix=".npz") if args.out else None
     before = None
     if out_path is not None:
-        ensure_parent(out_path, "--out")
         before = out_path.stat().st_mtime_ns if out_path.exists() else None
 
     settings = solve_settings(args)
@@ -149,10 +143,12 @@ def run(args: argparse.Namespace) -> int:
             p, grid, t1=args.t1, t_transient=t_tr, mode=args.mode, axis=axis, reverse=args.reverse,
             chunk_size=args.chunk_size, engine=None if args.engine == "auto" else args.engine, lanes=args.lanes,
             out=out_path, overwrite=args.overwrite, progress=False if args.quiet else None, order=args.order,
-            settings=settings,
+            settings=settings, save_dt=args.save_dt,
         )
     except (ValueError, TypeError) as e:
         raise _sweep_error(e) from None
+    except OSError as e:  # writing --out or its chunks (the message names the file)
+        raise CLIError(f"--out: {e.strerror or e}") from None
     except KeyboardInterrupt:
         if out_path is not None:
             print(f"{PROG}: finished chunks are kept in {out_path}.parts/; rerun the same command to resume",
@@ -181,6 +177,7 @@ def run(args: argparse.Namespace) -> int:
             "chunk_size": args.chunk_size,
             "t1": args.t1,
             "t_transient": t_tr,
+            "save_dt": args.save_dt,
             "solver": settings.to_dict(),
             "engine": res.meta["config"].get("engine"),
             "regime_counts": _regime_counts(res),

@@ -10,9 +10,11 @@ from .inputs import AbstractInput as AbstractInput
 from .inputs import ConstantInput as ConstantInput
 from .params import PARAMETER_INFO as PARAMETER_INFO
 from .params import DrillString as DrillString
+from .params import ParameterInfo as ParameterInfo
 from .params import rpm_to_rad_s as rpm_to_rad_s
 from .presets import presets as presets
 from .schedule import Schedule as Schedule
+from .units import parse_quantity as parse_quantity
 from .vector_field import STATE_NAMES as STATE_NAMES
 from .vector_field import DrillStringField as DrillStringField
 from .vector_field import Forces as Forces

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Any
+from typing import Any, NamedTuple
 
 import equinox as eqx
 import jax
@@ -18,7 +18,7 @@ import numpy as np
 
 from .contact import rate_of_penetration
 
-__all__ = ["DrillString", "rpm_to_rad_s", "PARAMETER_INFO"]
+__all__ = ["DrillString", "rpm_to_rad_s", "PARAMETER_INFO", "ParameterInfo"]
 
 _TWO_PI_OVER_60 = 2.0 * math.pi / 60.0
 
@@ -31,46 +31,87 @@ def rpm_to_rad_s(rpm):
 def _as_float(x):
     # Concrete numbers become float64 arrays (so `filter_jit` treats them as traced data,
     # not as static constants that would force a recompile per value); tracers pass through.
+    # A value that is not a number is kept as `_NotANumber` so that `__check_init__` can name
+    # the field in its `ValueError` (a converter does not know which field it converts).
     if isinstance(x, jax.core.Tracer):
         return x
-    return jnp.asarray(x, dtype=jnp.float64)
+    try:
+        return jnp.asarray(x, dtype=jnp.float64)
+    except (TypeError, ValueError):
+        return _NotANumber(x)
+
+
+class _NotANumber:
+    def __init__(self, value):
+        self.value = value
 
 
 def _num(default):
     return eqx.field(default=default, converter=_as_float)
 
 
-# name -> (unit, rule, description). Rules: "pos" (> 0), "nonneg" (>= 0), "any" (finite),
-# "ge1" (>= 1). Relations between fields are checked separately.
-PARAMETER_INFO: dict[str, tuple[str, str, str]] = {
-    "E": ("Pa", "pos", "Young's modulus"),
-    "G": ("Pa", "pos", "shear modulus"),
-    "rho": ("kg/m^3", "pos", "steel density"),
-    "rho_fl": ("kg/m^3", "nonneg", "drilling-fluid density"),
-    "e_o": ("m", "nonneg", "collar eccentricity (mass centre to geometric centre)"),
-    "c1": ("m s^-1 N^-1 (rad/s)^-1/2", "nonneg", "ROP law coefficient (eq. 9)"),
-    "c2": ("m/s", "any", "ROP law offset (eq. 9)"),
-    "mu_fl": ("N s/m^2", "nonneg", "fluid viscosity"),
-    "mu_e": ("-", "nonneg", "static friction coefficient"),
-    "mu_d": ("-", "nonneg", "dynamic friction coefficient"),
-    "c_a": ("N s/m", "nonneg", "axial damping"),
-    "c_am": ("-", "nonneg", "added-mass coefficient"),
-    "c_d": ("-", "nonneg", "fluid drag coefficient"),
-    "zeta": ("-", "nonneg", "bit-rock cutting coefficient"),
-    "k_c": ("N/m", "pos", "contact stiffness of rock and wall"),
-    "s_o": ("m", "nonneg", "rock-surface irregularity amplitude"),
-    "n_b": ("-", "ge1", "number of bit blades (cones)"),
-    "l_bha": ("m", "pos", "BHA (drill collar) length"),
-    "l_dp": ("m", "pos", "drill-pipe length"),
-    "d_dp_in": ("m", "nonneg", "drill-pipe inner diameter"),
-    "d_dp_out": ("m", "pos", "drill-pipe outer diameter"),
-    "d_co_in": ("m", "nonneg", "collar inner diameter"),
-    "d_co_out": ("m", "pos", "collar outer diameter"),
-    "d_well": ("m", "pos", "well (borehole) diameter"),
-    "wob": ("N", "nonneg", "weight on bit"),
-    "rpm": ("rev/min", "pos", "rotary-table speed"),
-    "eps": ("s/rad (bit), s/m (wall)", "pos", "friction-law regularisation"),
-    "tau": ("s/rad (bit), s/m (wall)", "nonneg", "friction-law decay"),
+# name -> ParameterInfo. Rules: "pos" (> 0), "nonneg" (>= 0), "any" (finite), "ge1" (>= 1);
+# relations between fields are checked separately and listed in `valid`. `dimension` says
+# which unit suffixes `jaxdrill.model.units.parse_quantity` accepts for the field.
+
+
+class ParameterInfo(NamedTuple):
+    """What one `DrillString` field is: `unit` (the model's unit: SI, `rpm` in rev/min),
+    `rule` (the check: "pos", "nonneg", "any", "ge1"), `description`, `name`, `default`
+    (the paper's value, Tables 1-2), `valid` (the valid range, in words) and `dimension`
+    (the kind of quantity, for unit suffixes). Positions 0-2 are (unit, rule,
+    description), as the plain tuples of earlier versions."""
+
+    unit: str
+    rule: str
+    description: str
+    name: str
+    default: float
+    valid: str
+    dimension: str
+
+
+_RULE_TEXT = {"pos": "> 0", "nonneg": ">= 0", "any": "finite", "ge1": ">= 1"}
+_RELATIONS = {"d_co_in": "< d_co_out", "d_co_out": "> d_co_in, < d_well", "d_dp_in": "< d_dp_out",
+              "d_dp_out": "> d_dp_in", "d_well": "> d_co_out", "mu_d": "<= mu_e", "mu_e": ">= mu_d"}
+
+# name: (unit, rule, description, default, dimension)
+_INFO = {
+    "E": ("Pa", "pos", "Young's modulus", 210e9, "pressure"),
+    "G": ("Pa", "pos", "shear modulus", 78e9, "pressure"),
+    "rho": ("kg/m^3", "pos", "steel density", 7850.0, "density"),
+    "rho_fl": ("kg/m^3", "nonneg", "drilling-fluid density", 1500.0, "density"),
+    "e_o": ("m", "nonneg", "collar eccentricity (mass centre to geometric centre)", 0.0127, "length"),
+    "c1": ("m s^-1 N^-1 (rad/s)^-1/2", "nonneg", "ROP law coefficient (eq. 9)", 1.35e-8, "none"),
+    "c2": ("m/s", "any", "ROP law offset (eq. 9)", -1.9e-4, "velocity"),
+    "mu_fl": ("N s/m^2", "nonneg", "fluid viscosity", 0.2, "viscosity"),
+    "mu_e": ("-", "nonneg", "static friction coefficient", 0.35, "dimensionless"),
+    "mu_d": ("-", "nonneg", "dynamic friction coefficient", 0.30, "dimensionless"),
+    "c_a": ("N s/m", "nonneg", "axial damping", 4000.0, "damping"),
+    "c_am": ("-", "nonneg", "added-mass coefficient", 1.7, "dimensionless"),
+    "c_d": ("-", "nonneg", "fluid drag coefficient", 1.0, "dimensionless"),
+    "zeta": ("-", "nonneg", "bit-rock cutting coefficient", 0.1, "dimensionless"),
+    "k_c": ("N/m", "pos", "contact stiffness of rock and wall", 2.5e7, "stiffness"),
+    "s_o": ("m", "nonneg", "rock-surface irregularity amplitude", 0.001, "length"),
+    "n_b": ("-", "ge1", "number of bit blades (cones)", 3.0, "dimensionless"),
+    "l_bha": ("m", "pos", "BHA (drill collar) length", 300.0, "length"),
+    "l_dp": ("m", "pos", "drill-pipe length", 2000.0, "length"),
+    "d_dp_in": ("m", "nonneg", "drill-pipe inner diameter", 0.1358, "length"),
+    "d_dp_out": ("m", "pos", "drill-pipe outer diameter", 0.1683, "length"),
+    "d_co_in": ("m", "nonneg", "collar inner diameter", 0.0762, "length"),
+    "d_co_out": ("m", "pos", "collar outer diameter", 0.2286, "length"),
+    "d_well": ("m", "pos", "well (borehole) diameter", 0.3810, "length"),
+    "wob": ("N", "nonneg", "weight on bit", 44.763e3, "force"),
+    "rpm": ("rev/min", "pos", "rotary-table speed", 30.0, "rotary_speed"),
+    "eps": ("s/rad (bit), s/m (wall)", "pos", "friction-law regularisation", 100.0, "none"),
+    "tau": ("s/rad (bit), s/m (wall)", "nonneg", "friction-law decay", 10.0, "none"),
+}
+
+PARAMETER_INFO: dict[str, ParameterInfo] = {
+    name: ParameterInfo(unit=unit, rule=rule, description=desc, name=name, default=default,
+                        valid=", ".join(x for x in (_RULE_TEXT[rule], _RELATIONS.get(name)) if x),
+                        dimension=dim)
+    for name, (unit, rule, desc, default, dim) in _INFO.items()
 }
 
 _LATERAL_STIFFNESS = ("paper", "consistent")
@@ -133,8 +174,11 @@ class DrillString(eqx.Module):
                 f"got {self.lateral_stiffness!r}."
             )
         values = {}
-        for name in PARAMETER_INFO:
+        for name, info in PARAMETER_INFO.items():
             v = getattr(self, name)
+            if isinstance(v, _NotANumber):  # a bad value, as every other field check: ValueError
+                raise ValueError(  # noqa: TRY004
+                    f"DrillString field `{name}` ({info.description}) needs a number in {info.unit}, got {v.value!r}.")
             if isinstance(v, jax.core.Tracer):
                 return  # traced: checked by `is_valid` inside the computation instead
             values[name] = np.asarray(v)
@@ -173,7 +217,8 @@ class DrillString(eqx.Module):
         """Boolean JAX scalar (or array, for batched fields): every check of
         `__check_init__` holds. Used by `simulate` where values are traced."""
         ok = jnp.asarray(True)
-        for name, (_, rule, _) in PARAMETER_INFO.items():
+        for name, info in PARAMETER_INFO.items():
+            rule = info.rule
             v = getattr(self, name)
             ok = ok & jnp.isfinite(v)
             if rule == "pos":
@@ -188,7 +233,7 @@ class DrillString(eqx.Module):
 
 
 def _check_concrete(values: dict[str, np.ndarray]) -> None:
-    for name, (unit, rule, desc) in PARAMETER_INFO.items():
+    for name, (unit, rule, desc, *_rest) in PARAMETER_INFO.items():
         v = values[name]
         shown = v.item() if v.ndim == 0 else v
         if not np.all(np.isfinite(v)):

@@ -17,7 +17,7 @@ import math
 import numpy as np
 from matplotlib.figure import Figure
 
-from ..analysis.regime import STICK_TOL, Regime, classify
+from ..analysis.regime import STICK_TOL, Regime, classify, default_t_transient
 from ..model import DrillString, derive
 from ..solve.results import Trajectory
 from .style import CRITICAL, CURVE, FONT, REFERENCE, SHADE, TABLE, hline, run_title, scalar, style_axes, wall_visible
@@ -46,8 +46,9 @@ def _finite(traj):
 
 
 def _default_transient(t):
-    """min(100 s, half the run): the CLI's default transient."""
-    return float(min(100.0, 0.5 * (t[-1] - t[0]) + t[0]))
+    """The package's default transient (`default_t_transient`: min(100 s, half the run)),
+    counted from the first save time."""
+    return float(t[0]) + default_t_transient(float(t[-1]) - float(t[0]))
 
 
 def _resolve_window(t, window, t_start_default, finite=None):

@@ -23,6 +23,7 @@ from ..model.coefficients import derive
 from ..model.inputs import AbstractInput, ConstantInput
 from ..model.params import DrillString
 from ..model.vector_field import DrillStringField, initial_state
+from .memory import check_save_memory
 from .results import RESULTS, SimulationError, Trajectory
 from .settings import EXACT, SolveSettings, resolve_settings
 
@@ -192,7 +193,9 @@ def simulate(
     **Arguments**
     - `p`: the `DrillString`.
     - `t1`: final time in s (> 0).
-    - `ts`: save times in s, non-decreasing, within [0, t1]; default every 0.01 s.
+    - `ts`: save times in s, non-decreasing, within [0, t1]; default every 0.01 s (a
+      default grid larger than half the machine's memory raises `ValueError` with its size
+      in GiB before anything is allocated).
     - `y0`: initial state, the 9 numbers [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt] (SI); default
       docs/model.md section 5 (`jd.initial_state(p)`).
     - `settings`: a `SolveSettings` (default `EXACT`: Tsit5, rtol 1e-8, atol 1e-10, exact
@@ -210,7 +213,10 @@ def simulate(
     settings = resolve_settings(settings, EXACT, shortcuts)
     t1f = check_t1(t1)
     if ts is None:
-        ts = np.linspace(0.0, t1f, int(round(t1f / DEFAULT_SAVE_DT)) + 1)
+        n_save = int(round(t1f / DEFAULT_SAVE_DT)) + 1
+        check_save_memory(n_save, 1, "simulate", f"shorten `t1` ({t1f:g} s) or pass coarser save times `ts` "
+                          f"(default every {DEFAULT_SAVE_DT:g} s)")
+        ts = np.linspace(0.0, t1f, n_save)
     ts = np.asarray(ts, dtype=np.float64)
     if ts.ndim != 1 or ts.size == 0:
         raise ValueError(f"`ts` must be a non-empty 1-D array of times, got shape {ts.shape}.")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import errno
+import os
 from typing import Any
 
 import equinox as eqx
@@ -140,3 +142,86 @@ class Trajectory(eqx.Module):
                  "r", "theta", "r_dot", "theta_dot", "F_ob", "T_ob", "F_cr", "F_ct", "p_b",
                  "omega", "wob", "rop", "result"]
         return {n: np.asarray(getattr(self, n)) for n in names}
+
+    # -- export and files ------------------------------------------------------------
+
+    def to_xarray(self, p=None, meta: dict | None = None):
+        """This (unbatched) run as an `xarray.Dataset`: dimension and coordinate `time` (s),
+        one variable per named array (states, derived r/θ, forces, inputs) with `units`
+        and `long_name` attributes; attributes: result code and message, contact law, step
+        counts, the parameters of `p` (a `DrillString`, JSON-encoded) and `meta`. Needs
+        `pip install 'jaxdrill[xarray]'`. `ds.to_dataframe()` gives a pandas table
+        indexed by time (then `.to_csv(path)`)."""
+        from .export import trajectory_dataset
+
+        return trajectory_dataset(self, p, meta)
+
+    def to_netcdf(self, path, p=None, meta: dict | None = None, **kwargs):
+        """Write `to_xarray(p, meta)` to the netCDF file `path` (h5netcdf engine); read it
+        back with `xarray.open_dataset(path)`. Returns the path."""
+        from .export import write_netcdf
+
+        return write_netcdf(self.to_xarray(p, meta), path, **kwargs)
+
+    def save(self, path, meta: dict | None = None):
+        """Write the named arrays of `to_dict` and JSON metadata (key `metadata`: `meta` plus
+        the contact law and step counts) to the `.npz` file `path`, the format of
+        `jaxdrill simulate --save`. A failure raises `OSError` naming the path."""
+        import json
+        import pathlib
+
+        path = pathlib.Path(path)
+        head = {"kind": "jaxdrill.Trajectory", "contact": self.contact,
+                "stats": {k: np.asarray(v).tolist() for k, v in self.stats.items()}}
+        doc = json.dumps(dict(head, **(meta or {})), ensure_ascii=False, default=_json_default)
+        if path.is_dir():
+            raise IsADirectoryError(errno.EISDIR, "is a directory; name a .npz file", str(path))
+        try:
+            np.savez(path, metadata=np.array(doc), **self.to_dict())
+        except OSError as e:
+            raise OSError(e.errno, f"cannot write {path}: {e.strerror or e}") from None
+        return path
+
+    @classmethod
+    def load(cls, path) -> Trajectory:
+        """Read a file written by `save` (or `jaxdrill simulate --save`). A missing file
+        raises `FileNotFoundError`, a file of another kind `ValueError` saying what it is."""
+        import json
+        import pathlib
+
+        path = pathlib.Path(path)
+        if not path.exists():
+            raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError) as e:
+            raise ValueError(f"{path} is not a jaxdrill trajectory file: not a readable .npz ({type(e).__name__}).") from None
+        if "__meta__" in arrays:
+            raise ValueError(f"{path} is a sweep file (`jaxdrill sweep --out`, `SweepResult.save`), not a trajectory; "
+                             "read it with `jaxdrill.SweepResult.load`.")
+        names = ["t", *_STATE_FIELDS, *TIME_FIELDS[2:], "result"]
+        missing = [n for n in names if n not in arrays]
+        if missing:
+            raise ValueError(f"{path} is not a jaxdrill trajectory file (missing {', '.join(missing)}).")
+        try:
+            meta = json.loads(str(arrays["metadata"])) if "metadata" in arrays else {}
+        except ValueError:
+            meta = {}
+        stats = {k: np.asarray(v) for k, v in (meta.get("stats") or {}).items()}
+        if not stats and "num_steps" in meta:
+            stats = {"num_steps": np.asarray(meta["num_steps"])}
+        ys = np.stack([arrays[n] for n in _STATE_FIELDS], axis=-1)
+        return cls(ys=ys, stats=stats, contact=meta.get("contact") or (meta.get("solver") or {}).get("contact", "exact"),
+                   **{n: arrays[n] for n in ("t", *TIME_FIELDS[2:], "result")})
+
+
+_STATE_FIELDS = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt")
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

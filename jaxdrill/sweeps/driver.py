@@ -29,11 +29,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
-from ..analysis.regime import STICK_TOL, point_record
+from ..analysis.regime import STICK_TOL, default_t_transient, point_record
 from ..model.params import DrillString
 from ..model.vector_field import initial_state
 from ..solve.settings import EXACT, SolveSettings, resolve_settings
 from ..solve.integrate import build_field, check_t1, solve_arrays, start_state
+from ..solve.memory import check_save_memory
 from .plan import (batched_params, check_grid, default_chunk_size, default_lanes, fingerprint, pad_lanes,
                    plan_chunks)
 from .progress import Progress
@@ -183,7 +184,7 @@ def sweep(
     grid: dict,
     *,
     t1: float = 200.0,
-    t_transient: float = 100.0,
+    t_transient: float | None = None,
     mode: str = "reset",
     axis: str | None = None,
     reverse: bool = False,
@@ -208,7 +209,9 @@ def sweep(
     **Arguments**
     - `p`: base `DrillString`; `grid` maps field names to 1-D values, e.g.
       `{"rpm": np.linspace(10, 80, 64), "wob": np.linspace(10e3, 100e3, 64)}`.
-    - `t1`, `t_transient`: horizon and start of the classification window (s).
+    - `t1`, `t_transient`: horizon and start of the classification window (s);
+      `t_transient=None` (default) is min(100 s, t1/2), the package's one rule
+      (`jaxdrill.analysis.default_t_transient`).
     - `mode`: "reset" (every point from the default initial state) or "continue" (walk
       `axis` in order, each point from the previous point's final state; `reverse=True`
       walks it backwards, e.g. a down-sweep of rotary speed).
@@ -225,7 +228,9 @@ def sweep(
     - `out`: path of a `.npz` result. Finished chunks go to `<out>.parts/` as they finish
       (atomically) and a rerun of the same sweep reuses them; a mismatched or corrupt file
       is refused with `ValueError` unless `overwrite=True`.
-    - `progress`: progress bar over chunks (default: only on a terminal).
+    - `progress`: None (default) shows a header line saying what is swept, then progress
+      over points with rate and ETA on stderr (a tqdm bar on a terminal, a widget in a
+      notebook, a plain line every 10 % or 10 s elsewhere); False shows nothing.
     - `order`: "given", or "pilot": a short pilot run of every point estimates its step
       count and points are grouped into chunks by it (better lane efficiency).
     - `settings`: a `SolveSettings` (default `EXACT`), or its fields as keyword shortcuts
@@ -244,7 +249,8 @@ def sweep(
         raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
     settings = resolve_settings(settings, EXACT, shortcuts)
     grid = check_grid(p, grid)
-    t1, t_transient = check_t1(t1), float(t_transient)
+    t1 = check_t1(t1)
+    t_transient = float(default_t_transient(t1, t_transient))
     if not (0 <= t_transient < t1):
         raise ValueError(f"`t_transient` must be in [0, t1={t1}) s, got {t_transient}.")
     if mode not in ("reset", "continue"):
@@ -277,6 +283,11 @@ def sweep(
     n_points = int(np.prod(shape))
     if lanes is None:
         lanes = default_lanes(min(n_points, int(chunk_size)), ndev, platform)
+    # Dense windows in memory at once, per device: the refill engine's lanes, or a chunk's points.
+    in_flight = int(lanes) if kind == "refill" else -(-min(n_points, int(chunk_size)) // ndev)
+    check_save_memory(cfg.n_save, in_flight, "sweep",
+                      f"shorten the window t1 - t_transient ({t1:g} - {t_transient:g} s), raise `save_dt` "
+                      f"({save_dt:g} s) or lower `{'lanes' if kind == 'refill' else 'chunk_size'}`", devices[0])
     from .. import __version__
 
     config_meta = dict(engine=kind, lanes=int(lanes) if kind == "refill" else None, t1=t1, t_transient=t_transient,
@@ -312,7 +323,11 @@ def sweep(
     filled = np.zeros(n_points, bool)
     lane_stats = []
     computed = new_chunks = 0
-    with Progress(len(plan), f"sweep {n_points} pts", enabled=progress) as bar:
+    axes_text = " x ".join(f"{k}[{len(v)}]" for k, v in grid.items())
+    header = (f"jaxdrill sweep: {axes_text} = {n_points} points, {mode} mode, engine {kind}, t1 = {t1:g} s, "
+              f"window t >= {t_transient:g} s, {len(plan)} chunks of <= {int(chunk_size)} points")
+    n_todo = n_points if part is None else sum(c["idx"].size for c in plan if c["block"] % n_part == k_part)
+    with Progress(n_todo, "sweep", enabled=progress, header=header) as bar:
         for ci, chunk in enumerate(plan):
             if part is not None and chunk["block"] % n_part != k_part:
                 continue
@@ -343,7 +358,7 @@ def sweep(
             # vmap: every lane steps as long as the slowest; refill: as counted.
             ex = float(np.max(steps) * steps.size) if executed is None else float(executed)
             lane_stats.append((float(np.sum(steps)), ex))
-            bar.update(1)
+            bar.update(int(rows.size))
     if part is None and not np.all(filled):
         raise SweepInterrupted(f"sweep stopped after {new_chunks} new chunks (max_chunks); rerun to resume.")
 

@@ -201,9 +201,34 @@ class SweepResult(eqx.Module):
         atomic_savez(path, arrays, meta)
         return path
 
+    def to_xarray(self):
+        """This result as an `xarray.Dataset`: one dimension and coordinate per grid axis
+        (with `units` and `long_name` from `PARAMETER_INFO`), the flags, metrics (units
+        from `METRIC_INFO`), `regime_code`, result codes, step counts, final states and
+        peaks as variables, `meta` as attributes (JSON-encoded where not a string or
+        number). Needs `pip install 'jaxdrill[xarray]'`. For pandas or CSV:
+
+        ```python
+        df = res.to_xarray()[["stick_slip_severity", "mse"]].to_dataframe()  # (rpm, wob) index
+        df.to_csv("map.csv")
+        ```
+        """
+        from ..solve.export import sweep_dataset
+
+        return sweep_dataset(self)
+
+    def to_netcdf(self, path, **kwargs):
+        """Write `to_xarray()` to the netCDF file `path` (h5netcdf engine); read it back with
+        `xarray.open_dataset(path)`. Returns the path."""
+        from ..solve.export import write_netcdf
+
+        return write_netcdf(self.to_xarray(), path, **kwargs)
+
     @classmethod
     def load(cls, path) -> "SweepResult":
-        """Read a file written by `save` (this format or the previous one)."""
+        """Read a file written by `save` (this format or the previous one). A missing file
+        raises `FileNotFoundError`; any other file that is not a sweep result `ValueError`
+        saying what it is."""
         arrays, meta = load_npz(path)
         try:
             dims = tuple(meta["dims"])

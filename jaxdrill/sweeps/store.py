@@ -3,24 +3,47 @@ chunks that lets an interrupted sweep resume (`sweep(..., out=...)`)."""
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import os
 import pathlib
 
 import numpy as np
 
-__all__ = ["atomic_savez", "load_npz", "json_default", "ChunkStore"]
+__all__ = ["atomic_savez", "check_writable", "load_npz", "json_default", "ChunkStore"]
 
 
 def atomic_savez(path: pathlib.Path, arrays: dict, meta: dict) -> None:
     """`np.savez` of `arrays` plus the JSON `meta` (key `__meta__`), through a temporary
-    file and a rename: a reader sees the old file or the new one, never half of one."""
+    file and a rename: a reader sees the old file or the new one, never half of one. A
+    failure raises `OSError` naming `path` and the cause (no temporary file is left)."""
     path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, __meta__=np.array(json.dumps(meta, default=json_default)), **arrays)
-    os.replace(tmp, path)  # atomic on POSIX
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as fh:
+            np.savez(fh, __meta__=np.array(json.dumps(meta, default=json_default)), **arrays)
+        os.replace(tmp, path)  # atomic on POSIX
+    except OSError as e:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise OSError(e.errno, f"cannot write {path}: {e.strerror or e}") from None
+
+
+def check_writable(path: pathlib.Path) -> None:
+    """Before a long computation: `path` is not a directory and a file can be created in
+    its folder (created if missing); else `IsADirectoryError`/`OSError` naming the path."""
+    path = pathlib.Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, f"is a directory; name a file in it, e.g. {path / 'sweep.npz'}", str(path))
+    probe = path.with_name(f".{path.name}.probe{os.getpid()}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        probe.touch()
+        probe.unlink()
+    except OSError as e:
+        raise OSError(e.errno, f"cannot write {path}: {e.strerror or e}") from None
 
 
 def json_default(o):
@@ -33,15 +56,38 @@ def json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def load_npz(path):
-    """(arrays, meta) of a file written by `atomic_savez`; `ValueError` if unreadable."""
+_ZIP_MAGIC = b"PK\x03\x04"
+
+
+def load_npz(path, what: str = "jaxdrill sweep file"):
+    """(arrays, meta) of a file written by `atomic_savez`. A missing file raises
+    `FileNotFoundError`, any other unreadable one `ValueError`, each naming the path and
+    saying what is wrong (a `jaxdrill simulate --save` trajectory is named as such)."""
     path = pathlib.Path(path)
+    if not path.exists():
+        raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, f"is a directory, not a {what}", str(path))
+    with open(path, "rb") as fh:
+        head = fh.read(4)
+    if head != _ZIP_MAGIC:
+        raise ValueError(f"{path} is not a {what}: not an .npz archive"
+                         f"{' (empty file)' if not head else ''}.")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
+    except Exception as e:  # truncated, corrupt member, object arrays, ...
+        raise ValueError(f"{path} is not a readable {what}: a damaged or foreign .npz ({type(e).__name__}).") from None
+    if "__meta__" not in arrays:
+        if "metadata" in arrays and "ys" not in arrays and "t" in arrays:
+            raise ValueError(f"{path} is a trajectory file (`jaxdrill simulate --save`, `Trajectory.save`), "
+                             f"not a {what}; read it with `jaxdrill.Trajectory.load`.")
+        raise ValueError(f"{path} is not a {what}: an .npz without jaxdrill metadata "
+                         f"(arrays {', '.join(sorted(arrays)[:6])}{', ...' if len(arrays) > 6 else ''}).")
+    try:
         meta = json.loads(str(arrays.pop("__meta__")))
-    except Exception as e:  # truncated, not an npz, no metadata, ...
-        raise ValueError(f"{path} is not a readable jaxdrill sweep file ({type(e).__name__}: {e}).") from None
+    except ValueError:
+        raise ValueError(f"{path} is not a readable {what}: its metadata is not JSON.") from None
     return arrays, meta
 
 
@@ -53,6 +99,7 @@ class ChunkStore:
     def __init__(self, out: pathlib.Path, fingerprint: str, overwrite: bool):
         self.out, self.fp = out, fingerprint
         self.dir = out.with_name(out.name + ".parts")
+        check_writable(out)  # before any point is computed
         if out.exists():
             try:
                 _, meta = load_npz(out)

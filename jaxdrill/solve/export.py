@@ -1,0 +1,183 @@
+"""Results as `xarray.Dataset`s and netCDF files (`Trajectory.to_xarray`,
+`SweepResult.to_xarray`, `.to_netcdf`), with units as attributes.
+
+xarray and a netCDF engine (h5netcdf) are an optional extra, `pip install 'jaxdrill[xarray]'`,
+imported only when an export is asked for. Attributes follow netCDF's rules: strings and
+numbers are kept, everything else (dicts, lists, booleans, None) is JSON-encoded, so
+`json.loads(ds.attrs["params"])` gives the base parameters back.
+
+From a Dataset, pandas and CSV are one call away:
+
+```python
+ds = res.to_xarray()                     # res = jd.sweep(...)
+df = ds[["whirl_ratio", "mse"]].to_dataframe()   # one row per grid point, (rpm, wob) index
+df.to_csv("map.csv")
+```
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import math
+
+import numpy as np
+
+__all__ = [
+    "TRAJECTORY_UNITS",
+    "netcdf_attrs",
+    "require_xarray",
+    "sweep_dataset",
+    "trajectory_dataset",
+    "write_netcdf",
+]
+
+INSTALL_HINT = "pip install 'jaxdrill[xarray]'"
+
+# variable -> (unit, description) of a Trajectory's named arrays.
+TRAJECTORY_UNITS = {
+    "x": ("m", "lateral displacement x of the collars' centre"),
+    "y": ("m", "lateral displacement y of the collars' centre"),
+    "x_dot": ("m/s", "lateral velocity dx/dt"),
+    "y_dot": ("m/s", "lateral velocity dy/dt"),
+    "z": ("m", "bit axial displacement (positive downward)"),
+    "z_dot": ("m/s", "bit axial velocity"),
+    "phi": ("rad", "bit rotation"),
+    "phi_dot": ("rad/s", "bit rotary speed"),
+    "phi_rt": ("rad", "rotary-table angle"),
+    "r": ("m", "radial displacement of the collars"),
+    "theta": ("rad", "whirl angle (unwrapped)"),
+    "r_dot": ("m/s", "radial velocity"),
+    "theta_dot": ("rad/s", "whirl speed"),
+    "F_ob": ("N", "bit-rock axial force"),
+    "T_ob": ("N m", "bit torque"),
+    "F_cr": ("N", "wall contact force, radial"),
+    "F_ct": ("N", "wall contact force, tangential"),
+    "p_b": ("m", "bit penetration z - s_o sin(n_b phi)"),
+    "omega": ("rad/s", "rotary-table speed"),
+    "wob": ("N", "weight on bit"),
+    "rop": ("m/s", "rate of penetration (eq. 9)"),
+}
+
+
+def require_xarray():
+    """The `xarray` module, or an `ImportError` saying how to install it."""
+    try:
+        import xarray
+    except ImportError:
+        raise ImportError(f"exporting to xarray/netCDF needs xarray: {INSTALL_HINT}") from None
+    return xarray
+
+
+def _attr(v):
+    if isinstance(v, str):
+        return v
+    if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)):
+        return v if math.isfinite(float(v)) else json.dumps(None if math.isnan(float(v)) else str(v))
+    return json.dumps(v, default=_json_default)
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def netcdf_attrs(meta: dict) -> dict:
+    """`meta` as netCDF attributes: strings and finite numbers as they are, everything else
+    JSON-encoded."""
+    return {str(k): _attr(v) for k, v in meta.items()}
+
+
+def trajectory_dataset(traj, params=None, meta: dict | None = None):
+    """The Dataset of one (unbatched) `Trajectory`: dimension and coordinate `time` (s),
+    one variable per named array with `units` and `long_name`; attributes: the result code
+    and message, the contact law, the step counts, `params` (JSON, if given) and `meta`."""
+    xr = require_xarray()
+    t = np.asarray(traj.t)
+    if t.ndim != 1:
+        raise ValueError(f"to_xarray needs one trajectory (1-D `t`), got `t` of shape {t.shape}; index the batch first.")
+    data = {}
+    for name, (unit, desc) in TRAJECTORY_UNITS.items():
+        data[name] = xr.Variable(("time",), np.asarray(getattr(traj, name)), {"units": unit, "long_name": desc})
+    attrs = {"jaxdrill_kind": "Trajectory", "result": int(np.asarray(traj.result)), "message": traj.message,
+             "contact": traj.contact}
+    attrs.update({f"stats_{k}": int(np.asarray(v)) for k, v in traj.stats.items() if np.ndim(v) == 0})
+    if params is not None:
+        attrs["params"] = params.to_dict()
+    attrs.update(meta or {})
+    coords = {"time": ("time", t, {"units": "s", "long_name": "time"})}
+    return xr.Dataset(data, coords=coords, attrs=netcdf_attrs(attrs))
+
+
+def sweep_dataset(res):
+    """The Dataset of a `SweepResult`: one dimension and coordinate per grid axis (units
+    and description from `PARAMETER_INFO`); variables: the four flags, every metric
+    (units from `METRIC_INFO`), `regime_code` (CF `flag_values`/`flag_meanings` from
+    `REGIME_NAMES`), `result`, `num_steps`, `y_final` (dimension `state`), the peaks
+    `peaks_<variable>` (dimension `peak`) and `peak_counts_<variable>`; the result's
+    `meta` as attributes."""
+    xr = require_xarray()
+    from ..analysis.regime import FLAG_NAMES, METRIC_INFO
+    from ..model.params import PARAMETER_INFO
+    from ..model.vector_field import STATE_NAMES
+    from ..sweeps.result import REGIME_NAMES
+
+    dims = tuple(res.dims)
+    coords = {}
+    for d, v in res.coords.items():
+        info = PARAMETER_INFO.get(d)
+        attrs = {"units": info.unit, "long_name": info.description} if info else {}
+        coords[d] = (d, np.asarray(v), attrs)
+    coords["state"] = ("state", np.array(STATE_NAMES, dtype=str), {"long_name": "state variable of y_final"})
+    data = {}
+    for k in FLAG_NAMES:
+        data[k] = xr.Variable(dims, np.asarray(res.flags[k], bool), {"long_name": k.replace("_", " ") + " flag"})
+    for k, x in res.metrics.items():
+        unit, desc = METRIC_INFO.get(k, ("", k))
+        data[k] = xr.Variable(dims, np.asarray(x), {"units": unit, "long_name": desc})
+    codes = sorted(REGIME_NAMES)
+    data["regime_code"] = xr.Variable(dims, np.asarray(res.regime_code(), np.int64), {
+        "long_name": "regime: 1 bit-bounce + 2 stick-slip + 4 whirl; -1 failed or not computed",
+        "flag_values": np.array(codes, np.int64),
+        "flag_meanings": " ".join(REGIME_NAMES[c].replace(" + ", "_and_").replace("-", "_").replace(" ", "_")
+                                  for c in codes)})
+    data["result"] = xr.Variable(dims, np.asarray(res.result, np.int64),
+                                 {"long_name": "solver result code (0 success; jaxdrill.solve.RESULTS)"})
+    data["num_steps"] = xr.Variable(dims, np.asarray(res.num_steps, np.int64), {"long_name": "solver steps"})
+    data["y_final"] = xr.Variable(dims + ("state",), np.asarray(res.y_final),
+                                  {"long_name": "final state (SI: m, m/s, rad, rad/s)"})
+    for k, x in res.peaks.items():
+        unit = TRAJECTORY_UNITS.get(k, ("", ""))[0]
+        data[f"peaks_{k}"] = xr.Variable(dims + ("peak",), np.asarray(x),
+                                         {"units": unit, "long_name": f"local maxima of {k} in the window (NaN-padded)"})
+    for k, x in res.peak_counts.items():
+        data[f"peak_counts_{k}"] = xr.Variable(dims, np.asarray(x, np.int64), {"long_name": f"number of maxima of {k}"})
+    attrs = dict(res.meta, jaxdrill_kind="SweepResult", dims=list(dims))
+    return xr.Dataset(data, coords=coords, attrs=netcdf_attrs(attrs))
+
+
+def write_netcdf(ds, path, **kwargs):
+    """`ds.to_netcdf(path)` with the h5netcdf engine where it is installed; errors name the
+    path. Returns the path."""
+    import pathlib
+
+    path = pathlib.Path(path)
+    if "engine" not in kwargs:
+        try:
+            import h5netcdf  # noqa: F401
+
+            kwargs["engine"] = "h5netcdf"
+        except ImportError:
+            try:
+                import netCDF4  # noqa: F401
+            except ImportError:
+                raise ImportError(f"writing netCDF needs h5netcdf (or netCDF4): {INSTALL_HINT}") from None
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a directory; name a .nc file", str(path))
+    ds.to_netcdf(path, **kwargs)
+    return path
