@@ -28,7 +28,7 @@ def simulate_run(tmp_path_factory):
     """One `simulate` run with every output option, shared by the checks below."""
     d = tmp_path_factory.mktemp("simulate")
     proc = _run(
-        "simulate", "--preset", "bounce_whirl", "--set", "wob=50e3", "--t1", "10",
+        "simulate", "--preset", "bounce_whirl", "--set", "wob=50kN", "--t1", "10",
         "--plot", str(d / "fig.png"), "--save", str(d / "run.npz"), "--json",
     )
     return proc, d
@@ -71,6 +71,11 @@ def test_simulate_save(simulate_run):
     assert meta["parameters"]["wob"] == 50e3
     assert meta["jaxdrill_version"] == jd.__version__
     assert meta["command"][:2] == ["jaxdrill", "simulate"]
+    tr = jd.Trajectory.load(d / "run.npz")  # the Python reader of the same file
+    with np.load(d / "run.npz") as f:
+        np.testing.assert_array_equal(np.asarray(tr.z), f["z"])
+        np.testing.assert_array_equal(np.asarray(tr.T_ob), f["T_ob"])
+    assert int(tr.result) == 0 and tr.contact == "exact"
 
 
 def test_simulate_plot(simulate_run):
@@ -151,3 +156,34 @@ def test_help_and_version(capsys):
     assert "simulate" in capsys.readouterr().out
     assert main(["--version"]) == 0
     assert jd.__version__ in capsys.readouterr().out
+
+
+def test_stage_table_precision():
+    from jaxdrill.cli.common import number_list, stage_table
+
+    st = {"stage": 0, "t_start": 0.0, "t_end": 40.93741234, "window": (20.46870617, 40.93741234),
+          "rpm": 35.359571449231126, "wob": 66720.0, "off_rock_fraction": 0.25, "wall_contact_fraction": 0.0,
+          "whirl_ratio": -1.23456, "stuck_fraction": 0.0, "stick_slip_severity": 0.5, "mean_rop": 1e-3}
+    row = stage_table([st]).splitlines()[2]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[:5] == ["0", "0.0-40.9", "20.5-40.9", "35.36", "66.72"]
+    assert "40.9374" not in row and "35.3595" not in row
+    assert number_list([35.359571449231126, 20.0, 40.5], 2) == "[35.36, 20, 40.5]"
+    assert number_list(np.array([66720.0, 88960.0]) / 1e3, 2) == "[66.72, 88.96]"
+
+
+def test_gitignore_covers_the_demo_output():
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from jaxdrill.cli import _build_parser
+
+    root = Path(__file__).resolve().parents[1]
+    if shutil.which("git") is None or not (root / ".git").exists():
+        pytest.skip("not a git checkout")
+    default = _build_parser().parse_args(["demo"]).out
+    assert default == "jaxdrill_demo"
+    for name in (f"{default}/summary.md", f"{default}/normal_phase.png"):
+        proc = subprocess.run(["git", "check-ignore", "-q", name], cwd=root, check=False)
+        assert proc.returncode == 0, f"{name} is not ignored by .gitignore"

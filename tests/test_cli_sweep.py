@@ -162,7 +162,7 @@ def test_bad_plot_sweep_arguments(tmp_path, capsys):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not an npz")
     for args, word in [
-        ([str(bad), "--plot", str(tmp_path / "x.png")], "not a readable jaxdrill sweep file"),
+        ([str(bad), "--plot", str(tmp_path / "x.png")], "bad.npz is not a jaxdrill sweep file: not an .npz archive"),
         ([str(tmp_path / "missing.npz"), "--plot", str(tmp_path / "x.png")], "missing.npz"),
         ([str(bad)], "--plot"),
         ([str(bad), "--plot", str(tmp_path / "x.nosuchformat")], "format"),

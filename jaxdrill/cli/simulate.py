@@ -89,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         traj = jd.simulate(p, t1=args.t1, schedule=schedule, settings=settings)
     except ValueError as e:  # e.g. a save grid too large for memory
-        raise CLIError(" ".join(str(e).split()).replace("`t1`", "--t1")) from None
+        msg = " ".join(str(e).split()).replace("`t1`", "--t1")
+        raise CLIError(msg.replace(" or pass coarser save times `ts` (default every 0.01 s)", "")) from None
     regime = jd.classify(traj, p, t_tr)
     regime_dict = regime.to_dict()  # blocks until the computation is done
     wall = time.perf_counter() - start

@@ -170,13 +170,14 @@ def write_netcdf(ds, path, **kwargs):
     if "engine" not in kwargs:
         try:
             import h5netcdf  # noqa: F401
+            import h5py  # noqa: F401  (h5netcdf's HDF5 backend)
 
             kwargs["engine"] = "h5netcdf"
         except ImportError:
             try:
                 import netCDF4  # noqa: F401
             except ImportError:
-                raise ImportError(f"writing netCDF needs h5netcdf (or netCDF4): {INSTALL_HINT}") from None
+                raise ImportError(f"writing netCDF needs h5netcdf and h5py (or netCDF4): {INSTALL_HINT}") from None
     if path.is_dir():
         raise IsADirectoryError(errno.EISDIR, "is a directory; name a .nc file", str(path))
     ds.to_netcdf(path, **kwargs)

@@ -1,7 +1,7 @@
 """Progress of long sweeps through tqdm: a bar over points with rate and ETA.
 
 - On a terminal (stderr a TTY): tqdm's bar, redrawn in place.
-- In a notebook: `tqdm.auto`'s widget.
+- In a notebook (with ipywidgets): `tqdm.auto`'s widget.
 - Elsewhere (a log file, a pipe, CI): plain lines, one when 10 % more points are done or
   every 10 s, whichever comes first, and one at the end.
 - `enabled=False`: nothing at all.
@@ -106,9 +106,12 @@ class Progress:
 
 
 def _in_notebook() -> bool:
-    """Whether we run in a Jupyter kernel (where tqdm.auto draws a widget)."""
+    """Whether we run in a Jupyter kernel with ipywidgets (where tqdm.auto draws a widget;
+    without ipywidgets the kernel gets the plain lines)."""
+    import importlib.util
+
     ipython = sys.modules.get("IPython")
-    if ipython is None:
+    if ipython is None or importlib.util.find_spec("ipywidgets") is None:
         return False
     try:
         shell = ipython.get_ipython()
