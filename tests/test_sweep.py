@@ -609,10 +609,10 @@ def test_corrupt_output_file_refused_then_overwritten(tmp_path, finished, monkey
     before = snapshot(out)
     with monkeypatch.context() as m:
         _forbid_compute(m)
-        with pytest.raises(ValueError, match=r"not a readable jaxdrill sweep file.*overwrite=True"):
+        with pytest.raises(ValueError, match=r"corrupt.npz is not a (readable )?jaxdrill sweep file.*overwrite=True"):
             jd.sweep(P, GRID, out=out, **KW2)
     assert snapshot(out) == before
-    with pytest.raises(ValueError, match="not a readable jaxdrill sweep file"):
+    with pytest.raises(ValueError, match="not a (readable )?jaxdrill sweep file"):
         jd.SweepResult.load(out)
     res = jd.sweep(P, GRID, out=out, overwrite=True, **KW2)
     assert_results_equal(res, chunked2_ref, exact=True)
