@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..analysis.regime import default_t_transient
 from ..model.params import DrillString
 from ..model.perturbation import Perturbation, perturb_states
 from ..model.vector_field import DrillStringField, check_start, initial_state
@@ -158,7 +159,7 @@ def basin_stability(
     Every point is run `n` times, from `perturb_states(y0, perturbation, n, seed, i)` (i:
     the point's flat index in C order), as one `sweep` over `grid` plus an index axis
     `"sample"`; `**sweep_kw` go to `sweep` (`out=` to resume, `progress`, `devices`,
-    `settings`, ...). `t_transient` defaults to t1/2. Returns a `BasinResult`
+    `settings`, ...). `t_transient` defaults to min(100 s, t1/2), as for `sweep`. Returns a `BasinResult`
     (`probability`, `interval`, `save`/`load`, `plot`).
     """
     n = int(n)
@@ -173,8 +174,7 @@ def basin_stability(
     flat = y0.reshape(-1, 9)
     kicked = np.stack([perturb_states(flat[i], perturbation, n, seed, i) for i in range(flat.shape[0])])
     full = dict(grid, sample=np.arange(n))
-    t_tr = 0.5 * float(t1) if t_transient is None else t_transient
-    res = sweep(p, full, t1=t1, t_transient=t_tr, y0=kicked.reshape(shape + (n, 9)), **sweep_kw)
+    res = sweep(p, full, t1=t1, t_transient=t_transient, y0=kicked.reshape(shape + (n, 9)), **sweep_kw)
     res.meta["basin"] = dict(n=n, seed=int(seed), start=check_start(p.start if start is None else start),
                              perturbation=perturbation.to_dict())
     return BasinResult(res)
@@ -232,7 +232,7 @@ def whirl_threshold(
     well axis) added to the start (default `p.start`) that makes the run whirl, at every
     point of `grid`, bracketed by `iterations` bisection sweeps in [0, `v_max`] (after one
     sweep at 0 and one at `v_max`). A point counts as whirling when `Regime.whirl` holds in
-    the window t >= t_transient (default t1/2). Returns a `WhirlThreshold`."""
+    the window t >= t_transient (default min(100 s, t1/2)). Returns a `WhirlThreshold`."""
     if not (v_max > 0 and np.isfinite(v_max)):
         raise ValueError(f"`v_max` must be a speed > 0 m/s, got {v_max!r}.")
     if int(iterations) < 1:
@@ -243,7 +243,7 @@ def whirl_threshold(
     r = np.hypot(y0[..., 0], y0[..., 1])
     ux = np.where(r > 0, y0[..., 0] / np.where(r > 0, r, 1.0), 1.0)
     uy = np.where(r > 0, y0[..., 1] / np.where(r > 0, r, 1.0), 0.0)
-    t_tr = 0.5 * float(t1) if t_transient is None else t_transient
+    t_tr = default_t_transient(t1, t_transient)
     sweep_kw.setdefault("progress", False)
 
     def whirls(v):
