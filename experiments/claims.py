@@ -6,9 +6,17 @@ critical-free speed range) pass within ±25% (`TOL`). The sweeps carry `eps` and
 extra grid axes, so one call scores many (ε, τ) pairs at once: this is what
 `calibrate.py` uses.
 
-    python experiments/claims.py                     # defaults (ε = 100, τ = 10), ~10 min
+    python experiments/claims.py                     # defaults (ε = 100, τ = 10), every start
     python experiments/claims.py --eps 100 --tau 3   # another pair
     python experiments/claims.py --size calib        # coarser grids (what calibrate.py uses)
+    python experiments/claims.py --starts own        # only the presets' own starts
+
+The model is multistable (docs/model.md section 5b), so every claim is scored under each
+start of `--starts`: "own" (each preset's own start: `bounce_whirl` on the wall,
+`bounce_stickslip` from rest, the rest steady), and "steady", "wall", "rest" for every run.
+A claim that no start reproduces gets a "mechanism" where a measurement explains it: which
+starts produce its regime at all (from the same sweeps) and, for whirl, the smallest lateral
+kick that tips the 5000 m string into whirl across 10-80 rpm (`jd.whirl_threshold`).
 
 Writes `claims_<size>_eps<ε>_tau<τ>.json` and `.md` (the table) to `--out` (default
 `experiments/out/`); sweeps are saved under `--out/claims_sweeps/` and reused by reruns.
@@ -110,8 +118,9 @@ def _axes(size: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=None, progress=False,
-               stiffness: str = "paper") -> dict:
-    """All sweeps the claims need, with `eps` × `tau` as the first two grid axes.
+               stiffness: str = "paper", start: str | None = None) -> dict:
+    """All sweeps the claims need, with `eps` × `tau` as the first two grid axes, every
+    point from `start` (None: each preset's own start).
 
     Returns name -> `SweepResult` (arrays indexed [eps, tau, ...]) and "mitigation" ->
     per-pair stage records of the paper's two strategies."""
@@ -122,11 +131,13 @@ def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=N
     kw = dict(t1=cfg["t1"], t_transient=cfg["t_transient"], progress=progress)
     et = {"eps": eps, "tau": tau}
     values = lambda a: "-".join(f"{v:g}" for v in a)  # noqa: E731
-    tag = ("" if stiffness == "paper" else f"{stiffness}_") + f"{size}_e{values(eps)}_t{values(tau)}"
+    tag = (("" if stiffness == "paper" else f"{stiffness}_") + ("" if start is None else f"{start}_")
+           + f"{size}_e{values(eps)}_t{values(tau)}")
     out = pathlib.Path(out) / "claims_sweeps"
     out.mkdir(parents=True, exist_ok=True)
     def preset(name):  # docs/model.md section 3 item 6: "paper" (default) or "consistent" lateral stiffness
-        return jd.presets[name].replace(lateral_stiffness=stiffness)
+        p = jd.presets[name].replace(lateral_stiffness=stiffness)
+        return p if start is None else p.replace(start=start)
 
     normal = preset("normal")
     plan = {
@@ -145,7 +156,7 @@ def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=N
     res = {}
     for name in families:
         if name == "mitigation":
-            res[name] = _mitigation(eps, tau, cfg["stage"], out / f"mitigation_{tag}.json", stiffness)
+            res[name] = _mitigation(eps, tau, cfg["stage"], out / f"mitigation_{tag}.json", stiffness, start)
             continue
         p, grid, extra = plan[name]
         t0 = time.perf_counter()
@@ -155,12 +166,13 @@ def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=N
     return res
 
 
-def _mitigation(eps, tau, stage, path: pathlib.Path, stiffness: str = "paper") -> dict:
+def _mitigation(eps, tau, stage, path: pathlib.Path, stiffness: str = "paper", start: str | None = None) -> dict:
     """Stage records of the paper's two strategies (Figs. 12 and 16) for every (ε, τ)."""
     if path.exists():
         return json.loads(path.read_text())
     t0 = time.perf_counter()
     p = jd.presets["mitigation"].replace(lateral_stiffness=stiffness)
+    p = p if start is None else p.replace(start=start)
     strategies = {"rpm": jd.optimise.paper_strategy_rpm(stage=stage), "rpm_wob": jd.optimise.paper_strategy_rpm_wob(stage=stage)}
     t1 = 3 * stage + 2 * 10.0
     out = {}
@@ -320,6 +332,90 @@ def totals(scored: dict) -> np.ndarray:
     return sum(scored[k]["pass"].astype(int) for k in CLAIM_KEYS)
 
 
+# ------------------------------------------------------------------------------ starts
+
+STARTS = ("own", "steady", "wall", "rest")
+WHIRL_CLAIMS = ("bounce_whirl", "fig5_whirl", "fig10_up", "fig13_start", "fig17_wob")
+STICK_CLAIMS = ("bounce_stickslip", "fig9_stickslip", "fig11_stickslip")
+
+
+def regime_fractions(res: dict) -> dict:
+    """Fraction of all swept points (every sweep of `res`) with each flag."""
+    sweeps = [v for v in res.values() if isinstance(v, jd.SweepResult)]
+    out = {}
+    for k in ("bit_bounce", "stick_slip", "whirl"):
+        hit = sum(int(np.sum(s.flags[k] & ~s.failed)) for s in sweeps)
+        total = sum(int(np.sum(~s.failed)) for s in sweeps)
+        out[k] = hit / max(total, 1)
+    return out
+
+
+def whirl_kicks(size: str, stiffness: str = "paper") -> dict:
+    """The smallest radial lateral kick (m/s) of the steady start that whirls, at 5000 m and
+    22.24 kN over 10-80 rpm (`jd.whirl_threshold`), with the linear estimate."""
+    n = 4 if size == "smoke" else 8
+    p = jd.presets["normal"].replace(l_dp=5000.0, wob=WOB_LOW, lateral_stiffness=stiffness, start="steady")
+    t1 = 40.0 if size == "smoke" else 100.0
+    th = jd.whirl_threshold(p, {"rpm": np.linspace(10.0, 80.0, n)}, v_max=0.2, iterations=4 if size == "smoke" else 6,
+                            t1=t1)
+    return {"rpm": th.coords["rpm"].tolist(), "lo": th.lo.tolist(), "hi": th.hi.tolist(), "linear": th.linear.tolist()}
+
+
+def mechanisms(fractions: dict, kicks: dict) -> dict:
+    """claim key -> (explained: bool, text) for the claims whose regime the start selects:
+    whirl (explained when no start-free sweep point whirls from the steady start, every
+    wall start does, and one finite kick range tips every speed into whirl) and stick-slip
+    (explained when it appears only from rest)."""
+    f = fractions
+    hi = np.asarray(kicks["hi"], float)
+    lin = np.asarray(kicks["linear"], float)
+    finite = np.all(np.isfinite(hi))
+    w_text = (f"whirl is chosen by the start, not the speed: whirling points steady {100 * f['steady']['whirl']:.0f}%, "
+              f"wall {100 * f['wall']['whirl']:.0f}%, rest {100 * f['rest']['whirl']:.0f}%; at 5000 m, 22.24 kN a radial "
+              f"kick of {np.nanmin(hi):.3f}-{np.nanmax(hi):.3f} m/s tips the steady orbit into whirl at "
+              + ("every speed" if finite else f"{int(np.sum(np.isfinite(hi)))} of {hi.size} speeds")
+              + f" of {kicks['rpm'][0]:g}-{kicks['rpm'][-1]:g} rpm (linear estimate ω_n (c_w − e_o) = "
+              f"{np.nanmin(lin):.3f}-{np.nanmax(lin):.3f} m/s), so whirl is not rpm-selective")
+    w_ok = bool(f["steady"]["whirl"] < 0.1 and f["wall"]["whirl"] > 0.9 and finite)
+    s_text = (f"stick-slip is chosen by the start: points with stick-slip steady {100 * f['steady']['stick_slip']:.0f}%, "
+              f"wall {100 * f['wall']['stick_slip']:.0f}%, rest {100 * f['rest']['stick_slip']:.0f}%")
+    s_ok = bool(f["rest"]["stick_slip"] > 2 * max(f["steady"]["stick_slip"], f["wall"]["stick_slip"], 1e-3))
+    out = {k: (w_ok, w_text) for k in WHIRL_CLAIMS}
+    out.update({k: (s_ok, s_text) for k in STICK_CLAIMS})
+    return out
+
+
+def start_table(scored: dict, mech: dict) -> tuple[str, dict]:
+    """Markdown table: one column per start (reproduced yes/no and jaxdrill's value), and a
+    mechanism for the claims no start reproduces. Returns (text, counts)."""
+    starts = list(scored)
+    head = "| # | paper | claim | " + " | ".join(starts) + " | mechanism (claims no start reproduces) |"
+    lines = [head, "|" + "---|" * (4 + len(starts))]
+    n_any = n_expl = 0
+    for n, c in enumerate(CLAIMS, 1):
+        cells = []
+        hit = False
+        for s in starts:
+            ok = bool(scored[s][c.key]["pass"][0, 0])
+            hit |= ok
+            cells.append(f"{'**yes**' if ok else 'no'}: {scored[s][c.key]['value'][0][0]}")
+        m = ""
+        if not hit and c.key in mech:
+            ok, text = mech[c.key]
+            m = ("explained: " if ok else "not explained: ") + text
+            n_expl += ok
+        elif not hit:
+            m = "not explained"
+        n_any += hit
+        lines.append(f"| {n} | {c.paper} | {c.text} | " + " | ".join(cells) + f" | {m} |")
+    counts = {s: sum(bool(scored[s][k]["pass"][0, 0]) for k in CLAIM_KEYS) for s in starts}
+    lines.append("")
+    lines.append("Scores: " + ", ".join(f"{s} {counts[s]} of {len(CLAIMS)}" for s in starts)
+                 + f"; reproduced under some start: {n_any}; explained by a measured mechanism: {n_expl}; "
+                 f"reproduced or explained: {n_any + n_expl} of {len(CLAIMS)}.")
+    return "\n".join(lines), dict(per_start=counts, any_start=n_any, explained=n_expl)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--eps", type=float, default=float(jd.DrillString().eps))
@@ -327,20 +423,39 @@ def main(argv=None):
     ap.add_argument("--size", choices=list(SIZES), default="default")
     ap.add_argument("--stiffness", choices=["paper", "consistent"], default="paper",
                     help="lateral stiffness form (docs/model.md section 3 item 6)")
+    ap.add_argument("--starts", default=",".join(STARTS),
+                    help=f"comma-separated starts to score under (of {', '.join(STARTS)}; 'own' = each preset's own)")
     ap.add_argument("--out", type=pathlib.Path, default=HERE / "out")
     args = ap.parse_args(argv)
+    starts = [s for s in args.starts.split(",") if s]
+    bad = sorted(set(starts) - set(STARTS))
+    if bad:
+        ap.error(f"--starts: unknown {bad}; use some of {', '.join(STARTS)}")
     t0 = time.perf_counter()
-    res = run_sweeps([args.eps], [args.tau], size=args.size, out=args.out, stiffness=args.stiffness)
-    sc = score(res, args.size)
-    md = table(sc)
+    scored, fractions, sections = {}, {}, []
+    for s in starts:
+        print(f"start {s}:", flush=True)
+        res = run_sweeps([args.eps], [args.tau], size=args.size, out=args.out, stiffness=args.stiffness,
+                         start=None if s == "own" else s)
+        scored[s] = score(res, args.size)
+        fractions[s] = regime_fractions(res)
+        sections.append(f"### Start: {s}\n\n" + table(scored[s]))
+    kicks = whirl_kicks(args.size, args.stiffness) if {"steady", "wall", "rest"} <= set(starts) else None
+    mech = mechanisms(fractions, kicks) if kicks is not None else {}
+    summary, counts = start_table(scored, mech)
+    md = "\n\n".join([summary] + sections)
     print(md)
     extra = "" if args.stiffness == "paper" else f"_{args.stiffness}"
     stem = args.out / f"claims_{args.size}_eps{args.eps:g}_tau{args.tau:g}{extra}"
+    args.out.mkdir(parents=True, exist_ok=True)
     stem.with_suffix(".md").write_text(md + "\n")
     stem.with_suffix(".json").write_text(json.dumps(
         {"eps": args.eps, "tau": args.tau, "size": args.size, "stiffness": args.stiffness, "version": jd.__version__,
-         "claims": {k: {"pass": bool(v["pass"][0, 0]), "value": v["value"][0][0]} for k, v in sc.items()},
-         "score": int(totals(sc)[0, 0]), "of": len(CLAIMS)}, indent=1))
+         "starts": {s: {"claims": {k: {"pass": bool(v["pass"][0, 0]), "value": v["value"][0][0]}
+                                   for k, v in scored[s].items()},
+                        "score": int(totals(scored[s])[0, 0]), "regime_fractions": fractions[s]} for s in starts},
+         "whirl_kicks": kicks, "mechanisms": {k: {"explained": ok, "text": t} for k, (ok, t) in mech.items()},
+         "counts": counts, "of": len(CLAIMS)}, indent=1))
     print(f"wrote {stem}.md/.json in {time.perf_counter() - t0:.0f} s")
 
 

@@ -28,6 +28,14 @@ responses below), the optimised schedules (JSON, replayable with `jaxdrill simul
 
     python experiments/mitigation.py            # about 4-5 minutes on 2 cores
     python experiments/mitigation.py --quick    # short stages and few steps: a smoke test
+    python experiments/mitigation.py --start-state wall   # mitigation from backward whirl
+
+`--start-state` is the state each run starts from (docs/model.md section 5; default
+"steady"). With "wall" (the collars on the wall, whirling backward: the paper's section 5
+story, since the steady start at 45 rpm, 66.72 kN drills normally) only start (a) is run,
+the optimiser's whirl penalty is checked to be non-zero there (it must see the wall), and
+the table says whether any schedule brings the collars off the wall (wall-contact % of the
+final stage).
 """
 
 from __future__ import annotations
@@ -144,23 +152,26 @@ def main(argv=None):
     ap.add_argument("--out", default=str(HERE / "out"), help="output folder (default experiments/out/)")
     ap.add_argument("--quick", action="store_true", help="stages of 40 s, 4 steps, 2 starts: a smoke test")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--start-state", choices=jd.model.START_STATES, default="steady",
+                    help="start state of every run (docs/model.md section 5; default steady)")
     args = ap.parse_args(argv)
     if args.quick:
         args.stage, args.steps, args.starts = 40.0, 4, 2
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    p = jd.presets["mitigation"]
+    p = jd.presets["mitigation"].replace(start=args.start_state)
+    points = STARTS if args.start_state == "steady" else dict(list(STARTS.items())[:1])
     t1 = 3 * args.stage + 2 * args.ramp
-    tag = "_quick" if args.quick else ""
+    tag = ("_quick" if args.quick else "") + ("" if args.start_state == "steady" else f"_{args.start_state}")
     print(f"jaxdrill {jd.__version__}: mitigation strategies, l_dp = {float(p.l_dp):g} m, three stages of "
           f"{args.stage:g} s with {args.ramp:g} s ramps (t1 = {t1:g} s), exact contact; each stage classified over "
-          "its last half")
+          f"its last half; every run from the {args.start_state} start")
     t_all = time.perf_counter()
-    for name, (rpm, wob) in STARTS.items():
+    for name, (rpm, wob) in points.items():
         check_start(p, name, rpm, wob)
 
     rows, summary = [], {"t1": t1, "stage": args.stage, "ramp": args.ramp, "starts": {}}
-    for start, (rpm0, wob0) in STARTS.items():
+    for start, (rpm0, wob0) in points.items():
         print(f"\nstart {start}")
         entries = {}
         for name, s in strategies(rpm0, wob0, args.stage, args.ramp).items():
@@ -168,6 +179,12 @@ def main(argv=None):
             entries[name] = (s, stages, tr, None)
         s0 = jd.optimise.paper_strategy_rpm(rpm0=rpm0, wob0=wob0, stage=args.stage, ramp=args.ramp, rpm_bounds=RPM_BOUNDS,
                                    wob_bounds=(0.0, WOB_LIMIT))
+        # The optimiser must see the wall: its smooth whirl term at the starting schedule.
+        _, aux = jd.optimise.schedule_objective(jd.optimise.schedule_params(s0), p, s0, t1=t1, horizon=5.0,
+                                                window=2.5, segments=8)
+        summary.setdefault("whirl_term_at_start", {})[start] = float(aux["whirl"])
+        print(f"  smooth whirl term of the objective at the starting schedule: {float(aux['whirl']):.4g} "
+              f"({'non-zero: the optimiser sees the wall' if float(aux['whirl']) > 0 else 'zero'})")
         t0 = time.perf_counter()
         res = jd.optimise_schedule(p, s0, t1=t1, steps=args.steps, n_starts=args.starts,
                                    key=jax.random.PRNGKey(args.seed))
@@ -203,6 +220,10 @@ def main(argv=None):
     summary["rows"] = rows
     summary["validation"] = [dict(start=a, strategy=b, off_rock=c, rop=d, wob=e) for a, b, c, d, e in checks]
     summary["wall_time_s"] = time.perf_counter() - t_all
+    summary["start_state"] = args.start_state
+    off_wall = [r["strategy"] for r in rows if r["wall_pct"] < 1.0]
+    print(f"\nfinal stages with the collars off the wall (< 1 % wall contact): {off_wall or 'none'}")
+    summary["off_the_wall"] = off_wall
     (out / f"mitigation_summary{tag}.json").write_text(json.dumps(_finite(summary), indent=2, default=str))
     (out / f"mitigation_table{tag}.md").write_text(table(rows) + "\n")
     print(f"\nwrote figures, schedules and mitigation_summary{tag}.json to {out}/ "

@@ -84,7 +84,7 @@ def test_every_dimension_has_its_model_unit():
 
 def test_parameter_info_is_public_and_complete():
     p = jd.DrillString()
-    assert set(jd.PARAMETER_INFO) == set(p.to_dict()) - {"lateral_stiffness"}
+    assert set(jd.PARAMETER_INFO) == set(p.to_dict()) - {"lateral_stiffness", "start"}
     for name, info in jd.PARAMETER_INFO.items():
         assert info.name == name and info.default == float(getattr(p, name)), name
         assert info.unit and info.description and info.valid
@@ -150,9 +150,10 @@ def test_presets_command(capsys):
     assert set(rec) == set(jd.presets)
     assert rec["mitigation"]["rpm"] == 45.0 and rec["mitigation"]["wob"] == 66720.0
     assert rec["mitigation"]["l_dp"] == 5000.0
-    assert set(rec["bounce_whirl"]["changed"]) == {"l_dp", "rpm"} and rec["normal"]["changed"] == {}
+    assert set(rec["bounce_whirl"]["changed"]) == {"l_dp", "rpm", "start"} and rec["normal"]["changed"] == {}
+    assert rec["bounce_whirl"]["start"] == "wall" and rec["normal"]["start"] == "steady"
     assert main(["presets"]) == 0
     out = capsys.readouterr().out
     row = next(line for line in out.splitlines() if line.startswith("| mitigation "))
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[:4] == ["mitigation", "45", "66.72", "5000"]
+    assert cells[:5] == ["mitigation", "steady", "45", "66.72", "5000"]
