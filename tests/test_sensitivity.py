@@ -12,8 +12,9 @@ _KW = dict(t1=3.0, window=1.5, solver="dopri8", rtol=1e-11, atol=1e-13, save_dt=
 
 @pytest.fixture(scope="module")
 def point():
-    # bounce_whirl leaves the rock within the first second: bounce > 0 with a gradient.
-    return jd.presets["bounce_whirl"].replace(eps=100.0, tau=10.0)
+    # bounce_whirl leaves the rock within the first second: bounce > 0 with a gradient; from
+    # its wall start the collars press on the wall, so the whirl measure is > 0 too.
+    return jd.presets["bounce_whirl"].replace(eps=100.0, tau=10.0, start="wall")
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +33,9 @@ def _fd(point, field, h):
 @pytest.mark.parametrize("field,h", [("wob", 5.0), ("rpm", 1e-3), ("tau", 1e-3), ("l_dp", 0.05)])
 def test_gradient_matches_central_differences(point, sens, field, h):
     assert 0.0 < sens.values["bounce"] < 1.0
+    assert sens.values["whirl"] > 0.0
     fd = _fd(point, field, h)
-    for m in ("bounce",):
+    for m in ("bounce", "whirl"):
         g = sens.gradient[m][field]
         assert g != 0.0
         assert g == pytest.approx(fd[m], rel=1e-4, abs=1e-12), (m, field, g, fd[m])
