@@ -6,11 +6,13 @@ solved under `shard_map` over the local devices by one engine -> per-point `Regi
 records (flags, metrics, peaks, result code, steps, final state) -> one `SweepResult`.
 Dense trajectories exist only inside a chunk, on the window's save grid.
 
-Engines (`engine=`): "refill" (`refill.py`: lanes take the next point as soon as theirs
-finishes; reset mode, explicit RK solvers) and "vmap" (`vmap` of diffrax solves, every
-lane stepping until the slowest finishes). `engine=None` takes "refill" where it applies
-and "vmap" otherwise, and records which one ran; an explicit engine that cannot run the
-request raises `ValueError`.
+Engines (`engine=`): "native" (`native/`: a compiled Tsit5 kernel called through the XLA
+FFI, SIMD lanes with refill; reset mode, Tsit5 with the I-controller, CPU devices),
+"refill" (`refill.py`: the pure-JAX lane-refill engine, any explicit RK solver, any device,
+the reference) and "vmap" (`vmap` of diffrax solves, every lane stepping until the slowest
+finishes). `engine=None` takes "native" where it applies (and the kernel builds), else
+"refill" where that applies, else "vmap", and records which one ran; an explicit engine
+that cannot run the request raises `ValueError`.
 
 Two ways to start each point (the paper's "reset" and "previous"):
 - `mode="reset"`: every point from the default initial state (docs/model.md section 5);
@@ -37,6 +39,8 @@ from ..solve.integrate import build_field, check_t1, solve_arrays, start_state
 from .plan import (batched_params, check_grid, default_chunk_size, default_lanes, fingerprint, pad_lanes,
                    plan_chunks)
 from .progress import Progress
+from .native import build as native_build
+from .native.engine import check_native, native_solve
 from .refill import RefillConfig, check_refill_solver, refill_solve
 from .result import SweepResult, empty_flat
 from .store import ChunkStore
@@ -108,6 +112,19 @@ def _chunk_fn(cfg: _Config, static, mode: str, devices: tuple, lanes: int | None
             return rec, jnp.full(y0.shape[:1], executed / y0.shape[0])
 
         in_specs, out_spec = (spec, rep), (spec, spec)
+    elif mode == "native":
+
+        def body(p, dyn):
+            TRACE_COUNT["chunk"] += 1
+            s = eqx.combine(dyn, static)
+            fields = jax.vmap(lambda pp: build_field(pp, None, s))(p)
+            y0 = jax.vmap(lambda f: start_state(f, None))(fields)
+            rec, executed = native_solve(fields, y0, s, t1=cfg.t1, t_transient=cfg.t_transient, n_save=cfg.n_save,
+                                         stick_tol=cfg.stick_tol, n_peaks=cfg.n_peaks,
+                                         max_steps=s.steps_for(cfg.t1))
+            return rec, jnp.full(y0.shape[:1], executed.astype(jnp.float64) / y0.shape[0])
+
+        in_specs, out_spec = (spec, rep), (spec, spec)
     else:
         # p: leaves (seg, lanes); y0: (lanes, 9). Scan along the axis, vmap across lanes.
         def body(p, y0, dyn):
@@ -135,10 +152,10 @@ def _run_chunk(p, grid, cfg, settings, mode, chunk, y0_prev, devices, lanes=None
     fn = _chunk_fn(cfg, static, mode, devices, lanes)
     ndev = len(devices)
     idx = chunk["idx"]
-    if mode in ("reset", "refill"):
+    if mode in ("reset", "refill", "native"):
         pb = pad_lanes(batched_params(p, grid, idx), len(idx), ndev)
         out = fn(pb, dyn)
-        rec, executed = out if mode == "refill" else (out, None)
+        rec, executed = out if mode in ("refill", "native") else (out, None)
         flat = {k: v[: len(idx)] for k, v in rec.to_flat().items()}
         return flat, (None if executed is None else float(np.sum(np.asarray(executed))))
     seg, lanes_ = idx.shape
@@ -160,9 +177,21 @@ def _pilot_order(p, grid, cfg, settings, idx, devices):
     return idx[np.argsort(-flat["num_steps"], kind="stable")]
 
 
-def _choose_engine(engine, mode, settings) -> str:
-    if engine not in (None, "refill", "vmap"):
-        raise ValueError(f"`engine` must be 'refill', 'vmap' or None (automatic), got {engine!r}.")
+def _choose_engine(engine, mode, settings, platform: str = "cpu") -> str:
+    if engine not in (None, "native", "refill", "vmap"):
+        raise ValueError(f"`engine` must be 'native', 'refill', 'vmap' or None (automatic), got {engine!r}.")
+    if engine == "native":
+        if mode != "reset":
+            raise ValueError("engine='native' runs reset-mode sweeps only (mode='continue' walks an axis with "
+                             "vmap + scan); pass engine='vmap' or engine=None.")
+        check_native(settings, platform)
+        return "native"
+    if engine is None and mode == "reset" and platform == "cpu":
+        try:
+            check_native(settings, platform)
+            return "native"
+        except ValueError:
+            pass
     if engine == "refill":
         if mode != "reset":
             raise ValueError("engine='refill' runs reset-mode sweeps only (mode='continue' walks an axis with "
@@ -212,13 +241,16 @@ def sweep(
     - `mode`: "reset" (every point from the default initial state) or "continue" (walk
       `axis` in order, each point from the previous point's final state; `reverse=True`
       walks it backwards, e.g. a down-sweep of rotary speed).
-    - `engine`: None (default: "refill" for reset mode with an explicit Runge-Kutta
-      solver, else "vmap"), "refill" (each device runs `lanes` lanes and gives a lane the
+    - `engine`: None (default: "native" for reset mode with Tsit5 and the I-controller on
+      CPU devices where the kernel builds, else "refill" for reset mode with an explicit
+      Runge-Kutta solver, else "vmap"), "native" (the compiled kernel of `native/`: SIMD
+      lanes with refill, its lane count fixed by the build; `lanes` does not apply),
+      "refill" (each device runs `lanes` lanes and gives a lane the
       next point as soon as its current one finishes; default `lanes`: about half of a
       device's share of a chunk, 8 to 64) or "vmap" (`vmap` of diffrax solves, every lane
       of a chunk stepping until the slowest finishes). `res.meta["config"]["engine"]`
       records the engine that ran.
-    - `chunk_size`: points per compiled call (default on the CPU 1024 for "refill", 128 for
+    - `chunk_size`: points per compiled call (default on the CPU 1024 for "native" and "refill", 128 for
       "vmap" and "continue", 64x that on an accelerator); memory holds one chunk's (vmap) or
       `lanes`' (refill) dense window.
       In "continue" mode it bounds lanes × axis steps per call.
@@ -256,11 +288,11 @@ def sweep(
             raise ValueError(f"`axis` must name a grid field for mode='continue', got {axis!r} (grid: {list(grid)}).")
     if order not in ("given", "pilot"):
         raise ValueError(f"`order` must be 'given' or 'pilot', got {order!r}.")
-    kind = _choose_engine(engine, mode, settings)
     if lanes is not None and not (isinstance(lanes, (int, np.integer)) and lanes > 0):
         raise ValueError(f"`lanes` must be a positive integer or None, got {lanes!r}.")
     devices = tuple(jax.local_devices() if devices is None else devices)
     platform = devices[0].platform
+    kind = _choose_engine(engine, mode, settings, platform)
     if chunk_size is None:
         chunk_size = default_chunk_size(kind, platform)
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size > 0):
@@ -279,7 +311,8 @@ def sweep(
         lanes = default_lanes(min(n_points, int(chunk_size)), ndev, platform)
     from .. import __version__
 
-    config_meta = dict(engine=kind, lanes=int(lanes) if kind == "refill" else None, t1=t1, t_transient=t_transient,
+    native_lanes = native_build.lanes() if kind == "native" else None
+    config_meta = dict(engine=kind, lanes=int(lanes) if kind == "refill" else native_lanes, t1=t1, t_transient=t_transient,
                        save_dt=save_dt, stick_tol=stick_tol, n_peaks=n_peaks, **settings.to_dict())
     order_idx = None
     if mode == "reset" and order == "pilot" and n_points > chunk_size:
@@ -306,7 +339,7 @@ def sweep(
             return done
 
     # The chunk function: vmap of diffrax solves ("reset"), the refill engine, or the walk.
-    fn_kind = "continue" if mode == "continue" else ("refill" if kind == "refill" else "reset")
+    fn_kind = "continue" if mode == "continue" else (kind if kind in ("refill", "native") else "reset")
     # Per-point buffers, flat in C order over the grid.
     buffers: dict[str, np.ndarray] | None = None
     filled = np.zeros(n_points, bool)

@@ -105,9 +105,10 @@ def default_lanes(points_per_chunk: int, ndev: int, platform: str = "cpu") -> in
 
 
 def default_chunk_size(engine: str, platform: str = "cpu") -> int:
-    """Points per compiled call: on the CPU 1024 for the refill engine (memory holds only
-    the lanes' windows) and 128 for vmap (every point's window); on an accelerator 64x that."""
-    size = 1024 if engine == "refill" else 128
+    """Points per compiled call: on the CPU 1024 for the refill and native engines (memory
+    holds only the lanes' windows, or one group's) and 128 for vmap (every point's window);
+    on an accelerator 64x that."""
+    size = 1024 if engine in ("refill", "native") else 128
     return size if platform == "cpu" else 64 * size
 
 

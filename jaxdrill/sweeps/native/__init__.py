@@ -1,0 +1,10 @@
+"""The native CPU sweep engine: a compiled Tsit5 kernel (`kernel.cc`, XLA FFI) with lane
+refill over SIMD lanes, built lazily at first use (`build.py`); `engine.py` calls it from
+JAX and classifies its windows with the one JAX classifier."""
+
+from .build import available as available
+from .engine import COLUMNS as COLUMNS
+from .engine import check_native as check_native
+from .engine import native_solve as native_solve
+
+__all__ = ["available", "COLUMNS", "check_native", "native_solve"]
