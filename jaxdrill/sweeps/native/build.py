@@ -63,6 +63,18 @@ def _compiler() -> str | None:
     return os.environ.get("CXX") or shutil.which("g++")
 
 
+def _flags() -> tuple[str, ...]:
+    """FLAGS plus the lane count where `$JAXDRILL_NATIVE_LANES` sets one (4, 8, 16 or 32: a
+    multiple of the CPU's vector width); default one native vector, 4 doubles with AVX2, 8
+    with AVX-512 (wider on AVX2 measured 3x slower: 64-byte vectors leave the registers)."""
+    lanes = os.environ.get("JAXDRILL_NATIVE_LANES")
+    if lanes is None:
+        return FLAGS
+    if not lanes.isdigit() or int(lanes) not in (4, 8, 16, 32):
+        raise RuntimeError(f"$JAXDRILL_NATIVE_LANES must be 4, 8, 16 or 32, got {lanes!r}")
+    return (*FLAGS, f"-DJD_LANES={int(lanes)}")
+
+
 def _key(cxx: str) -> str:
     import jax
     import jaxlib
@@ -72,7 +84,7 @@ def _key(cxx: str) -> str:
     except (OSError, subprocess.SubprocessError):
         version = "?"
     h = hashlib.sha256()
-    for part in (SOURCE.read_bytes(), " ".join(FLAGS + LIBS).encode(), version.encode(),
+    for part in (SOURCE.read_bytes(), " ".join(_flags() + LIBS).encode(), version.encode(),
                  jaxlib.__version__.encode(), jax.ffi.include_dir().encode(), _cpu_flags().encode(),
                  sys.platform.encode()):
         h.update(part)
@@ -96,7 +108,7 @@ def library_path(directory: os.PathLike | None = None) -> pathlib.Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=lib.stem + ".", suffix=".tmp.so", dir=out_dir)
     os.close(fd)
-    cmd = [cxx, *FLAGS, "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp, *LIBS]
+    cmd = [cxx, *_flags(), "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp, *LIBS]
     try:
         BUILD_COUNT["compile"] += 1
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)

@@ -31,8 +31,13 @@
 
 namespace ffi = xla::ffi;
 
-#ifndef JD_LANES
+#define JD_INLINE static inline __attribute__((always_inline))
+#ifndef JD_LANES  // default: one native vector (4 doubles with AVX2, 8 with AVX-512)
+#if defined(__AVX512F__)
 #define JD_LANES 8
+#else
+#define JD_LANES 4
+#endif
 #endif
 constexpr int W = JD_LANES;  // lanes per vector of the kernel
 typedef double vd __attribute__((vector_size(W * 8)));
@@ -65,7 +70,7 @@ nat JD_SYM1(log1p)(nat);
 nat JD_SYM2(pow)(nat, nat);
 }
 #define JD_VMATH1(fname, expr)                                          \
-  static inline vd fname(vd x) {                                        \
+  JD_INLINE vd fname(vd x) {                                        \
     nat p[W / NATIVE];                                                  \
     std::memcpy(p, &x, sizeof x);                                       \
     for (int i = 0; i < W / NATIVE; ++i) p[i] = expr(p[i]);             \
@@ -76,7 +81,7 @@ nat JD_SYM2(pow)(nat, nat);
 JD_VMATH1(vexp, JD_SYM1(exp))
 JD_VMATH1(vlog1p, JD_SYM1(log1p))
 JD_VMATH1(vsqrt, JD_SQRT)
-static inline vd vpow(vd x, vd y) {
+JD_INLINE vd vpow(vd x, vd y) {
   nat p[W / NATIVE], q[W / NATIVE];
   std::memcpy(p, &x, sizeof x);
   std::memcpy(q, &y, sizeof y);
@@ -88,7 +93,7 @@ static inline vd vpow(vd x, vd y) {
 #else
 #define JD_ISA "scalar"
 #define JD_SMATH1(fname, f)                          \
-  static inline vd fname(vd x) {                     \
+  JD_INLINE vd fname(vd x) {                     \
     vd r;                                            \
     for (int i = 0; i < W; ++i) r[i] = f(x[i]);      \
     return r;                                        \
@@ -96,17 +101,17 @@ static inline vd vpow(vd x, vd y) {
 JD_SMATH1(vexp, std::exp)
 JD_SMATH1(vlog1p, std::log1p)
 JD_SMATH1(vsqrt, std::sqrt)
-static inline vd vpow(vd x, vd y) {
+JD_INLINE vd vpow(vd x, vd y) {
   vd r;
   for (int i = 0; i < W; ++i) r[i] = std::pow(x[i], y[i]);
   return r;
 }
 #endif
 
-static inline vd bc(double s) { return vd{} + s; }
+JD_INLINE vd bc(double s) { return vd{} + s; }
 
 // a * b + c with one rounding (the exactness of the sin/cos range reduction relies on it).
-static inline vd vfma(vd a, vd b, vd c) {
+JD_INLINE vd vfma(vd a, vd b, vd c) {
 #if defined(JD_SYM1) && defined(__FMA__)
   nat pa[W / NATIVE], pb[W / NATIVE], pc[W / NATIVE];
   std::memcpy(pa, &a, sizeof a);
@@ -126,12 +131,12 @@ static inline vd vfma(vd a, vd b, vd c) {
   return r;
 #endif
 }
-static inline vd sel(vl m, vd a, vd b) { return m ? a : b; }
-static inline vd vabs(vd a) { return sel(a < 0.0, -a, a); }
-static inline vd vmax(vd a, vd b) { return sel(a > b, a, b); }
-static inline vd vmin(vd a, vd b) { return sel(a < b, a, b); }
-static inline vl vfinite(vd a) { return (a - a) == 0.0; }  // false for NaN and +-inf
-static inline bool any(vl m) {
+JD_INLINE vd sel(vl m, vd a, vd b) { return m ? a : b; }
+JD_INLINE vd vabs(vd a) { return sel(a < 0.0, -a, a); }
+JD_INLINE vd vmax(vd a, vd b) { return sel(a > b, a, b); }
+JD_INLINE vd vmin(vd a, vd b) { return sel(a < b, a, b); }
+JD_INLINE vl vfinite(vd a) { return (a - a) == 0.0; }  // false for NaN and +-inf
+JD_INLINE bool any(vl m) {
   for (int i = 0; i < W; ++i)
     if (m[i]) return true;
   return false;
@@ -142,14 +147,14 @@ static inline bool any(vl m) {
 // reduction and Taylor polynomials, coefficients (-1)^n/(2n+1)!, (-1)^n/(2n)!, (-1)^n/(2n+1)
 // rounded to double. Accuracy against numpy: tests/test_native_engine.py (bound stated there).
 // ---------------------------------------------------------------------------------------
-static inline vd vround(vd x) {  // round to nearest (even) for |x| < 2^51
+JD_INLINE vd vround(vd x) {  // round to nearest (even) for |x| < 2^51
   const double magic = 6755399441055744.0;  // 1.5 * 2^52
   return (x + magic) - magic;
 }
 
 // sin(x), cos(x) for |x| < 2^50: x = k pi/2 + r with |r| <= pi/4 (Cody-Waite, three-part
 // pi/2 with fused multiply-adds: the first step is exact), then the quadrant of k.
-static inline void vsincos(vd x, vd& s_out, vd& c_out) {
+JD_INLINE void vsincos(vd x, vd& s_out, vd& c_out) {
   // k = round(x 2/pi) by the 1.5 2^52 shift; its low mantissa bits are k's low bits.
   const vd shifted = x * 0.6366197723675814 + 6755399441055744.0;
   const vd k = shifted - 6755399441055744.0;
@@ -181,26 +186,32 @@ static inline void vsincos(vd x, vd& s_out, vd& c_out) {
   s_out = sel((q & 2) != 0, -s, s);
   c_out = sel(((q + 1) & 2) != 0, -c, c);
 }
-static inline vd vsin_own(vd x) {
+JD_INLINE vd vsin_own(vd x) {
   vd s, c;
   vsincos(x, s, c);
   return s;
 }
-static inline vd vcos_own(vd x) {
+JD_INLINE vd vcos_own(vd x) {
   vd s, c;
   vsincos(x, s, c);
   return c;
 }
 
-// atan(x): |x| > 1 -> pi/2 - atan(1/|x|); then t in [0, 1] around the nearest a = j/4,
-// atan(t) = atan(a) + atan(u), u = (t - a)/(1 + t a), |u| <= 1/8, Taylor to u^17.
-static inline vd vatan_own(vd x) {
+// atan(x) on |x|: t = |x| (or 1/|x| where |x| > 1, then pi/2 - atan(t)) lies in [0, 1];
+// around the nearest a = j/4, atan(t) = atan(a) + atan(u), u = (t - a)/(1 + t a), |u| <= 1/8,
+// Taylor to u^17. Where |x| > 1, u = (1 - |x| a)/(|x| + a): one division either way.
+JD_INLINE vd vatan_own(vd x) {
   const vd a = vabs(x);
   const vl big = a > 1.0;
-  const vd t = sel(big, 1.0 / sel(big, a, bc(1.0)), a);
-  const vd j = vround(t * 4.0);
+  // j = round(4 t) for t = |x| <= 1; for |x| > 1 the same thresholds on t = 1/|x|, as |x| < 1/t
+  const vd j_small = vround(a * 4.0);
+  const vd j_big = sel(a <= 1.0 / 0.875, bc(4.0),
+                       sel(a <= 1.6, bc(3.0), sel(a <= 1.0 / 0.375, bc(2.0), sel(a <= 8.0, bc(1.0), vd{}))));
+  const vd j = sel(big, j_big, j_small);
   const vd aj = j * 0.25;
-  const vd u = (t - aj) / (1.0 + t * aj);
+  const vd num = sel(big, sel(j == 0.0, bc(1.0), vfma(-a, aj, bc(1.0))), a - aj);  // |x| = inf: u = 0
+  const vd den = sel(big, a + aj, vfma(a, aj, bc(1.0)));
+  const vd u = num / den;
   const vd u2 = u * u;
   vd p = bc(0.058823529411764705);
   p = p * u2 + -0.06666666666666667;
@@ -230,7 +241,7 @@ constexpr int N_TAB = 36 + 7 + 7 + 6;  // a (6x6, row s-1 = stage s), b_sol, b_e
 
 // Contact law max(0, p) (exact) or delta softplus(p / delta) (smooth), in m.
 template <bool SMOOTH>
-static inline vd positive_part(vd p, vd delta) {
+JD_INLINE vd positive_part(vd p, vd delta) {
   if constexpr (SMOOTH) {
     // jax.nn.softplus(x) = logaddexp(x, 0) = max(x, 0) + log1p(exp(-|x|))
     vd x = p / delta;
@@ -241,13 +252,13 @@ static inline vd positive_part(vd p, vd delta) {
 }
 
 // Friction coefficient f(v) of eq. 7 / eq. 12 (docs/model.md section 2).
-static inline vd friction(vd v, const vd* c) {
+JD_INLINE vd friction(vd v, const vd* c) {
   return (2.0 / M_PI) * vatan_own(c[EPS] * v) * (c[DMU] / (1.0 + c[TAU] * vabs(v)) + c[MU_D]);
 }
 
 // dy/dt of docs/model.md section 2 at the states y[9] of W lanes with coefficients c.
 template <bool SMOOTH>
-static inline void rhs(const vd* y, const vd* c, vd delta, vd* out) {
+JD_INLINE void rhs(const vd* y, const vd* c, vd delta, vd* out) {
   const vd x = y[0], yy = y[1], xd = y[2], yd = y[3], z = y[4], zd = y[5], phi = y[6], phid = y[7],
            phi_rt = y[8];
   vd sphi, cphi;
@@ -291,7 +302,7 @@ static inline void rhs(const vd* y, const vd* c, vd delta, vd* out) {
 
 // Tsit5's 5th-order interpolation weights b_1..b_7 at s in [0, 1] (the polynomials of
 // diffrax's Tsit5 interpolation): y(t0 + s h) = y0 + h sum_j b_j(s) f_j.
-static inline void dense_weights(vd s, vd* w) {
+JD_INLINE void dense_weights(vd s, vd* w) {
   const vd s2 = s * s;
   w[0] = -1.0530884977290216 * s * (s - 1.3299890189751412) * (s2 - 1.4364028541716351 * s + 0.7139816917074209);
   w[1] = 0.1017 * s2 * (s2 - 2.1966568338249754 * s + 1.2949852507374631);
@@ -302,7 +313,7 @@ static inline void dense_weights(vd s, vd* w) {
   w[6] = 2.5 * (s - 1.0) * (s - 0.6) * s2;
 }
 
-static inline vd rms9(const vd* v) {
+JD_INLINE vd rms9(const vd* v) {
   vd s = vd{};
   for (int i = 0; i < 9; ++i) s += v[i] * v[i];
   return vsqrt(s * (1.0 / 9.0));
