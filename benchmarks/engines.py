@@ -5,8 +5,10 @@ What is measured: points per second (wall clock) for a 16×16 grid, rpm 15–75 
 on preset `bounce_whirl` (l_dp = 5000 m), every point from the default steady start to
 t1 = 50 s, classified over t ≥ 25 s sampled every 0.01 s, rtol 1e-8, atol 1e-10:
 
-- jaxdrill `jd.sweep` (refill engine, Tsit5) on 1 and on 2 CPU devices
-  (`--xla_force_host_platform_device_count=2` is set below, before JAX starts);
+- jaxdrill `jd.sweep` with the native engine (the compiled Tsit5 kernel of
+  `jaxdrill/sweeps/native/`, called through the XLA FFI) on 1 and on 2 CPU devices
+  (`--xla_force_host_platform_device_count=2` is set below, before JAX starts), and with the
+  pure-JAX refill engine on 1 device for reference;
 - `benchmarks/numba_engine.py`: the same equations, Tsit5 with diffrax's tableau, error
   norm, I-controller and initial step, summaries on the fly at the save times; one `@njit`
   loop on 1 core and a `prange` loop on 2 threads;
@@ -23,6 +25,12 @@ printed: the mean step count per point, jaxdrill's lane efficiency, CPU time / w
 
     python benchmarks/engines.py [--n 16] [--t1 50] [--t-transient 25] [--repeats 3]
                                  [--scipy-points 16] [--scipy-spread] [--json OUT]
+                                 [--engines native1,native2,refill1,numba1,numba2,scipy]
+
+The large case of the native-engine issue: `--n 64 --t1 200 --t-transient 100 --repeats 1
+--scipy-points 4 --scipy-spread` (a few minutes per engine; `--engines` leaves some out).
+The process's peak resident memory (`resource.getrusage`) is printed after each engine's
+warm-up and at the end (it only grows, so each figure bounds what ran so far).
 
 numba is not a jaxdrill dependency; it is in the `bench` extra: `pip install -e '.[bench]'`.
 """
@@ -36,6 +44,7 @@ os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 import argparse  # noqa: E402
 import json  # noqa: E402
 import pathlib  # noqa: E402
+import resource  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
@@ -52,6 +61,11 @@ import jaxdrill as jd  # noqa: E402
 
 import numba  # noqa: E402
 import numba_engine as ne  # noqa: E402
+
+
+def _peak_mib() -> float:
+    """Peak resident memory of this process so far (MiB; Linux reports KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def _timed(fn):
@@ -79,6 +93,8 @@ def main(argv=None):
     ap.add_argument("--lanes", type=int, default=None, help="jd.sweep lanes per device (default: its own)")
     ap.add_argument("--chunk-size", type=int, default=None, help="jd.sweep points per call (default: its own)")
     ap.add_argument("--json", type=str, default=None, help="also write the figures to this JSON file")
+    ap.add_argument("--engines", type=str, default="native1,native2,refill1,numba1,numba2,scipy",
+                    help="comma-separated subset of native1, native2, refill1, numba1, numba2, scipy")
     args = ap.parse_args(argv)
 
     n, t1, tt = args.n, args.t1, args.t_transient
@@ -105,8 +121,8 @@ def main(argv=None):
     print(f"versions: jax {jax.__version__}, jaxdrill {jd.__version__}, numba {numba.__version__}; "
           f"{len(devs)} JAX {devs[0].platform} devices ({devs[0].device_kind}), numba threads {threads}")
 
-    def jd_run(nd):
-        return lambda: jd.sweep(p, grid, progress=False, devices=devs[:nd], **kw, **jkw)
+    def jd_run(nd, engine):
+        return lambda: jd.sweep(p, grid, progress=False, devices=devs[:nd], engine=engine, **kw, **jkw)
 
     def nb_run(parallel):
         pts = points if parallel else [points[i] for i in nb_idx]
@@ -122,28 +138,42 @@ def main(argv=None):
         return run
 
     # name -> (run, points it covers, warm-up)
-    engines = {"jaxdrill 1 device": (jd_run(1), npts, jd_run(1))}
-    if len(devs) > 1:
-        engines["jaxdrill 2 devices"] = (jd_run(2), npts, jd_run(2))
-    engines["numba 1 core"] = (nb_run(False), k_nb,
-                               lambda: ne.sweep_numba(points[:2], parallel=False, **dict(kw, t1=1.0, t_transient=0.5)))
+    want = set(args.engines.split(","))
+    unknown = want - {"native1", "native2", "refill1", "numba1", "numba2", "scipy"}
+    if unknown:
+        raise SystemExit(f"--engines: unknown {sorted(unknown)}")
+    engines = {}
+    if "native1" in want:
+        engines["jaxdrill native 1 device"] = (jd_run(1, "native"), npts, jd_run(1, "native"))
+    if "native2" in want and len(devs) > 1:
+        engines["jaxdrill native 2 devices"] = (jd_run(2, "native"), npts, jd_run(2, "native"))
+    if "refill1" in want:
+        engines["jaxdrill refill 1 device"] = (jd_run(1, "refill"), npts, jd_run(1, "refill"))
+    if "numba1" in want:
+        engines["numba 1 core"] = (nb_run(False), k_nb,
+                                   lambda: ne.sweep_numba(points[:2], parallel=False, **dict(kw, t1=1.0, t_transient=0.5)))
+    # numba's parallel loop also gives the whole grid's numba results for the agreement check
     engines[f"numba {threads} cores"] = (nb_run(True), npts,
                                          lambda: ne.sweep_numba(points[:2], parallel=True, threads=threads,
                                                                 **dict(kw, t1=1.0, t_transient=0.5)))
-    for method in ("RK45", "LSODA"):
-        engines[f"SciPy {method}"] = (sp_run(method), k_sp,
-                                      lambda m=method: ref.solve(points[0], np.linspace(0.0, 1.0, 11), method=m,
-                                                                 rtol=args.rtol, atol=args.atol))
+    if "scipy" in want:
+        for method in ("RK45", "LSODA"):
+            engines[f"SciPy {method}"] = (sp_run(method), k_sp,
+                                          lambda m=method: ref.solve(points[0], np.linspace(0.0, 1.0, 11), method=m,
+                                                                     rtol=args.rtol, atol=args.atol))
 
     # Warm-up: compiles (jaxdrill: the very configuration timed below, so the timed calls
     # hit the compiled chunk; numba: a short run compiles the kernels, whose types do not
     # depend on t1 or the grid).
-    warm = {}
+    warm, peak = {}, {}
     for name, (_, _, w) in engines.items():
         _, dt, _ = _timed(w)
         warm[name] = dt
+        peak[name] = _peak_mib()
     print("warm-up (compile + first run, excluded from the timings): "
           + ", ".join(f"{k} {v:.1f} s" for k, v in warm.items()) + f"; numba threading layer {numba.threading_layer()}")
+    print("peak RSS of the process after each warm-up (cumulative): "
+          + ", ".join(f"{k} {v:.0f} MiB" for k, v in peak.items()))
 
     best = {k: np.inf for k in engines}
     cpu = {}
@@ -157,7 +187,8 @@ def main(argv=None):
         print(f"  round {r + 1}/{args.repeats}: " + ", ".join(f"{k} {best[k]:.2f} s" for k in engines), flush=True)
 
     rate = {k: engines[k][1] / best[k] for k in engines}
-    res1 = last["jaxdrill 1 device"]
+    jd_names = [k for k in engines if k.startswith("jaxdrill")]
+    res1 = last[jd_names[0]] if jd_names else None
     # the whole grid's numba results (the parallel loop gives the serial one's bit for bit)
     nb1 = last[f"numba {threads} cores"]
     steps = {k: float(np.mean(np.asarray(last[k].num_steps))) for k in engines if k.startswith("jaxdrill")}
@@ -173,7 +204,7 @@ def main(argv=None):
             nfev = float(np.mean(last[k]))
             extra = f"nfev {nfev:.0f}" + (f" (~{(nfev - 2) / 6:.0f} steps)" if k.endswith("RK45") else "")
         print(f"{k:22s} {engines[k][1]:6d} {best[k]:8.2f} {rate[k]:9.1f} {cpu[k] / best[k]:8.2f}  {extra}")
-    fails = {k: int(np.sum(np.asarray(last[k].result) != 0)) for k in engines if k.startswith("jaxdrill")}
+    fails = {k: int(np.sum(np.asarray(last[k].result) != 0)) for k in jd_names}
     fails.update({k: int(np.sum(last[k]["result"] != 0)) for k in engines if k.startswith("numba")})
     print("failed points: " + ", ".join(f"{k} {v}" for k, v in fails.items()))
     which = "points spread over the grid" if args.scipy_spread else "points"
@@ -187,20 +218,21 @@ def main(argv=None):
 
     print()
     ratios = {}
-    pairs = [("jaxdrill 1 device", "numba 1 core")]
-    if "jaxdrill 2 devices" in engines:
-        pairs.append(("jaxdrill 2 devices", f"numba {threads} cores"))
-    for a, b in pairs:
-        ratios[f"{a} / {b}"] = rate[a] / rate[b]
+    pairs = [("jaxdrill native 1 device", "numba 1 core"), ("jaxdrill native 2 devices", f"numba {threads} cores"),
+             ("jaxdrill refill 1 device", "numba 1 core"), ("jaxdrill native 1 device", "jaxdrill refill 1 device")]
     for m in ("RK45", "LSODA"):
-        ratios[f"jaxdrill 1 device / SciPy {m}"] = rate["jaxdrill 1 device"] / rate[f"SciPy {m}"]
-        if "jaxdrill 2 devices" in engines:
-            ratios[f"jaxdrill 2 devices / SciPy {m}"] = rate["jaxdrill 2 devices"] / rate[f"SciPy {m}"]
-        ratios[f"numba 1 core / SciPy {m}"] = rate["numba 1 core"] / rate[f"SciPy {m}"]
+        pairs += [("jaxdrill native 1 device", f"SciPy {m}"), ("numba 1 core", f"SciPy {m}")]
+    for a, b in pairs:
+        if a in rate and b in rate:
+            ratios[f"{a} / {b}"] = rate[a] / rate[b]
     for k, v in ratios.items():
-        print(f"ratio {k:38s} {v:8.2f}x")
+        print(f"ratio {k:52s} {v:8.2f}x")
 
-    # Regime agreement: the four flags of every point, numba 1 core vs jaxdrill 1 device.
+    # Regime agreement: the four flags of every point, numba vs the first jaxdrill engine.
+    if res1 is None:
+        print(time.strftime("finished %H:%M:%S"), f"peak RSS {_peak_mib():.0f} MiB")
+        return
+    print(f"(agreement below: numba vs {jd_names[0]})")
     jf = {k: np.asarray(res1.flags[k]).ravel() for k in ne.FLAG_NAMES}
     same = np.all([jf[k] == nb1["flags"][k] for k in ne.FLAG_NAMES], axis=0)
     calm = ~jf["bit_bounce"] & ~nb1["flags"]["bit_bounce"]
@@ -215,7 +247,7 @@ def main(argv=None):
           f"({np.median(rel[calm]) if calm.any() else float('nan'):.1e} where neither bounces); "
           f"step counts: identical at {np.sum(nb1['num_steps'] == sj)} of {npts} points, "
           f"mean numba/jaxdrill {np.mean(nb1['num_steps'] / sj):.3f}")
-    print(time.strftime("finished %H:%M:%S"), f"load average {os.getloadavg()[0]:.2f}")
+    print(time.strftime("finished %H:%M:%S"), f"load average {os.getloadavg()[0]:.2f}, peak RSS {_peak_mib():.0f} MiB")
 
     if args.json:
         out = dict(config=dict(vars(args), points=npts), time=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -223,7 +255,8 @@ def main(argv=None):
                    warmup_s=warm, steps_mean=steps, scipy_subset_steps_over_grid=sub / float(np.mean(nb1["num_steps"])),
                    ratios=ratios, flags_agreement=float(same.mean()),
                    flags_agreement_not_bouncing=float(same[calm].mean()) if calm.any() else None,
-                   lane_efficiency={k: last[k].meta["lane_efficiency"] for k in engines if k.startswith("jaxdrill")})
+                   lane_efficiency={k: last[k].meta["lane_efficiency"] for k in jd_names},
+                   peak_rss_mib_after_warmup=peak, peak_rss_mib=_peak_mib())
         pathlib.Path(args.json).write_text(json.dumps(out, indent=2))
 
 

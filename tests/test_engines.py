@@ -12,6 +12,7 @@ import jaxdrill.sweeps.driver as driver
 from jaxdrill.analysis import FLAG_NAMES, Regime
 from jaxdrill.solve import EXACT, SMOOTH, RESULTS
 from jaxdrill.solve.integrate import TRACE_COUNT
+from jaxdrill.sweeps.native import available as native_available
 
 P = jd.presets["bounce_whirl"]
 # No contact switching within the run (rpm 60-80 at 50-60 kN: the bit stays on the rock),
@@ -133,7 +134,9 @@ def test_refill_in_continue_mode_raises():
 
 
 def test_automatic_engine_is_recorded():
-    assert driver._choose_engine(None, "reset", EXACT) == "refill"
+    auto = "native" if native_available()[0] else "refill"
+    assert driver._choose_engine(None, "reset", EXACT) == auto
+    assert driver._choose_engine(None, "reset", EXACT.replace(solver="dopri5")) == "refill"
     assert driver._choose_engine(None, "continue", EXACT) == "vmap"
     assert driver._choose_engine(None, "reset", EXACT.replace(solver=diffrax.Kvaerno5())) == "vmap"
     assert driver._choose_engine("vmap", "reset", EXACT) == "vmap"

@@ -63,7 +63,7 @@ GRID = {"rpm": np.array([60.0, 70.0, 80.0]), "wob": np.array([50e3, 60e3])}
 GRID_BOUNCE = {"rpm": np.array([30.0, 45.0, 60.0]), "wob": np.array([40e3, 60e3])}
 # Resumable sweeps: default (refill) engine, 3 chunks of 2 points, 1 lane (so the lane is
 # refilled with the chunk's second point).
-KW2 = dict(KW, chunk_size=2, lanes=1)
+KW2 = dict(KW, chunk_size=2, lanes=1, engine="refill")
 
 RTOL = 1e-10  # vmap engine vs single run
 STATE_ATOL = 1e-13  # states cross zero (x, y); absolute floor for the final-state check
@@ -175,8 +175,8 @@ def reset_vmap():
 
 @pytest.fixture(scope="module")
 def reset_refill():
-    """GRID in reset mode, default (refill) engine, one chunk of 6 points."""
-    res = jd.sweep(P, GRID, chunk_size=6, **KW)
+    """GRID in reset mode, refill engine, one chunk of 6 points."""
+    res = jd.sweep(P, GRID, chunk_size=6, engine="refill", **KW)
     assert res.shape == (3, 2)
     assert not np.any(res.failed), res.summary()
     assert res.meta["config"]["engine"] == "refill"
@@ -317,10 +317,13 @@ _SHARD_SCRIPT = textwrap.dedent(
     # device and 8 lanes on one device then agree to ~1e-12.
     g6 = {{"rpm": [60.0, 70.0, 80.0], "wob": [50e3, 60e3]}}
     cases = {{
-        # default (refill) engine, 8 points: a multiple of 4 devices (2 points each)
-        "refill8": dict(grid={{"rpm": [60.0, 65.0, 70.0, 80.0], "wob": [50e3, 60e3]}}, chunk_size=8),
-        # default (refill) engine, 6 points: padded to 8 on 4 devices
-        "refill6": dict(grid=g6, chunk_size=6),
+        # refill engine, 8 points: a multiple of 4 devices (2 points each)
+        "refill8": dict(grid={{"rpm": [60.0, 65.0, 70.0, 80.0], "wob": [50e3, 60e3]}}, chunk_size=8,
+                        engine="refill"),
+        # refill engine, 6 points: padded to 8 on 4 devices
+        "refill6": dict(grid=g6, chunk_size=6, engine="refill"),
+        # default (native on the CPU) engine, 6 points padded to 8
+        "native6": dict(grid=g6, chunk_size=6),
         # vmap engine, 6 points padded to 8
         "vmap6": dict(grid=g6, chunk_size=6, engine="vmap"),
         # continuation along rpm, 2 lanes padded to 4 devices
@@ -348,7 +351,7 @@ def test_sharded_equals_unsharded(tmp_path, reset_refill, reset_vmap):
     proc = subprocess.run([sys.executable, str(script), str(tmp_path)], env=env, capture_output=True,
                           text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    for name in ("refill8", "refill6", "vmap6", "cont6"):
+    for name in ("refill8", "refill6", "native6", "vmap6", "cont6"):
         many = jd.SweepResult.load(tmp_path / f"{name}_4dev.npz")
         one = jd.SweepResult.load(tmp_path / f"{name}_1dev.npz")
         assert not np.any(one.failed), (name, one.summary())
@@ -550,7 +553,7 @@ def test_reusing_finished_result_leaves_no_parts_folder(finished):
         dict(t1=9.0),
         dict(t_transient=3.0),
         dict(rtol=1e-7),
-        dict(mode="continue", axis="rpm"),
+        dict(mode="continue", axis="rpm", engine=None),
         dict(base=P.replace(c_a=4100.0)),
         dict(engine="vmap"),
     ],

@@ -47,8 +47,8 @@ COLUMNS = (
     "e_o",       # m, eccentricity
     "c_a",       # N s/m, axial damping (eq. 3)
     "wob",       # N, weight on bit (constant)
-    "inv_m_l",   # 1/kg, inverse lateral mass (eq. 15)
-    "inv_m_a",   # 1/kg, inverse axial mass (eq. 14)
+    "inv_ml",    # 1/kg, inverse lateral mass (eq. 15)
+    "inv_ma",    # 1/kg, inverse axial mass (eq. 14)
     "inv_J",     # 1/(kg m²), inverse torsional inertia (eq. 16)
     "k_a",       # N/m (eq. 17)
     "k_t",       # N m/rad (eq. 18)
@@ -83,7 +83,7 @@ def field_columns(field: DrillStringField):
     aF = pi**2 / (2 * L)
     active = jnp.asarray(True) if field.active is None else field.active
     cols = dict(eps=p.eps, tau=p.tau, dmu=p.mu_e - p.mu_d, mu_d=p.mu_d, k_c=p.k_c, s_o=p.s_o, n_b=p.n_b, e_o=p.e_o,
-                c_a=p.c_a, wob=wob, inv_m_l=1.0 / c.m_l, inv_m_a=1.0 / c.m_a, inv_J=1.0 / c.J, k_a=c.k_a, k_t=c.k_t,
+                c_a=p.c_a, wob=wob, inv_ml=1.0 / c.m_l, inv_ma=1.0 / c.m_a, inv_J=1.0 / c.J, k_a=c.k_a, k_t=c.k_t,
                 c_h=c.c_h, c_t=c.c_t, omega=omega, cut=cut, r_co=c.r_co, c_w=c.c_w, arm=(2.0 / 3.0) * c.r_w,
                 a0=a0, aT=aT, aF=aF, active=active.astype(jnp.float64))
     return jnp.stack([jnp.asarray(cols[k], jnp.float64) for k in COLUMNS])
@@ -148,6 +148,7 @@ def native_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, 
     cols = jax.vmap(field_columns)(fields_all)
     g = default_group(n_save, n) if group is None else int(min(group, n))
     n_groups = -(-n // g)
+    g = -(-n // n_groups)  # balanced groups: at most n_groups - 1 padding rows
     pad = n_groups * g - n
     if pad:  # padding rows are inactive: the kernel writes them at once
         cols = jnp.concatenate([cols, jnp.broadcast_to(cols[-1:], (pad, cols.shape[1])).at[:, -1].set(0.0)])

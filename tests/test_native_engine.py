@@ -1,0 +1,328 @@
+"""The native CPU sweep engine (`engine="native"`, `jaxdrill/sweeps/native/`): the compiled
+Tsit5 kernel against `jd.simulate` + `jd.classify` (diffrax) and against the pure-JAX refill
+engine, on bouncing points, wall-contact starts and smooth contact; its failure codes
+(max_steps, non-finite lanes), no retrace on a new tolerance, its own transcendentals
+against numpy with stated ulp bounds, its column table against the C++ enum, and the
+build cache.
+
+Tolerances. The kernel follows diffrax's Tsit5 step sequence, but its sin/cos/atan are its
+own (<= 1-2 ulp) and XLA's differ from them by an ulp: at the switching contact of a
+bouncing point such an ulp can flip one accept/reject decision, after which the two runs
+agree to the solver's tolerance only (docs of tests/test_sweep.py). So: result codes and
+flags exact; metrics to `REL` relative; time fractions to two save samples; step counts
+within a few % (bounds and measured values at `REL`); where no contact switches (the
+`SMOOTH_GRID` run), to 1e-8 (the solver's rtol; 3e-9 measured).
+
+Skipped, with the reason, where the kernel cannot be built (no g++, not Linux).
+"""
+
+import os
+import pathlib
+import re
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxdrill as jd
+import jaxdrill.sweeps.driver as driver
+from jaxdrill.analysis import FLAG_NAMES
+from jaxdrill.solve import EXACT, RESULTS
+from jaxdrill.solve.integrate import build_field, start_state
+from jaxdrill.sweeps.native import available, build, engine
+from jaxdrill.sweeps.plan import batched_params
+from jaxdrill.sweeps.refill import RefillConfig, refill_solve
+
+OK, WHY = available()
+pytestmark = pytest.mark.skipif(not OK, reason=f"native kernel not available: {WHY}")
+
+P = jd.presets["bounce_whirl"]
+T1, TT, SAVE_DT = 8.0, 4.0, 0.01
+N_SAVE = int(round((T1 - TT) / SAVE_DT)) + 1
+KW = dict(t1=T1, t_transient=TT, progress=False)
+GRID_BOUNCE = {"rpm": np.array([30.0, 45.0, 60.0]), "wob": np.array([40e3, 60e3])}
+N_PEAKS = 32
+# Bouncing points, t1 = 8 s (see the module docstring): metrics to REL relative (worst
+# measured 3.8e-6, stick-slip severity; the refill engine's own worst is 2.5e-6), min z to
+# MIN_Z_ABS (worst measured 5e-8 m, after two impacts), step counts to 6% (4% measured).
+REL = 1e-5
+MIN_Z_ABS = 1e-7  # m
+
+
+def _points(base, grid):
+    idx = np.arange(int(np.prod([len(v) for v in grid.values()])))
+    return batched_params(base, grid, idx)
+
+
+def _n_save(t1, tt):
+    return int(round((t1 - tt) / SAVE_DT)) + 1
+
+
+def _engine_run(which, pb, y0=None, settings=EXACT, max_steps=100_000, t1=T1, tt=TT):
+    """Records of the points `pb` (batched DrillString) through one engine, from `y0`
+    ((N, 9); None: the default start), to `t1` with the window from `tt` (s)."""
+    n_save = _n_save(t1, tt)
+
+    @jax.jit
+    def run(pb, y0, dyn):
+        import equinox as eqx
+
+        s = eqx.combine(dyn, static)
+        fields = jax.vmap(lambda q: build_field(q, None, s))(pb)
+        y = jax.vmap(lambda f: start_state(f, None))(fields) if y0 is None else y0
+        if which == "native":
+            return engine.native_solve(fields, y, s, t1=t1, t_transient=tt, n_save=n_save, stick_tol=0.05,
+                                       n_peaks=N_PEAKS, max_steps=max_steps)
+        cfg = RefillConfig(t1=t1, t_transient=tt, n_save=n_save, stick_tol=0.05, n_peaks=N_PEAKS,
+                           max_steps=max_steps, lanes=4)
+        return refill_solve(fields, y, s, cfg)
+
+    import equinox as eqx
+
+    dyn, static = eqx.partition(settings, eqx.is_array)
+    rec, executed = run(pb, None if y0 is None else jnp.asarray(y0), dyn)
+    return jax.tree_util.tree_map(np.asarray, rec), int(executed)
+
+
+def _singles(base, grid, y0=None, settings=EXACT, t1=T1, tt=TT):
+    """`jd.simulate` + `jd.classify` of every point (the diffrax oracle)."""
+    ts = np.linspace(tt, t1, _n_save(t1, tt))
+    out = []
+    names = list(grid)
+    for vals in np.stack(np.meshgrid(*grid.values(), indexing="ij"), -1).reshape(-1, len(grid)):
+        q = base.replace(**{k: float(v) for k, v in zip(names, vals)})
+        i = len(out)
+        tr = jd.simulate(q, t1=t1, ts=ts, y0=None if y0 is None else y0[i], settings=settings)
+        out.append((tr, jd.classify(tr, q, t_transient=tt, n_peaks=N_PEAKS)))
+    return out
+
+
+def _assert_close(rec, i, tr, reg, rel=REL, steps_frac=0.06, what="", min_z_abs=MIN_Z_ABS):
+    """Point i of the records `rec` against one single run, at solver accuracy."""
+    where = f"{what} point {i}"
+    n_save = len(np.asarray(tr.t))
+    assert int(rec.result[i]) == int(np.asarray(tr.result)) == RESULTS.SUCCESS, where
+    for k in FLAG_NAMES:
+        assert bool(getattr(rec, k)[i]) == bool(getattr(reg, k)), f"{where}: flag {k}"
+    for k, v in reg.metrics.items():
+        a, b = float(rec.metrics[k][i]), float(np.asarray(v))
+        if k.endswith("fraction"):
+            assert abs(a - b) <= 2.0 / n_save + 1e-15, (where, k, a, b)
+        elif k == "min_z":
+            assert abs(a - b) <= min_z_abs, (where, k, a, b)
+        else:
+            assert abs(a - b) <= rel * abs(b) + 1e-15, (where, k, a, b)
+    n_ref = int(np.asarray(tr.stats["num_steps"]))
+    assert abs(int(rec.num_steps[i]) - n_ref) <= steps_frac * n_ref, (where, int(rec.num_steps[i]), n_ref)
+
+
+# --------------------------------------------------------------------------------------
+# Agreement with diffrax and with the refill engine
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def bounce_native():
+    res = jd.sweep(P, GRID_BOUNCE, engine="native", **KW)
+    assert res.meta["config"]["engine"] == "native"
+    assert not np.any(res.failed), res.summary()
+    return res
+
+
+def test_bouncing_grid_matches_simulate(bounce_native):
+    rec, _ = _engine_run("native", _points(P, GRID_BOUNCE))
+    assert np.any(rec.bit_bounce) and np.all(rec.result == 0)
+    # the sweep (driver, shard_map, chunking) gives the engine's records
+    np.testing.assert_array_equal(np.asarray(bounce_native.num_steps).ravel(), rec.num_steps)
+    np.testing.assert_array_equal(np.asarray(bounce_native.metrics["mean_phi_dot"]).ravel(),
+                                  rec.metrics["mean_phi_dot"])
+    for i, (tr, reg) in enumerate(_singles(P, GRID_BOUNCE)):
+        _assert_close(rec, i, tr, reg, what="bounce")
+
+
+def test_bouncing_grid_matches_refill(bounce_native):
+    ref = jd.sweep(P, GRID_BOUNCE, engine="refill", **KW)
+    for k in FLAG_NAMES:
+        np.testing.assert_array_equal(bounce_native.flags[k], ref.flags[k], err_msg=k)
+    for k, v in ref.metrics.items():
+        a, b = np.asarray(bounce_native.metrics[k]), np.asarray(v)
+        tol = 2.0 / N_SAVE if k.endswith("fraction") else (2 * MIN_Z_ABS if k == "min_z" else 2 * REL * np.abs(b))
+        assert np.all(np.abs(a - b) <= tol + 1e-15), (k, a, b)
+
+
+def _wall_starts():
+    """Starts with the collars pressed on the wall (docs/model.md section 5a's wall case:
+    x0 = 0.078 m > c_w = 0.0762 m, ẏ0 = 0.2 m/s) at two operating points."""
+    grid = {"rpm": np.array([30.0, 60.0]), "wob": np.array([44.763e3])}
+    base = jd.presets["normal"].replace(lateral_stiffness="consistent")
+    y0 = []
+    for rpm in grid["rpm"]:
+        y = np.array(jd.initial_state(base.replace(rpm=float(rpm))))
+        y[:4] = (0.078, 0.0, 0.0, 0.2)
+        y0.append(y)
+    return base, grid, np.stack(y0)
+
+
+def test_wall_contact_matches_simulate_and_refill():
+    base, grid, y0 = _wall_starts()
+    pb = _points(base, grid)
+    kw = dict(t1=3.0, tt=0.0)  # the window holds the time at the wall
+    rec, _ = _engine_run("native", pb, y0=y0, **kw)
+    ref, _ = _engine_run("refill", pb, y0=y0, **kw)
+    assert np.all(rec.whirl) and np.all(rec.metrics["wall_contact_fraction"] > 0.1)
+    for i, (tr, reg) in enumerate(_singles(base, grid, y0=y0, **kw)):
+        assert float(np.max(np.asarray(tr.F_cr))) > 1e3  # the wall pushes in this run
+        _assert_close(rec, i, tr, reg, what="wall")
+    for k in FLAG_NAMES:
+        np.testing.assert_array_equal(getattr(rec, k), getattr(ref, k), err_msg=k)
+
+
+SMOOTH_GRID = {"rpm": np.array([60.0, 80.0]), "wob": np.array([50e3])}  # the bit stays on the rock
+
+
+def test_smooth_contact_matches_simulate():
+    s = EXACT.replace(contact="smooth", delta=2e-4)
+    rec, _ = _engine_run("native", _points(P, SMOOTH_GRID), settings=s)
+    for i, (tr, reg) in enumerate(_singles(P, SMOOTH_GRID, settings=s)):
+        _assert_close(rec, i, tr, reg, rel=1e-8, steps_frac=0.01, what="smooth", min_z_abs=1e-10)
+    # the smooth law is in use: its force differs from the exact one's run
+    ex, _ = _engine_run("native", _points(P, SMOOTH_GRID))
+    assert np.all(np.abs(ex.metrics["mean_torque"] - rec.metrics["mean_torque"]) > 1e-6 * ex.metrics["mean_torque"])
+
+
+# --------------------------------------------------------------------------------------
+# Failures, lane independence, efficiency
+# --------------------------------------------------------------------------------------
+
+
+def test_max_steps_code_per_point():
+    pb = _points(P, GRID_BOUNCE)
+    full, _ = _engine_run("native", pb)
+    limit = int(np.sort(full.num_steps)[2]) + 1  # some points finish within it, others do not
+    rec, _ = _engine_run("native", pb, max_steps=limit)
+    over = full.num_steps > limit
+    assert over.any() and (~over).any()
+    np.testing.assert_array_equal(rec.result[over], RESULTS.MAX_STEPS)
+    np.testing.assert_array_equal(rec.num_steps[over], limit)
+    assert np.all(np.isnan(rec.metrics["mean_phi_dot"][over])) and not np.any(rec.bit_bounce[over])
+    # the others are untouched, bit for bit
+    np.testing.assert_array_equal(rec.result[~over], RESULTS.SUCCESS)
+    np.testing.assert_array_equal(rec.metrics["mean_phi_dot"][~over], full.metrics["mean_phi_dot"][~over])
+
+
+def test_nonfinite_lane_reported_others_unchanged():
+    pb = _points(P, GRID_BOUNCE)
+    y0 = np.asarray(jax.vmap(lambda q: jd.initial_state(q))(pb))
+    bad = y0.copy()
+    bad[2, 7] = np.nan  # φ̇ of point 2 is NaN: its first step is not finite
+    good, _ = _engine_run("native", pb, y0=y0)
+    rec, _ = _engine_run("native", pb, y0=bad)
+    assert int(rec.result[2]) == RESULTS.NONFINITE
+    assert np.isnan(rec.metrics["mean_phi_dot"][2])
+    others = np.arange(6) != 2
+    np.testing.assert_array_equal(rec.result[others], RESULTS.SUCCESS)
+    # lanes are independent: the other points give the same bits in whatever lane they ran
+    for k in ("mean_phi_dot", "max_r", "off_rock_fraction"):
+        np.testing.assert_array_equal(rec.metrics[k][others], good.metrics[k][others], err_msg=k)
+    np.testing.assert_array_equal(rec.y_final[others], good.y_final[others])
+
+
+def test_lane_efficiency_is_reported_and_high():
+    grid = {"rpm": np.linspace(40.0, 70.0, 8), "wob": np.array([40e3, 60e3])}
+    res = jd.sweep(P, grid, engine="native", t1=2.0, t_transient=1.0, progress=False)
+    eff = res.meta["lane_efficiency"]
+    assert 0.8 < eff <= 1.0, eff
+
+
+# --------------------------------------------------------------------------------------
+# Driver: engine choice, no retrace
+# --------------------------------------------------------------------------------------
+
+
+def test_engine_choice_and_errors():
+    assert driver._choose_engine(None, "reset", EXACT) == "native"
+    assert driver._choose_engine(None, "reset", EXACT.replace(solver="dopri5")) == "refill"
+    assert driver._choose_engine(None, "reset", EXACT, platform="gpu") == "refill"
+    with pytest.raises(ValueError, match="engine='native' implements Tsit5"):
+        driver._choose_engine("native", "reset", EXACT.replace(solver="dopri5"))
+    with pytest.raises(ValueError, match="engine='native' runs on the CPU"):
+        driver._choose_engine("native", "reset", EXACT, platform="gpu")
+    with pytest.raises(ValueError, match="engine='native' runs reset-mode"):
+        jd.sweep(P, {"rpm": GRID_BOUNCE["rpm"]}, mode="continue", engine="native", **KW)
+
+
+def test_new_tolerance_does_not_retrace():
+    grid = {"rpm": np.array([60.0, 80.0]), "wob": np.array([50e3])}
+    kw = dict(t1=1.0, t_transient=0.5, progress=False, engine="native")
+    jd.sweep(P, grid, rtol=1e-6, atol=1e-8, **kw)
+    n = driver.TRACE_COUNT["chunk"]
+    a = jd.sweep(P, grid, rtol=1e-7, atol=1e-9, **kw)
+    b = jd.sweep(P, grid, rtol=1e-9, atol=1e-11, delta=3e-4, **kw)
+    assert driver.TRACE_COUNT["chunk"] == n
+    assert np.all(b.num_steps > a.num_steps)  # ... and the new tolerance was used
+    assert a.meta["config"]["engine"] == "native" and b.meta["config"]["rtol"] == 1e-9
+
+
+# --------------------------------------------------------------------------------------
+# Kernel internals: columns, tableau, transcendentals, build cache
+# --------------------------------------------------------------------------------------
+
+SOURCE = pathlib.Path(engine.__file__).with_name("kernel.cc").read_text()
+
+
+def test_columns_match_the_kernel_enum():
+    body = re.search(r"enum Col \{(.*?)\};", SOURCE, re.S).group(1)
+    names = [n.strip() for n in body.replace("\n", " ").split(",") if n.strip()]
+    assert names[-1] == "N_COLS"
+    assert [n.lower() for n in names[:-1]] == [c.lower() for c in engine.COLUMNS]
+    assert int(re.search(r"constexpr int N_TAB = ([0-9 +]+);", SOURCE).group(1).replace(" ", "").count("+")) == 3
+    assert engine.tableau().size == 56
+
+
+def _ulp(got, ref):
+    return float(np.max(np.abs(got - ref) / np.spacing(np.abs(ref))))
+
+
+def test_transcendentals_against_numpy():
+    """The kernel's own sin, cos (<= 1 ulp) and atan (<= 2 ulp), measured against numpy on
+    the model's ranges and beyond: φ and n_b φ up to 1e6 rad (a 200 s run reaches ~3e3 rad),
+    the doubles nearest k π/2 (the hardest reductions), atan over 1e-8 .. 1e8."""
+    rng = np.random.default_rng(0)
+    k = np.arange(1.0, 200_000.0)
+    x = np.concatenate([rng.uniform(-1e6, 1e6, 200_000), rng.uniform(-10.0, 10.0, 100_000), k * (np.pi / 2),
+                        np.nextafter(k * (np.pi / 2), 0.0), [0.0, -0.0, 1e-300]])
+    out = engine.vmath(x)
+    assert _ulp(out["sin"][x != 0], np.sin(x[x != 0])) <= 1.0
+    assert _ulp(out["cos"], np.cos(x)) <= 1.0
+    v = rng.standard_normal(300_000) * 10.0 ** rng.integers(-8, 9, 300_000)
+    out = engine.vmath(np.concatenate([v, [0.0, 1.0, -1.0, 8.0, 1.6]]))
+    assert _ulp(out["atan"][:-5], np.arctan(v)) <= 2.0
+    np.testing.assert_allclose(out["atan"][-5:], np.arctan([0.0, 1.0, -1.0, 8.0, 1.6]), rtol=5e-16)
+    special = engine.vmath(np.array([np.inf, -np.inf, np.nan]))
+    assert np.all(np.isnan(special["sin"])) and np.all(np.isnan(special["cos"]))
+    np.testing.assert_array_equal(special["atan"][:2], [np.pi / 2, -np.pi / 2])
+    # libmvec's exp and log1p (smooth contact only), measured here: <= 3 and 2 ulp
+    x = rng.uniform(-700.0, 700.0, 100_000)
+    assert _ulp(engine.vmath(x)["exp"], np.exp(x)) <= 4.0
+    x = np.exp(rng.uniform(-40.0, 40.0, 100_000)) - 0.5
+    assert _ulp(engine.vmath(x)["log1p"], np.log1p(x)) <= 4.0
+
+
+def test_build_cache_is_reused(tmp_path, monkeypatch):
+    monkeypatch.setenv("JAXDRILL_CACHE", str(tmp_path))
+    n = build.BUILD_COUNT["compile"]
+    lib = build.library_path()
+    assert build.BUILD_COUNT["compile"] == n + 1 and lib.parent == tmp_path and lib.exists()
+    mtime = lib.stat().st_mtime_ns
+    assert build.library_path() == lib and build.BUILD_COUNT["compile"] == n + 1  # no second compile
+    assert lib.stat().st_mtime_ns == mtime
+    assert build.available()[0] and build.BUILD_COUNT["compile"] == n + 1  # already loaded: free
+    assert [p.name for p in tmp_path.iterdir()] == [lib.name]  # no temporary file left behind
+    # another lane count is another binary (the flags are part of the key)
+    monkeypatch.setenv("JAXDRILL_NATIVE_LANES", "8")
+    assert build._key("g++") != lib.stem.split("_")[-1]
+    monkeypatch.setenv("JAXDRILL_NATIVE_LANES", "5")
+    with pytest.raises(RuntimeError, match="JAXDRILL_NATIVE_LANES"):
+        build.library_path()
+    assert os.environ["JAXDRILL_CACHE"] == str(tmp_path)
