@@ -26,10 +26,10 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
-import jaxdrill.sweeps.driver as driver
 from jaxdrill.analysis import FLAG_NAMES
 from jaxdrill.solve import EXACT, RESULTS
 from jaxdrill.solve.integrate import build_field, start_state
+from jaxdrill.sweeps import driver
 from jaxdrill.sweeps.native import available, build, engine
 from jaxdrill.sweeps.plan import batched_params
 from jaxdrill.sweeps.refill import RefillConfig, refill_solve
@@ -39,8 +39,8 @@ pytestmark = pytest.mark.skipif(not OK, reason=f"native kernel not available: {W
 
 P = jd.presets["bounce_whirl"]
 T1, TT, SAVE_DT = 8.0, 4.0, 0.01
-N_SAVE = int(round((T1 - TT) / SAVE_DT)) + 1
-KW = dict(t1=T1, t_transient=TT, progress=False)
+N_SAVE = round((T1 - TT) / SAVE_DT) + 1
+KW = {"t1": T1, "t_transient": TT, "progress": False}
 GRID_BOUNCE = {"rpm": np.array([30.0, 45.0, 60.0]), "wob": np.array([40e3, 60e3])}
 N_PEAKS = 32
 # Bouncing points, t1 = 8 s (see the module docstring): metrics to REL relative (worst
@@ -56,7 +56,7 @@ def _points(base, grid):
 
 
 def _n_save(t1, tt):
-    return int(round((t1 - tt) / SAVE_DT)) + 1
+    return round((t1 - tt) / SAVE_DT) + 1
 
 
 def _engine_run(which, pb, y0=None, settings=EXACT, max_steps=100_000, t1=T1, tt=TT):
@@ -167,7 +167,7 @@ def _wall_starts():
 def test_wall_contact_matches_simulate_and_refill():
     base, grid, y0 = _wall_starts()
     pb = _points(base, grid)
-    kw = dict(t1=3.0, tt=0.0)  # the window holds the time at the wall
+    kw = {"t1": 3.0, "tt": 0.0}  # the window holds the time at the wall
     rec, _ = _engine_run("native", pb, y0=y0, **kw)
     ref, _ = _engine_run("refill", pb, y0=y0, **kw)
     assert np.all(rec.whirl) and np.all(rec.metrics["wall_contact_fraction"] > 0.1)
@@ -254,7 +254,7 @@ def test_engine_choice_and_errors():
 
 def test_new_tolerance_does_not_retrace():
     grid = {"rpm": np.array([60.0, 80.0]), "wob": np.array([50e3])}
-    kw = dict(t1=1.0, t_transient=0.5, progress=False, engine="native")
+    kw = {"t1": 1.0, "t_transient": 0.5, "progress": False, "engine": "native"}
     jd.sweep(P, grid, rtol=1e-6, atol=1e-8, **kw)
     n = driver.TRACE_COUNT["chunk"]
     a = jd.sweep(P, grid, rtol=1e-7, atol=1e-9, **kw)
@@ -272,12 +272,15 @@ SOURCE = pathlib.Path(engine.__file__).with_name("kernel.cc").read_text()
 
 
 def test_columns_match_the_kernel_enum():
-    body = re.search(r"enum Col \{(.*?)\};", SOURCE, re.S).group(1)
+    body = re.search(r"enum Col \{(.*?)\};", SOURCE, re.DOTALL).group(1)
     names = [n.strip() for n in body.replace("\n", " ").split(",") if n.strip()]
     assert names[-1] == "N_COLS"
     assert [n.lower() for n in names[:-1]] == [c.lower() for c in engine.COLUMNS]
     assert int(re.search(r"constexpr int N_TAB = ([0-9 +]+);", SOURCE).group(1).replace(" ", "").count("+")) == 3
     assert engine.tableau().size == 56
+    codes = dict(re.findall(r"([A-Z_]+) = ([0-9]+)", re.search(r"enum Code \{(.*?)\};", SOURCE, re.S).group(1)))
+    assert {k: int(v) for k, v in codes.items()} == {k: int(RESULTS[k]) for k in codes}
+    assert set(codes) == {"SUCCESS", "MAX_STEPS", "NONFINITE", "SOLVER_FAILED", "INVALID_PARAMS"}
 
 
 def _ulp(got, ref):

@@ -7,4 +7,4 @@ from .engine import COLUMNS as COLUMNS
 from .engine import check_native as check_native
 from .engine import native_solve as native_solve
 
-__all__ = ["available", "COLUMNS", "check_native", "native_solve"]
+__all__ = ["COLUMNS", "available", "check_native", "native_solve"]

@@ -21,7 +21,7 @@ import subprocess
 import sys
 import tempfile
 
-__all__ = ["available", "lanes", "load", "library_path", "cache_dir", "BUILD_COUNT", "FLAGS", "TARGETS"]
+__all__ = ["BUILD_COUNT", "FLAGS", "TARGETS", "available", "cache_dir", "lanes", "library_path", "load"]
 
 SOURCE = pathlib.Path(__file__).with_name("kernel.cc")
 FLAGS = ("-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-Wno-psabi")
@@ -50,7 +50,7 @@ def _cpu_flags() -> str:
     try:
         with open("/proc/cpuinfo") as fh:
             for line in fh:
-                if line.startswith("flags") or line.startswith("Features"):
+                if line.startswith(("flags", "Features")):
                     return line.strip()
     except OSError:
         pass
@@ -80,7 +80,7 @@ def _key(cxx: str) -> str:
     import jaxlib
 
     try:
-        version = subprocess.run([cxx, "--version"], capture_output=True, text=True, timeout=60).stdout
+        version = subprocess.run([cxx, "--version"], check=False, capture_output=True, text=True, timeout=60).stdout
     except (OSError, subprocess.SubprocessError):
         version = "?"
     h = hashlib.sha256()
@@ -111,7 +111,7 @@ def library_path(directory: os.PathLike | None = None) -> pathlib.Path:
     cmd = [cxx, *_flags(), "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp, *LIBS]
     try:
         BUILD_COUNT["compile"] += 1
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        r = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=600)
         if r.returncode != 0:
             errors = [ln for ln in r.stderr.splitlines() if "error" in ln] or r.stderr.splitlines()[-20:]
             raise RuntimeError(f"compiling {SOURCE.name} failed ({' '.join(cmd)}):\n" + "\n".join(errors[:20]))

@@ -32,7 +32,7 @@ from ...solve.results import RESULTS
 from ...solve.settings import SolveSettings
 from . import build
 
-__all__ = ["COLUMNS", "field_columns", "tableau", "native_solve", "check_native", "default_group", "vmath"]
+__all__ = ["COLUMNS", "check_native", "default_group", "field_columns", "native_solve", "tableau", "vmath"]
 
 # The kernel's per-point coefficient columns, in order (kernel.cc's `enum Col` must match;
 # tests/test_native_engine.py checks it). SI units; eq. numbers of the paper.
@@ -49,7 +49,7 @@ COLUMNS = (
     "wob",       # N, weight on bit (constant)
     "inv_ml",    # 1/kg, inverse lateral mass (eq. 15)
     "inv_ma",    # 1/kg, inverse axial mass (eq. 14)
-    "inv_J",     # 1/(kg m²), inverse torsional inertia (eq. 16)
+    "inv_j",     # 1/(kg m²), inverse torsional inertia (eq. 16)
     "k_a",       # N/m (eq. 17)
     "k_t",       # N m/rad (eq. 18)
     "c_h",       # kg/m, drag (eq. 21)
@@ -59,9 +59,9 @@ COLUMNS = (
     "r_co",      # m, collar radius
     "c_w",       # m, radial clearance
     "arm",       # m, friction lever ⅔ r_w (eq. 6)
-    "a0",        # N/m, eq. 19: k_r = a0 − aT T_ob − aF F_ob ("paper" or "consistent" form)
-    "aT",        # 1/m² ("paper": π³/(2L³); "consistent": π³/(2L²))
-    "aF",        # 1/m (π²/(2L))
+    "a0",        # N/m, eq. 19: k_r = a0 − at T_ob − af F_ob ("paper" or "consistent" form)
+    "at",        # 1/m² ("paper": π³/(2L³); "consistent": π³/(2L²))
+    "af",        # 1/m (π²/(2L))
     "active",    # 1.0, or 0.0 for a lane with invalid parameters (not integrated)
 )
 _GROUP_BYTES = 256 * 2**20  # windows of one group (G · n_save · 9 · 8 bytes) kept below this
@@ -82,10 +82,11 @@ def field_columns(field: DrillStringField):
         a0, aT = EI * pi**4 / (2 * L**3), pi**3 / (2 * L**2)
     aF = pi**2 / (2 * L)
     active = jnp.asarray(True) if field.active is None else field.active
-    cols = dict(eps=p.eps, tau=p.tau, dmu=p.mu_e - p.mu_d, mu_d=p.mu_d, k_c=p.k_c, s_o=p.s_o, n_b=p.n_b, e_o=p.e_o,
-                c_a=p.c_a, wob=wob, inv_ml=1.0 / c.m_l, inv_ma=1.0 / c.m_a, inv_J=1.0 / c.J, k_a=c.k_a, k_t=c.k_t,
-                c_h=c.c_h, c_t=c.c_t, omega=omega, cut=cut, r_co=c.r_co, c_w=c.c_w, arm=(2.0 / 3.0) * c.r_w,
-                a0=a0, aT=aT, aF=aF, active=active.astype(jnp.float64))
+    cols = {"eps": p.eps, "tau": p.tau, "dmu": p.mu_e - p.mu_d, "mu_d": p.mu_d, "k_c": p.k_c, "s_o": p.s_o,
+            "n_b": p.n_b, "e_o": p.e_o, "c_a": p.c_a, "wob": wob, "inv_ml": 1.0 / c.m_l, "inv_ma": 1.0 / c.m_a,
+            "inv_j": 1.0 / c.J, "k_a": c.k_a, "k_t": c.k_t, "c_h": c.c_h, "c_t": c.c_t, "omega": omega, "cut": cut,
+            "r_co": c.r_co, "c_w": c.c_w, "arm": (2.0 / 3.0) * c.r_w, "a0": a0, "at": aT, "af": aF,
+            "active": active.astype(jnp.float64)}
     return jnp.stack([jnp.asarray(cols[k], jnp.float64) for k in COLUMNS])
 
 
