@@ -159,9 +159,14 @@ def _peaks(v, w, n_peaks):
     """Local maxima v[i-1] < v[i] >= v[i+1] with i in the window: first n_peaks, NaN-padded."""
     inner = (v[1:-1] > v[:-2]) & (v[1:-1] >= v[2:]) & w[1:-1]
     mask = jnp.concatenate([jnp.zeros(1, bool), inner, jnp.zeros(1, bool)])
-    (idx,) = jnp.nonzero(mask, size=n_peaks, fill_value=-1)
-    vals = jnp.where(idx >= 0, v[jnp.maximum(idx, 0)], jnp.nan)
-    return vals, jnp.sum(mask)
+    # The k-th peak is where the running count first reaches k: one binary search per peak
+    # (the same indices as jnp.nonzero(mask, size=n_peaks), without its scatter: measured
+    # 2x faster under vmap on the CPU, and the sweeps classify every point through here).
+    count = jnp.cumsum(mask)
+    idx = jnp.searchsorted(count, jnp.arange(1, n_peaks + 1, dtype=count.dtype), side="left")
+    n = v.shape[0]
+    vals = jnp.where(idx < n, v[jnp.minimum(idx, n - 1)], jnp.nan)
+    return vals, count[-1]
 
 
 def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK_TOL,
