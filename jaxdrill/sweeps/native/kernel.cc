@@ -137,9 +137,13 @@ JD_INLINE vd vmax(vd a, vd b) { return sel(a > b, a, b); }
 JD_INLINE vd vmin(vd a, vd b) { return sel(a < b, a, b); }
 JD_INLINE vl vfinite(vd a) { return (a - a) == 0.0; }  // false for NaN and +-inf
 JD_INLINE bool any(vl m) {
+#if defined(__AVX2__) && JD_LANES == 4
+  return _mm256_movemask_pd((__m256d)m) != 0;
+#else
   for (int i = 0; i < W; ++i)
     if (m[i]) return true;
   return false;
+#endif
 }
 
 // ---------------------------------------------------------------------------------------
@@ -274,10 +278,12 @@ JD_INLINE void rhs(const vd* y, const vd* c, vd delta, vd* out) {
   // bit-rock (eq. 5-6, contact sign of section 3 item 5)
   const vd p_b = z - c[S_O] * vsin_own(c[N_B] * phi);
   const vd F_ob = c[K_C] * positive_part<SMOOTH>(p_b, delta);
-  const vd T_ob = F_ob * (c[ARM] * friction(phid, c) + c[CUT]);
+  // With exact contact a force that is zero in every lane needs no friction law: the
+  // product is 0 either way (the same bits), and off-rock / off-wall states are common.
+  const vd T_ob = (SMOOTH || any(F_ob != 0.0)) ? F_ob * (c[ARM] * friction(phid, c) + c[CUT]) : vd{};
   // wall (eq. 10-13)
   const vd F_cr = c[K_C] * positive_part<SMOOTH>(r - c[C_W], delta);
-  const vd F_ct = friction(r_theta_dot + c[R_CO] * phid, c) * F_cr;
+  const vd F_ct = (SMOOTH || any(F_cr != 0.0)) ? friction(r_theta_dot + c[R_CO] * phid, c) * F_cr : vd{};
   // eq. 19 as k_r = A0 - AT T_ob - AF F_ob (section 3 item 6)
   const vd k_r = c[A0] - c[AT] * T_ob - c[AF] * F_ob;
   // torsion first (eq. 4, section 3 items 3-4)
