@@ -121,8 +121,14 @@ def main(argv=None):
     print(f"versions: jax {jax.__version__}, jaxdrill {jd.__version__}, numba {numba.__version__}; "
           f"{len(devs)} JAX {devs[0].platform} devices ({devs[0].device_kind}), numba threads {threads}")
 
-    def jd_run(nd, engine):
-        return lambda: jd.sweep(p, grid, progress=False, devices=devs[:nd], engine=engine, **kw, **jkw)
+    def jd_run(nd, engine, warm=False):
+        # The warm-up compiles the timed configuration on the first rows of the grid only:
+        # at least one whole chunk (1024 points by default), so the chunk shape is the same.
+        g = grid
+        if warm:
+            rows = min(n, -(-int(args.chunk_size or 1024) // n))
+            g = {"rpm": grid["rpm"][:rows], "wob": grid["wob"]}
+        return lambda: jd.sweep(p, g, progress=False, devices=devs[:nd], engine=engine, **kw, **jkw)
 
     def nb_run(parallel):
         pts = points if parallel else [points[i] for i in nb_idx]
@@ -144,11 +150,11 @@ def main(argv=None):
         raise SystemExit(f"--engines: unknown {sorted(unknown)}")
     engines = {}
     if "native1" in want:
-        engines["jaxdrill native 1 device"] = (jd_run(1, "native"), npts, jd_run(1, "native"))
+        engines["jaxdrill native 1 device"] = (jd_run(1, "native"), npts, jd_run(1, "native", True))
     if "native2" in want and len(devs) > 1:
-        engines["jaxdrill native 2 devices"] = (jd_run(2, "native"), npts, jd_run(2, "native"))
+        engines["jaxdrill native 2 devices"] = (jd_run(2, "native"), npts, jd_run(2, "native", True))
     if "refill1" in want:
-        engines["jaxdrill refill 1 device"] = (jd_run(1, "refill"), npts, jd_run(1, "refill"))
+        engines["jaxdrill refill 1 device"] = (jd_run(1, "refill"), npts, jd_run(1, "refill", True))
     if "numba1" in want:
         engines["numba 1 core"] = (nb_run(False), k_nb,
                                    lambda: ne.sweep_numba(points[:2], parallel=False, **dict(kw, t1=1.0, t_transient=0.5)))
