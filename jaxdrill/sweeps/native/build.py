@@ -1,9 +1,9 @@
 """Lazy build of the native sweep kernel (`kernel.cc`) and its registration with XLA.
 
-At first use the kernel is compiled with the system's `g++` (`-O3 -march=native
+At first use the kernel (with its header `vmath.h`) is compiled with the system's `g++` (`-O3 -march=native
 -std=c++17 -shared -fPIC`, no `-ffast-math`: IEEE float64 arithmetic as in the JAX engines)
 into a cache directory (`$JAXDRILL_CACHE`, else `$XDG_CACHE_HOME/jaxdrill`, else
-`~/.cache/jaxdrill`). The file name is a hash of the source, the flags, the compiler's
+`~/.cache/jaxdrill`). The file name is a hash of the sources, the flags, the compiler's
 version, jaxlib's version and the CPU's flags line, so a `-march=native` binary is never
 reused on another CPU or against other XLA headers. The library is written to a temporary
 file and renamed into place, so two processes building at once both end up with a complete
@@ -24,6 +24,7 @@ import tempfile
 __all__ = ["BUILD_COUNT", "FLAGS", "TARGETS", "available", "cache_dir", "lanes", "library_path", "load"]
 
 SOURCE = pathlib.Path(__file__).with_name("kernel.cc")
+HEADERS = (pathlib.Path(__file__).with_name("vmath.h"),)  # included by kernel.cc (part of the key)
 FLAGS = ("-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-Wno-psabi")
 LIBS = ("-lmvec", "-lm")
 # FFI target name -> exported handler symbol of kernel.cc.
@@ -84,7 +85,8 @@ def _key(cxx: str) -> str:
     except (OSError, subprocess.SubprocessError):
         version = "?"
     h = hashlib.sha256()
-    for part in (SOURCE.read_bytes(), " ".join(_flags() + LIBS).encode(), version.encode(),
+    sources = (SOURCE.read_bytes(), *(hd.read_bytes() for hd in HEADERS))
+    for part in (*sources, " ".join(_flags() + LIBS).encode(), version.encode(),
                  jaxlib.__version__.encode(), jax.ffi.include_dir().encode(), _cpu_flags().encode(),
                  sys.platform.encode()):
         h.update(part)
