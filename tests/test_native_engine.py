@@ -278,7 +278,7 @@ def test_columns_match_the_kernel_enum():
     assert [n.lower() for n in names[:-1]] == [c.lower() for c in engine.COLUMNS]
     assert int(re.search(r"constexpr int N_TAB = ([0-9 +]+);", SOURCE).group(1).replace(" ", "").count("+")) == 3
     assert engine.tableau().size == 56
-    codes = dict(re.findall(r"([A-Z_]+) = ([0-9]+)", re.search(r"enum Code \{(.*?)\};", SOURCE, re.S).group(1)))
+    codes = dict(re.findall(r"([A-Z_]+) = ([0-9]+)", re.search(r"enum Code \{(.*?)\};", SOURCE, re.DOTALL).group(1)))
     assert {k: int(v) for k, v in codes.items()} == {k: int(RESULTS[k]) for k in codes}
     assert set(codes) == {"SUCCESS", "MAX_STEPS", "NONFINITE", "SOLVER_FAILED", "INVALID_PARAMS"}
 
