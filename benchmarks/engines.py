@@ -100,7 +100,7 @@ def main(argv=None):
     n, t1, tt = args.n, args.t1, args.t_transient
     grid = {"rpm": np.linspace(15.0, 75.0, n), "wob": np.linspace(15e3, 95e3, n)}
     npts = n * n
-    p = jd.presets["bounce_whirl"]
+    p = jd.presets["bounce_whirl"].replace(start="steady")  # the numba engine starts from the steady state
     points = ne.points_from_grid(ref.preset("bounce_whirl"), grid)  # jd.sweep's point order
     k_sp = min(args.scipy_points, npts)
     sp_idx = (np.linspace(0, npts - 1, k_sp).round().astype(int) if args.scipy_spread else np.arange(k_sp))

@@ -46,12 +46,16 @@ def main(argv=None):
     rows = []
     for name in ["normal", "bounce_stickslip", "bounce_whirl", "mitigation"]:
         p = jd.presets[name]
-        run = lambda: jd.simulate(p, t1=args.t1, ts=ts, rtol=args.rtol, atol=args.atol).ys.block_until_ready()
+
+        def run(p=p):
+            return jd.simulate(p, t1=args.t1, ts=ts, rtol=args.rtol, atol=args.atol).ys.block_until_ready()
+
         run()  # warm-up: compile (once for all presets: same shapes and configuration)
         t_jd = best_of(run, args.repeats)
         pr = ref.params(**ref.PRESETS[name])
-        t_rk = best_of(lambda: ref.solve(pr, ts, method="RK45", rtol=args.rtol, atol=args.atol), args.repeats)
-        t_ls = best_of(lambda: ref.solve(pr, ts, method="LSODA", rtol=args.rtol, atol=args.atol), args.repeats)
+        y0 = ref.initial_state(pr, p.start)  # each preset's own start, for both
+        t_rk = best_of(lambda: ref.solve(pr, ts, y0=y0, method="RK45", rtol=args.rtol, atol=args.atol), args.repeats)
+        t_ls = best_of(lambda: ref.solve(pr, ts, y0=y0, method="LSODA", rtol=args.rtol, atol=args.atol), args.repeats)
         steps = int(jd.simulate(p, t1=args.t1, ts=ts, rtol=args.rtol, atol=args.atol).stats["num_steps"])
         rows.append((t_jd, t_rk, t_ls))
         print(f"{name:18s} {t_jd:10.3f} {t_rk:8.3f} {t_ls:8.3f} {t_rk / t_jd:8.1f} {t_ls / t_jd:9.1f} {steps:7d}")

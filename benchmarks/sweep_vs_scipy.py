@@ -22,7 +22,6 @@ os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 import argparse  # noqa: E402
 import json  # noqa: E402
 import pathlib  # noqa: E402
-import resource  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -41,7 +40,7 @@ MEMORY_CHILD = """
 import os, resource, sys, time, json
 import numpy as np, jaxdrill as jd
 n, t1 = int(sys.argv[1]), float(sys.argv[2])
-p = jd.presets["bounce_whirl"]
+p = jd.presets["bounce_whirl"].replace(start="steady")  # the SciPy loop starts from the steady state
 grid = {"rpm": np.linspace(10, 80, n), "wob": np.linspace(10e3, 100e3, n)}
 t0 = time.perf_counter()
 res = jd.sweep(p, grid, t1=t1, t_transient=t1 / 2, progress=False)
@@ -78,7 +77,7 @@ def main(argv=None):
     ap.add_argument("--json", type=str, default=None, help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
 
-    p = jd.presets["bounce_whirl"]
+    p = jd.presets["bounce_whirl"].replace(start="steady")
     grid = {"rpm": np.linspace(10, 80, args.n), "wob": np.linspace(10e3, 100e3, args.n)}
     npts = args.n**2
     tt = args.t1 / 2

@@ -214,7 +214,7 @@ def make_rhs(p):
     d = derived(p)
     a0, aT, aF = _k_r_coeffs(p, d)
 
-    sin, cos, atan, sqrt, hypot = math.sin, math.cos, math.atan, math.sqrt, math.hypot
+    sin, cos, atan, hypot = math.sin, math.cos, math.atan, math.hypot
     two_over_pi = 2.0 / math.pi
     eps, tau = float(p["eps"]), float(p["tau"])
     dmu, mu_d = float(p["mu_e"] - p["mu_d"]), float(p["mu_d"])

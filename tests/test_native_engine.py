@@ -37,7 +37,7 @@ from jaxdrill.sweeps.refill import RefillConfig, refill_solve
 OK, WHY = available()
 pytestmark = pytest.mark.skipif(not OK, reason=f"native kernel not available: {WHY}")
 
-P = jd.presets["bounce_whirl"]
+P = jd.presets["bounce_whirl"].replace(start="steady")  # bouncing, on-centre (tolerances measured there)
 T1, TT, SAVE_DT = 8.0, 4.0, 0.01
 N_SAVE = round((T1 - TT) / SAVE_DT) + 1
 KW = {"t1": T1, "t_transient": TT, "progress": False}
