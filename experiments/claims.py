@@ -335,7 +335,10 @@ def totals(scored: dict) -> np.ndarray:
 # ------------------------------------------------------------------------------ starts
 
 STARTS = ("own", "steady", "wall", "rest")
-WHIRL_CLAIMS = ("bounce_whirl", "fig5_whirl", "fig10_up", "fig13_start", "fig17_wob")
+# The claims whose criterion is the presence of one regime (whirl, stick-slip), which the
+# start selects: a measured start mechanism can explain them. Claims that also ask for an
+# onset length or speed, or for bit-bounce to vanish (Figs. 10, 14, 17), it cannot.
+WHIRL_CLAIMS = ("bounce_whirl", "fig5_whirl", "fig13_start")
 STICK_CLAIMS = ("bounce_stickslip", "fig9_stickslip", "fig11_stickslip")
 
 
