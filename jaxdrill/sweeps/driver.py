@@ -81,6 +81,12 @@ def _given_or_default(field, y0, use_y0):
     return start_state(field, jnp.where(use_y0, y0, initial_state(field.p, field.inputs, field.coeffs)))
 
 
+def _fields_and_starts(p, y0_given, use_y0, settings):
+    """The batched vector fields of a chunk's points and their start states."""
+    fields = jax.vmap(lambda pp: build_field(pp, None, settings))(p)
+    return fields, jax.vmap(_given_or_default)(fields, y0_given, use_y0)
+
+
 def _point(p: DrillString, y0, settings: SolveSettings, cfg: _Config, use_y0=None):
     """Solve one point from y0 (None: the default state; with `use_y0`, y0 where it is
     True) and reduce it to its record."""
@@ -114,8 +120,7 @@ def _chunk_fn(cfg: _Config, static, mode: str, devices: tuple, lanes: int | None
         def body(p, y0_given, use_y0, dyn):
             TRACE_COUNT["chunk"] += 1
             s = eqx.combine(dyn, static)
-            fields = jax.vmap(lambda pp: build_field(pp, None, s))(p)
-            y0 = jax.vmap(_given_or_default)(fields, y0_given, use_y0)
+            fields, y0 = _fields_and_starts(p, y0_given, use_y0, s)
             rc = RefillConfig(t1=cfg.t1, t_transient=cfg.t_transient, n_save=cfg.n_save, stick_tol=cfg.stick_tol,
                               n_peaks=cfg.n_peaks, max_steps=s.steps_for(cfg.t1), lanes=lanes)
             rec, executed = refill_solve(fields, y0, s, rc)
@@ -128,8 +133,7 @@ def _chunk_fn(cfg: _Config, static, mode: str, devices: tuple, lanes: int | None
         def body(p, y0_given, use_y0, dyn):
             TRACE_COUNT["chunk"] += 1
             s = eqx.combine(dyn, static)
-            fields = jax.vmap(lambda pp: build_field(pp, None, s))(p)
-            y0 = jax.vmap(_given_or_default)(fields, y0_given, use_y0)
+            fields, y0 = _fields_and_starts(p, y0_given, use_y0, s)
             rec, executed = native_solve(fields, y0, s, t1=cfg.t1, t_transient=cfg.t_transient, n_save=cfg.n_save,
                                          stick_tol=cfg.stick_tol, n_peaks=cfg.n_peaks,
                                          max_steps=s.steps_for(cfg.t1))
