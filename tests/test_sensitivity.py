@@ -68,3 +68,26 @@ def test_bad_arguments(kw, match):
 def test_batched_point_refused():
     with pytest.raises(ValueError, match="single operating point"):
         jd.sensitivities(jd.DrillString(rpm=np.array([20.0, 30.0])))
+
+
+def test_noise_floor_not_ranked_and_bars_are_the_data():
+    # Hand-made result: bounce is real, stick-slip is round-off (the 4e-22), whirl zero.
+    from jaxdrill.analysis.sensitivity import SENSITIVITY_FLOOR, Sensitivities
+
+    scaled = {"bounce": {"wob": 0.3, "rpm": -0.1, "tau": 1e-12},
+              "stick_slip": {"wob": 4e-22, "rpm": -1e-23, "tau": 0.0},
+              "whirl": {"wob": 0.0, "rpm": 0.0, "tau": 0.0}}
+    s = Sensitivities(values={"bounce": 0.25, "stick_slip": 4e-22, "whirl": 3e-29}, gradient=scaled,
+                      scaled=scaled, fields=("wob", "rpm", "tau"), params={}, settings={})
+    assert s.floor == SENSITIVITY_FLOOR
+    assert not s.negligible("bounce") and s.negligible("stick_slip") and s.negligible("whirl")
+    assert "negligible" in s.table("stick_slip") and "wob" not in s.table("stick_slip")
+    assert f"{SENSITIVITY_FLOOR:g}" in s.table("bounce") and "wob" in s.table("bounce")
+    fig = s.plot()
+    bars = fig.axes[0].patches  # bounce: one bar per field, smallest at the bottom
+    widths = [b.get_width() for b in bars]
+    assert widths == [1e-12, -0.1, 0.3]
+    assert [t.get_text() for t in fig.axes[0].get_yticklabels()] == ["tau", "rpm", "wob"]
+    for a in fig.axes[1:3]:
+        assert not a.patches and "negligible" in a.texts[0].get_text()
+    assert f"{SENSITIVITY_FLOOR:g}" in fig.axes[0].get_xlabel()

@@ -37,6 +37,11 @@ MEASURES = ("bounce", "stick_slip", "whirl")
 # every ranking without meaning. It can still be asked for by name.
 DEFAULT_FIELDS = tuple(f for f in PARAMETER_INFO if f != "n_b")
 
+# Below this, a dimensionless measure and its scaled sensitivities are noise, not signal:
+# the measures are means of O(1) smooth terms from a solve at rtol 1e-7 (`SMOOTH`), so values
+# of 1e-22 (stick-slip where the bit never slows) are round-off and are not ranked.
+SENSITIVITY_FLOOR = 1e-8
+
 
 @dataclasses.dataclass(frozen=True)
 class Sensitivities:
@@ -57,6 +62,15 @@ class Sensitivities:
     params: dict
     settings: dict
 
+    floor: float = SENSITIVITY_FLOOR
+
+    def negligible(self, measure: str) -> bool:
+        """True where the measure and every |f·∂m/∂f| are below `floor`: nothing to rank."""
+        if measure not in MEASURES:
+            raise ValueError(f"`measure` must be one of {MEASURES}, got {measure!r}.")
+        scaled = [abs(v) for v in self.scaled[measure].values()]
+        return abs(self.values[measure]) < self.floor and max(scaled, default=0.0) < self.floor
+
     def ranked(self, measure: str = "bounce") -> list[tuple[str, float]]:
         """Fields sorted by |scaled sensitivity| of `measure`, largest first."""
         if measure not in MEASURES:
@@ -65,16 +79,21 @@ class Sensitivities:
         return sorted(items, key=lambda kv: -abs(kv[1]))
 
     def table(self, measure: str = "bounce", top: int | None = None) -> str:
-        """A text table of the ranked scaled sensitivities of `measure`."""
+        """A text table of the ranked scaled sensitivities of `measure` (a measure below
+        `floor` is reported as negligible, not ranked)."""
+        if self.negligible(measure):
+            return (f"{measure} = {self.values[measure]:.3g}: negligible (the measure and every |f·∂m/∂f| are "
+                    f"below the floor {self.floor:g}); not ranked")
         rows = self.ranked(measure)[:top]
-        lines = [f"{measure} = {self.values[measure]:.4g}; f·∂/∂f, largest first",
+        lines = [f"{measure} = {self.values[measure]:.4g}; f·∂/∂f, largest first (below {self.floor:g}: noise)",
                  f"{'field':>16s} {'f·∂m/∂f':>12s} {'∂m/∂f':>12s} unit of f"]
         for f, v in rows:
             lines.append(f"{f:>16s} {v:+12.4g} {self.gradient[measure][f]:+12.4g} {PARAMETER_INFO[f][0]}")
         return "\n".join(lines)
 
     def plot(self, measures=MEASURES, top: int = 12, ax=None):
-        """Ranked horizontal bar charts of the scaled sensitivities, one panel per measure."""
+        """Ranked horizontal bar charts of the scaled sensitivities, one panel per measure; a
+        negligible measure (below `floor`) gets a panel that says so instead of bars."""
         import matplotlib.pyplot as plt
 
         measures = tuple(measures)
@@ -86,13 +105,20 @@ class Sensitivities:
             axes = np.atleast_1d(ax)
             fig = axes[0].figure
         for a, m in zip(axes, measures):
+            if self.negligible(m):
+                a.text(0.5, 0.5, f"negligible:\n|{m}| and every |f·∂m/∂f|\nbelow {self.floor:g}", ha="center",
+                       va="center", transform=a.transAxes)
+                a.set_title(f"{m} = {self.values[m]:.3g}")
+                a.set_xticks([])
+                a.set_yticks([])
+                continue
             rows = self.ranked(m)[:top][::-1]
             names = [f for f, _ in rows]
             vals = np.array([v for _, v in rows])
             a.barh(names, vals, color=np.where(vals >= 0, "tab:red", "tab:blue"))
             a.axvline(0.0, color="k", lw=0.6)
             a.set_title(f"{m} = {self.values[m]:.3g}")
-            a.set_xlabel("f · ∂measure/∂f")
+            a.set_xlabel(f"f · ∂measure/∂f (noise floor {self.floor:g})")
         return fig
 
 
