@@ -22,10 +22,9 @@ import jaxdrill as jd
 from .. import plots
 from ..analysis.regime import default_t_transient
 from ..model import PARAMETER_INFO
-from ..model.params import STATIC_FIELDS
+from ..model.params import START_STATES, STATIC_FIELDS
 from ..model.units import parse_quantity
 from ..plots.style import run_title, sweep_title
-from ..model.vector_field import STARTS
 from ..solve.settings import DEFAULT_MAX_STEPS, EXACT, SOLVERS, SolveSettings
 
 __all__ = [
@@ -216,7 +215,7 @@ def add_solver_options(parser: argparse.ArgumentParser, default: SolveSettings =
 
 def add_start_option(parser: argparse.ArgumentParser) -> None:
     """`--start steady|wall|rest`: the named start state of docs/model.md section 5."""
-    parser.add_argument("--start", choices=STARTS, default=None,
+    parser.add_argument("--start", choices=START_STATES, default=None,
                         help="start state (docs/model.md section 5): steady drilling, collars on the wall whirling "
                         "backward, or the string at rest (default: the preset's own start); the model is "
                         "multistable, so the start can decide the regime")

@@ -19,7 +19,7 @@ from .contact import cutting, friction, penetration_force, safe_norm
 from .inputs import AbstractInput, ConstantInput
 from .params import START_STATES, DrillString
 
-__all__ = ["Forces", "DrillStringField", "initial_state", "check_start", "STARTS", "STATE_NAMES"]
+__all__ = ["Forces", "DrillStringField", "initial_state", "check_start", "STATE_NAMES"]
 
 STATE_NAMES = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt")
 
@@ -137,13 +137,10 @@ class DrillStringField(eqx.Module):
         return jnp.where(self.active, dy, 0.0)
 
 
-STARTS = START_STATES
-
-
 def check_start(start) -> str:
     """`start` if it names a start state of docs/model.md section 5, else a `ValueError`."""
-    if start not in STARTS:
-        raise ValueError(f"`start` must be one of {', '.join(map(repr, STARTS))}, got {start!r}.")
+    if start not in START_STATES:
+        raise ValueError(f"`start` must be one of {', '.join(map(repr, START_STATES))}, got {start!r}.")
     return start
 
 

@@ -23,6 +23,8 @@ import math
 
 import numpy as np
 
+from .results import json_default
+
 __all__ = [
     "TRAJECTORY_UNITS",
     "netcdf_attrs",
@@ -74,17 +76,7 @@ def _attr(v):
         return v
     if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)):
         return v if math.isfinite(float(v)) else json.dumps(None if math.isnan(float(v)) else str(v))
-    return json.dumps(v, default=_json_default)
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+    return json.dumps(v, default=json_default)
 
 
 def netcdf_attrs(meta: dict) -> dict:

@@ -12,7 +12,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["RESULTS", "RESULT_MESSAGES", "SimulationError", "Trajectory", "TIME_FIELDS"]
+__all__ = ["RESULTS", "RESULT_MESSAGES", "SimulationError", "Trajectory", "TIME_FIELDS", "json_default"]
 
 
 class RESULTS(enum.IntEnum):
@@ -173,7 +173,7 @@ class Trajectory(eqx.Module):
         path = pathlib.Path(path)
         head = {"kind": "jaxdrill.Trajectory", "contact": self.contact,
                 "stats": {k: np.asarray(v).tolist() for k, v in self.stats.items()}}
-        doc = json.dumps(dict(head, **(meta or {})), ensure_ascii=False, default=_json_default)
+        doc = json.dumps(dict(head, **(meta or {})), ensure_ascii=False, default=json_default)
         if path.is_dir():
             raise IsADirectoryError(errno.EISDIR, "is a directory; name a .npz file", str(path))
         try:
@@ -219,7 +219,9 @@ class Trajectory(eqx.Module):
 _STATE_FIELDS = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt")
 
 
-def _json_default(o):
+def json_default(o):
+    """`json.dumps(..., default=json_default)`: numpy arrays as lists, numpy scalars as
+    Python numbers; the one JSON encoder of jaxdrill's files and metadata."""
     if isinstance(o, np.ndarray):
         return o.tolist()
     if isinstance(o, np.generic):

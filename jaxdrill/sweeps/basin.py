@@ -24,9 +24,8 @@ import numpy as np
 from ..analysis.regime import default_t_transient
 from ..model.params import DrillString
 from ..model.perturbation import Perturbation, perturb_states
-from ..model.vector_field import DrillStringField, check_start, initial_state
-from ..model.coefficients import derive
-from ..model.inputs import ConstantInput
+from ..model.vector_field import check_start, initial_state
+from ..solve.integrate import build_field
 from ..solve.settings import EXACT
 from .plan import batched_params, check_grid
 from .result import SweepResult
@@ -209,7 +208,7 @@ def _linear_threshold(p, grid, y0):
     pb = batched_params(p, grid, np.arange(int(np.prod(shape))))
 
     def one(q, y):
-        field = DrillStringField(p=q, coeffs=derive(q), inputs=ConstantInput.from_params(q), delta=EXACT.delta)
+        field = build_field(q, None, EXACT)
         f = field.forces(jnp.asarray(0.0), y)
         c = field.coeffs
         return jnp.sqrt(jnp.maximum(f.k_r, 0.0) / c.m_l) * (c.c_w - q.e_o)

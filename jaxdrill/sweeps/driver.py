@@ -35,7 +35,7 @@ from ..analysis.regime import STICK_TOL, default_t_transient, point_record
 from ..model.params import DrillString
 from ..model.vector_field import check_start, initial_state
 from ..solve.settings import EXACT, SolveSettings, resolve_settings
-from ..solve.integrate import build_field, check_t1, solve_arrays, start_state
+from ..solve.integrate import build_field, check_t1, run_field, start_state
 from ..solve.memory import check_save_memory
 from .plan import (batched_params, check_grid, default_chunk_size, default_lanes, fingerprint, pad_lanes,
                    plan_chunks)
@@ -78,22 +78,23 @@ class _Config(eqx.Module):
 def _given_or_default(field, y0, use_y0):
     """The point's own start `y0` where `use_y0`, else the field's named start (`p.start`);
     one compiled function serves both (a traced switch)."""
-    return start_state(field, jnp.where(use_y0, y0, initial_state(field.p, field.inputs, field.coeffs)))
+    return jnp.where(use_y0, y0, initial_state(field.p, field.inputs, field.coeffs))
 
 
 def _fields_and_starts(p, y0_given, use_y0, settings):
     """The batched vector fields of a chunk's points and their start states."""
     fields = jax.vmap(lambda pp: build_field(pp, None, settings))(p)
-    return fields, jax.vmap(_given_or_default)(fields, y0_given, use_y0)
+    y0 = jax.vmap(lambda f, y, u: start_state(f, _given_or_default(f, y, u)))(fields, y0_given, use_y0)
+    return fields, y0
 
 
 def _point(p: DrillString, y0, settings: SolveSettings, cfg: _Config, use_y0=None):
     """Solve one point from y0 (None: the default state; with `use_y0`, y0 where it is
-    True) and reduce it to its record."""
+    True) and reduce it to its record. The field is built once, for the start and the solve."""
+    field = build_field(p, None, settings)
     if use_y0 is not None:
-        field = build_field(p, None, settings)
         y0 = _given_or_default(field, y0, use_y0)
-    sol = solve_arrays(p, y0, cfg.ts, cfg.t1, None, settings)
+    sol = run_field(field, y0, cfg.ts, cfg.t1, settings)
     return point_record(sol.field, cfg.ts, sol.ys, sol.code, sol.stats["num_steps"], cfg.t_transient,
                         cfg.stick_tol, cfg.n_peaks)
 

@@ -11,7 +11,9 @@ import pathlib
 
 import numpy as np
 
-__all__ = ["atomic_savez", "check_writable", "load_npz", "json_default", "ChunkStore"]
+from ..solve.results import json_default
+
+__all__ = ["atomic_savez", "check_writable", "load_npz", "ChunkStore"]
 
 
 def atomic_savez(path: pathlib.Path, arrays: dict, meta: dict) -> None:
@@ -44,16 +46,6 @@ def check_writable(path: pathlib.Path) -> None:
         probe.unlink()
     except OSError as e:
         raise OSError(e.errno, f"cannot write {path}: {e.strerror or e}") from None
-
-
-def json_default(o):
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 _ZIP_MAGIC = b"PK\x03\x04"
