@@ -72,6 +72,8 @@ def test_batched_point_refused():
 
 def test_noise_floor_not_ranked_and_bars_are_the_data():
     # Hand-made result: bounce is real, stick-slip is round-off (the 4e-22), whirl zero.
+    import matplotlib.pyplot as plt
+
     from jaxdrill.analysis.sensitivity import SENSITIVITY_FLOOR, Sensitivities
 
     scaled = {"bounce": {"wob": 0.3, "rpm": -0.1, "tau": 1e-12},
@@ -91,3 +93,4 @@ def test_noise_floor_not_ranked_and_bars_are_the_data():
     for a in fig.axes[1:3]:
         assert not a.patches and "negligible" in a.texts[0].get_text()
     assert f"{SENSITIVITY_FLOOR:g}" in fig.axes[0].get_xlabel()
+    plt.close(fig)  # `Sensitivities.plot` goes through pyplot; later tests check none is left open
