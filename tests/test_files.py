@@ -97,6 +97,25 @@ def test_sweep_out_unwritable_before_computing(tmp_path):
     assert "cannot write" in str(e.value) and str(blocker / "map.npz") in str(e.value)
 
 
+def test_python_writers_never_create_a_missing_folder(tmp_path, monkeypatch):
+    # A typo in a folder name must not silently create a tree (the CLI has --mkdir).
+    missing = tmp_path / "no_such_dir" / "deeper"
+    calls = []
+    monkeypatch.setattr(jd.sweeps.driver, "_run_chunk", lambda *a, **k: calls.append(1))
+    with pytest.raises(FileNotFoundError) as e:
+        jd.sweep(P, {"rpm": [30.0]}, t1=2.0, out=missing / "map.npz", progress=False)
+    assert str(missing) in str(e.value) and "does not exist" in str(e.value)
+    assert calls == []  # refused before any point is computed
+    arrays = {"x": np.zeros(3)}
+    with pytest.raises(FileNotFoundError, match="no_such_dir"):
+        atomic_savez(missing / "f.npz", arrays, {})
+    with pytest.raises(FileNotFoundError):
+        _trajectory().save(missing / "traj.npz")
+    assert not (tmp_path / "no_such_dir").exists()
+    atomic_savez(tmp_path / "f.npz", arrays, {"a": 1})  # an existing folder works
+    assert (tmp_path / "f.npz").exists()
+
+
 def test_simulate_huge_save_grid_is_refused():
     with pytest.raises(ValueError) as e:
         jd.simulate(P, t1=1e9)

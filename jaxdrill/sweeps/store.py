@@ -13,17 +13,18 @@ import numpy as np
 
 from ..solve.results import json_default
 
-__all__ = ["atomic_savez", "check_writable", "load_npz", "ChunkStore"]
+__all__ = ["atomic_savez", "check_folder", "check_writable", "load_npz", "ChunkStore"]
 
 
 def atomic_savez(path: pathlib.Path, arrays: dict, meta: dict) -> None:
     """`np.savez` of `arrays` plus the JSON `meta` (key `__meta__`), through a temporary
     file and a rename: a reader sees the old file or the new one, never half of one. A
-    failure raises `OSError` naming `path` and the cause (no temporary file is left)."""
+    failure raises `OSError` naming `path` and the cause (no temporary file is left); a
+    missing folder is not created (`FileNotFoundError` naming it)."""
     path = pathlib.Path(path)
+    check_folder(path)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "wb") as fh:
             np.savez(fh, __meta__=np.array(json.dumps(meta, default=json_default)), **arrays)
         os.replace(tmp, path)  # atomic on POSIX
@@ -33,15 +34,26 @@ def atomic_savez(path: pathlib.Path, arrays: dict, meta: dict) -> None:
         raise OSError(e.errno, f"cannot write {path}: {e.strerror or e}") from None
 
 
+def check_folder(path: pathlib.Path) -> None:
+    """`path`'s folder exists (it is never created silently: a typo would scatter files);
+    else `FileNotFoundError` naming the folder."""
+    folder = pathlib.Path(path).parent
+    if not folder.is_dir():
+        what = "is not a folder" if folder.exists() else "does not exist"
+        raise FileNotFoundError(errno.ENOENT, f"cannot write {path}: folder {folder} {what} (create it first)",
+                                str(folder))
+
+
 def check_writable(path: pathlib.Path) -> None:
     """Before a long computation: `path` is not a directory and a file can be created in
-    its folder (created if missing); else `IsADirectoryError`/`OSError` naming the path."""
+    its folder, which must exist; else `IsADirectoryError`/`FileNotFoundError`/`OSError`
+    naming the path."""
     path = pathlib.Path(path)
     if path.is_dir():
         raise IsADirectoryError(errno.EISDIR, f"is a directory; name a file in it, e.g. {path / 'sweep.npz'}", str(path))
+    check_folder(path)
     probe = path.with_name(f".{path.name}.probe{os.getpid()}")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
         probe.touch()
         probe.unlink()
     except OSError as e:
