@@ -12,7 +12,7 @@ jd.PARAMETER_INFO["wob"].unit     # 'N': every field's unit, default, valid rang
 The package reads as the data flows (docs/model.md is the model's reference):
 `jaxdrill.model` (parameters → coefficients → contact laws → inputs and schedules →
 vector field), `jaxdrill.solve` (settings, simulate, trajectories, result codes),
-`jaxdrill.analysis` (classification, smooth measures, sensitivities), `jaxdrill.sweeps`
+`jaxdrill.analysis` (classification, smooth measures, sensitivities, spectra), `jaxdrill.sweeps`
 (grids, engines, results), `jaxdrill.optimise` (replay, objective, optimiser),
 `jaxdrill.plots` and `jaxdrill.cli`. The names below are the public API; everything else
 is reachable from its subpackage.
@@ -27,6 +27,8 @@ _jax.config.update("jax_enable_x64", True)
 from .analysis.regime import Regime as Regime
 from .analysis.regime import classify as classify
 from .analysis.sensitivity import sensitivities as sensitivities
+from .analysis.spectrum import natural_frequencies as natural_frequencies
+from .analysis.spectrum import spectrum as spectrum
 from .model.coefficients import derive as derive
 from .model.params import PARAMETER_INFO as PARAMETER_INFO
 from .model.params import DrillString as DrillString

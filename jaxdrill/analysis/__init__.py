@@ -1,5 +1,6 @@
 """Analysis of runs: critical vibrations (`classify`, the per-point `Regime` record),
-smooth differentiable measures of them, and parameter sensitivities."""
+smooth differentiable measures of them, parameter sensitivities, amplitude spectra and the
+model's natural frequencies."""
 
 from .regime import DEFAULT_N_PEAKS as DEFAULT_N_PEAKS
 from .regime import FLAG_NAMES as FLAG_NAMES
@@ -16,3 +17,8 @@ from .measures import ObjectiveWeights as ObjectiveWeights
 from .measures import smooth_terms as smooth_terms
 from .sensitivity import Sensitivities as Sensitivities
 from .sensitivity import sensitivities as sensitivities
+from .spectrum import SPECTRUM_VARIABLES as SPECTRUM_VARIABLES
+from .spectrum import NaturalFrequencies as NaturalFrequencies
+from .spectrum import Spectrum as Spectrum
+from .spectrum import natural_frequencies as natural_frequencies
+from .spectrum import spectrum as spectrum

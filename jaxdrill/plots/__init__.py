@@ -1,5 +1,6 @@
-"""Figures of a simulated run: the paper's four-panel phase portraits (Figs. 2-4) and
-stacked time histories, with units on every axis and the critical levels drawn in.
+"""Figures of a simulated run: the paper's four-panel phase portraits (Figs. 2-4),
+stacked time histories and amplitude spectra, with units on every axis and the critical
+levels drawn in.
 
 Every function takes a `Trajectory` and the `DrillString` it was simulated with, returns a
 `matplotlib.figure.Figure` and accepts `window=(t_start, t_end)` (s) to restrict the data
@@ -15,6 +16,8 @@ p = jd.presets["bounce_whirl"]
 tr = jd.simulate(p, t1=200.0)
 plots.phase_portraits(tr, p, t_transient=100.0).savefig("phase.png", dpi=150)
 plots.time_histories(tr, p, t_transient=100.0).savefig("time.png", dpi=150)
+plots.time_histories(tr, p, surface=True)   # with the surface torque and weight on bit
+plots.spectra(tr, p, t_transient=100.0).savefig("spectra.png", dpi=150)
 ```
 
 Units drawn: displacements in mm, velocities in mm/s, angular speeds in rad/s, angles in
@@ -47,7 +50,7 @@ plots.plot_schedule(jd.presets["mitigation"], schedule, tr, stages=stages).savef
 ```
 
 Modules, each one figure family read top to bottom: `trajectory` (phase portraits, time
-histories), `bifurcation`, `maps` (regime and severity maps), `schedule`; `style` holds
+histories), `spectrum` (amplitude spectra with the natural frequencies), `bifurcation`, `maps` (regime and severity maps), `schedule`; `style` holds
 the colours, units and helpers they share.
 """
 
@@ -56,11 +59,12 @@ from .bifurcation import bifurcation_panels as bifurcation_panels
 from .maps import regime_map as regime_map
 from .maps import severity_maps as severity_maps
 from .schedule import plot_schedule as plot_schedule
+from .spectrum import spectra as spectra
 from .trajectory import phase_portraits as phase_portraits
 from .trajectory import time_histories as time_histories
 
 __all__ = [
-    "phase_portraits", "time_histories",
+    "phase_portraits", "time_histories", "spectra",
     "bifurcation", "bifurcation_panels", "regime_map", "severity_maps",
     "plot_schedule",
 ]

@@ -12,6 +12,7 @@ import re
 import numpy as np
 
 from ..model import PARAMETER_INFO, DrillString
+from ..solve.results import Trajectory
 from ..sweeps.result import SweepResult
 
 # Paper style: thin dark curves, critical levels in red, reference levels in grey.
@@ -19,6 +20,7 @@ CURVE = "#1a1a2e"
 CRITICAL = "#c0392b"
 REFERENCE = "#7f8c8d"
 TABLE = "#2471a3"
+SURFACE = "#117a65"  # quantities read at the surface (torque, weight on bit)
 SHADE = {
     "transient": ("#bdbdbd", 0.3),
     "off_rock": ("#e67e22", 0.25),
@@ -43,6 +45,27 @@ _COORD_NAMES = {
     "s_o": "rock irregularity s_o",
 }
 _LENGTH_UNITS = {"m": 1.0, "mm": 1e3, "in": 1 / 0.0254, "ft": 1 / 0.3048}
+
+
+# ------------------------------------------------------------------------------- runs
+
+
+def check_run(traj, p) -> np.ndarray:
+    """The save times of a single run `traj` (a `Trajectory`) and its scalar `DrillString`
+    `p`, or `TypeError`/`ValueError` saying what is wrong."""
+    if not isinstance(traj, Trajectory):
+        raise TypeError(f"`traj` must be a jaxdrill.Trajectory, got {type(traj).__name__}.")
+    if not isinstance(p, DrillString):
+        raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
+    t = np.asarray(traj.t)
+    if t.ndim != 1:
+        raise ValueError(
+            f"`traj` must be a single (unbatched) trajectory, but `traj.t` has shape {t.shape}."
+        )
+    for name in ("rpm", "wob", "l_dp", "s_o"):
+        if np.ndim(getattr(p, name)) != 0:
+            raise ValueError(f"`p` must be a single (unbatched) DrillString, but `p.{name}` is batched.")
+    return t
 
 
 # ------------------------------------------------------------------------------- axes

@@ -20,25 +20,12 @@ from matplotlib.figure import Figure
 from ..analysis.regime import STICK_TOL, Regime, classify, default_t_transient
 from ..model import DrillString, derive
 from ..solve.results import Trajectory
-from .style import CRITICAL, CURVE, FONT, REFERENCE, SHADE, TABLE, hline, run_title, scalar, style_axes, wall_visible
+from .style import (
+    CRITICAL, CURVE, FONT, REFERENCE, SHADE, SURFACE, TABLE, check_run, hline, run_title, scalar, style_axes,
+    wall_visible,
+)
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def _check_inputs(traj, p):
-    if not isinstance(traj, Trajectory):
-        raise TypeError(f"`traj` must be a jaxdrill.Trajectory, got {type(traj).__name__}.")
-    if not isinstance(p, DrillString):
-        raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
-    t = np.asarray(traj.t)
-    if t.ndim != 1:
-        raise ValueError(
-            f"`traj` must be a single (unbatched) trajectory, but `traj.t` has shape {t.shape}."
-        )
-    for name in ("rpm", "wob", "l_dp", "s_o"):
-        if np.ndim(getattr(p, name)) != 0:
-            raise ValueError(f"`p` must be a single (unbatched) DrillString, but `p.{name}` is batched.")
-    return t
 
 
 def _finite(traj):
@@ -253,7 +240,7 @@ def phase_portraits(
 
     Returns a `matplotlib.figure.Figure` with four axes.
     """
-    t = _check_inputs(traj, p)
+    t = check_run(traj, p)
     t_tr = _default_transient(t) if t_transient is None else float(t_transient)
     lo, hi, mask = _resolve_window(t, window, t_tr, _finite(traj))
     regime = _regime_for(traj, p, regime, t_tr if window is None else lo, mask)
@@ -336,6 +323,7 @@ def time_histories(
     regime: Regime | None = None,
     title: str | None = None,
     window: tuple[float, float] | None = None,
+    surface: bool = False,
 ) -> Figure:
     """Stacked time histories sharing the time axis t (s).
 
@@ -344,7 +332,10 @@ def time_histories(
     with the wall r = c_w (when the orbit comes within half the clearance of it, else noted
     as off scale) and the wall-contact spans shaded; θ̇ (rad/s) with Ω(t) and 0; the bit
     force F_ob (kN); the bit torque T_ob (kN m). The transient (t < `t_transient`) is
-    shaded grey on every panel.
+    shaded grey on every panel. With `surface=True` the last two panels also show what is
+    read at the surface (docs/model.md section 8): the weight on bit W_ob − k_a z
+    (`Trajectory.surface_wob`) beside F_ob, and the surface torque k_t (φ_rt − φ)
+    (`Trajectory.surface_torque`) beside T_ob.
 
     **Arguments**
     - `traj`, `p`: a single run and its parameters.
@@ -353,10 +344,11 @@ def time_histories(
       t ≥ `t_transient` within the window.
     - `title`: first line of the figure title; default the operating point.
     - `window`: `(t_start, t_end)` in s; default the whole run.
+    - `surface`: also draw the surface weight on bit and torque (default False).
 
     Returns a `matplotlib.figure.Figure` with six stacked axes.
     """
-    t_all = _check_inputs(traj, p)
+    t_all = check_run(traj, p)
     t_tr = _default_transient(t_all) if t_transient is None else float(t_transient)
     lo, hi, mask = _resolve_window(t_all, window, float(t_all[0]), _finite(traj))
     after = mask & (t_all >= t_tr)
@@ -410,11 +402,16 @@ def time_histories(
     _whirl_speed_limits(ax_th, a["theta_dot"], float(np.max(om)))
 
     # bit force and torque
-    ax_f.plot(t, 1e-3 * a["F_ob"], **kw)
+    ax_f.plot(t, 1e-3 * a["F_ob"], label="bit F_ob" if surface else None, **kw)
     hline(ax_f, 1e-3 * float(np.mean(a["wob"])), TABLE, "-.", "W_ob")
-    ax_f.set_ylabel("F_ob (kN)", fontsize=FONT)
-    ax_t.plot(t, 1e-3 * a["T_ob"], **kw)
-    ax_t.set_ylabel("T_ob (kN m)", fontsize=FONT)
+    ax_t.plot(t, 1e-3 * a["T_ob"], label="bit T_ob" if surface else None, **kw)
+    if surface:
+        ax_f.plot(t, 1e-3 * np.asarray(traj.surface_wob(p))[mask], color=SURFACE, lw=0.9,
+                  label="surface W_ob − k_a z", zorder=2.5)
+        ax_t.plot(t, 1e-3 * np.asarray(traj.surface_torque(p))[mask], color=SURFACE, lw=0.9,
+                  label="surface k_t (φ_rt − φ)", zorder=2.5)
+    ax_f.set_ylabel("force (kN)" if surface else "F_ob (kN)", fontsize=FONT)
+    ax_t.set_ylabel("torque (kN m)" if surface else "T_ob (kN m)", fontsize=FONT)
     ax_t.set_xlabel("time t (s)", fontsize=FONT)
     ax_t.set_xlim(float(t[0]), float(t[-1]))
 

@@ -26,6 +26,7 @@ import numpy as np
 from .results import json_default
 
 __all__ = [
+    "SURFACE_UNITS",
     "TRAJECTORY_UNITS",
     "netcdf_attrs",
     "require_xarray",
@@ -61,6 +62,13 @@ TRAJECTORY_UNITS = {
     "rop": ("m/s", "rate of penetration (eq. 9)"),
 }
 
+# method -> (unit, description) of the surface quantities (need the run's DrillString).
+SURFACE_UNITS = {
+    "surface_torque": ("N m", "surface torque k_t (phi_rt - phi)"),
+    "top_force": ("N", "axial force at the top of the drill pipe k_a z (hook load less the pipe's weight)"),
+    "surface_wob": ("N", "weight on bit read at the surface W_ob - k_a z"),
+}
+
 
 def require_xarray():
     """The `xarray` module, or an `ImportError` saying how to install it."""
@@ -87,8 +95,9 @@ def netcdf_attrs(meta: dict) -> dict:
 
 def trajectory_dataset(traj, params=None, meta: dict | None = None):
     """The Dataset of one (unbatched) `Trajectory`: dimension and coordinate `time` (s),
-    one variable per named array with `units` and `long_name`; attributes: the result code
-    and message, the contact law, the step counts, `params` (JSON, if given) and `meta`."""
+    one variable per named array with `units` and `long_name` (with `params`, also the
+    surface quantities of `SURFACE_UNITS`); attributes: the result code and message, the
+    contact law, the step counts, `params` (JSON, if given) and `meta`."""
     xr = require_xarray()
     t = np.asarray(traj.t)
     if t.ndim != 1:
@@ -96,6 +105,10 @@ def trajectory_dataset(traj, params=None, meta: dict | None = None):
     data = {}
     for name, (unit, desc) in TRAJECTORY_UNITS.items():
         data[name] = xr.Variable(("time",), np.asarray(getattr(traj, name)), {"units": unit, "long_name": desc})
+    if params is not None:
+        for name, (unit, desc) in SURFACE_UNITS.items():
+            data[name] = xr.Variable(("time",), np.asarray(getattr(traj, name)(params)),
+                                     {"units": unit, "long_name": desc})
     attrs = {"jaxdrill_kind": "Trajectory", "result": int(np.asarray(traj.result)), "message": traj.message,
              "contact": traj.contact}
     attrs.update({f"stats_{k}": int(np.asarray(v)) for k, v in traj.stats.items() if np.ndim(v) == 0})

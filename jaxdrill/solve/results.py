@@ -65,7 +65,8 @@ class Trajectory(eqx.Module):
     `theta_dot` (rad/s). Forces: `F_ob` (N), `T_ob` (N m), `F_cr`, `F_ct` (N); `p_b` (m),
     the bit's penetration. Operating inputs at `t`: `omega` (rad/s), `wob` (N), `rop`
     (m/s). `result` is the integer result code (`RESULTS`); `stats` holds the solver's
-    step counts.
+    step counts. Surface quantities, given the run's `DrillString` `p`:
+    `surface_torque(p)` (N m), `top_force(p)` and `surface_wob(p)` (N).
     """
 
     t: Any
@@ -114,6 +115,35 @@ class Trajectory(eqx.Module):
         r2 = self.x**2 + self.y**2
         return jnp.where(r2 > 0, (self.x * self.y_dot - self.y * self.x_dot) / jnp.where(r2 > 0, r2, 1.0), 0.0)
 
+    # -- surface quantities (docs/model.md section 8) ----------------------------------
+
+    def surface_torque(self, p) -> Any:
+        """Surface torque T_s = k_t (φ_rt − φ) (N m) at the save times: the torque of the
+        drill-pipe spring of eq. 4 (k_t of eq. 18), which the rotary table delivers (the
+        pipe's inertia is lumped into J at the bit, so the spring carries the same torque at
+        both ends). φ_rt is the table angle, a state, so this holds under schedules too.
+        `p`: the `DrillString` the run was simulated with."""
+        c = _coeffs(p)
+        return _per_lane(c.k_t) * (self.phi_rt - self.phi)
+
+    def top_force(self, p) -> Any:
+        """Axial force at the top of the drill pipe F_top = k_a z (N, tension positive), at
+        the save times: the force of the pipe spring of eq. 3 (k_a of eq. 17) on its top
+        support, i.e. the hook load less its constant part (the pipe's own buoyed weight,
+        which the model does not include). Off the rock the pipe carries the whole W_ob
+        statically (F_top = W_ob); on the rock, W_ob − F_ob. The damping c_a ż of eq. 3 is
+        taken to act on the bit (the model does not place the damper; at the defaults
+        c_a ż is below 0.1 kN, a few per cent of k_a z). `p`: the run's `DrillString`."""
+        c = _coeffs(p)
+        return _per_lane(c.k_a) * self.z
+
+    def surface_wob(self, p) -> Any:
+        """Weight on bit as read at the surface, W_ob(t) − k_a z = W_ob − `top_force` (N):
+        the applied weight less what the hook holds. By eq. 3 it equals
+        F_ob + m_a z̈ + c_a ż, so it matches the bit force F_ob only in steady drilling.
+        `p`: the run's `DrillString`."""
+        return self.wob - self.top_force(p)
+
     @property
     def y_final(self):
         """The last saved state (9,), e.g. to continue a run."""
@@ -147,8 +177,9 @@ class Trajectory(eqx.Module):
 
     def to_xarray(self, p=None, meta: dict | None = None):
         """This (unbatched) run as an `xarray.Dataset`: dimension and coordinate `time` (s),
-        one variable per named array (states, derived r/θ, forces, inputs) with `units`
-        and `long_name` attributes; attributes: result code and message, contact law, step
+        one variable per named array (states, derived r/θ, forces, inputs; with `p`, also
+        `surface_torque`, `top_force`, `surface_wob`) with `units` and `long_name`
+        attributes; attributes: result code and message, contact law, step
         counts, the parameters of `p` (a `DrillString`, JSON-encoded) and `meta`. Needs
         `pip install 'jaxdrill[xarray]'`. `ds.to_dataframe()` gives a pandas table
         indexed by time (then `.to_csv(path)`)."""
@@ -214,6 +245,20 @@ class Trajectory(eqx.Module):
         ys = np.stack([arrays[n] for n in _STATE_FIELDS], axis=-1)
         return cls(ys=ys, stats=stats, contact=meta.get("contact") or (meta.get("solver") or {}).get("contact", "exact"),
                    **{n: arrays[n] for n in ("t", *TIME_FIELDS[2:], "result")})
+
+
+def _coeffs(p):
+    from ..model.coefficients import derive
+    from ..model.params import DrillString
+
+    if not isinstance(p, DrillString):
+        raise TypeError(f"`p` must be the jaxdrill.DrillString of the run, got {type(p).__name__}.")
+    return derive(p)
+
+
+def _per_lane(k):
+    """A coefficient of a (possibly batched) DrillString, broadcast over the time axis."""
+    return jnp.expand_dims(jnp.asarray(k), -1)
 
 
 _STATE_FIELDS = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt")
