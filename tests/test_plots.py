@@ -1,5 +1,6 @@
 """`jaxdrill.plots`: figures have the expected panels, labelled axes with units, and the
-critical levels; nothing goes through pyplot's global state."""
+critical levels; the plotted arrays are the run's own (in the units of the labels), so a
+panel drawing the wrong array fails; nothing goes through pyplot's global state."""
 
 import re
 
@@ -39,6 +40,40 @@ def _labels(fig):
     return [(ax.get_xlabel(), ax.get_ylabel()) for ax in fig.axes]
 
 
+def _curves(ax):
+    """The data lines of an axes (reference lines from axhline/axvline have two points)."""
+    return [ln for ln in ax.get_lines() if len(ln.get_xdata()) > 2]
+
+
+def _curve(ax, label=None):
+    lines = [ln for ln in _curves(ax) if label is None or ln.get_label() == label]
+    assert len(lines) == 1, [ln.get_label() for ln in _curves(ax)]
+    return np.asarray(lines[0].get_xdata(), float), np.asarray(lines[0].get_ydata(), float)
+
+
+def _assert_drawn(ax, x, y, label=None):
+    """The axes' data line (with `label`) is exactly (x, y)."""
+    xd, yd = _curve(ax, label)
+    np.testing.assert_allclose(xd, x, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(yd, y, rtol=1e-12, atol=0)
+
+
+def _shaded_spans(ax, label):
+    """The x-intervals of the `fill_between` shading with `label`."""
+    coll = [c for c in ax.collections if c.get_label() == label]
+    assert len(coll) == 1, [c.get_label() for c in ax.collections]
+    return [(p.vertices[:, 0].min(), p.vertices[:, 0].max()) for p in coll[0].get_paths() if len(p.vertices)]
+
+
+def _assert_shaded_where(ax, label, t, mask):
+    """Every save time where `mask` holds is shaded; no other lies strictly inside a span."""
+    spans = _shaded_spans(ax, label)
+    tol = 1e-9
+    inside = np.array([any(lo - tol <= ti <= hi + tol for lo, hi in spans) for ti in t])
+    strictly = np.array([any(lo + tol < ti < hi - tol for lo, hi in spans) for ti in t])
+    assert np.all(inside[mask]) and not np.any(strictly[~mask])
+
+
 def test_phase_portraits(run):
     tr, p = run
     fig = plots.phase_portraits(tr, p, t_transient=5.0)
@@ -52,6 +87,24 @@ def test_phase_portraits(run):
     assert "φ_rt − φ (rad)" in xb and "φ̇ (rad/s)" in yb
     assert "r (mm)" in xc and "ṙ (mm/s)" in yc
     assert "θ" in xd and "θ̇ (rad/s)" in yd
+    # The plotted arrays are the run's, over t ≥ t_transient, in the units of the labels.
+    d = tr.to_dict()
+    w = d["t"] >= 5.0
+    ax_a, ax_b, ax_c, ax_d = fig.axes
+    _assert_drawn(ax_a, 1e3 * d["z"][w], 1e3 * d["z_dot"][w])
+    _assert_drawn(ax_b, d["phi_rt"][w] - d["phi"][w], d["phi_dot"][w])
+    _assert_drawn(ax_c, 1e3 * d["r"][w], 1e3 * d["r_dot"][w])
+    th, thd = _curve(ax_d)  # θ mod 2π with NaN where it wraps, so no line crosses the panel
+    keep = ~np.isnan(th)
+    np.testing.assert_allclose(th[keep], np.mod(np.unwrap(np.arctan2(d["y"], d["x"]))[w], 2 * np.pi), rtol=1e-12)
+    np.testing.assert_allclose(thd[keep], d["theta_dot"][w], rtol=1e-12)
+    wraps = np.count_nonzero(np.abs(np.diff(np.mod(d["theta"][w], 2 * np.pi))) > np.pi)
+    assert np.count_nonzero(~keep) == wraps > 0 and np.array_equal(np.isnan(thd), ~keep)
+    # Reference levels at their values: z = −s_o (mm), Ω (rad/s) on (b) and (d).
+    assert any(np.allclose(ln.get_xdata(), -1e3 * float(p.s_o)) for ln in ax_a.get_lines())
+    omega = 2 * np.pi * float(p.rpm) / 60
+    for ax in (ax_b, ax_d):
+        assert any(np.allclose(ln.get_ydata(), omega) for ln in ax.get_lines())
     legend_text = " ".join(t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts())
     for level in ("z = −s_o", "φ̇ = 0", "θ̇ = Ω", "θ̇ = 0"):
         assert level in legend_text
@@ -79,7 +132,85 @@ def test_time_histories(run):
     assert "transient" in legend and "z = −s_o" in legend
     if bool(reg.bit_bounce):
         assert "off rock" in legend
+    # Every panel draws the run's own arrays against t, in the units of its label.
+    d = tr.to_dict()
+    t = d["t"]
+    ax_z, ax_p, ax_r, ax_th, ax_f, ax_t = fig.axes
+    _assert_drawn(ax_z, t, 1e3 * d["z"])
+    _assert_drawn(ax_p, t, d["phi_dot"], "bit φ̇")
+    _assert_drawn(ax_p, t, d["omega"], "table Ω(t)")
+    _assert_drawn(ax_r, t, 1e3 * d["r"])
+    _assert_drawn(ax_th, t, d["theta_dot"], "whirl θ̇")
+    _assert_drawn(ax_f, t, 1e-3 * d["F_ob"])
+    _assert_drawn(ax_t, t, 1e-3 * d["T_ob"])
+    # Shading where the bit is off the rock and where it is stuck.
+    assert np.any(d["p_b"] <= 0)
+    _assert_shaded_where(ax_z, "bit off rock (p_b ≤ 0)", t, d["p_b"] <= 0)
+    if np.any(d["phi_dot"] <= 0.05 * d["omega"]):
+        _assert_shaded_where(ax_p, "stuck (φ̇ ≤ 0.05 Ω)", t, d["phi_dot"] <= 0.05 * d["omega"])
     fig.canvas.draw()
+
+
+def test_time_histories_surface(run):
+    tr, p = run
+    fig = plots.time_histories(tr, p, t_transient=5.0, surface=True, window=(2.0, 8.0))
+    d = tr.to_dict()
+    w = (d["t"] >= 2.0) & (d["t"] <= 8.0)
+    # By hand: k_t (eq. 18) and k_a (eq. 17) from the pipe's geometry.
+    area, polar = float(p.d_dp_out) ** 2 - float(p.d_dp_in) ** 2, float(p.d_dp_out) ** 4 - float(p.d_dp_in) ** 4
+    k_a = float(p.E) * np.pi * area / (4 * float(p.l_dp))
+    k_t = float(p.G) * np.pi * polar / (32 * float(p.l_dp))
+    ax_f, ax_t = fig.axes[4:]
+    assert ax_f.get_ylabel() == "force (kN)" and ax_t.get_ylabel() == "torque (kN m)"
+    _assert_drawn(ax_f, d["t"][w], 1e-3 * d["F_ob"][w], "bit F_ob")
+    _assert_drawn(ax_f, d["t"][w], 1e-3 * (d["wob"][w] - k_a * d["z"][w]), "surface W_ob − k_a z")
+    _assert_drawn(ax_t, d["t"][w], 1e-3 * d["T_ob"][w], "bit T_ob")
+    _assert_drawn(ax_t, d["t"][w], 1e-3 * k_t * (d["phi_rt"][w] - d["phi"][w]), "surface k_t (φ_rt − φ)")
+
+
+def test_spectra(run):
+    tr, p = run
+    fig = plots.spectra(tr, p, t_transient=5.0)
+    assert isinstance(fig, Figure) and len(fig.axes) == 2
+    ax_z, ax_p = fig.axes
+    assert ax_z.get_ylabel() == "amplitude of z (mm)" and ax_p.get_ylabel() == "amplitude of φ̇ (rad/s)"
+    assert ax_p.get_xlabel() == "frequency f (Hz)"
+    # The drawn spectra are those of the run's z (in mm) and φ̇ over t ≥ 5 s, f > 0 up to fmax.
+    fmax = ax_p.get_xlim()[1]
+    for ax, name, scale in ((ax_z, "z", 1e3), (ax_p, "phi_dot", 1.0)):
+        f, a = jd.spectrum(tr, name, t_transient=5.0)
+        sel = (f > 0) & (f <= fmax)
+        _assert_drawn(ax, f[sel], scale * a[sel])
+    # A hand check of the data: the window's z has an amplitude near its largest bin.
+    z = np.asarray(tr.z)[np.asarray(tr.t) >= 5.0]
+    assert 1e3 * np.ptp(z) / 2 > np.max(_curve(ax_z)[1]) > 1e3 * np.std(z) * 0.3
+    # Vertical lines at the natural frequencies, computed here by hand from the coefficients.
+    c = jd.derive(p)
+    two_pi = 2 * np.pi
+    omega = two_pi * float(p.rpm) / 60
+    expect = {
+        "axial_free": np.sqrt(float(c.k_a) / float(c.m_a)) / two_pi,
+        "axial_rock": np.sqrt((float(c.k_a) + float(p.k_c)) / float(c.m_a)) / two_pi,
+        "torsional": np.sqrt(float(c.k_t) / float(c.J)) / two_pi,
+        "table": omega / two_pi,
+        "lobes": float(p.n_b) * omega / two_pi,
+    }
+    for ax in (ax_z, ax_p):
+        marks = {ln.get_gid(): ln.get_xdata()[0] for ln in ax.get_lines() if ln.get_gid()}
+        for key, v in expect.items():
+            assert marks[key] == pytest.approx(v, rel=1e-9), key
+        assert "lateral" in marks and marks["lateral"] < marks["torsional"]
+    legend = " ".join(t.get_text() for t in fig.legends[0].get_texts())
+    assert f"{expect['torsional']:.3g} Hz" in legend and "n_b Ω/2π" in legend
+    assert "Δf = 0.2 Hz" in fig.texts[0].get_text()  # 5 s window
+    fig.canvas.draw()
+    with pytest.raises(ValueError, match="fmax"):
+        plots.spectra(tr, p, t_transient=5.0, fmax=0.01)
+    fig = plots.spectra(tr, p, window=(2.0, 8.0), fmax=2.0)
+    assert fig.axes[1].get_xlim()[1] == pytest.approx(2.0)
+    f, a = jd.spectrum(tr, "phi_dot", t_transient=2.0, t_end=8.0)
+    sel = (f > 0) & (f <= 2.0)
+    _assert_drawn(fig.axes[1], f[sel], a[sel])
 
 
 def test_wall_contact_drawn(wall_run):
@@ -113,7 +244,8 @@ def test_no_pyplot_state(run):
     tr, p = run
     before = plt.get_fignums()
     plots.phase_portraits(tr, p, t_transient=5.0)
-    plots.time_histories(tr, p, t_transient=5.0)
+    plots.time_histories(tr, p, t_transient=5.0, surface=True)
+    plots.spectra(tr, p, t_transient=5.0)
     assert plt.get_fignums() == before
 
 
@@ -123,3 +255,5 @@ def test_bad_inputs(run):
         plots.phase_portraits(np.zeros(3), p)
     with pytest.raises(TypeError, match="DrillString"):
         plots.time_histories(tr, {"rpm": 30})
+    with pytest.raises(TypeError, match="Trajectory"):
+        plots.spectra(np.zeros(3), p)

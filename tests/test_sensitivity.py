@@ -1,6 +1,8 @@
 """`jd.sensitivities`: reverse-mode gradients against central finite differences of the
 same measures, and argument errors."""
 
+import io
+
 import numpy as np
 import pytest
 
@@ -85,7 +87,12 @@ def test_noise_floor_not_ranked_and_bars_are_the_data():
     assert not s.negligible("bounce") and s.negligible("stick_slip") and s.negligible("whirl")
     assert "negligible" in s.table("stick_slip") and "wob" not in s.table("stick_slip")
     assert f"{SENSITIVITY_FLOOR:g}" in s.table("bounce") and "wob" in s.table("bounce")
+    before = plt.get_fignums()
     fig = s.plot()
+    assert plt.get_fignums() == before  # built as a Figure, not through pyplot
+    from matplotlib.figure import Figure
+
+    assert isinstance(fig, Figure)
     bars = fig.axes[0].patches  # bounce: one bar per field, smallest at the bottom
     widths = [b.get_width() for b in bars]
     assert widths == [1e-12, -0.1, 0.3]
@@ -93,4 +100,6 @@ def test_noise_floor_not_ranked_and_bars_are_the_data():
     for a in fig.axes[1:3]:
         assert not a.patches and "negligible" in a.texts[0].get_text()
     assert f"{SENSITIVITY_FLOOR:g}" in fig.axes[0].get_xlabel()
-    plt.close(fig)  # `Sensitivities.plot` goes through pyplot; later tests check none is left open
+    fig.savefig(io.BytesIO(), format="png")  # renders without pyplot
+    with pytest.raises(ValueError, match="measures"):
+        s.plot(measures=("nope",))

@@ -93,14 +93,20 @@ class Sensitivities:
 
     def plot(self, measures=MEASURES, top: int = 12, ax=None):
         """Ranked horizontal bar charts of the scaled sensitivities, one panel per measure; a
-        negligible measure (below `floor`) gets a panel that says so instead of bars."""
-        import matplotlib.pyplot as plt
+        negligible measure (below `floor`) gets a panel that says so instead of bars.
+
+        Returns a `matplotlib.figure.Figure` built directly, as every figure of
+        `jaxdrill.plots` is: nothing is registered in pyplot's global state. `ax`: one axes
+        per measure to draw into instead (their figure is returned)."""
+        from matplotlib.figure import Figure
 
         measures = tuple(measures)
+        bad = [m for m in measures if m not in MEASURES]
+        if bad or not measures:
+            raise ValueError(f"`measures` must be names among {MEASURES}, got {list(measures)}.")
         if ax is None:
-            fig, axes = plt.subplots(1, len(measures), figsize=(4.2 * len(measures), 0.32 * top + 1.4),
-                                     squeeze=False, constrained_layout=True)
-            axes = axes[0]
+            fig = Figure(figsize=(4.2 * len(measures), 0.32 * top + 1.4), layout="constrained")
+            axes = fig.subplots(1, len(measures), squeeze=False)[0]
         else:
             axes = np.atleast_1d(ax)
             fig = axes[0].figure
