@@ -29,7 +29,7 @@ def simulate_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("simulate")
     proc = _run(
         "simulate", "--preset", "bounce_whirl", "--set", "wob=50kN", "--t1", "10",
-        "--plot", str(d / "fig.png"), "--save", str(d / "run.npz"), "--json",
+        "--plot", str(d / "fig.png"), "--spectra", "--save", str(d / "run.npz"), "--json",
     )
     return proc, d
 
@@ -83,6 +83,8 @@ def test_simulate_plot(simulate_run):
     assert proc.returncode == 0, proc.stderr
     assert _is_png(d / "fig.png")
     assert _is_png(d / "fig_time.png")
+    assert _is_png(d / "fig_spectra.png")
+    assert json.loads(proc.stdout)["files"][-1].endswith("fig_spectra.png")
 
 
 def test_simulate_text_summary(capsys):
@@ -124,6 +126,7 @@ BAD_ARGS = [
     (["simulate", "--t1", "-1"], "--t1"),
     (["simulate", "--t1", "10", "--t-transient", "20"], "--t-transient"),
     (["simulate", "--plot", "out.nosuchformat"], "format"),
+    (["simulate", "--spectra"], "--spectra needs --plot"),
     (["nosuchcommand"], "nosuchcommand"),
     ([], "COMMAND"),
 ]

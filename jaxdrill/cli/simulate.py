@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -12,12 +13,13 @@ import numpy as np
 
 import jaxdrill as jd
 
+from .. import plots
 from ..optimise.replay import stage_records
 from .common import (
-    DEFAULT_T1, CLIError, add_mkdir_option, add_parameter_options, add_solver_options, add_start_option,
+    DEFAULT_T1, PROG, CLIError, add_mkdir_option, add_parameter_options, add_solver_options, add_start_option,
     figure_title, flags, jsonable, nonneg_float, number_list, output_path, parameters_from_args, positive_float,
     preset_text, register,
-    record_head, run_title, settings_text, solve_settings, stage_table, transient, write_figures,
+    record_head, run_title, save_figure, settings_text, solve_settings, stage_table, transient, write_figures,
 )
 
 
@@ -38,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out = parser.add_argument_group("output")
     out.add_argument("--plot", metavar="OUT.png", default=None,
                      help="write the phase portraits to OUT.png and the time histories to OUT_time.png")
+    out.add_argument("--spectra", action="store_true",
+                     help="with --plot, also write the amplitude spectra of z and the bit speed, with the "
+                     "natural frequencies marked, to OUT_spectra.png")
     out.add_argument("--save", metavar="RUN.npz", default=None,
                      help="write the trajectory arrays and JSON metadata (key 'metadata') to an .npz "
                      "(read it with jd.Trajectory.load)")
@@ -45,9 +50,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
 
 
-def _time_path(phase_path: Path) -> Path:
-    """`out.png` -> `out_time.png`."""
-    return phase_path.with_name(f"{phase_path.stem}_time{phase_path.suffix}")
+def _time_path(phase_path: Path, kind: str = "time") -> Path:
+    """`out.png` -> `out_time.png` (or `out_<kind>.png`)."""
+    return phase_path.with_name(f"{phase_path.stem}_{kind}{phase_path.suffix}")
+
+
+def _write_spectra(traj, p, t_transient, path: Path, title: str) -> list[Path]:
+    """The spectra figure (`plots.spectra`) to `path`; a warning and no file where the run
+    gives no spectrum (a failed solve, too short a window)."""
+    try:
+        fig = plots.spectra(traj, p, t_transient=t_transient, title=title)
+    except ValueError as e:
+        print(f"{PROG}: warning: --spectra: figure not written: {e}", file=sys.stderr)
+        return []
+    save_figure(fig, path, "--spectra")
+    return [path]
 
 
 def _load_schedule_file(args: argparse.Namespace):
@@ -84,6 +101,8 @@ def run(args: argparse.Namespace) -> int:
     p, changes = parameters_from_args(args)
     t_tr = transient(args.t1, args.t_transient)
     plot_path = output_path(args.plot, "--plot", args.mkdir, figure=True) if args.plot else None
+    if args.spectra and plot_path is None:
+        raise CLIError("--spectra needs --plot OUT.png (the spectra are written to OUT_spectra.png)")
     save_path = output_path(args.save, "--save", args.mkdir, suffix=".npz") if args.save else None
 
     settings = solve_settings(args)
@@ -126,6 +145,9 @@ def run(args: argparse.Namespace) -> int:
     if plot_path is not None:
         files += write_figures(traj, p, regime, t_tr, plot_path, _time_path(plot_path),
                                figure_title(args.preset, changes, p), "--plot")
+        if args.spectra:
+            files += _write_spectra(traj, p, t_tr, _time_path(plot_path, "spectra"),
+                                    figure_title(args.preset, changes, p))
     record["files"] = [str(f) for f in files]
 
     if args.json:
