@@ -133,7 +133,8 @@ class Trajectory(eqx.Module):
         which the model does not include). Off the rock the pipe carries the whole W_ob
         statically (F_top = W_ob); on the rock, W_ob − F_ob. The damping c_a ż of eq. 3 is
         taken to act on the bit (the model does not place the damper; at the defaults
-        c_a ż is below 0.1 kN, a few per cent of k_a z). `p`: the run's `DrillString`."""
+        c_a ż stays below about 0.1 kN while k_a z swings by about 4 kN). `p`: the run's
+        `DrillString`. docs/model.md section 8."""
         c = _coeffs(p)
         return _per_lane(c.k_a) * self.z
 
