@@ -96,6 +96,13 @@ def test_trajectory_round_trip(tmp_path):
     assert ds.attrs["result"] == 0 and ds.attrs["contact"] == "smooth" and ds.attrs["stats_num_steps"] == 12
     assert ds.attrs["preset"] == "normal" and ds.attrs["t1"] == 0.06
     assert json.loads(ds.attrs["params"])["wob"] == 44763.0
+    # With the parameters, the surface quantities (docs/model.md section 8; k_t, k_a from
+    # section 4's table for the defaults).
+    np.testing.assert_allclose(ds["surface_torque"].values, 1769.6991 * (ys[:, 8] - ys[:, 6]), rtol=1e-6)
+    np.testing.assert_allclose(ds["top_force"].values, 815040.07 * ys[:, 4], rtol=1e-6)
+    np.testing.assert_allclose(ds["surface_wob"].values, forces["wob"] - 815040.07 * ys[:, 4], rtol=1e-6)
+    assert ds["surface_torque"].attrs["units"] == "N m" and ds["top_force"].attrs["units"] == "N"
+    assert "surface_torque" not in tr.to_xarray()  # they need the DrillString
 
 
 def test_batched_trajectory_is_refused():
