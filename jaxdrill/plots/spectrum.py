@@ -19,7 +19,7 @@ from ..analysis.regime import default_t_transient
 from ..analysis.spectrum import natural_frequencies, spectrum
 from ..model import DrillString
 from ..solve.results import Trajectory
-from .style import FONT, REFERENCE, TABLE, CURVE, check_run, run_title, scalar, style_axes
+from .style import CURVE, FONT, REFERENCE, TABLE, check_run, run_title, scalar, style_axes
 
 __all__ = ["spectra", "marked_frequencies"]
 
