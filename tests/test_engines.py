@@ -176,19 +176,21 @@ def test_merge_of_split_parts_gives_the_whole(grid_result):
     res = grid_result
     mask = np.array([[True, False], [False, True]])
 
-    def part(keep):
+    def part(keep, label=None):
         def hide(a):
             m = keep.reshape(keep.shape + (1,) * (a.ndim - keep.ndim))
             fill = RESULTS.NOT_COMPUTED if a.dtype.kind in "iu" else (False if a.dtype == bool else np.nan)
             return np.where(m, a, fill)
 
         return jd.SweepResult(dims=res.dims, axes=res.axes, record=jax.tree_util.tree_map(hide, res.record),
-                              meta=dict(res.meta, part=[0, 2]))
+                              meta=dict(res.meta) if label is None else dict(res.meta, part=label))
 
-    merged = jd.SweepResult.merge([part(mask), part(~mask)])
+    merged = jd.SweepResult.merge([part(mask, [0, 2]), part(~mask, [1, 2])])
     _leaves_equal(merged.record, res.record)
     assert "part" not in merged.meta
-    with pytest.raises(ValueError, match="none of the parts"):
+    with pytest.raises(ValueError, match="part 1/2 of this sweep is missing"):
+        jd.SweepResult.merge([part(mask, [0, 2])])
+    with pytest.raises(ValueError, match="none of the parts"):  # unlabelled parts: the points decide
         jd.SweepResult.merge([part(mask)])
 
 

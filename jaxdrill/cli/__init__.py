@@ -10,6 +10,9 @@ jaxdrill sweep --preset bounce_whirl --grid rpm=10:80:64 --grid wob=10e3:100e3:6
 jaxdrill sweep --preset bounce_whirl --grid rpm=10:80:64 --mode continue --reverse \\
     --out down.npz --plot down.png          # a down-sweep from the previous states
 jaxdrill plot-sweep up.npz down.npz --plot updown.png   # bifurcation diagrams, overlaid
+jaxdrill sweep ... --scheduler tcp://host:8786 --out /shared/map.npz   # chunks on a Dask cluster
+jaxdrill sweep ... --part 0/4 --out map.part0.npz      # part 0 of 4 (a job array task)
+jaxdrill merge map.part*.npz --out map.npz              # the 4 parts joined
 jaxdrill optimise --preset mitigation --max-changes 3 --out schedule.json --plot schedule.png
 jaxdrill simulate --schedule schedule.json              # replay it, per-stage summary
 ```
@@ -19,7 +22,8 @@ adds its options to an `argparse` parser and a function `run(args) -> int`, regi
 with `register(...)`. The helpers in `jaxdrill.cli.common` (`add_parameter_options`,
 `parameters_from_args`, `add_solver_options`, `solve_settings`, `CLIError`, ...) are
 meant to be shared by them; each of the built-in subcommands is one module of this
-package (`simulate`, `demo`, `sweep`, `plot_sweep`, `optimise`, `info`: params and presets).
+package (`simulate`, `demo`, `sweep`, `merge`, `plot_sweep`, `optimise`, `info`: params and
+presets).
 
 Exit codes: 0 success; 1 a run failed (solver result code not 0); 2 bad arguments (one
 line `jaxdrill: error: ...` on stderr, no traceback).
@@ -46,7 +50,7 @@ from .common import register as register
 from .common import solve_settings as solve_settings
 
 # Importing a subcommand module registers it; this order is the order of `jaxdrill --help`.
-from . import simulate, demo, sweep, plot_sweep, optimise, info  # noqa: F401
+from . import simulate, demo, sweep, merge, plot_sweep, optimise, info  # noqa: F401
 
 __all__ = [
     "main", "Subcommand", "SUBCOMMANDS", "register", "CLIError",

@@ -4,7 +4,9 @@ and its maps or bifurcation diagrams."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
 import time
 
@@ -14,6 +16,7 @@ import jaxdrill as jd
 
 from ..model import PARAMETER_INFO
 from ..sweeps import REGIME_NAMES
+from ..sweeps.parts import parse_part
 from .common import (
     DEFAULT_T1, PROG, CLIError, add_mkdir_option, add_parameter_options, add_solver_options, jsonable,
     nonneg_float, output_path, parameters_from_args, positive_float, positive_int, preset_text, quantity,
@@ -82,6 +85,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--order", choices=("given", "pilot"), default="given",
                    help="pilot: group points of similar step counts into chunks (default given)")
     add_solver_options(parser)
+    c = parser.add_argument_group("cluster (docs/cluster.md)")
+    c.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the chunks on a Dask cluster: the scheduler's address (tcp://host:8786) or its "
+                   "scheduler file (JSON); needs pip install 'jaxdrill[dask]'; --out must be a path every "
+                   "worker can reach")
+    c.add_argument("--part", metavar="K/N", default=None,
+                   help="compute only part K of N (K = 0..N-1), e.g. --part $SLURM_ARRAY_TASK_ID/"
+                   "$SLURM_ARRAY_TASK_COUNT in a job array; join the parts with `jaxdrill merge`")
     out = parser.add_argument_group("output")
     out.add_argument("--out", metavar="MAP.npz", default=None,
                      help="save the result (.npz with JSON metadata); finished chunks are kept in "
@@ -107,9 +118,30 @@ def _sweep_error(e: Exception) -> CLIError:
     msg = " ".join(str(e).split())
     for a, b in (("Pass overwrite=True", "Pass --overwrite"), ("pass overwrite=True", "pass --overwrite"),
                  ("unless `overwrite=True`", "unless --overwrite"), ("`save_dt`", "--save-dt"),
-                 ("`chunk_size`", "--chunk-size"), ("`lanes`", "--lanes"), ("`t1`", "--t1")):
+                 ("`chunk_size`", "--chunk-size"), ("`lanes`", "--lanes"), ("`t1`", "--t1"),
+                 ("`part`=", "--part "), ("`part`", "--part")):
         msg = msg.replace(a, b)
     return CLIError(msg)
+
+
+@contextlib.contextmanager
+def _client(address: str | None):
+    """A `dask.distributed.Client` of the scheduler at `address` (or of a scheduler file),
+    closed afterwards; None without `--scheduler`."""
+    if address is None:
+        yield None
+        return
+    try:
+        import distributed
+    except ImportError:
+        raise CLIError("--scheduler needs dask.distributed: pip install 'jaxdrill[dask]'") from None
+    kw = {"scheduler_file": address} if os.path.isfile(address) else {"address": address}
+    try:
+        client = distributed.Client(timeout="30s", **kw)
+    except (OSError, ValueError, TimeoutError) as e:
+        raise CLIError(f"--scheduler {address}: cannot connect to a Dask scheduler: {' '.join(str(e).split())}") from None
+    with client:
+        yield client
 
 
 def run(args: argparse.Namespace) -> int:
@@ -136,15 +168,20 @@ def run(args: argparse.Namespace) -> int:
     if out_path is not None:
         before = out_path.stat().st_mtime_ns if out_path.exists() else None
 
+    try:
+        part = None if args.part is None else parse_part(args.part)
+    except ValueError as e:
+        raise CLIError(str(e).rstrip(".")) from None
     settings = solve_settings(args)
     start = time.perf_counter()
     try:
-        res = jd.sweep(
-            p, grid, t1=args.t1, t_transient=t_tr, mode=args.mode, axis=axis, reverse=args.reverse,
-            chunk_size=args.chunk_size, engine=None if args.engine == "auto" else args.engine, lanes=args.lanes,
-            out=out_path, overwrite=args.overwrite, progress=False if args.quiet else None, order=args.order,
-            settings=settings, save_dt=args.save_dt,
-        )
+        with _client(args.scheduler) as client:
+            res = jd.sweep(
+                p, grid, t1=args.t1, t_transient=t_tr, mode=args.mode, axis=axis, reverse=args.reverse,
+                chunk_size=args.chunk_size, engine=None if args.engine == "auto" else args.engine, lanes=args.lanes,
+                out=out_path, overwrite=args.overwrite, progress=False if args.quiet else None, order=args.order,
+                settings=settings, save_dt=args.save_dt, part=part, client=client,
+            )
     except (ValueError, TypeError) as e:
         raise _sweep_error(e) from None
     except OSError as e:  # writing --out or its chunks (the message names the file)
@@ -180,6 +217,8 @@ def run(args: argparse.Namespace) -> int:
             "save_dt": args.save_dt,
             "solver": settings.to_dict(),
             "engine": res.meta["config"].get("engine"),
+            "part": list(part) if part is not None else None,
+            "scheduler": args.scheduler,
             "regime_counts": _regime_counts(res),
             "failed_points": n_failed,
             "result_codes": {str(int(c)): int(np.sum(res.result == c)) for c in np.unique(res.result)},
@@ -199,6 +238,9 @@ def run(args: argparse.Namespace) -> int:
               f"chunks of {args.chunk_size or 'default size'}, "
               f"order {args.order}{walk}")
         print(res.summary())
+        if part is not None:
+            print(f"  part {part[0]}/{part[1]}: {int(np.sum(res.computed))} of {res.computed.size} points; "
+                  f"join the {part[1]} parts with `{PROG} merge PARTS... --out FILE`")
         if reused:
             print(f"  (the finished result of this sweep was read from {out_path}: nothing computed; "
                   "timing above is from its run)")

@@ -39,11 +39,13 @@ from ..solve.integrate import build_field, check_t1, run_field, start_state
 from ..solve.memory import check_save_memory
 from .plan import (batched_params, check_grid, default_chunk_size, default_lanes, fingerprint, pad_lanes,
                    plan_chunks)
+from .execute import SweepJob, run_local
+from .parts import check_part
 from .progress import Progress
 from .native import build as native_build
 from .native.engine import check_native, native_solve
 from .refill import RefillConfig, check_refill_solver, refill_solve
-from .result import SweepResult, empty_flat
+from .result import SweepResult
 from .store import ChunkStore
 
 __all__ = ["sweep", "SweepInterrupted", "TRACE_COUNT"]
@@ -270,6 +272,7 @@ def sweep(
     part: tuple[int, int] | None = None,
     start: str | None = None,
     y0=None,
+    client=None,
     **shortcuts,
 ) -> SweepResult:
     """Simulate every point of the Cartesian product of `grid` and classify each.
@@ -314,9 +317,18 @@ def sweep(
       operating point, as `basin_stability` does).
     - `devices` (default all local devices): across which each chunk is sharded;
       `max_chunks` stops after that many new chunks (for tests of resumption).
-    - `part=(k, n)`: compute only part k of n (one process of a multi-host run; see the
-      README): the result holds code -1 ("not computed") elsewhere, and
-      `SweepResult.merge` joins the n parts.
+    - `part=(k, n)`: compute only part k of n (one process of a multi-host run or one task
+      of a job array; docs/cluster.md): the result holds code -1 ("not computed") elsewhere,
+      and `SweepResult.merge` joins the n parts. Whole chunks where the sweep has at least n
+      (the merge then equals the one-process sweep to the last bit), else every n-th point
+      (every n-th walk in continue mode), so any grid of at least n points (walks) splits.
+    - `client`: a `dask.distributed.Client` (`pip install 'jaxdrill[dask]'`): the chunks
+      run as tasks on the cluster's workers, each on its own `jax.local_devices()` with the
+      same engine (`devices` does not apply); a task of a worker that dies is run again
+      elsewhere. With `out` (a path every worker can reach) each finished chunk is written
+      by its worker, so a rerun recomputes no finished chunk; without it the chunks are
+      gathered here. Default `chunk_size`: ceil(points / (4 x workers)) (walks in continue
+      mode), at most the engine's default, so that every worker gets work. docs/cluster.md.
 
     Failed points keep their result code and NaN metrics; the other points stand.
     """
@@ -344,23 +356,36 @@ def sweep(
         p = p.replace(start=check_start(start))
     if lanes is not None and not (isinstance(lanes, (int, np.integer)) and lanes > 0):
         raise ValueError(f"`lanes` must be a positive integer or None, got {lanes!r}.")
-    devices = tuple(jax.local_devices() if devices is None else devices)
-    platform = devices[0].platform
+    part = check_part(part)
+    if max_chunks is not None and not (isinstance(max_chunks, (int, np.integer)) and max_chunks >= 0):
+        raise ValueError(f"`max_chunks` must be a non-negative integer or None, got {max_chunks!r}.")
+    shape = tuple(len(v) for v in grid.values())
+    n_points = int(np.prod(shape))
+    if client is not None:  # each worker runs its chunks on its own jax.local_devices()
+        from .cluster import cluster_devices, default_cluster_chunk
+
+        if devices is not None:
+            raise ValueError("`devices` applies to a local sweep; with `client` every worker uses its own "
+                             f"jax.local_devices() (got devices={devices!r}).")
+        platform, ndev, n_workers = cluster_devices(client)
+    else:
+        devices = tuple(jax.local_devices() if devices is None else devices)
+        platform, ndev = devices[0].platform, len(devices)
     kind = _choose_engine(engine, mode, settings, platform)
     if chunk_size is None:
         chunk_size = default_chunk_size(kind, platform)
+        if client is not None:
+            walks = n_points // shape[list(grid).index(axis)] if mode == "continue" else n_points
+            chunk_size = default_cluster_chunk(walks, n_workers, chunk_size)
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size > 0):
         raise ValueError(f"`chunk_size` must be a positive integer, got {chunk_size!r}.")
     if not (save_dt > 0 and save_dt <= t1 - t_transient):
         raise ValueError(f"`save_dt` must be in (0, t1 - t_transient], got {save_dt}.")
     if not (0 <= stick_tol < 1):
         raise ValueError(f"`stick_tol` must be in [0, 1), got {stick_tol!r}.")
-    ndev = len(devices)
     cfg = _Config(t1=t1, t_transient=t_transient, save_dt=float(save_dt), stick_tol=float(stick_tol),
                   n_peaks=int(n_peaks))
 
-    shape = tuple(len(v) for v in grid.values())
-    n_points = int(np.prod(shape))
     y0_all = _check_point_starts(y0, shape, mode)
     if lanes is None:
         lanes = default_lanes(min(n_points, int(chunk_size)), ndev, platform)
@@ -368,7 +393,8 @@ def sweep(
     in_flight = int(lanes) if kind == "refill" else -(-min(n_points, int(chunk_size)) // ndev)
     check_save_memory(cfg.n_save, in_flight, "sweep",
                       f"shorten the window t1 - t_transient ({t1:g} - {t_transient:g} s), raise `save_dt` "
-                      f"({save_dt:g} s) or lower `{'lanes' if kind == 'refill' else 'chunk_size'}`", devices[0])
+                      f"({save_dt:g} s) or lower `{'lanes' if kind == 'refill' else 'chunk_size'}`",
+                      None if client is not None else devices[0])
     from .. import __version__
 
     native_lanes = native_build.lanes() if kind == "native" else None
@@ -378,22 +404,21 @@ def sweep(
                        save_dt=save_dt, stick_tol=stick_tol, n_peaks=n_peaks, **settings.to_dict())
     order_idx = None
     if mode == "reset" and order == "pilot" and n_points > chunk_size:
-        order_idx = _pilot_order(p, grid, cfg, settings, np.arange(n_points), devices, y0_all)
-    plan = plan_chunks(grid, mode, axis, reverse, int(chunk_size), order_idx)
+        order_idx = _pilot_order(p, grid, cfg, settings, np.arange(n_points),
+                                 tuple(jax.local_devices()) if devices is None else devices, y0_all)
+    whole = plan_chunks(grid, mode, axis, reverse, int(chunk_size), order_idx)
     meta = dict(params=p.to_dict(), grid={k: v.tolist() for k, v in grid.items()}, config=config_meta, mode=mode,
                 axis=axis, reverse=bool(reverse), order=order, version=__version__)
-    meta["fingerprint"] = fp = fingerprint(dict(meta, chunks=[c["key"] for c in plan]))
+    # The identity of the whole sweep, the same in each of its parts (`SweepResult.merge` checks it).
+    meta["fingerprint"] = fp = fingerprint(dict(meta, chunks=[c["key"] for c in whole]))
+    plan = whole if part is None else plan_chunks(grid, mode, axis, reverse, int(chunk_size), order_idx, part)
 
-    if part is not None:
-        k_part, n_part = (int(part[0]), int(part[1])) if len(part) == 2 else (-1, -1)
-        if not (n_part >= 1 and 0 <= k_part < n_part):
-            raise ValueError(f"`part` must be (k, n) with 0 <= k < n, got {part!r}.")
-        if not any(c["block"] % n_part == k_part for c in plan):
-            raise ValueError(f"`part`={part}: this sweep has only {len(plan)} chunks; use fewer parts or smaller chunks.")
-        meta["part"] = [k_part, n_part]
     store = None
+    if part is not None:
+        meta["part"] = list(part)
     if out is not None:
-        store_fp = fp if part is None else f"{fp}-part{k_part}of{n_part}"
+        # A part's chunk files are numbered in its own plan: its store is named by that plan.
+        store_fp = fp if part is None else fingerprint([fp, list(part), [c["key"] for c in plan]])
         store = ChunkStore(pathlib.Path(out), store_fp, overwrite)
         if store.has_final():  # the finished sweep is on disk: nothing to compute
             done = SweepResult.load(store.out)
@@ -402,58 +427,34 @@ def sweep(
 
     # The chunk function: vmap of diffrax solves ("reset"), the refill engine, or the walk.
     fn_kind = "continue" if mode == "continue" else (kind if kind in ("refill", "native") else "reset")
-    # Per-point buffers, flat in C order over the grid.
-    buffers: dict[str, np.ndarray] | None = None
-    filled = np.zeros(n_points, bool)
-    lane_stats = []
-    computed = new_chunks = 0
+    job = SweepJob(p=p, grid=grid, cfg=cfg, settings=settings, kind=fn_kind, lanes=int(lanes), n_points=n_points)
     axes_text = " x ".join(f"{k}[{len(v)}]" for k, v in grid.items())
+    where = f", on {n_workers} Dask workers" if client is not None else ""
     header = (f"jaxdrill sweep: {axes_text} = {n_points} points, {mode} mode, engine {kind}, t1 = {t1:g} s, "
-              f"window t >= {t_transient:g} s, {len(plan)} chunks of <= {int(chunk_size)} points")
-    n_todo = n_points if part is None else sum(c["idx"].size for c in plan if c["block"] % n_part == k_part)
+              f"window t >= {t_transient:g} s, {len(plan)} chunks of <= {int(chunk_size)} points{where}"
+              + (f", part {part[0]}/{part[1]}" if part is not None else ""))
+    n_todo = sum(c["idx"].size for c in plan)
     with Progress(n_todo, "sweep", enabled=progress, header=header) as bar:
-        for ci, chunk in enumerate(plan):
-            if part is not None and chunk["block"] % n_part != k_part:
-                continue
-            flat = store.load_chunk(ci) if store is not None else None
-            executed = None
-            if flat is None:
-                if max_chunks is not None and new_chunks >= max_chunks:
-                    break
-                y0c = None if y0_all is None else y0_all[chunk["idx"]]
-                if mode == "continue" and chunk["prev"] is not None:
-                    y0c = buffers["y_final"][np.asarray(chunk["prev"])]
-                flat, executed = _run_chunk(p, grid, cfg, settings, fn_kind, chunk, y0c, devices, int(lanes))
-                flat = {k: np.asarray(v) for k, v in flat.items()}
-                if executed is not None:
-                    flat["__lane_steps_executed__"] = np.asarray(executed)
-                computed += chunk["idx"].size
-                new_chunks += 1
-                if store is not None:
-                    store.save_chunk(ci, flat)
-            executed = flat.pop("__lane_steps_executed__", None)
-            if buffers is None:
-                buffers = empty_flat(flat, n_points)
-            rows = chunk["idx"].ravel()
-            for k, v in flat.items():
-                buffers[k][rows] = v
-            filled[rows] = True
-            steps = flat["num_steps"]
-            # vmap: every lane steps as long as the slowest; refill: as counted.
-            ex = float(np.max(steps) * steps.size) if executed is None else float(executed)
-            lane_stats.append((float(np.sum(steps)), ex))
-            bar.update(int(rows.size))
-    if part is None and not np.all(filled):
-        raise SweepInterrupted(f"sweep stopped after {new_chunks} new chunks (max_chunks); rerun to resume.")
+        if client is None:
+            asm = run_local(job, plan, y0_all, store, bar, devices, max_chunks)
+        else:
+            from .cluster import run_cluster
+
+            asm = run_cluster(client, job, plan, y0_all, store, bar, max_chunks)
+    if int(np.sum(asm.filled)) < n_todo:
+        raise SweepInterrupted(f"sweep stopped after {asm.new_chunks} new chunks (max_chunks); rerun to resume.")
 
     wall = time.perf_counter() - t_start
-    needed = sum(a for a, _ in lane_stats)
-    executed = sum(b for _, b in lane_stats)
+    needed = sum(a for a, _ in asm.lane_stats)
+    executed = sum(b for _, b in asm.lane_stats)
     meta["lane_efficiency"] = needed / executed if executed else float("nan")
-    meta["lane_efficiency_per_chunk"] = [a / b if b else float("nan") for a, b in lane_stats]
+    meta["lane_efficiency_per_chunk"] = [a / b if b else float("nan") for a, b in asm.lane_stats]
+    computed = asm.computed_points
     meta["timing"] = dict(wall_s=wall, computed_points=computed,
                           sims_per_s=computed / wall if computed else float("nan"), devices=ndev)
-    res = SweepResult.from_flat(grid, buffers, meta)
+    if client is not None:
+        meta["timing"].update(workers=n_workers, devices_per_worker=ndev)
+    res = SweepResult.from_flat(grid, asm.buffers, meta)
     if store is not None:
         store.finish(res)
     return res

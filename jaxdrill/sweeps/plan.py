@@ -68,31 +68,57 @@ def batched_params(p: DrillString, grid: dict[str, np.ndarray], idx: np.ndarray)
     return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(p), leaves)
 
 
-def plan_chunks(grid, mode, axis, reverse, chunk_size, order_idx=None) -> list[dict]:
+def plan_chunks(grid, mode, axis, reverse, chunk_size, order_idx=None, part=None) -> list[dict]:
     """List of chunks: each has `idx` (flat point indices; (seg, lanes) in continue mode),
     `prev` (flat indices whose final states start it, or None), `block` (the unit of
-    work of one process in a multi-process sweep) and a `key` for the fingerprint.
-    `order_idx`: the reset-mode order of the points (default the grid's)."""
+    work of one process in a multi-process sweep: a chunk in reset mode, a group of
+    walks in continue mode) and a `key` for the fingerprint.
+    `order_idx`: the reset-mode order of the points (default the grid's).
+
+    `part=(k, n)`: only the chunks of part k of n. Where the sweep has at least n blocks,
+    a part is the blocks with `block % n == k` (the very chunks of the whole sweep, so the
+    merged parts equal it to the last bit); with fewer blocks than parts the split is at
+    point granularity: part k takes every n-th point (every n-th walk in continue mode,
+    since a walk cannot be split) starting at the k-th, chunked the same way."""
     shape = tuple(len(v) for v in grid.values())
     n = int(np.prod(shape))
+    if mode == "reset":
+        units = np.arange(n) if order_idx is None else np.asarray(order_idx)
+    else:
+        ax = list(grid).index(axis)
+        units = np.moveaxis(np.arange(n).reshape(shape), ax, 0).reshape(shape[ax], -1)  # (n_axis, n_walks)
+        if reverse:
+            units = units[::-1]
+    chunks = _chunks_of(units, mode, chunk_size)
+    if part is None:
+        return chunks
+    k, n_part = part
+    if len({c["block"] for c in chunks}) >= n_part:
+        return [c for c in chunks if c["block"] % n_part == k]
+    n_units = units.shape[-1]
+    if n_units < n_part:
+        what = "points" if mode == "reset" else f"walks along {axis!r} (a walk cannot be split)"
+        raise ValueError(f"`part`=({k}, {n_part}): this sweep has only {n_units} {what}, fewer than {n_part} parts; "
+                         "use fewer parts.")
+    return _chunks_of(units[..., k::n_part], mode, chunk_size)
+
+
+def _chunks_of(units, mode, chunk_size) -> list[dict]:
+    """Chunks of `units`: reset mode a 1-D array of flat point indices in their order,
+    continue mode the (n_axis, n_walks) indices of walks along the axis."""
     chunks = []
     if mode == "reset":
-        idx = np.arange(n) if order_idx is None else order_idx
-        for s in range(0, n, chunk_size):
-            part = idx[s:s + chunk_size]
+        for s in range(0, len(units), chunk_size):
+            part = units[s:s + chunk_size]
             chunks.append(dict(idx=part, prev=None, key=[int(part[0]), int(len(part))], block=len(chunks)))
         return chunks
-    ax = list(grid).index(axis)
-    walk = np.moveaxis(np.arange(n).reshape(shape), ax, 0).reshape(shape[ax], -1)  # (n_axis, n_other)
-    if reverse:
-        walk = walk[::-1]
-    n_axis, n_other = walk.shape
+    n_axis, n_other = units.shape
     lanes = min(n_other, chunk_size)
     seg = max(1, chunk_size // lanes)
     for b in range(0, n_other, lanes):
         prev = None
         for s in range(0, n_axis, seg):
-            part = walk[s:s + seg, b:b + lanes]
+            part = units[s:s + seg, b:b + lanes]
             chunks.append(dict(idx=part, prev=prev, key=[int(part[0, 0]), list(part.shape)], block=b // lanes))
             prev = part[-1]
     return chunks

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..analysis.regime import FLAG_NAMES, Regime
 from ..solve.results import RESULT_MESSAGES, RESULTS
+from .parts import check_parts
 from .store import atomic_savez, load_npz
 
 __all__ = ["SweepResult", "REGIME_NAMES", "FORMAT_VERSION"]
@@ -91,13 +92,16 @@ class SweepResult(eqx.Module):
     # -- operations (tree maps over the record) --------------------------------------
 
     @classmethod
-    def merge(cls, parts: list["SweepResult"]) -> "SweepResult":
-        """Join the parts of one sweep computed by several processes (`sweep(part=...)`)."""
-        if not parts:
-            raise ValueError("`merge` needs at least one SweepResult.")
-        fps = {r.meta.get("fingerprint") for r in parts}
-        if len(fps) != 1:
-            raise ValueError(f"`merge`: the parts come from different sweeps (fingerprints {sorted(map(str, fps))}).")
+    def merge(cls, parts: list["SweepResult"], names: list[str] | None = None) -> "SweepResult":
+        """Join the parts of one sweep computed by several processes (`sweep(part=...)`).
+
+        `names` (default `parts[0]`, `parts[1]`, ...; file paths on the command line) label
+        the parts in the errors: a part of another sweep, parts split different ways, a
+        part given twice or missing raise `ValueError` naming them, and so does a grid with
+        points in none of the parts."""
+        parts = list(parts)
+        names = [f"parts[{i}]" for i in range(len(parts))] if names is None else [str(n) for n in names]
+        check_parts([r.meta for r in parts], names)
         rec = parts[0].record
         for r in parts[1:]:
             m = r.computed
@@ -108,6 +112,13 @@ class SweepResult(eqx.Module):
             rec = jax.tree_util.tree_map(pick, rec, r.record)
         meta = dict(parts[0].meta)
         meta.pop("part", None)
+        timings = [r.meta.get("timing") or {} for r in parts]
+        if all(timings):  # the parts ran side by side: points add up, the wall time is the longest
+            pts = sum(t.get("computed_points", 0) for t in timings)
+            wall = max(t.get("wall_s", 0.0) for t in timings)
+            meta["timing"] = dict(timings[0], computed_points=pts, wall_s=wall,
+                                  sims_per_s=pts / wall if pts and wall else float("nan"))
+            meta["parts_timing"] = timings
         out = SweepResult(dims=parts[0].dims, axes=parts[0].axes, record=rec, meta=meta)
         missing = int(np.sum(~out.computed))
         if missing:
@@ -174,9 +185,12 @@ class SweepResult(eqx.Module):
             f" window t >= {self.meta['config']['t_transient']} s)"
         ]
         for k in sorted(REGIME_NAMES):
-            c = int(np.sum(codes == k))
+            c = int(np.sum(self.failed)) if k == -1 else int(np.sum(codes == k))
             if c:
                 lines.append(f"  {REGIME_NAMES[k]:32s} {c:6d} ({100 * c / n:5.1f}%)")
+        if not np.all(self.computed):  # a part of a multi-process sweep
+            c = int(np.sum(~self.computed))
+            lines.append(f"  {'not computed (other parts)':32s} {c:6d} ({100 * c / n:5.1f}%)")
         if np.any(self.failed):
             for code in np.unique(self.result[self.failed]):
                 lines.append(f"  failed with code {int(code)}: {RESULT_MESSAGES.get(int(code), '?')}"

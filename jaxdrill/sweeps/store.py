@@ -8,6 +8,7 @@ import errno
 import json
 import os
 import pathlib
+import uuid
 
 import numpy as np
 
@@ -124,11 +125,29 @@ class ChunkStore:
         self.overwrite = overwrite
         self.loaded = 0
 
+    @classmethod
+    def attach(cls, out, fingerprint: str) -> "ChunkStore":
+        """A worker's view of a store that the client opened (and checked) with the same
+        fingerprint: no checks of `<out>` or the folder here. A chunk file that is not
+        this sweep's is never accepted: it is recomputed and replaced."""
+        self = cls.__new__(cls)
+        self.out, self.fp = pathlib.Path(out), fingerprint
+        self.dir = self.out.with_name(self.out.name + ".parts")
+        self.overwrite, self.loaded = True, 0
+        return self
+
     def _ensure_dir(self):
         # Created on the first finished chunk only: reusing a finished result leaves no folder.
-        if not self.dir.exists():
-            self.dir.mkdir(parents=True)
-            (self.dir / "manifest.json").write_text(json.dumps({"fingerprint": self.fp}))
+        # Several writers (workers of a cluster, two clients) may get here at once: the
+        # folder is made idempotently and the manifest written through a private temporary
+        # file, so a reader never sees half a manifest.
+        manifest = self.dir / "manifest.json"
+        if manifest.exists():
+            return
+        self.dir.mkdir(parents=True, exist_ok=True)
+        tmp = self.dir / f".manifest.{uuid.uuid4().hex}.tmp"
+        tmp.write_text(json.dumps({"fingerprint": self.fp}))
+        os.replace(tmp, manifest)
 
     def has_final(self) -> bool:
         """Whether `<out>` holds the finished result of this sweep."""
@@ -141,6 +160,9 @@ class ChunkStore:
         return self.dir / f"chunk_{ci:06d}.npz"
 
     def load_chunk(self, ci):
+        """The arrays of finished chunk `ci`, or None where it is not on disk. A file that
+        is not this sweep's chunk `ci` (or unreadable) raises `ValueError`, or with
+        `overwrite` is removed and None returned (the chunk is computed again)."""
         path = self._path(ci)
         if not path.exists():
             return None
@@ -148,17 +170,38 @@ class ChunkStore:
             arrays, meta = load_npz(path)
             if meta.get("fingerprint") != self.fp or meta.get("chunk") != ci:
                 raise ValueError(f"{path} does not belong to this sweep.")
+        except FileNotFoundError:  # removed meanwhile (another writer finished the sweep)
+            return None
         except ValueError as e:
             if self.overwrite:  # recompute that chunk
-                path.unlink()
+                path.unlink(missing_ok=True)
                 return None
             raise ValueError(f"{e} Remove the folder {self.dir} or pass overwrite=True to recompute it.") from None
         self.loaded += 1
         return arrays
 
     def save_chunk(self, ci, arrays: dict):
-        self._ensure_dir()
-        atomic_savez(self._path(ci), arrays, {"fingerprint": self.fp, "chunk": ci})
+        """Write chunk `ci` atomically. Two writers of the same chunk (a retried task whose
+        first worker was not dead after all, two clients of one sweep) write identical
+        arrays: each writes a file of its own (`atomic_savez` names its temporary file by
+        process id only, and two writers may share one: threads of a worker, or hosts on a
+        shared file system) and renames it into place, so the file is one writer's whole."""
+        final = self._path(ci)
+        staged = final.with_name(f".{final.stem}.{uuid.uuid4().hex}.npz")
+        for attempt in range(2):
+            try:
+                self._ensure_dir()
+                atomic_savez(staged, arrays, {"fingerprint": self.fp, "chunk": ci})
+                os.replace(staged, final)
+                self._ensure_dir()  # a writer finishing meanwhile may have emptied the folder
+                return
+            except OSError:
+                # The folder was removed under us (another client finished this sweep and
+                # cleaned up): make it again, once.
+                with contextlib.suppress(OSError):
+                    staged.unlink()
+                if attempt or self.dir.exists():
+                    raise
 
     def finish(self, res) -> None:
         """Write the finished `SweepResult` to `<out>` and remove the chunk folder."""
@@ -166,6 +209,13 @@ class ChunkStore:
         res.meta["store_fingerprint"] = self.fp
         res.save(self.out)
         if self.dir.exists():
+            # Tolerant of another writer of the same sweep cleaning up (or still writing) at
+            # the same time: what it leaves is a folder of valid chunks of this sweep.
             for f in self.dir.glob("*"):
-                f.unlink()
-            self.dir.rmdir()
+                f.unlink(missing_ok=True)
+            try:
+                self.dir.rmdir()
+            except FileNotFoundError:
+                pass
+            except OSError:  # not empty: another writer added a chunk; the folder stays valid
+                self._ensure_dir()
