@@ -9,6 +9,7 @@ chunk; a client process is killed while its sweep runs; two clients (processes) 
 same sweep into the same `out` at once.
 """
 
+import json
 import logging
 import os
 import signal
@@ -108,6 +109,39 @@ def test_cluster_sweep_equals_local_sweep(client, reference, tmp_path):
     assert_identical(jd.SweepResult.load(out), reference)
     assert_identical(res2, reference)
     assert not parts_dir(out).exists()
+
+
+def test_cluster_sweep_with_point_starts_equals_local_sweep(client, reference):
+    # Each point's own start (`y0`): the named start, with a lateral kick on one point.
+    y0 = np.broadcast_to(np.asarray(jd.initial_state(P)), GRID["rpm"].shape + GRID["wob"].shape + (9,)).copy()
+    y0[1, 0, 3] += 0.05
+    local = jd.sweep(P, GRID, y0=y0, devices=jax.local_devices()[:reference.meta["timing"]["devices"]],
+                     chunk_size=CHUNK_SIZE, **KW)
+    res = jd.sweep(P, GRID, y0=y0, client=client, **KW)
+    assert_identical(res, local)
+
+
+def test_cli_scheduler_option(client, reference, tmp_path, capsys):
+    from jaxdrill.cli import main
+
+    out = tmp_path / "cli.npz"
+    argv = ["sweep", "--preset", "bounce_whirl", "--grid", "rpm=30:60:3", "--grid", "wob=30e3:60e3:2",
+            "--t1", str(KW["t1"]), "--save-dt", str(KW["save_dt"]), "--quiet", "--json",
+            "--scheduler", client.scheduler.address, "--out", str(out)]
+    assert main(argv) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert rec["scheduler"] == client.scheduler.address and rec["timing"]["workers"] == 2
+    assert_identical(jd.SweepResult.load(out), reference)
+
+
+@pytest.mark.slow
+def test_cluster_continue_mode_equals_local_sweep(client):
+    # Walks along rpm: each block of walks is one task, its chunks in order.
+    kw = dict(t1=20.0, mode="continue", axis="rpm", chunk_size=1, progress=False)  # 2 walks: 2 tasks of 4 chunks
+    grid = {"rpm": np.linspace(30.0, 60.0, 4), "wob": np.linspace(30e3, 60e3, 2)}
+    local = jd.sweep(P, grid, devices=jax.local_devices()[:1], **kw)
+    res = jd.sweep(P, grid, client=client, **kw)
+    assert_identical(res, local)
 
 
 def test_interrupted_client_rerun_recomputes_no_finished_chunk(client, reference, tmp_path):

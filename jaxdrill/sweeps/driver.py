@@ -4,7 +4,10 @@ compiled, device-sharded call per chunk, keeping only the per-point records.
 Data flow: grid -> flat list of points -> chunks of `chunk_size` points -> each chunk
 solved under `shard_map` over the local devices by one engine -> per-point `Regime`
 records (flags, metrics, peaks, result code, steps, final state) -> one `SweepResult`.
-Dense trajectories exist only inside a chunk, on the window's save grid.
+Dense trajectories exist only inside a chunk, on the window's save grid. The chunks run here
+(`execute.run_local`) or as tasks on a Dask cluster's workers (`client=`, `cluster.py`),
+with the same chunk code; `part=` keeps the chunks (or points) of one part of several
+(`parts.py`, `plan.plan_chunks`).
 
 Engines (`engine=`): "native" (`native/`: a compiled Tsit5 kernel called through the XLA
 FFI, SIMD lanes with refill; reset mode, Tsit5 with the I-controller, CPU devices),
@@ -37,8 +40,8 @@ from ..model.vector_field import check_start, initial_state
 from ..solve.settings import EXACT, SolveSettings, resolve_settings
 from ..solve.integrate import build_field, check_t1, run_field, start_state
 from ..solve.memory import check_save_memory
-from .plan import (batched_params, check_grid, default_chunk_size, default_lanes, fingerprint, pad_lanes,
-                   plan_chunks)
+from .plan import (batched_params, check_grid, check_point_starts, default_chunk_size, default_lanes, fingerprint,
+                   pad_lanes, plan_chunks)
 from .execute import SweepJob, run_local
 from .parts import check_part
 from .progress import Progress
@@ -200,23 +203,6 @@ def _pilot_order(p, grid, cfg, settings, idx, devices, y0_all=None):
     return idx[np.argsort(-flat["num_steps"], kind="stable")]
 
 
-def _check_point_starts(y0, shape, mode):
-    """`y0` (grid shape + (9,)) as a flat (n_points, 9) float64 array, or None."""
-    if y0 is None:
-        return None
-    if mode != "reset":
-        raise ValueError("`y0` per point applies to mode='reset' (a walk starts from the previous point); "
-                         "use `start=` for mode='continue'.")
-    a = np.asarray(y0, dtype=np.float64)
-    if a.shape != tuple(shape) + (9,):
-        raise ValueError(f"`y0` must have the grid's shape + (9,) = {tuple(shape) + (9,)}, got {a.shape}.")
-    bad = ~np.all(np.isfinite(a), axis=-1)
-    if np.any(bad):
-        first = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise ValueError(f"`y0` must be finite; the start of grid point {first} is {a[first].tolist()}.")
-    return a.reshape(-1, 9)
-
-
 def _choose_engine(engine, mode, settings, platform: str = "cpu") -> str:
     if engine not in (None, "native", "refill", "vmap"):
         raise ValueError(f"`engine` must be 'native', 'refill', 'vmap' or None (automatic), got {engine!r}.")
@@ -306,7 +292,8 @@ def sweep(
       over points with rate and ETA on stderr (a tqdm bar on a terminal, a widget in a
       notebook, a plain line every 10 % or 10 s elsewhere); False shows nothing.
     - `order`: "given", or "pilot": a short pilot run of every point estimates its step
-      count and points are grouped into chunks by it (better lane efficiency).
+      count and points are grouped into chunks by it (better lane efficiency; with
+      `client`, the pilot runs in this process).
     - `settings`: a `SolveSettings` (default `EXACT`), or its fields as keyword shortcuts
       (`rtol=`, `solver=`, `contact=`, ...). `save_dt`: spacing (s) of the window's save
       grid; `stick_tol`, `n_peaks` (maxima kept per variable): the classification.
@@ -386,7 +373,7 @@ def sweep(
     cfg = _Config(t1=t1, t_transient=t_transient, save_dt=float(save_dt), stick_tol=float(stick_tol),
                   n_peaks=int(n_peaks))
 
-    y0_all = _check_point_starts(y0, shape, mode)
+    y0_all = check_point_starts(y0, shape, mode)
     if lanes is None:
         lanes = default_lanes(min(n_points, int(chunk_size)), ndev, platform)
     # Dense windows in memory at once, per device: the refill engine's lanes, or a chunk's points.

@@ -15,7 +15,7 @@ import numpy as np
 from ..model.params import PARAMETER_INFO, DrillString
 from ..solve.results import json_default
 
-__all__ = ["INDEX_AXES", "check_grid", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "default_chunk_size",
+__all__ = ["INDEX_AXES", "check_grid", "check_point_starts", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "default_chunk_size",
            "pad_lanes"]
 
 
@@ -51,6 +51,23 @@ def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
             except ValueError as e:
                 raise ValueError(f"`grid[{name!r}]` contains an invalid value: {e}") from None
     return out
+
+
+def check_point_starts(y0, shape, mode):
+    """`y0` (grid shape + (9,)) as a flat (n_points, 9) float64 array, or None."""
+    if y0 is None:
+        return None
+    if mode != "reset":
+        raise ValueError("`y0` per point applies to mode='reset' (a walk starts from the previous point); "
+                         "use `start=` for mode='continue'.")
+    a = np.asarray(y0, dtype=np.float64)
+    if a.shape != tuple(shape) + (9,):
+        raise ValueError(f"`y0` must have the grid's shape + (9,) = {tuple(shape) + (9,)}, got {a.shape}.")
+    bad = ~np.all(np.isfinite(a), axis=-1)
+    if np.any(bad):
+        first = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"`y0` must be finite; the start of grid point {first} is {a[first].tolist()}.")
+    return a.reshape(-1, 9)
 
 
 def batched_params(p: DrillString, grid: dict[str, np.ndarray], idx: np.ndarray) -> DrillString:
