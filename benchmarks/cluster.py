@@ -16,7 +16,8 @@ save_dt 0.01 s, the native engine's defaults), through
 Each case runs twice, back to back: the first run includes the JAX compilation in every
 process that computes (and a worker's JAX import), the second is the throughput
 (reported). The overhead per chunk is (dask1 − local1_cs) / chunks: scheduling, sending the
-sweep's description, gathering the records.
+sweep's description, gathering the records; measured again where compute is negligible: 64
+one-point chunks of 1 s runs, dask1 against local on 1 device (third of three runs each).
 
     python benchmarks/cluster.py [--small] [--n 32] [--t1 100] [--json OUT]
 
@@ -92,13 +93,23 @@ def main() -> None:
             same = bool(np.array_equal(res.regime_code(), ref.regime_code()))
             record(f"dask{workers}", runs, -(-n_points // default_cluster_chunk(n_points, workers, 1024)), res)
             rows[f"dask{workers}"]["regimes_equal_local"] = same
+            if workers == 1:  # the fixed cost of a chunk: 64 one-point chunks of a 1 s run, warm
+                tiny = {"rpm": np.linspace(15, 75, 8), "wob": np.linspace(15e3, 95e3, 8)}
+                tkw = dict(t1=1.0, chunk_size=1, progress=False)
+                t_dask = [_timed(lambda: jd.sweep(p, tiny, client=client, **tkw))[0] for _ in range(3)][-1]
+                t_loc = [_timed(lambda: jd.sweep(p, tiny, devices=devs[:1], **tkw))[0] for _ in range(3)][-1]
+                tiny_over = (t_dask - t_loc) / 64
+                print(f"  64 one-point chunks of 1 s runs: local {t_loc:.2f} s, dask1 {t_dask:.2f} s: "
+                      f"{1e3 * tiny_over:.1f} ms more per chunk", flush=True)
     over = (rows["dask1"]["warm_s"] - rows["local1_cs"]["warm_s"]) / rows["dask1"]["chunks"]
-    print(f"overhead per chunk (dask1 - local1_cs, second runs): {1e3 * over:.1f} ms over {rows['dask1']['chunks']} chunks")
+    print(f"overhead per chunk (dask1 - local1_cs, second runs): {1e3 * over:.1f} ms over {rows['dask1']['chunks']} "
+          f"chunks; from the 64 tiny chunks: {1e3 * tiny_over:.1f} ms")
     print(f"dask2 / dask1: {rows['dask1']['warm_s'] / rows['dask2']['warm_s']:.2f}x; "
           f"local2 / local1: {rows['local1']['warm_s'] / rows['local2']['warm_s']:.2f}x")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(dict(n=n, t1=t1, points=n_points, cases=rows, overhead_per_chunk_s=over), fh, indent=2)
+            json.dump(dict(n=n, t1=t1, points=n_points, cases=rows, overhead_per_chunk_s=over,
+                           overhead_per_tiny_chunk_s=tiny_over), fh, indent=2)
 
 
 if __name__ == "__main__":
