@@ -8,6 +8,7 @@ import errno
 import json
 import os
 import pathlib
+import threading
 import uuid
 
 import numpy as np
@@ -17,6 +18,12 @@ from ..solve.results import json_default
 __all__ = ["atomic_savez", "check_folder", "check_writable", "load_npz", "ChunkStore"]
 
 
+def _unique() -> str:
+    """A name part no other writer uses at the same time: threads of one process, and
+    processes of several hosts on a shared file system, can share a pid."""
+    return f"{os.getpid()}.{threading.get_ident()}.{uuid.uuid4().hex[:8]}"
+
+
 def atomic_savez(path: pathlib.Path, arrays: dict, meta: dict) -> None:
     """`np.savez` of `arrays` plus the JSON `meta` (key `__meta__`), through a temporary
     file and a rename: a reader sees the old file or the new one, never half of one. A
@@ -24,7 +31,7 @@ def atomic_savez(path: pathlib.Path, arrays: dict, meta: dict) -> None:
     missing folder is not created (`FileNotFoundError` naming it)."""
     path = pathlib.Path(path)
     check_folder(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp = path.with_name(f".{path.name}.tmp{_unique()}")
     try:
         with open(tmp, "wb") as fh:
             np.savez(fh, __meta__=np.array(json.dumps(meta, default=json_default)), **arrays)
@@ -53,7 +60,7 @@ def check_writable(path: pathlib.Path) -> None:
     if path.is_dir():
         raise IsADirectoryError(errno.EISDIR, f"is a directory; name a file in it, e.g. {path / 'sweep.npz'}", str(path))
     check_folder(path)
-    probe = path.with_name(f".{path.name}.probe{os.getpid()}")
+    probe = path.with_name(f".{path.name}.probe{_unique()}")
     try:
         probe.touch()
         probe.unlink()
@@ -195,23 +202,17 @@ class ChunkStore:
     def save_chunk(self, ci, arrays: dict):
         """Write chunk `ci` atomically. Two writers of the same chunk (a retried task whose
         first worker was not dead after all, two clients of one sweep) write identical
-        arrays: each writes a file of its own (`atomic_savez` names its temporary file by
-        process id only, and two writers may share one: threads of a worker, or hosts on a
-        shared file system) and renames it into place, so the file is one writer's whole."""
-        final = self._path(ci)
-        staged = final.with_name(f".{final.stem}.{uuid.uuid4().hex}.npz")
+        arrays, each through a temporary file of its own (`atomic_savez`), renamed into
+        place: the file is always one writer's whole."""
         for attempt in range(2):
             try:
                 self._ensure_dir()
-                atomic_savez(staged, arrays, {"fingerprint": self.fp, "chunk": ci})
-                os.replace(staged, final)
+                atomic_savez(self._path(ci), arrays, {"fingerprint": self.fp, "chunk": ci})
                 self._ensure_dir()  # a writer finishing meanwhile may have emptied the folder
                 return
             except OSError:
                 # The folder was removed under us (another client finished this sweep and
                 # cleaned up): make it again, once.
-                with contextlib.suppress(OSError):
-                    staged.unlink()
                 if attempt or self.dir.exists():
                     raise
 
