@@ -196,7 +196,7 @@ def _along(res, name):
 
 
 def window_text(args) -> str:
-    return f"peaks for {args.res.t_transient:g} s <= t <= {args.res.t1:g} s"
+    return f"peaks and troughs for {args.res.t_transient:g} s <= t <= {args.res.t1:g} s"
 
 
 def save_figure(args, fig, name: str) -> pathlib.Path:

@@ -11,7 +11,10 @@ RPM axis scanned):
 The paper gives no RPM range; we sweep 10-80 rpm (the mitigation of Figs. 12-17 moves
 between 20 and 45 rpm). As in the paper the up- and the down-sweep are overlaid, with the
 up-sweep's critical vibrations marked below the data and the down-sweep's above; rows are
-(a) axial z and (b) lateral r (the paper's two panels), plus φ̇ for reference.
+(a) axial z and (b) lateral r (the paper's two panels), plus φ̇ for reference, each with
+its peaks (dots, the paper's maxima) and troughs (rings, where bit-bounce z < −s_o and
+stick φ̇ = 0 show), and (d) the stick-slip severity (max φ̇ − min φ̇)/(2 mean φ̇) against
+the speed, the curve drillers read for stick-slip.
 
 Paper's claims to compare: at 22.24 kN no critical vibrations up to about 30 rpm in the
 up-sweep and below 20 rpm in the down-sweep, bit-bounce and whirl beyond, up- and
@@ -43,6 +46,7 @@ def main(argv=None):
         u, d = up.select(wob=wob), down.select(wob=wob)
         fig = plots.bifurcation_panels(
             [u, d], variables=("z", "r", "phi_dot"), labels=["up-sweep", "down-sweep"], layout="overlay",
+            metrics=("stick_slip_severity",),
             title=(f"Fig. {fig_no}: rotary-speed up- and down-sweeps, $W_{{ob}}$ = {wob / 1e3:.2f} kN, "
                    f"$l_{{dp}}$ = 5000 m; {C.window_text(args)}"),
         )

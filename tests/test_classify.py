@@ -27,6 +27,15 @@ def _np_peaks(v, w):
     return np.array(out)
 
 
+def _np_troughs(v, w):
+    """Local minima v[i-1] > v[i] <= v[i+1] at window samples i (interior), in order."""
+    out = []
+    for i in range(1, len(v) - 1):
+        if w[i] and v[i - 1] > v[i] and v[i] <= v[i + 1]:
+            out.append(v[i])
+    return np.array(out)
+
+
 def _np_classify(tr, q, t_tr, tol=0.05):
     """The section-6 quantities, computed with numpy from the states alone (forces from
     the reference model), for a Trajectory `tr` run with reference parameters `q`."""
@@ -70,11 +79,12 @@ def _np_classify(tr, q, t_tr, tol=0.05):
     }
     series = {"z": z, "z_dot": zd, "phi_dot": phid, "r": r, "r_dot": rd}
     peaks = {k: _np_peaks(v, w) for k, v in series.items()}
-    return out, flags, peaks
+    troughs = {k: _np_troughs(v, w) for k, v in series.items()}
+    return out, flags, (peaks, troughs)
 
 
 def _check_against_numpy(reg, tr, q, t_tr):
-    want, flags, peaks = _np_classify(tr, q, t_tr)
+    want, flags, (peaks, troughs) = _np_classify(tr, q, t_tr)
     assert set(reg.metrics) == set(want)
     for k, v in want.items():
         assert float(reg.metrics[k]) == pytest.approx(v, rel=1e-10, abs=1e-300), k
@@ -84,6 +94,13 @@ def _check_against_numpy(reg, tr, q, t_tr):
         n = int(reg.peak_counts[k])
         assert n == len(v), k
         got = np.asarray(reg.peaks[k])
+        m = min(n, got.size)
+        np.testing.assert_allclose(got[:m], v[:m], rtol=1e-14, err_msg=k)
+        assert np.all(np.isnan(got[m:])), k
+    for k, v in troughs.items():
+        n = int(reg.trough_counts[k])
+        assert n == len(v), k
+        got = np.asarray(reg.troughs[k])
         m = min(n, got.size)
         np.testing.assert_allclose(got[:m], v[:m], rtol=1e-14, err_msg=k)
         assert np.all(np.isnan(got[m:])), k
@@ -208,6 +225,22 @@ def test_synthetic_backward_whirl():
         assert int(reg.peak_counts[k]) == len(v), k
         m = min(len(v), reg.peaks[k].shape[0])
         np.testing.assert_allclose(np.asarray(reg.peaks[k])[:m], v[:m], rtol=1e-14, err_msg=k)
+    # Troughs: z has 10 minima of −2 mm (t = 10.75, ..., 19.75), below −s_o, where the
+    # bounce is; φ̇ has one, the drop into the stuck phase at sample 1500 (0.01 rad/s).
+    assert int(reg.trough_counts["z"]) == 10
+    zt = np.asarray(reg.troughs["z"])
+    np.testing.assert_allclose(zt[:10], -2e-3, rtol=1e-12)
+    assert np.all(np.isnan(zt[10:])) and np.all(zt[:10] < -P.s_o)
+    assert int(reg.trough_counts["phi_dot"]) == 1
+    assert float(reg.troughs["phi_dot"][0]) == 0.01 and float(reg.troughs["phi_dot"][0]) <= 0.05 * OMEGA
+    for k in jaxdrill.analysis.regime.PEAK_VARIABLES:
+        series = np.asarray(getattr(tr, k))
+        if np.ptp(series[w]) <= 1e-12:
+            continue
+        v = _np_troughs(series, w)
+        assert int(reg.trough_counts[k]) == len(v), k
+        m = min(len(v), reg.troughs[k].shape[0])
+        np.testing.assert_allclose(np.asarray(reg.troughs[k])[:m], v[:m], rtol=1e-14, err_msg=k)
     s = reg.summary()
     assert "backward whirl" in s and "bit-bounce" in s and "stick-slip" in s
     assert reg.to_dict()["metrics"]["stuck_fraction"] == pytest.approx(0.1)
@@ -234,10 +267,54 @@ def test_stick_tol_and_n_peaks():
     np.testing.assert_allclose(np.asarray(reg.peaks["z"]), 2e-3, rtol=1e-12)
 
 
+def test_peaks_and_troughs_of_a_hand_made_signal():
+    """The extrema rules on a signal with plateaus, edges and a window, against values
+    read off by hand: maxima v[i-1] < v[i] >= v[i+1], minima v[i-1] > v[i] <= v[i+1]
+    (a plateau counts once, at its first sample; the first and last samples never count)."""
+    from jaxdrill.analysis.regime import _peaks, _troughs
+
+    v = np.array([5.0, 3, 1, 1, 2, 0, 5, -1, -1, -1, 4, 4, 2, 6, 7])
+    #             0    1  2  3  4  5  6   7   8   9  10 11 12 13 14
+    # maxima: i=4 (2), i=6 (5), i=10 (4: plateau 10-11 counted at 10); 14 is the edge.
+    # minima: i=2 (1: plateau 2-3), i=5 (0), i=7 (-1: plateau 7-9), i=12 (2); 0 is the edge.
+    w = np.ones(v.size, bool)
+    pk, npk = _peaks(jnp.asarray(v), jnp.asarray(w), 6)
+    tr, ntr = _troughs(jnp.asarray(v), jnp.asarray(w), 6)
+    np.testing.assert_array_equal(np.asarray(pk), [2, 5, 4, np.nan, np.nan, np.nan])
+    np.testing.assert_array_equal(np.asarray(tr), [1, 0, -1, 2, np.nan, np.nan])
+    assert int(npk) == 3 and int(ntr) == 4
+    # The independent loops agree, and so does a window from sample 6 on.
+    np.testing.assert_array_equal(_np_peaks(v, w), [2, 5, 4])
+    np.testing.assert_array_equal(_np_troughs(v, w), [1, 0, -1, 2])
+    w6 = np.arange(v.size) >= 6
+    tr, ntr = _troughs(jnp.asarray(v), jnp.asarray(w6), 2)  # only the first 2 kept
+    np.testing.assert_array_equal(np.asarray(tr), [-1, 2])
+    assert int(ntr) == 2
+    # A sampled sine: minima of −1 at 3/4 of each period.
+    t = np.arange(0, 4.0, 0.01)
+    tr, ntr = _troughs(jnp.asarray(np.sin(2 * np.pi * t)), jnp.ones(t.size, bool), 8)
+    assert int(ntr) == 4
+    np.testing.assert_allclose(np.asarray(tr)[:4], -1.0, atol=1e-12)
+
+
+def test_records_without_troughs_get_nan_troughs():
+    """Records made without troughs (files of older versions, hand-made ones)."""
+    reg = jd.classify(_synthetic(), P, 10.0, n_peaks=4)
+    flat = {k: v for k, v in reg.to_flat().items() if not k.startswith("trough")}
+    old = jd.Regime.from_flat(flat)
+    assert set(old.troughs) == set(reg.peaks) and set(old.trough_counts) == set(reg.peak_counts)
+    for k in reg.peaks:
+        assert np.asarray(old.troughs[k]).shape == (4,) and np.all(np.isnan(old.troughs[k]))
+        assert int(old.trough_counts[k]) == 0
+    back = jd.Regime.from_flat(reg.to_flat())
+    np.testing.assert_array_equal(back.troughs["z"], np.asarray(reg.troughs["z"]))
+
+
 def test_failed_run_gives_nan_metrics_and_no_flags():
     reg = jd.classify(_synthetic(result=1), P, 10.0)
     assert not any(bool(getattr(reg, k)) for k in ("bit_bounce", "stick_slip", "whirl", "backward_whirl"))
     assert all(np.isnan(float(v)) for v in reg.metrics.values())
+    assert all(np.all(np.isnan(np.asarray(v))) for v in reg.troughs.values())
     assert int(reg.result) == 1
     assert "failed" in reg.summary()
 
@@ -274,6 +351,9 @@ def test_classify_under_vmap_real_runs(runs):
             assert float(reg.metrics[k][i]) == pytest.approx(float(v), rel=1e-12), (names[i], k)
         for k, v in one.peaks.items():
             np.testing.assert_allclose(np.asarray(reg.peaks[k][i]), np.asarray(v), rtol=1e-12, equal_nan=True)
+        for k, v in one.troughs.items():
+            np.testing.assert_allclose(np.asarray(reg.troughs[k][i]), np.asarray(v), rtol=1e-12, equal_nan=True)
+            assert int(reg.trough_counts[k][i]) == int(one.trough_counts[k])
 
 
 # --------------------------------------------------------------------------------------

@@ -95,6 +95,15 @@ def test_sweep_rerun_reuses_result_and_replots(map_run, capsys):
     assert main(["plot-sweep", str(d / "map.npz"), "--select", "wob=20e3", "--plot", str(d / "row.png"),
                  "--variables", "z,phi_dot"]) == 0
     assert _is_png(d / "row.png") and not (d / "row_severity.png").exists()
+    # The paper's maxima-only diagrams, with the stick-slip severity drawn under them.
+    capsys.readouterr()
+    assert main(["plot-sweep", str(d / "map.npz"), "--select", "wob=20e3", "--plot", str(d / "row_max.png"),
+                 "--extrema", "max", "--metrics", "stick_slip_severity"]) == 0
+    assert _is_png(d / "row_max.png")
+    assert main(["plot-sweep", str(d / "map.npz"), "--select", "wob=20e3", "--plot", str(d / "bad.png"),
+                 "--metrics", "nosuch"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown metric 'nosuch'" in err[0], err
 
 
 def test_sweep_continue_text_summary(tmp_path):

@@ -3,6 +3,7 @@ diffrax's public solver surface (every explicit RK method against `diffeqsolve`)
 combinations that cannot be honoured, and `SweepResult` as a pytree."""
 
 import diffrax
+import equinox as eqx
 import jax
 import numpy as np
 import pytest
@@ -211,8 +212,37 @@ def test_load_reads_the_previous_file_format(grid_result, tmp_path):
     old = {}
     for k, v in res.record.to_flat().items():
         group, _, name = k.partition(".")
+        if group in ("troughs", "trough_counts"):
+            continue  # newer than format 1
         prefix = {"metrics": "metric__", "peaks": "peaks__", "peak_counts": "peakcount__"}.get(group)
         old[prefix + name if prefix else (f"flag__{k}" if k in FLAG_NAMES else k)] = v
     old.update({f"coord__{d}": np.asarray(v) for d, v in res.coords.items()})
     atomic_savez(tmp_path / "v1.npz", old, dict(res.meta, dims=list(res.dims), format_version=1))
-    _leaves_equal(jd.SweepResult.load(tmp_path / "v1.npz").record, res.record)
+    back = jd.SweepResult.load(tmp_path / "v1.npz")
+    _leaves_equal(back.record, _without_troughs(res.record))
+
+
+def _without_troughs(rec):
+    """`rec` as read from a file without troughs: NaN troughs, zero counts."""
+    return eqx.tree_at(lambda r: (r.troughs, r.trough_counts), rec,
+                       ({k: np.full(np.shape(v), np.nan) for k, v in rec.peaks.items()},
+                        {k: np.zeros_like(v) for k, v in rec.peak_counts.items()}))
+
+
+def test_load_reads_files_saved_before_troughs(grid_result, tmp_path):
+    # A format-2 file written before troughs were recorded: it loads, its troughs are NaN
+    # and counted 0, and it exports and plots (the maxima only).
+    from jaxdrill.sweeps.store import atomic_savez
+
+    res = grid_result
+    arrays = {k: v for k, v in res.record.to_flat().items() if not k.startswith("trough")}
+    arrays.update({f"coord__{d}": np.asarray(v) for d, v in res.coords.items()})
+    atomic_savez(tmp_path / "old.npz", arrays, dict(res.meta, dims=list(res.dims), format_version=2))
+    back = jd.SweepResult.load(tmp_path / "old.npz")
+    _leaves_equal(back.record, _without_troughs(res.record))
+    assert set(back.troughs) == set(res.peaks)
+    assert all(np.all(np.isnan(v)) for v in back.troughs.values())
+    assert all(np.all(v == 0) for v in back.trough_counts.values())
+    assert back.troughs["z"].shape == res.peaks["z"].shape
+    back.save(tmp_path / "again.npz")  # and saves with the (NaN) troughs
+    _leaves_equal(jd.SweepResult.load(tmp_path / "again.npz").record, back.record)

@@ -33,6 +33,8 @@ def _sweep_result():
         result=np.array([[0, 0], [1, 0], [0, 0]]),
         num_steps=rng.integers(100, 1000, shape),
         y_final=rng.standard_normal(shape + (9,)),
+        troughs={v: rng.standard_normal(shape + (4,)) for v in PEAK_VARIABLES},
+        trough_counts={v: rng.integers(0, 5, shape) for v in PEAK_VARIABLES},
     )
     meta = {"params": jd.presets["bounce_whirl"].to_dict(), "mode": "reset", "config": {"t1": 6.0, "engine": "refill"},
             "reverse": False, "axis": None, "lane_efficiency": 0.75}
@@ -63,6 +65,10 @@ def test_sweep_round_trip(tmp_path):
     assert list(ds["state"].values) == ["x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt"]
     np.testing.assert_array_equal(ds["peaks_phi_dot"].values, res.peaks["phi_dot"])
     assert ds["peaks_phi_dot"].dims == ("rpm", "wob", "peak")
+    for v in PEAK_VARIABLES:
+        np.testing.assert_array_equal(ds[f"troughs_{v}"].values, res.troughs[v], err_msg=v)
+        np.testing.assert_array_equal(ds[f"trough_counts_{v}"].values, res.trough_counts[v], err_msg=v)
+    assert ds["troughs_z"].dims == ("rpm", "wob", "trough") and ds["troughs_z"].attrs["units"] == "m"
     # Metadata: scalars as they are, the rest JSON.
     assert ds.attrs["mode"] == "reset" and ds.attrs["lane_efficiency"] == 0.75
     assert json.loads(ds.attrs["params"])["l_dp"] == 5000.0

@@ -48,6 +48,10 @@ N_PEAKS = 32
 # MIN_Z_ABS (worst measured 5e-8 m, after two impacts), step counts to 6% (4% measured).
 REL = 1e-5
 MIN_Z_ABS = 1e-7  # m
+# Peaks and troughs (samples of the window at its local extrema): the same counts, values
+# to EXTREMA_REL of the largest of them (worst measured 3.5e-5, troughs of z after the
+# impacts, and 3.0e-5 for its peaks; with smooth contact 3e-8 for both).
+EXTREMA_REL = 1e-4
 
 
 def _points(base, grid):
@@ -98,7 +102,7 @@ def _singles(base, grid, y0=None, settings=EXACT, t1=T1, tt=TT):
     return out
 
 
-def _assert_close(rec, i, tr, reg, rel=REL, steps_frac=0.06, what="", min_z_abs=MIN_Z_ABS):
+def _assert_close(rec, i, tr, reg, rel=REL, steps_frac=0.06, what="", min_z_abs=MIN_Z_ABS, extrema_rel=EXTREMA_REL):
     """Point i of the records `rec` against one single run, at solver accuracy."""
     where = f"{what} point {i}"
     n_save = len(np.asarray(tr.t))
@@ -115,6 +119,22 @@ def _assert_close(rec, i, tr, reg, rel=REL, steps_frac=0.06, what="", min_z_abs=
             assert abs(a - b) <= rel * abs(b) + 1e-15, (where, k, a, b)
     n_ref = int(np.asarray(tr.stats["num_steps"]))
     assert abs(int(rec.num_steps[i]) - n_ref) <= steps_frac * n_ref, (where, int(rec.num_steps[i]), n_ref)
+    _assert_extrema_close(rec, i, reg, extrema_rel, where)
+
+
+def _assert_extrema_close(rec, i, reg, rel, where):
+    """Peaks and troughs of point i: the same counts, values to `rel` of the largest
+    magnitude among them."""
+    for group in ("peaks", "troughs"):
+        for k, v in getattr(reg, group).items():
+            want, got = np.asarray(v), np.asarray(getattr(rec, group)[k][i])
+            n = int(np.asarray(getattr(reg, group[:-1] + "_counts")[k]))
+            assert int(getattr(rec, group[:-1] + "_counts")[k][i]) == n, (where, group, k)
+            fin = np.isfinite(want)
+            np.testing.assert_array_equal(np.isfinite(got), fin, err_msg=f"{where}: {group} {k}")
+            scale = float(np.max(np.abs(want[fin]), initial=0.0))
+            np.testing.assert_allclose(got[fin], want[fin], rtol=0, atol=rel * scale + 1e-300,
+                                       err_msg=f"{where}: {group} {k}")
 
 
 # --------------------------------------------------------------------------------------
@@ -149,6 +169,11 @@ def test_bouncing_grid_matches_refill(bounce_native):
         a, b = np.asarray(bounce_native.metrics[k]), np.asarray(v)
         tol = 2.0 / N_SAVE if k.endswith("fraction") else (2 * MIN_Z_ABS if k == "min_z" else 2 * REL * np.abs(b))
         assert np.all(np.abs(a - b) <= tol + 1e-15), (k, a, b)
+    rec = ref.record
+    for i in range(int(np.prod(ref.shape))):
+        one = jax.tree_util.tree_map(lambda a, i=i: np.asarray(a).reshape((-1,) + np.shape(a)[2:])[i], rec)
+        nat = jax.tree_util.tree_map(lambda a: np.asarray(a).reshape((-1,) + np.shape(a)[2:]), bounce_native.record)
+        _assert_extrema_close(nat, i, one, 2 * EXTREMA_REL, f"native vs refill point {i}")
 
 
 def _wall_starts():
@@ -185,7 +210,7 @@ def test_smooth_contact_matches_simulate():
     s = EXACT.replace(contact="smooth", delta=2e-4)
     rec, _ = _engine_run("native", _points(P, SMOOTH_GRID), settings=s)
     for i, (tr, reg) in enumerate(_singles(P, SMOOTH_GRID, settings=s)):
-        _assert_close(rec, i, tr, reg, rel=1e-8, steps_frac=0.01, what="smooth", min_z_abs=1e-10)
+        _assert_close(rec, i, tr, reg, rel=1e-8, steps_frac=0.01, what="smooth", min_z_abs=1e-10, extrema_rel=1e-7)
     # the smooth law is in use: its force differs from the exact one's run
     ex, _ = _engine_run("native", _points(P, SMOOTH_GRID))
     assert np.all(np.abs(ex.metrics["mean_torque"] - rec.metrics["mean_torque"]) > 1e-6 * ex.metrics["mean_torque"])

@@ -104,6 +104,10 @@ def assert_point_matches(res, index, tr, reg, rtol=RTOL, what=""):
         np.testing.assert_allclose(res.peaks[k][index], np.asarray(v), rtol=rtol, atol=_scale_atol(v, rtol),
                                    err_msg=f"{where}: peaks {k}")
         assert int(res.peak_counts[k][index]) == int(np.asarray(reg.peak_counts[k])), f"{where}: peak count {k}"
+    for k, v in reg.troughs.items():
+        np.testing.assert_allclose(res.troughs[k][index], np.asarray(v), rtol=rtol, atol=_scale_atol(v, rtol),
+                                   err_msg=f"{where}: troughs {k}")
+        assert int(res.trough_counts[k][index]) == int(np.asarray(reg.trough_counts[k])), f"{where}: trough count {k}"
     assert int(res.num_steps[index]) == int(np.asarray(tr.stats["num_steps"])), f"{where}: num_steps"
     np.testing.assert_allclose(res.y_final[index], np.asarray(tr.y_final), rtol=rtol, atol=STATE_ATOL,
                                err_msg=f"{where}: y_final")
@@ -128,7 +132,7 @@ def assert_point_close(res, index, tr, reg, rtol=1e-4, steps_frac=0.1, what=""):
 def result_arrays(res):
     """Every array of a SweepResult, by a flat name."""
     out = {"result": res.result, "num_steps": res.num_steps, "y_final": res.y_final}
-    for group in ("coords", "flags", "metrics", "peaks", "peak_counts"):
+    for group in ("coords", "flags", "metrics", "peaks", "peak_counts", "troughs", "trough_counts"):
         for k, v in getattr(res, group).items():
             out[f"{group}.{k}"] = v
     return out
@@ -145,7 +149,7 @@ def assert_results_equal(a, b, exact=True, rtol=RTOL):
         if exact or x.dtype.kind in "biu":
             np.testing.assert_array_equal(x, y, err_msg=k)
         else:
-            atol = STATE_ATOL if k == "y_final" else (_scale_atol(y, rtol) if k.startswith("peaks.") else 0)
+            atol = STATE_ATOL if k == "y_final" else (_scale_atol(y, rtol) if k.startswith(("peaks.", "troughs.")) else 0)
             np.testing.assert_allclose(x, y, rtol=rtol, atol=atol, err_msg=k)
 
 
@@ -286,6 +290,7 @@ def test_result_shapes_and_regime_code(reset_ref):
         assert res.metrics[k].shape == (3, 2)
     for k, v in res.peaks.items():
         assert v.shape == (3, 2, N_PEAKS)
+        assert res.troughs[k].shape == (3, 2, N_PEAKS) and res.trough_counts[k].shape == (3, 2)
     for k in FLAG_NAMES:
         assert res.flags[k].dtype == bool
     code = (res.flags["bit_bounce"].astype(int) + 2 * res.flags["stick_slip"].astype(int)
@@ -662,6 +667,7 @@ def _check_failed_points(res, failed):
         assert not np.any(v[failed]), k
     for k, v in res.peaks.items():
         assert np.all(np.isnan(v[failed])), k
+        assert np.all(np.isnan(res.troughs[k][failed])), k
     assert "failed" in res.summary()
 
 
@@ -783,7 +789,7 @@ def _round_trip(res, path, base=P):
     loaded = jd.SweepResult.load(path)
     assert_results_equal(loaded, res, exact=True)
     # Key order of every group too (plots and summaries iterate these dicts).
-    for group in ("coords", "flags", "metrics", "peaks", "peak_counts"):
+    for group in ("coords", "flags", "metrics", "peaks", "peak_counts", "troughs", "trough_counts"):
         assert list(getattr(loaded, group)) == list(getattr(res, group)), group
     expected_meta = json.loads(json.dumps(res.meta))
     assert {k: v for k, v in loaded.meta.items() if k not in ("dims", "format_version")} == expected_meta

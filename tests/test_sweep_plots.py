@@ -11,6 +11,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+import jax
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -41,6 +42,14 @@ def real_up():
     return jd.sweep(p, {"rpm": [10.0, 45.0, 80.0]}, t1=T1, t_transient=T_TR, mode="continue", progress=False)
 
 
+@pytest.fixture(scope="module")
+def real_stick():
+    # Stick-slip within 12 s at 20 and 40 rpm (preset bounce_stickslip); at 5 rpm the bit
+    # creeps without sticking in the window.
+    p = jd.presets["bounce_stickslip"]
+    return jd.sweep(p, {"rpm": [5.0, 20.0, 40.0]}, t1=12.0, t_transient=6.0, progress=False)
+
+
 def known(codes, *, backward=None, coords=None, mode="reset", reverse=False, n_peaks=4, seed=0):
     """A SweepResult with the given regime codes (REGIME_NAMES; -1 = failed point)."""
     codes = np.asarray(codes)
@@ -66,14 +75,18 @@ def known(codes, *, backward=None, coords=None, mode="reset", reverse=False, n_p
     metrics["wall_contact_fraction"] = np.where(flags["whirl"], 0.3, np.where(ok, 0.0, np.nan))
     metrics["whirl_ratio"] = np.where(flags["whirl"], np.where(flags["backward_whirl"], -0.8, 0.9),
                                       np.where(ok, 0.0, np.nan))
-    peaks = {}
+    peaks, troughs = {}, {}
     for v in ("z", "z_dot", "phi_dot", "r", "r_dot"):
         pk = rng.normal(size=shape + (n_peaks,)) * 1e-3
         pk[..., -1] = np.nan  # NaN padding, as in a real sweep
         peaks[v] = np.where(ok[..., None], pk, np.nan)
+        tr = -np.abs(rng.normal(size=shape + (n_peaks,))) * 1e-3 - 5e-3  # below every peak
+        tr[..., -2:] = np.nan
+        troughs[v] = np.where(ok[..., None], tr, np.nan)
     record = jd.Regime(
         **flags, metrics=metrics, peaks=peaks, peak_counts={v: np.where(ok, n_peaks - 1, 0) for v in peaks},
         result=np.where(ok, 0, 3), num_steps=np.full(shape, 100), y_final=np.zeros(shape + (9,)),
+        troughs=troughs, trough_counts={v: np.where(ok, n_peaks - 2, 0) for v in troughs},
     )
     return jd.SweepResult(
         dims=tuple(coords), axes=tuple(coords.values()), record=record,
@@ -210,8 +223,34 @@ def test_severity_maps_real(real_map, tmp_path):
 
 
 def _dots(ax):
-    """The peak dots of an axes (the data-coordinate markers, not the rows)."""
-    return [ln for ln in ax.lines if ln.get_marker() == "o" and ln.get_markersize() < 3]
+    """The peak dots of an axes (filled data-coordinate markers, not the rows)."""
+    return [ln for ln in ax.lines if ln.get_marker() == "o" and ln.get_markersize() < 3
+            and ln.get_linestyle() == "None" and ln.get_markerfacecolor() != "none"]
+
+
+def _rings(ax):
+    """The trough rings of an axes (hollow data-coordinate markers)."""
+    return [ln for ln in ax.lines if ln.get_marker() == "o" and ln.get_markersize() < 3
+            and ln.get_linestyle() == "None" and ln.get_markerfacecolor() == "none"]
+
+
+def _expected_points(res, group, scale):
+    """(x, y) a diagram must draw for `res.<group>` ("peaks" or "troughs"): every finite
+    stored extremum at its point's coordinate, point by point, in plot units."""
+    xs, ys = [], []
+    c = np.asarray(res.coords[res.dims[0]], float)
+    for i, row in enumerate(np.asarray(getattr(res, group)["z" if scale is None else scale[0]], float)):
+        for v in row:
+            if np.isfinite(v):
+                xs.append(c[i])
+                ys.append(v * (1e3 if scale is None else scale[1]))
+    return np.array(xs), np.array(ys)
+
+
+def _assert_drawn(line, res, group, variable="z", factor=1e3):
+    x, y = _expected_points(res, group, (variable, factor))
+    np.testing.assert_array_equal(np.asarray(line.get_xdata(), float), x)
+    np.testing.assert_allclose(np.asarray(line.get_ydata(), float), y, rtol=1e-15)
 
 
 def _row(ax, marker):
@@ -229,19 +268,63 @@ def test_bifurcation_known():
     assert len(fig.axes) == 1
     ax = fig.axes[0]
     assert ax.get_xlabel() == "rotary speed Ω (rev/min)"
-    assert ax.get_ylabel() == "peaks of bit displacement z (mm)"
+    assert ax.get_ylabel() == "extrema of bit displacement z (mm)"
     (dots,) = _dots(ax)
-    pk = res.peaks["z"]
-    np.testing.assert_allclose(np.sort(dots.get_ydata()), np.sort(1e3 * pk[np.isfinite(pk)]))
+    (rings,) = _rings(ax)
+    # The plotted arrays are the result's peaks and troughs, point by point, in mm.
+    _assert_drawn(dots, res, "peaks")
+    _assert_drawn(rings, res, "troughs")
+    assert dots.get_color() == rings.get_markeredgecolor()  # one result: one colour, two symbols
     rpm = res.coords["rpm"]
     np.testing.assert_allclose(_row(ax, "v")[0], rpm[[1, 3]])  # bit-bounce
     np.testing.assert_allclose(_row(ax, "s")[0], rpm[[2]])  # stick-slip
     np.testing.assert_allclose(_row(ax, "o")[0], rpm[[3]])  # backward whirl
     np.testing.assert_allclose(_row(ax, "x")[0], rpm[[4]])  # failed
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert labels[0] == "peaks"
+    assert labels[:2] == ["peaks", "troughs"]
+    assert "troughs (rings)" in fig.legends[0].get_title().get_text()
     assert {"z = −s_o (bit-bounce)", "bit-bounce", "stick-slip", "backward whirl", "failed point"} <= set(labels)
     assert "forward whirl" not in labels
+    # The legend's proxies tell the two apart: filled dot, ring.
+    h_pk, h_tr = fig.legends[0].legend_handles[:2]
+    assert h_pk.get_markerfacecolor() != "none" and h_tr.get_markerfacecolor() == "none"
+
+
+def test_bifurcation_extrema_option():
+    res = known([0, 1, 2, 5, -1])
+    # The paper's form: maxima only.
+    fig = plots.bifurcation(res, "z", extrema="max")
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == "peaks of bit displacement z (mm)"
+    assert len(_dots(ax)) == 1 and _rings(ax) == []
+    _assert_drawn(_dots(ax)[0], res, "peaks")
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels[0] == "peaks" and "troughs" not in labels
+    assert fig.legends[0].get_title().get_text().startswith("peaks: local maxima")
+    # Minima only.
+    fig = plots.bifurcation(res, "phi_dot", extrema="min")
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == "troughs of bit speed φ̇ (rad/s)" and _dots(ax) == []
+    _assert_drawn(_rings(ax)[0], res, "troughs", "phi_dot", 1.0)
+    # Panels too; a bad value names the option.
+    fig = plots.bifurcation_panels(res, ("z", "r"), extrema="max")
+    assert all(_rings(a) == [] for a in fig.axes) and all(len(_dots(a)) == 1 for a in fig.axes)
+    for bad in ("peaks", "", None):
+        with pytest.raises(ValueError, match="`extrema` must be one of"):
+            plots.bifurcation(res, "z", extrema=bad)
+    with pytest.raises(ValueError, match="`extrema`"):
+        plots.bifurcation_panels(res, extrema="maxima")
+
+
+def test_bifurcation_of_a_result_without_troughs():
+    # A file saved before troughs existed: NaN troughs, nothing to draw but the peaks.
+    res = known([0, 1, 2])
+    old = jd.Regime.from_flat({k: v for k, v in res.record.to_flat().items() if not k.startswith("trough")})
+    res = jd.SweepResult(dims=res.dims, axes=res.axes, record=old, meta=res.meta)
+    fig = plots.bifurcation(res, "z")
+    (rings,) = _rings(fig.axes[0])
+    assert len(rings.get_xdata()) == 0
+    _assert_drawn(_dots(fig.axes[0])[0], res, "peaks")
 
 
 def test_bifurcation_overlay_up_down():
@@ -250,15 +333,23 @@ def test_bifurcation_overlay_up_down():
     fig = plots.bifurcation([up, down], "phi_dot")
     assert len(fig.axes) == 1  # overlaid: up- and down-sweep detected
     ax = fig.axes[0]
-    assert ax.get_ylabel() == "peaks of bit speed φ̇ (rad/s)"
-    dots = _dots(ax)
+    assert ax.get_ylabel() == "extrema of bit speed φ̇ (rad/s)"
+    dots, rings = _dots(ax), _rings(ax)
     assert len(dots) == 2 and dots[0].get_color() != dots[1].get_color()
+    assert [r.get_markeredgecolor() for r in rings] == [d.get_color() for d in dots]
+    for line, res, group in ((dots[0], up, "peaks"), (rings[0], up, "troughs"),
+                             (dots[1], down, "peaks"), (rings[1], down, "troughs")):
+        _assert_drawn(line, res, group, "phi_dot", 1.0)
     rows = [ln for ln in ax.lines if ln.get_marker() == "v"]
     assert len(rows) == 2
     y_up, y_down = (float(np.asarray(r.get_ydata())[0]) for r in rows)
     assert y_up < 0.2 and y_down > 0.8  # up-sweep markers below the data, down-sweep above
     np.testing.assert_allclose(rows[0].get_xdata(), up.coords["rpm"][[1, 2]])
     np.testing.assert_allclose(rows[1].get_xdata(), down.coords["rpm"][[0, 1]])
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels[:4] == ["previous (up-sweep) peaks, markers below", "previous (up-sweep) troughs",
+                          "previous (down-sweep) peaks, markers above", "previous (down-sweep) troughs"]
+    fig = plots.bifurcation([up, down], "phi_dot", extrema="max")
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert labels[:2] == ["previous (up-sweep), markers below", "previous (down-sweep), markers above"]
     # Side by side on request: two axes sharing y.
@@ -272,7 +363,7 @@ def test_bifurcation_on_given_axes():
     fig = matplotlib.figure.Figure()
     ax = fig.subplots()
     assert plots.bifurcation(res, "r", ax=ax, title="mine") is fig
-    assert ax.get_ylabel() == "peaks of radial displacement r (mm)" and ax.get_title(loc="left") == "mine"
+    assert ax.get_ylabel() == "extrema of radial displacement r (mm)" and ax.get_title(loc="left") == "mine"
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert any("wall r = c_w = 76.2 mm" in s for s in labels)  # far above r ~ 1 mm: named, not drawn
 
@@ -287,18 +378,132 @@ def test_bifurcation_panels_real(real_map, real_up, tmp_path):
                       "(b) torsional, reset", "(b) torsional, previous (up-sweep)",
                       "(c) lateral, reset", "(c) lateral, previous (up-sweep)"]
     ylabels = [ax.get_ylabel() for ax in fig.axes[::2]]
-    assert ylabels == ["peaks of bit displacement z (mm)", "peaks of bit speed φ̇ (rad/s)",
-                       "peaks of radial displacement r (mm)"]
+    assert ylabels == ["extrema of bit displacement z (mm)", "extrema of bit speed φ̇ (rad/s)",
+                       "extrema of radial displacement r (mm)"]
     assert all(UNIT.search(s) for s in ylabels)
     assert fig.axes[-1].get_xlabel() == "rotary speed Ω (rev/min)"
     for i in range(0, 6, 2):  # each row shares its y range across the two columns
         assert fig.axes[i].get_ylim() == fig.axes[i + 1].get_ylim()
-    # The dots are the stored peaks.
-    n_real = int(np.isfinite(real_up.peaks["z"]).sum())
-    assert len(_dots(fig.axes[1])[0].get_xdata()) == n_real
+    # The dots and rings are the stored peaks and troughs.
+    _assert_drawn(_dots(fig.axes[1])[0], real_up, "peaks")
+    _assert_drawn(_rings(fig.axes[1])[0], real_up, "troughs")
+    _assert_drawn(_rings(fig.axes[2])[0], reset, "troughs", "phi_dot", 1.0)
     fig.savefig(tmp_path / "bif.png", dpi=80)
     assert (tmp_path / "bif.png").stat().st_size > 10_000
     assert plt.get_fignums() == []  # nothing went through pyplot
+
+
+def _level(ax, label):
+    """The y (data units) of the horizontal reference line labelled `label`."""
+    (ln,) = [ln for ln in ax.lines if ln.get_label() == label]
+    y = np.asarray(ln.get_ydata(), float)
+    assert np.ptp(y) == 0
+    return float(y[0])
+
+
+def test_bouncing_points_reach_the_bit_bounce_line(real_up):
+    """The marker's claim is visible in its panel: at every point marked bit-bounce whose
+    minimum z is below −s_o (the paper's flag), a plotted trough of z lies below the line
+    z = −s_o; at every bouncing point one lies below +s_o (the bit leaves the rock only
+    with z < s_o sin(n_b φ) <= s_o). With the maxima alone (the paper's form) this sweep
+    shows no z below 2 mm where it bounces (the issue's finding)."""
+    res = real_up
+    s_o_mm = 1e3 * res.meta["params"]["s_o"]
+    bounce = np.asarray(res.flags["bit_bounce"])
+    paper = np.asarray(res.metrics["z_below_so"]) == 1
+    assert bounce.sum() >= 2 and paper.sum() >= 1  # the sweep bounces (else the test proves nothing)
+    fig = plots.bifurcation(res, "z")
+    ax = fig.axes[0]
+    assert _level(ax, "z = −s_o (bit-bounce)") == pytest.approx(-s_o_mm, rel=1e-12)
+    (rings,) = _rings(ax)
+    _assert_drawn(rings, res, "troughs")
+    x, y = np.asarray(rings.get_xdata(), float), np.asarray(rings.get_ydata(), float)
+    rpm = np.asarray(res.coords["rpm"], float)
+    marked, _ = _row(ax, "v")
+    np.testing.assert_array_equal(marked, rpm[bounce])
+    for i in np.flatnonzero(bounce):
+        at = x == rpm[i]
+        assert at.any() and y[at].min() < s_o_mm, (rpm[i], y[at])
+        if paper[i]:
+            assert y[at].min() < -s_o_mm, (rpm[i], y[at])
+            # the lowest trough is the window's minimum z (a sample inside the window)
+            assert y[at].min() == pytest.approx(1e3 * float(res.metrics["min_z"][i]), rel=1e-12)
+    (dots,) = _dots(plots.bifurcation(res, "z", extrema="max").axes[0])
+    xd, yd = np.asarray(dots.get_xdata(), float), np.asarray(dots.get_ydata(), float)
+    assert all(yd[xd == rpm[i]].min() > 2.0 for i in np.flatnonzero(bounce))
+
+
+def test_stuck_points_reach_the_stick_line(real_stick):
+    """Points marked stick-slip have a plotted trough of φ̇ at or below stick_tol·Ω (the
+    stick criterion; φ̇ = 0 is the panel's line), where their maxima stay above it."""
+    res = real_stick
+    stick = np.asarray(res.flags["stick_slip"])
+    assert stick.any() and (~stick).any()
+    ax = plots.bifurcation(res, "phi_dot").axes[0]
+    assert _level(ax, "φ̇ = 0 (stick)") == 0.0
+    (rings,) = _rings(ax)
+    _assert_drawn(rings, res, "troughs", "phi_dot", 1.0)
+    x, y = np.asarray(rings.get_xdata(), float), np.asarray(rings.get_ydata(), float)
+    rpm = np.asarray(res.coords["rpm"], float)
+    omega = rpm * 2 * np.pi / 60
+    np.testing.assert_array_equal(_row(ax, "s")[0], rpm[stick])
+    (dots,) = _dots(plots.bifurcation(res, "phi_dot", extrema="max").axes[0])
+    xd, yd = np.asarray(dots.get_xdata(), float), np.asarray(dots.get_ydata(), float)
+    for i in range(len(rpm)):
+        at = x == rpm[i]
+        if stick[i]:
+            assert at.any() and y[at].min() <= 0.05 * omega[i], (rpm[i], y[at])
+            assert yd[xd == rpm[i]].min() > 0.05 * omega[i]
+        assert np.all(y[at] >= res.metrics["min_phi_dot"][i])  # troughs are samples of the window
+
+
+def _curves(ax):
+    """The metric curves of an axes (solid lines through every point)."""
+    return [ln for ln in ax.lines if ln.get_linestyle() == "-" and ln.get_marker() == "o"]
+
+
+def test_stick_slip_severity_against_rpm():
+    up = known([0, 2, 2, -1, 1], mode="continue")
+    down = known([2, 0, 0, 1, 3], mode="continue", reverse=True, seed=3)
+    # Rows under the diagrams (Figs. 10-11): the severity of each result, in %, against rpm.
+    fig = plots.bifurcation_panels([up, down], variables=("z", "r"), metrics=("stick_slip_severity",))
+    assert len(fig.axes) == 3
+    ax = fig.axes[-1]
+    assert ax.get_title(loc="left").startswith("(c) stick-slip severity")
+    assert ax.get_ylabel() == "severity (%)" and ax.get_xlabel() == "rotary speed Ω (rev/min)"
+    assert fig.axes[1].get_xlabel() == ""  # only the bottom row names the axis
+    lines = _curves(ax)
+    assert len(lines) == 2
+    for line, res in zip(lines, (up, down)):
+        np.testing.assert_array_equal(line.get_xdata(), res.coords["rpm"])
+        np.testing.assert_allclose(line.get_ydata(), 100 * res.metrics["stick_slip_severity"], rtol=1e-15)
+    assert np.isnan(lines[0].get_ydata()[3])  # the failed point: a gap
+    assert [ln.get_color() for ln in lines] == [d.get_color() for d in _dots(fig.axes[0])]
+    # Side by side: one curve per column, shared y range.
+    fig = plots.bifurcation_panels([up, down], variables=("z",), metrics=("stick_slip_severity", "mse"),
+                                   layout="side")
+    assert len(fig.axes) == 6
+    np.testing.assert_allclose(_curves(fig.axes[3])[0].get_ydata(), 100 * down.metrics["stick_slip_severity"])
+    np.testing.assert_allclose(_curves(fig.axes[5])[0].get_ydata(), 1e-6 * down.metrics["mse"])
+    assert fig.axes[4].get_ylim() == fig.axes[5].get_ylim()
+    # Alone, and with a reversed axis (a down-sweep stored from high to low rpm): sorted by rpm.
+    rev = jd.SweepResult(dims=up.dims, axes=(up.axes[0][::-1],),
+                         record=jax.tree_util.tree_map(lambda a: a[::-1], up.record), meta=up.meta)
+    fig = plots.sweep_metric([rev])
+    (line,) = _curves(fig.axes[0])
+    np.testing.assert_array_equal(line.get_xdata(), up.coords["rpm"])
+    np.testing.assert_allclose(line.get_ydata(), 100 * up.metrics["stick_slip_severity"], rtol=1e-15)
+    fig = matplotlib.figure.Figure()
+    ax = fig.subplots()
+    assert plots.sweep_metric([up, down], "stuck_fraction", ax=ax, labels=["u", "d"]) is fig
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["u", "d"]
+    np.testing.assert_allclose(_curves(ax)[1].get_ydata(), 100 * down.metrics["stuck_fraction"])
+    with pytest.raises(ValueError, match="unknown metric 'nosuch'"):
+        plots.bifurcation_panels(up, metrics=("nosuch",))
+    with pytest.raises(ValueError, match="unknown metric"):
+        plots.sweep_metric(up, "nosuch")
+    with pytest.raises(ValueError, match="select"):
+        plots.sweep_metric(known(KNOWN_CODES))
 
 
 def test_bifurcation_rejects():

@@ -1,8 +1,8 @@
 """Critical vibrations (paper section 4; docs/model.md section 6) over a window after the
 transient, as pure JAX functions that work under `jit` and `vmap`.
 
-The `Regime` is also the per-point record of sweeps: one run's flags, metrics, peaks,
-result code, step count and final state, with leading grid axes in a `SweepResult`.
+The `Regime` is also the per-point record of sweeps: one run's flags, metrics, peaks and
+troughs, result code, step count and final state, with leading grid axes in a `SweepResult`.
 `point_record` builds it for one solved point (both sweep engines call it), and
 `Regime.to_flat` / `Regime.from_flat` are its one file codec.
 
@@ -78,9 +78,15 @@ class Regime(eqx.Module):
     `metrics`: dict of the quantities in `METRIC_INFO` (SI units).
     `peaks`: dict variable -> local maxima in the window (first `n_peaks`, NaN-padded),
     for bifurcation diagrams; `peak_counts` holds how many maxima each variable had.
+    `troughs`, `trough_counts`: the same for the local minima (the lower envelope of a
+    bifurcation diagram: a bit-bounce or stick point reaches its critical level in the
+    troughs of z or φ̇, never in the peaks).
     `result`: the run's result code (`RESULTS`); metrics of a failed run are NaN and flags
     False. `num_steps`: solver steps (-1 where unknown). `y_final`: the state (9,) at the
     end of the classified trajectory (to continue a run from).
+
+    `troughs` and `trough_counts` may be left out (records written before they existed):
+    they are then NaN troughs shaped like `peaks` and zero counts.
     """
 
     bit_bounce: Any
@@ -93,6 +99,15 @@ class Regime(eqx.Module):
     result: Any
     num_steps: Any
     y_final: Any
+    troughs: dict = None
+    trough_counts: dict = None
+
+    def __post_init__(self):
+        # Older files and hand-made records have no troughs: NaN troughs, zero counts.
+        if self.troughs is None:
+            self.troughs = {k: _filled(v, np.nan) for k, v in self.peaks.items()}
+        if self.trough_counts is None:
+            self.trough_counts = {k: _filled(v, 0) for k, v in self.peak_counts.items()}
 
     def summary(self) -> str:
         """Readable text summary of a single (unbatched) run."""
@@ -136,7 +151,8 @@ class Regime(eqx.Module):
     def to_flat(self) -> dict:
         """Every leaf as numpy under a flat name: the flags, `result`, `num_steps` and
         `y_final` by their field names; dict entries as `metrics.<name>`,
-        `peaks.<variable>`, `peak_counts.<variable>`."""
+        `peaks.<variable>`, `peak_counts.<variable>`, `troughs.<variable>`,
+        `trough_counts.<variable>`."""
         out = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
@@ -148,12 +164,15 @@ class Regime(eqx.Module):
 
     @classmethod
     def from_flat(cls, arrays: dict) -> "Regime":
-        """Inverse of `to_flat` (other keys are ignored)."""
+        """Inverse of `to_flat` (other keys are ignored). Arrays without troughs (files
+        written before they existed) give NaN troughs and zero trough counts."""
         kw = {}
         for f in dataclasses.fields(cls):
             if f.name in _DICT_FIELDS:
                 prefix = f.name + "."
                 kw[f.name] = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
+                if not kw[f.name] and f.name in _OPTIONAL_FIELDS:
+                    kw[f.name] = None
             else:
                 kw[f.name] = arrays[f.name]
         for k in FLAG_NAMES:
@@ -161,7 +180,16 @@ class Regime(eqx.Module):
         return cls(**kw)
 
 
-_DICT_FIELDS = ("metrics", "peaks", "peak_counts")
+_DICT_FIELDS = ("metrics", "peaks", "peak_counts", "troughs", "trough_counts")
+_OPTIONAL_FIELDS = ("troughs", "trough_counts")
+
+
+def _filled(like, value):
+    """An array shaped like `like` full of `value` (numpy for numpy, JAX for JAX/traced)."""
+    if isinstance(like, jax.Array):
+        return jnp.full(jnp.shape(like), value, jnp.result_type(like) if value == 0 else jnp.float64)
+    like = np.asarray(like)
+    return np.full(like.shape, value, like.dtype if value == 0 else np.float64)
 
 
 def _masked_mean(v, w):
@@ -170,7 +198,8 @@ def _masked_mean(v, w):
 
 
 def _peaks(v, w, n_peaks):
-    """Local maxima v[i-1] < v[i] >= v[i+1] with i in the window: first n_peaks, NaN-padded."""
+    """Local maxima v[i-1] < v[i] >= v[i+1] with i in the window: first n_peaks, NaN-padded,
+    and how many there were."""
     inner = (v[1:-1] > v[:-2]) & (v[1:-1] >= v[2:]) & w[1:-1]
     mask = jnp.concatenate([jnp.zeros(1, bool), inner, jnp.zeros(1, bool)])
     # The k-th peak is where the running count first reaches k: one binary search per peak
@@ -181,6 +210,13 @@ def _peaks(v, w, n_peaks):
     n = v.shape[0]
     vals = jnp.where(idx < n, v[jnp.minimum(idx, n - 1)], jnp.nan)
     return vals, count[-1]
+
+
+def _troughs(v, w, n_peaks):
+    """Local minima v[i-1] > v[i] <= v[i+1] with i in the window, the mirror of `_peaks`
+    (the maxima of −v): first n_peaks, NaN-padded, and how many there were."""
+    vals, count = _peaks(-v, w, n_peaks)
+    return -vals, count
 
 
 def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK_TOL,
@@ -237,13 +273,15 @@ def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK
         "mse": mse,
     }
     series = {"z": tr.z, "z_dot": tr.z_dot, "phi_dot": phid, "r": r, "r_dot": tr.r_dot}
-    peaks, counts = {}, {}
+    peaks, counts, troughs, t_counts = {}, {}, {}, {}
     for k in PEAK_VARIABLES:
         peaks[k], counts[k] = _peaks(series[k], w, n_peaks)
+        troughs[k], t_counts[k] = _troughs(series[k], w, n_peaks)
 
     ok = tr.result == SUCCESS
     metrics = {k: jnp.where(ok, v, jnp.nan) for k, v in metrics.items()}
     peaks = {k: jnp.where(ok, v, jnp.nan) for k, v in peaks.items()}
+    troughs = {k: jnp.where(ok, v, jnp.nan) for k, v in troughs.items()}
     return Regime(
         bit_bounce=ok & (off_frac > 0),
         stick_slip=ok & (stuck_frac > 0),
@@ -255,6 +293,8 @@ def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK
         result=tr.result,
         num_steps=jnp.asarray(tr.stats.get("num_steps", -1)),
         y_final=tr.ys[-1],
+        troughs=troughs,
+        trough_counts=t_counts,
     )
 
 

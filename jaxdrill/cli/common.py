@@ -404,9 +404,10 @@ def _severity_path(path: Path) -> Path:
 
 
 def sweep_figures(res, path: Path, option: str, what: str = "", variables=("z", "phi_dot", "r"),
-                  x=None, y=None, metrics=None, title=None) -> list:
+                  x=None, y=None, metrics=None, title=None, extrema="both") -> list:
     """The figures of one sweep result (`sweep --plot`, `plot-sweep`): regime and severity
-    maps (2-D) or bifurcation panels (1-D); a warning and no figure for other shapes."""
+    maps (2-D) or bifurcation panels (1-D; `extrema` as in `plots.bifurcation`, `metrics`
+    as rows under them); a warning and no figure for other shapes."""
     ensure_parent(path, option)
     prefix = f" of {what}" if what else ""
     if len(res.dims) == 2:
@@ -418,7 +419,8 @@ def sweep_figures(res, path: Path, option: str, what: str = "", variables=("z", 
         save_figure(fig_sev, sev, option)
         return [path, sev]
     if len(res.dims) == 1:
-        fig = plots.bifurcation_panels(res, variables, title=title or sweep_title(res, "Bifurcation diagrams" + prefix))
+        fig = plots.bifurcation_panels(res, variables, title=title or sweep_title(res, "Bifurcation diagrams" + prefix),
+                                       extrema=extrema, metrics=metrics or ())
         save_figure(fig, path, option)
         return [path]
     print(f"{PROG}: warning: {option}: figures need a 1-D or 2-D grid, got {len(res.dims)} axes; none written",

@@ -36,9 +36,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="bifurcation panels: comma-separated among z, z_dot, phi_dot, r, r_dot (default z,phi_dot,r)")
     parser.add_argument("--layout", choices=("auto", "side", "overlay"), default="auto",
                         help="two 1-D sweeps: side by side or overlaid (default auto: overlay up/down sweeps)")
+    parser.add_argument("--extrema", choices=("both", "max", "min"), default="both",
+                        help="bifurcation diagrams: draw the peaks and troughs (both, default: min and max "
+                        "envelopes), the peaks only (max, the paper's form) or the troughs only (min)")
     parser.add_argument("--metrics", default=None, metavar="M1,M2,...",
                         help="severity maps: comma-separated metric names (default off_rock_fraction, "
-                        "stick_slip_severity, whirl_ratio, mean_rop, mse)")
+                        "stick_slip_severity, whirl_ratio, mean_rop, mse); 1-D sweeps: metrics drawn as "
+                        "curves under the bifurcation diagrams (default none), e.g. stick_slip_severity")
     parser.add_argument("--x", default=None, metavar="FIELD", help="maps: the field on the horizontal axis")
     parser.add_argument("--title", default=None, help="figure title (default: from the saved metadata)")
     add_mkdir_option(parser)
@@ -66,14 +70,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         if len(results) == 1:
             files = sweep_figures(results[0], plot_path, "--plot", variables=variables, x=args.x,
-                                  metrics=metrics, title=args.title)
+                                  metrics=metrics, title=args.title, extrema=args.extrema)
         else:
             if any(len(r.dims) != 1 for r in results):
                 raise CLIError("several results are drawn as bifurcation diagrams and must each be 1-D "
                                f"(got axes {[list(r.dims) for r in results]}); use --select")
             ensure_parent(plot_path, "--plot")
             fig = plots.bifurcation_panels(results, variables, title=args.title,
-                                           layout=None if args.layout == "auto" else args.layout)
+                                           layout=None if args.layout == "auto" else args.layout,
+                                           extrema=args.extrema, metrics=metrics or ())
             save_figure(fig, plot_path, "--plot")
             files = [plot_path]
     except (ValueError, TypeError) as e:

@@ -27,6 +27,9 @@ rpm = np.linspace(10, 80, 64)
 up = jd.sweep(p, {"rpm": rpm}, t1=200.0, mode="continue")
 down = jd.sweep(p, {"rpm": rpm}, t1=200.0, mode="continue", reverse=True)
 plots.bifurcation_panels([up, down]).savefig("bif.png", dpi=150)      # Figs. 10-11
+plots.bifurcation_panels([up, down], extrema="max")   # the paper's maxima-only form
+plots.bifurcation_panels([up, down], metrics=("stick_slip_severity",))  # + severity row
+plots.sweep_metric([up, down], "stick_slip_severity")  # severity against rpm alone
 res = jd.sweep(p, {"rpm": rpm, "wob": np.linspace(10e3, 100e3, 64)}, t1=200.0)
 plots.regime_map(res).savefig("map.png", dpi=150)
 plots.severity_maps(res).savefig("severity.png", dpi=150)
@@ -46,13 +49,19 @@ stages, tr = jd.replay_strategy(jd.presets["mitigation"], schedule, t1=470.0, re
 plots.plot_schedule(jd.presets["mitigation"], schedule, tr, stages=stages).savefig("schedule.png", dpi=150)
 ```
 
+Bifurcation diagrams draw both envelopes by default, the peaks (local maxima, dots) and
+the troughs (local minima, rings) of each point: the troughs are where bit-bounce
+(z < −s_o) and stick (φ̇ = 0) show.
+
 Modules, each one figure family read top to bottom: `trajectory` (phase portraits, time
-histories), `bifurcation`, `maps` (regime and severity maps), `schedule`; `style` holds
-the colours, units and helpers they share.
+histories), `bifurcation` (with its marker rows and legend in `bifurcation_marks`),
+`curves` (a metric against the swept field), `maps` (regime and severity maps),
+`schedule`; `style` holds the colours, units and helpers they share.
 """
 
 from .bifurcation import bifurcation as bifurcation
 from .bifurcation import bifurcation_panels as bifurcation_panels
+from .curves import sweep_metric as sweep_metric
 from .maps import regime_map as regime_map
 from .maps import severity_maps as severity_maps
 from .schedule import plot_schedule as plot_schedule
@@ -61,6 +70,6 @@ from .trajectory import time_histories as time_histories
 
 __all__ = [
     "phase_portraits", "time_histories",
-    "bifurcation", "bifurcation_panels", "regime_map", "severity_maps",
+    "bifurcation", "bifurcation_panels", "sweep_metric", "regime_map", "severity_maps",
     "plot_schedule",
 ]

@@ -1,11 +1,16 @@
-"""Bifurcation diagrams of a 1-D sweep in the paper's style (Figs. 5-11): the local maxima
-of a state variable after the transient against the swept parameter, with the critical
-vibrations of every point marked along the axis, one row each.
+"""Bifurcation diagrams of a 1-D sweep (Figs. 5-11): the local maxima (peaks) and minima
+(troughs) of a state variable after the transient against the swept parameter, with the
+critical vibrations of every point marked along the axis, one row each.
+
+Both envelopes are drawn by default: the critical levels (z = −s_o for bit-bounce, φ̇ = 0
+for stick) are reached by the troughs, so a point marked bouncing or sticking shows it in
+its panel. `extrema="max"` gives the paper's maxima-only form.
 
 The data flow: check the results (1-D, one common swept field) and the layout (side by
-side or an up- and a down-sweep overlaid), draw the peaks and the variable's critical
+side or an up- and a down-sweep overlaid), draw the extrema and the variable's critical
 levels on each axes, give every axes of a row the same y range with bands for the marker
-rows below (and above, when overlaid) the data, draw the marks, then one legend.
+rows below (and above, when overlaid) the data, draw the marks (`bifurcation_marks`),
+then one legend; `bifurcation_panels` may add rows of a metric (`curves`).
 
 Units: z, r in mm, ż, ṙ in mm/s, φ̇ in rad/s; swept coordinates as in `style.coord_scale`.
 """
@@ -16,12 +21,13 @@ import math
 
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
 
 from ..model import DrillString, derive, rpm_to_rad_s
 from ..sweeps.result import SweepResult
+from . import curves
+from .bifurcation_marks import draw_marks, figure_legend, mark_handles, marker_rows, set_bands, unique
 from .style import (
-    CRITICAL, CURVE, FONT, REFERENCE, SHADE, TABLE, as_results, coord_label, coord_scale, fixed_param, hline,
+    CRITICAL, CURVE, FONT, REFERENCE, TABLE, as_results, coord_label, coord_scale, fixed_param, hline,
     style_axes, sweep_label, sweep_title, title_width, wall_visible, wrap_title,
 )
 
@@ -34,16 +40,9 @@ _PEAK_INFO = {
     "r_dot": (1e3, "mm/s", "radial velocity ṙ", "lateral"),
 }
 
-# Critical vibrations marked along the axis of a bifurcation diagram: one row each.
-# flag -> (legend label, marker, colour). Whirl: open circle forward, filled backward.
-_MARKS = {
-    "bit_bounce": ("bit-bounce", "v", SHADE["off_rock"][0]),
-    "stick_slip": ("stick-slip", "s", CRITICAL),
-    "whirl": ("whirl", "o", SHADE["wall"][0]),
-}
-_FAILED = "#9e9e9e"
+EXTREMA = ("both", "max", "min")  # what the `extrema` option draws: both envelopes, peaks, troughs
+_KINDS = {"both": ("peaks", "troughs"), "max": ("peaks",), "min": ("troughs",)}
 _OVERLAY_COLORS = (CURVE, "#27ae60")  # first (e.g. up-sweep), second (down-sweep)
-_ROW = 0.045  # height of one marker row, axes fraction
 
 
 def _along(res: SweepResult, name: str):
@@ -73,6 +72,12 @@ def _check_variable(variable: str) -> None:
         raise ValueError(f"`variable` must be one of {list(_PEAK_INFO)}, got {variable!r}.")
 
 
+def _check_extrema(extrema) -> tuple:
+    if not isinstance(extrema, str) or extrema not in _KINDS:
+        raise ValueError(f"`extrema` must be one of {list(EXTREMA)}, got {extrema!r}.")
+    return _KINDS[extrema]
+
+
 def _auto_layout(res_list) -> str:
     """Overlay an up-sweep and a down-sweep of the same axis; otherwise side by side."""
     if len(res_list) == 2 and all(r.meta.get("mode") == "continue" for r in res_list):
@@ -100,20 +105,21 @@ def _check_labels(labels, res_list) -> list[str]:
     return [str(s) for s in labels]
 
 
-def _peak_points(res: SweepResult, variable: str, xscale: float):
-    """(x, y) of every stored maximum, in plot units, NaN padding dropped."""
+def extremum_points(res: SweepResult, variable: str, xscale: float, kind: str = "peaks"):
+    """(x, y) of every stored maximum (`kind="peaks"`) or minimum ("troughs") of
+    `variable`, in plot units, NaN padding dropped: the arrays a bifurcation diagram draws."""
     scale = _PEAK_INFO[variable][0]
     c = np.asarray(res.coords[res.dims[0]], float) * xscale
-    pk = np.asarray(res.peaks[variable], float) * scale
-    x = np.repeat(c, pk.shape[-1])
-    y = pk.reshape(-1)
+    ex = np.asarray(getattr(res, kind)[variable], float) * scale
+    x = np.repeat(c, ex.shape[-1])
+    y = ex.reshape(-1)
     keep = np.isfinite(y)
     return x[keep], y[keep]
 
 
-def _truncated(res: SweepResult, variable: str) -> bool:
-    counts = np.asarray(res.peak_counts.get(variable, 0))
-    return bool(np.any(counts > np.asarray(res.peaks[variable]).shape[-1]))
+def _truncated(res: SweepResult, variable: str, kind: str) -> bool:
+    counts = np.asarray(getattr(res, kind[:-1] + "_counts").get(variable, 0))
+    return bool(np.any(counts > np.asarray(getattr(res, kind)[variable]).shape[-1]))
 
 
 def _reference_lines(ax, res: SweepResult, variable: str, xscale: float, peak_max: float):
@@ -156,112 +162,55 @@ def _reference_lines(ax, res: SweepResult, variable: str, xscale: float, peak_ma
         level(np.zeros(len(x)), REFERENCE, ":", None)
 
 
-def _marker_rows(res_list) -> int:
-    failed = any(np.any(r.failed) for r in res_list)
-    return len(_MARKS) + int(failed)
-
-
-def _set_bands(ax, lim, n_bottom: int, n_top: int):
-    """Set the y range so that the data (`lim`) leaves `n_bottom` marker rows below and
-    `n_top` above; returns the rows' centres (axes fraction), bottom and top."""
-    lo, hi = lim
-    if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
-        lo, hi = (lo - 1.0, lo + 1.0) if math.isfinite(lo) else (0.0, 1.0)
-    b = n_bottom * _ROW + (0.012 if n_bottom else 0.0)
-    t = n_top * _ROW + (0.012 if n_top else 0.0)
-    span = (hi - lo) / (1.0 - b - t)
-    ax.set_ylim(lo - b * span, hi + t * span)
-    # No value ticks in the marker bands: they are not on the data scale.
-    ticks = [v for v in ax.yaxis.get_major_locator().tick_values(lo, hi) if lo <= v <= hi]
-    if len(ticks) >= 2:
-        ax.set_yticks(ticks)
-    kw = dict(color="#cfcfcf", lw=0.6, zorder=1)
-    if n_bottom:
-        ax.axhline(lo - 0.006 * span, **kw)
-    if n_top:
-        ax.axhline(hi + 0.006 * span, **kw)
-    bottom = [(i + 0.5) * _ROW + 0.004 for i in range(n_bottom)]
-    top = [1.0 - 0.004 - (i + 0.5) * _ROW for i in range(n_top)]
-    return bottom, top
-
-
-def _draw_marks(ax, res: SweepResult, xscale: float, rows) -> set:
-    """The critical vibrations of each point as symbols on the rows (axes fraction y);
-    returns the names of the marks drawn (for the legend)."""
-    x = np.asarray(res.coords[res.dims[0]], float) * xscale
-    tr = ax.get_xaxis_transform()
-    drawn = set()
-    ms = 4.2 if len(x) <= 80 else 3.0
-    for row, (flag, (label, marker, color)) in zip(rows, _MARKS.items()):
-        on = np.asarray(res.flags[flag], bool) & ~res.failed
-        if flag == "whirl":
-            back = on & np.asarray(res.flags.get("backward_whirl", np.zeros_like(on)), bool)
-            fwd = on & ~back
-            for mask, face, name in ((fwd, "white", "forward whirl"), (back, color, "backward whirl")):
-                if np.any(mask):
-                    ax.plot(x[mask], np.full(mask.sum(), row), ls="", marker=marker, ms=ms, mec=color,
-                            mfc=face, mew=0.9, transform=tr, clip_on=False, zorder=4)
-                    drawn.add(name)
-        elif np.any(on):
-            ax.plot(x[on], np.full(on.sum(), row), ls="", marker=marker, ms=ms, mec=color, mfc=color,
-                    mew=0.6, transform=tr, clip_on=False, zorder=4)
-            drawn.add(label)
-    if len(rows) > len(_MARKS) and np.any(res.failed):
-        f = res.failed
-        ax.plot(x[f], np.full(f.sum(), rows[len(_MARKS)]), ls="", marker="x", ms=ms, mec=_FAILED,
-                mew=1.0, transform=tr, clip_on=False, zorder=4)
-        drawn.add("failed point")
-    return drawn
-
-
-def _mark_handles(drawn: set) -> list:
-    out = []
-    for name, marker, face, edge in (
-        ("bit-bounce", "v", _MARKS["bit_bounce"][2], _MARKS["bit_bounce"][2]),
-        ("stick-slip", "s", CRITICAL, CRITICAL),
-        ("forward whirl", "o", "white", _MARKS["whirl"][2]),
-        ("backward whirl", "o", _MARKS["whirl"][2], _MARKS["whirl"][2]),
-        ("failed point", "x", _FAILED, _FAILED),
-    ):
-        if name in drawn:
-            out.append(Line2D([], [], ls="", marker=marker, ms=5, mfc=face, mec=edge, label=name))
-    return out
-
-
-def _peaks_label(label, band, overlay) -> str:
+def _extrema_label(label, band, overlay, kind, kinds) -> str:
     if overlay:
-        return f"{label}, markers {'below' if band == 'bottom' else 'above'}"
-    return "peaks"
+        name = f"{label} {kind}" if len(kinds) > 1 else label
+        return f"{name}, markers {'below' if band == 'bottom' else 'above'}" if kind == kinds[0] else name
+    return kind
 
 
-def _peaks_title(res_list, variables) -> str:
-    """Legend title: what the dots are, and how many maxima per point were kept if some
-    point had more."""
-    n_pk = min(np.asarray(r.peaks[v]).shape[-1] for r in res_list for v in variables)
-    cut = any(_truncated(r, v) for r in res_list for v in variables)
-    return "peaks: local maxima after the transient" + (f" (first {n_pk} per point)" if cut else "")
+def _extrema_title(res_list, variables, kinds) -> str:
+    """Legend title: what the dots and rings are, and how many extrema per point were
+    kept if some point had more."""
+    n_pk = min(np.asarray(getattr(r, k)[v]).shape[-1] for r in res_list for v in variables for k in kinds)
+    cut = any(_truncated(r, v, k) for r in res_list for v in variables for k in kinds)
+    what = {("peaks",): "peaks: local maxima", ("troughs",): "troughs: local minima",
+            ("peaks", "troughs"): "peaks (dots) and troughs (rings): local maxima and minima"}[kinds]
+    return what + " after the transient" + (f" (first {n_pk} of each per point)" if cut else "")
 
 
-def _bifurcation_axes(axs_entries, variable, xlabel, xscale, show_ylabel=None):
+def _draw_extrema(ax, res, variable, xscale, color, label, band, overlay, kinds):
+    """The peaks as filled dots, the troughs as rings of the same colour; returns the
+    largest value drawn (-inf if none)."""
+    top = -math.inf
+    for kind in kinds:
+        x, y = extremum_points(res, variable, xscale, kind)
+        ms = 1.8 if overlay else 1.5
+        face = color if kind == "peaks" else "none"
+        ax.plot(x, y, ls="", marker="o", ms=ms if kind == "peaks" else ms + 0.6, mew=0 if kind == "peaks" else 0.5,
+                mfc=face, mec=color, color=color, alpha=0.75 if overlay else 1.0, zorder=2,
+                label=_extrema_label(label, band, overlay, kind, kinds))
+        if y.size:
+            top = max(top, float(np.max(y)))
+    return top
+
+
+def _bifurcation_axes(axs_entries, variable, xlabel, xscale, kinds, show_ylabel=None):
     """Draw one row of bifurcation axes sharing a y range; returns the legend entries
     (handle, label) of the row, in drawing order.
 
     `axs_entries`: list of (ax, [(res, label, colour, band)]) where band is "bottom" or
-    "top" (where the entry's critical-vibration markers go).
+    "top" (where the entry's critical-vibration markers go); `kinds`: "peaks" and/or
+    "troughs".
     """
     scale, unit, what, _ = _PEAK_INFO[variable]
     lims = []
     for ax, entries in axs_entries:
         overlay = len(entries) > 1
-        peak_max = -math.inf
+        top = -math.inf
         for res, label, color, band in entries:
-            x, y = _peak_points(res, variable, xscale)
-            ax.plot(x, y, ls="", marker="o", ms=1.8 if overlay else 1.5, mew=0, color=color,
-                    alpha=0.75 if overlay else 1.0, zorder=2,
-                    label=_peaks_label(label, band, overlay))
-            if y.size:
-                peak_max = max(peak_max, float(np.max(y)))
-        _reference_lines(ax, entries[0][0], variable, xscale, peak_max)
+            top = max(top, _draw_extrema(ax, res, variable, xscale, color, label, band, overlay, kinds))
+        _reference_lines(ax, entries[0][0], variable, xscale, top)
         ax.relim()
         ax.autoscale_view()
         lims.append(ax.get_ylim())
@@ -269,61 +218,27 @@ def _bifurcation_axes(axs_entries, variable, xlabel, xscale, show_ylabel=None):
     drawn = set()
     for ax, entries in axs_entries:
         res_list = [e[0] for e in entries]
-        n_rows = _marker_rows(res_list)
+        n_rows = marker_rows(res_list)
         bands = {e[3] for e in entries}
-        bottom, top = _set_bands(ax, lim, n_rows if "bottom" in bands else 0, n_rows if "top" in bands else 0)
+        bottom, top = set_bands(ax, lim, n_rows if "bottom" in bands else 0, n_rows if "top" in bands else 0)
         for res, _, _, band in entries:
-            drawn |= _draw_marks(ax, res, xscale, bottom if band == "bottom" else top)
-        xs = np.concatenate([np.asarray(r.coords[r.dims[0]], float) for r in res_list]) * xscale
-        pad = 0.02 * (xs.max() - xs.min()) if xs.max() > xs.min() else max(abs(xs.max()) * 0.05, 0.5)
-        ax.set_xlim(xs.min() - pad, xs.max() + pad)
+            drawn |= draw_marks(ax, res, xscale, bottom if band == "bottom" else top)
+        _set_xlim(ax, res_list, xscale)
         style_axes(ax)
         ax.set_xlabel(xlabel, fontsize=FONT)
         if show_ylabel is None or show_ylabel(ax):
-            ax.set_ylabel(f"peaks of {what} ({unit})", fontsize=FONT)
+            name = {("peaks",): "peaks", ("troughs",): "troughs", ("peaks", "troughs"): "extrema"}[kinds]
+            ax.set_ylabel(f"{name} of {what} ({unit})", fontsize=FONT)
     entries = []
     for ax, _ in axs_entries:
         entries += zip(*ax.get_legend_handles_labels())
-    return entries + [(h, h.get_label()) for h in _mark_handles(drawn)]
+    return entries + [(h, h.get_label()) for h in mark_handles(drawn)]
 
 
-def _figure_legend(fig, entries, title=None):
-    """One legend under the panels: unique labels, peaks first, then levels, then marks;
-    as many columns as fit the figure's width."""
-    handles, labels = _unique(entries)
-    if not handles:
-        return
-    width_pt = 72 * fig.get_figwidth()
-    per_col = 0.55 * (FONT - 1) * max(len(s) for s in labels) + 40  # text + handle, in points
-    ncol = max(1, min(4, len(handles), int(0.95 * width_pt // per_col)))
-    fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=FONT - 1,
-               framealpha=0.9, handlelength=1.8, title=title, title_fontsize=FONT - 1)
-
-
-def _unique(entries):
-    """Unique labelled entries; the tiny peak dots get a legible proxy."""
-    seen, handles, labels = set(), [], []
-    for h, lab in _sort_entries(entries):
-        if not lab or lab.startswith("_") or lab in seen:
-            continue
-        seen.add(lab)
-        if isinstance(h, Line2D) and h.get_linestyle() in ("None", "", " ") and h.get_marker() == "o" \
-                and h.get_markersize() < 3:
-            h = Line2D([], [], ls="", marker="o", ms=4, mew=0, color=h.get_color(), alpha=h.get_alpha())
-        handles.append(h)
-        labels.append(lab)
-    return handles, labels
-
-
-def _sort_entries(entries):
-    """Peaks, then reference levels, then critical-vibration marks (stable)."""
-    marks = {"bit-bounce", "stick-slip", "forward whirl", "backward whirl", "failed point"}
-
-    def rank(e):
-        lab = e[1]
-        return 2 if lab in marks else 0 if (lab == "peaks" or ", markers " in lab) else 1
-
-    return sorted(entries, key=rank)
+def _set_xlim(ax, res_list, xscale):
+    xs = np.concatenate([np.asarray(r.coords[r.dims[0]], float) for r in res_list]) * xscale
+    pad = 0.02 * (xs.max() - xs.min()) if xs.max() > xs.min() else max(abs(xs.max()) * 0.05, 0.5)
+    ax.set_xlim(xs.min() - pad, xs.max() + pad)
 
 
 def _entries(res_list, labels, layout):
@@ -348,9 +263,12 @@ def bifurcation(
     title: str | None = None,
     layout: str | None = None,
     units: dict | None = None,
+    extrema: str = "both",
 ) -> Figure:
-    """Bifurcation diagram in the paper's style (Figs. 5-11): the local maxima of
-    `variable` after the transient, as small dots, against the swept parameter.
+    """Bifurcation diagram (Figs. 5-11): the local maxima (peaks, small dots) and minima
+    (troughs, small rings) of `variable` after the transient against the swept parameter,
+    the min/max envelopes of every point; `extrema="max"` draws the peaks only, as the
+    paper does.
 
     The critical vibrations of each point are marked along the horizontal axis, one row
     each: bit-bounce (▼), stick-slip (■), whirl (○ forward, ● backward) and failed points
@@ -372,11 +290,15 @@ def bifurcation(
     - `title`: figure title (default the fixed operating point and the window); with
       `ax` given, the axes' title, if any.
     - `units`: unit of the swept field, e.g. `{"d_well": "in"}` (default SI; wob in kN).
+    - `extrema`: "both" (default: peaks and troughs), "max" (peaks only, the paper's
+      form) or "min" (troughs only). Results saved before troughs were recorded have none
+      to draw (NaN troughs).
 
     Returns the `matplotlib.figure.Figure`.
     """
     res_list = as_results(results)
     _check_variable(variable)
+    kinds = _check_extrema(extrema)
     dim = _common_dim(res_list)
     layout = _check_layout(layout, res_list)
     labels = _check_labels(labels, res_list)
@@ -394,20 +316,20 @@ def bifurcation(
             raise ValueError(f"`ax` must hold {len(groups)} axes for layout {layout!r}, got {len(axs)}.")
         fig, own = axs[0].figure, False
     pairs = list(zip(axs, groups))
-    entries = _bifurcation_axes(pairs, variable, coord_label(dim, units), xscale,
+    entries = _bifurcation_axes(pairs, variable, coord_label(dim, units), xscale, kinds,
                                 show_ylabel=lambda a: a is axs[0])
-    legend_title = _peaks_title(res_list, [variable])
+    legend_title = _extrema_title(res_list, [variable], kinds)
     kind = _PEAK_INFO[variable][3]
     if layout == "side" and len(groups) > 1:
         for a, g in pairs:
             a.set_title(g[0][1], fontsize=FONT + 1, loc="left")
     if own:
-        _figure_legend(fig, entries, legend_title)
+        figure_legend(fig, entries, legend_title)
         head = title if title is not None else sweep_title(
             res_list[0], f"Bifurcation diagram, {kind}", with_mode=len(groups) == 1 and layout == "side")
         fig.suptitle(wrap_title(head, title_width(fig, FONT + 2)), fontsize=FONT + 2)
     else:
-        handles, labs = _unique(entries)
+        handles, labs = unique(entries)
         axs[-1].legend(handles, labs, fontsize=FONT - 1.5, framealpha=0.9, loc="best",
                        title=legend_title, title_fontsize=FONT - 1.5)
         if title is not None:
@@ -423,35 +345,46 @@ def bifurcation_panels(
     title: str | None = None,
     layout: str | None = None,
     units: dict | None = None,
+    extrema: str = "both",
+    metrics=(),
 ) -> Figure:
     """The paper's stacked bifurcation figure: one row per variable, (a) axial z (mm),
     (b) torsional φ̇ (rad/s), (c) lateral r (mm) by default; with two results (e.g. reset
     and previous) side by side in two columns sharing each row's y range, or overlaid
     for an up- and a down-sweep (`layout` as in `bifurcation`).
 
-    `results`, `labels`, `layout`, `units` as in `bifurcation`; `variables` any of "z",
-    "z_dot", "phi_dot", "r", "r_dot". Returns a `Figure` with len(variables) × columns axes.
+    `results`, `labels`, `layout`, `units`, `extrema` as in `bifurcation`; `variables`
+    any of "z", "z_dot", "phi_dot", "r", "r_dot". `metrics`: names of
+    `jaxdrill.analysis.METRIC_INFO` drawn as curves in rows below the diagrams, e.g.
+    `("stick_slip_severity",)` for the stick-slip severity against the rotary speed
+    (`curves.sweep_metric`). Returns a `Figure` with (len(variables) + len(metrics)) ×
+    columns axes.
     """
     res_list = as_results(results)
     variables = [variables] if isinstance(variables, str) else list(variables)
+    metrics = [metrics] if isinstance(metrics, str) else list(metrics)
     if not variables:
         raise ValueError("`variables` must name at least one of " + ", ".join(_PEAK_INFO) + ".")
     for v in variables:
         _check_variable(v)
+    for m in metrics:
+        curves.metric_title(m)  # unknown names: ValueError
+    kinds = _check_extrema(extrema)
     dim = _common_dim(res_list)
     layout = _check_layout(layout, res_list)
     labels = _check_labels(labels, res_list)
     xscale, _ = coord_scale(dim, units)
     groups = _entries(res_list, labels, layout)
-    ncol, nrow = len(groups), len(variables)
+    ncol, nrow = len(groups), len(variables) + len(metrics)
 
-    fig = Figure(figsize=(5.2 * ncol + 1.4, 2.75 * nrow + 1.6), layout="constrained")
-    axs = fig.subplots(nrow, ncol, sharex=True, squeeze=False)
+    heights = [1.0] * len(variables) + [0.7] * len(metrics)
+    fig = Figure(figsize=(5.2 * ncol + 1.4, 2.75 * sum(heights) + 1.6), layout="constrained")
+    axs = fig.subplots(nrow, ncol, sharex=True, squeeze=False, gridspec_kw={"height_ratios": heights})
     xlabel = coord_label(dim, units)
     entries = []
     for i, v in enumerate(variables):
         row = list(axs[i])
-        entries += _bifurcation_axes(list(zip(row, groups)), v, xlabel if i == nrow - 1 else "", xscale,
+        entries += _bifurcation_axes(list(zip(row, groups)), v, xlabel if i == nrow - 1 else "", xscale, kinds,
                                      show_ylabel=lambda a, first=row[0]: a is first)
         for j, a in enumerate(row):
             if j:
@@ -459,9 +392,21 @@ def bifurcation_panels(
             name = f"({chr(ord('a') + i)}) {_PEAK_INFO[v][3]}"
             col = f", {groups[j][0][1]}" if layout == "side" and ncol > 1 else ""
             a.set_title(name + col, fontsize=FONT + 1, loc="left")
+    for i, m in enumerate(metrics, start=len(variables)):
+        row = list(axs[i])
+        for j, (a, g) in enumerate(zip(row, groups)):
+            curves.metric_axes(a, [(res, "_" + lab, color) for res, lab, color, _ in g], m, xscale,
+                               xlabel if i == nrow - 1 else "", show_ylabel=j == 0)
+            _set_xlim(a, [e[0] for e in g], xscale)
+            if j:
+                a.tick_params(labelleft=False)
+            a.set_title(f"({chr(ord('a') + i)}) {curves.metric_title(m)}", fontsize=FONT + 1, loc="left")
+        lo, hi = min(a.get_ylim()[0] for a in row), max(a.get_ylim()[1] for a in row)
+        for a in row:
+            a.set_ylim(lo, hi)
     head = title if title is not None else sweep_title(
         res_list[0], "Bifurcation diagrams", with_mode=ncol == 1 and layout == "side")
-    _figure_legend(fig, entries, _peaks_title(res_list, variables))
+    figure_legend(fig, entries, _extrema_title(res_list, variables, kinds))
     fig.suptitle(wrap_title(head, title_width(fig, FONT + 2)), fontsize=FONT + 2)
     return fig
 

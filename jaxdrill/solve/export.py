@@ -111,7 +111,8 @@ def sweep_dataset(res):
     and description from `PARAMETER_INFO`); variables: the four flags, every metric
     (units from `METRIC_INFO`), `regime_code` (CF `flag_values`/`flag_meanings` from
     `REGIME_NAMES`), `result`, `num_steps`, `y_final` (dimension `state`), the peaks
-    `peaks_<variable>` (dimension `peak`) and `peak_counts_<variable>`; the result's
+    `peaks_<variable>` (dimension `peak`) and `peak_counts_<variable>`, the troughs
+    `troughs_<variable>` (dimension `trough`) and `trough_counts_<variable>`; the result's
     `meta` as attributes."""
     xr = require_xarray()
     from ..analysis.regime import FLAG_NAMES, METRIC_INFO
@@ -149,6 +150,13 @@ def sweep_dataset(res):
                                          {"units": unit, "long_name": f"local maxima of {k} in the window (NaN-padded)"})
     for k, x in res.peak_counts.items():
         data[f"peak_counts_{k}"] = xr.Variable(dims, np.asarray(x, np.int64), {"long_name": f"number of maxima of {k}"})
+    for k, x in res.troughs.items():
+        unit = TRAJECTORY_UNITS.get(k, ("", ""))[0]
+        data[f"troughs_{k}"] = xr.Variable(dims + ("trough",), np.asarray(x),
+                                           {"units": unit, "long_name": f"local minima of {k} in the window (NaN-padded)"})
+    for k, x in res.trough_counts.items():
+        data[f"trough_counts_{k}"] = xr.Variable(dims, np.asarray(x, np.int64),
+                                                 {"long_name": f"number of minima of {k}"})
     attrs = dict(res.meta, jaxdrill_kind="SweepResult", dims=list(dims))
     return xr.Dataset(data, coords=coords, attrs=netcdf_attrs(attrs))
 

@@ -3,7 +3,7 @@ compiled, device-sharded call per chunk, keeping only the per-point records.
 
 Data flow: grid -> flat list of points -> chunks of `chunk_size` points -> each chunk
 solved under `shard_map` over the local devices by one engine -> per-point `Regime`
-records (flags, metrics, peaks, result code, steps, final state) -> one `SweepResult`.
+records (flags, metrics, peaks and troughs, result code, steps, final state) -> one `SweepResult`.
 Dense trajectories exist only inside a chunk, on the window's save grid.
 
 Engines (`engine=`): "native" (`native/`: a compiled Tsit5 kernel called through the XLA
@@ -306,7 +306,7 @@ def sweep(
       count and points are grouped into chunks by it (better lane efficiency).
     - `settings`: a `SolveSettings` (default `EXACT`), or its fields as keyword shortcuts
       (`rtol=`, `solver=`, `contact=`, ...). `save_dt`: spacing (s) of the window's save
-      grid; `stick_tol`, `n_peaks` (maxima kept per variable): the classification.
+      grid; `stick_tol`, `n_peaks` (maxima, and minima, kept per variable): the classification.
     - `start`: the named start state of every point ("steady", "wall" or "rest";
       docs/model.md section 5); default `p.start`. In continue mode it starts each walk.
       Or `y0`: every point's own start, an array of shape grid shape + (9,) (reset mode;

@@ -1,8 +1,8 @@
 """`SweepResult`: the per-point records of a whole grid, as one pytree.
 
 Its fields are listed once, here: the grid's axis names (`dims`) and values (`axes`), one
-`Regime` record whose every leaf has the grid's shape in front (flags, metrics, peaks,
-result codes, step counts, final states), and the metadata. Merging the parts of a
+`Regime` record whose every leaf has the grid's shape in front (flags, metrics, peaks and
+troughs, result codes, step counts, final states), and the metadata. Merging the parts of a
 multi-process sweep, selecting a sub-grid and assembling chunks are tree maps over the
 record; saving and loading go through the record's one codec (`Regime.to_flat`).
 """
@@ -47,7 +47,9 @@ class SweepResult(eqx.Module):
       solver steps, final state), every leaf with the grid's shape in front. Shortcuts:
       `flags` (dict of the four flags), `metrics` (every metric of `jaxdrill.classify`;
       NaN where a point failed), `peaks` (variable -> local maxima in the window, grid +
-      (n_peaks,), NaN-padded), `peak_counts`, `result` (0 = success; `RESULTS`),
+      (n_peaks,), NaN-padded), `peak_counts`, `troughs` and `trough_counts` (the local
+      minima, likewise; NaN and 0 in files saved before they existed), `result`
+      (0 = success; `RESULTS`),
       `num_steps`, `y_final` (grid + (9,)).
     - `meta`: base parameters, configuration, mode, package version, timing, lane
       efficiency.
@@ -75,6 +77,8 @@ class SweepResult(eqx.Module):
     metrics = property(lambda s: s.record.metrics)
     peaks = property(lambda s: s.record.peaks)
     peak_counts = property(lambda s: s.record.peak_counts)
+    troughs = property(lambda s: s.record.troughs)
+    trough_counts = property(lambda s: s.record.trough_counts)
     result = property(lambda s: s.record.result)
     num_steps = property(lambda s: s.record.num_steps)
     y_final = property(lambda s: s.record.y_final)
@@ -205,7 +209,7 @@ class SweepResult(eqx.Module):
         """This result as an `xarray.Dataset`: one dimension and coordinate per grid axis
         (with `units` and `long_name` from `PARAMETER_INFO`), the flags, metrics (units
         from `METRIC_INFO`), `regime_code`, result codes, step counts, final states and
-        peaks as variables, `meta` as attributes (JSON-encoded where not a string or
+        peaks and troughs as variables, `meta` as attributes (JSON-encoded where not a string or
         number). Needs `pip install 'jaxdrill[xarray]'`. For pandas or CSV:
 
         ```python
