@@ -197,26 +197,41 @@ def _masked_mean(v, w):
     return jnp.sum(jnp.where(w, v, 0.0), axis=-1) / jnp.maximum(n, 1)
 
 
-def _peaks(v, w, n_peaks):
-    """Local maxima v[i-1] < v[i] >= v[i+1] with i in the window: first n_peaks, NaN-padded,
-    and how many there were."""
-    inner = (v[1:-1] > v[:-2]) & (v[1:-1] >= v[2:]) & w[1:-1]
-    mask = jnp.concatenate([jnp.zeros(1, bool), inner, jnp.zeros(1, bool)])
-    # The k-th peak is where the running count first reaches k: one binary search per peak
-    # (the same indices as jnp.nonzero(mask, size=n_peaks), without its scatter: measured
-    # 2x faster under vmap on the CPU, and the sweeps classify every point through here).
-    count = jnp.cumsum(mask)
+def _first(v, count, n_peaks):
+    """The values of `v` where the running count `count` of marked samples first reaches
+    1, 2, ..., n_peaks (NaN past the last), and the total count."""
+    # One binary search per extremum: the same indices as jnp.nonzero(mask, size=n_peaks),
+    # without its scatter (measured 2x faster under vmap on the CPU; the sweeps classify
+    # every point through here).
     idx = jnp.searchsorted(count, jnp.arange(1, n_peaks + 1, dtype=count.dtype), side="left")
     n = v.shape[0]
-    vals = jnp.where(idx < n, v[jnp.minimum(idx, n - 1)], jnp.nan)
-    return vals, count[-1]
+    return jnp.where(idx < n, v[jnp.minimum(idx, n - 1)], jnp.nan), count[-1]
+
+
+def _extrema(v, w, n_peaks):
+    """Local maxima v[i-1] < v[i] >= v[i+1] and local minima v[i-1] > v[i] <= v[i+1] (the
+    mirror rule) with i in the window: (peaks, peak count, troughs, trough count), the
+    first n_peaks of each, NaN-padded. The first and last samples never count."""
+    mid, lo, hi = v[1:-1], v[:-2], v[2:]
+    edge = jnp.zeros(1, bool)
+    is_max = jnp.concatenate([edge, (mid > lo) & (mid >= hi) & w[1:-1], edge])
+    is_min = jnp.concatenate([edge, (mid < lo) & (mid <= hi) & w[1:-1], edge])
+    # Both running counts from one cumulative sum, the minima's in the high 32 bits (a
+    # window has far fewer than 2^32 samples): the sum is most of this function's cost.
+    both = jnp.cumsum(is_max.astype(jnp.int64) + (is_min.astype(jnp.int64) << 32))
+    peaks, n_max = _first(v, both & 0xFFFFFFFF, n_peaks)
+    troughs, n_min = _first(v, both >> 32, n_peaks)
+    return peaks, n_max, troughs, n_min
+
+
+def _peaks(v, w, n_peaks):
+    """Local maxima in the window (`_extrema`): first n_peaks, NaN-padded, and their count."""
+    return _extrema(v, w, n_peaks)[:2]
 
 
 def _troughs(v, w, n_peaks):
-    """Local minima v[i-1] > v[i] <= v[i+1] with i in the window, the mirror of `_peaks`
-    (the maxima of −v): first n_peaks, NaN-padded, and how many there were."""
-    vals, count = _peaks(-v, w, n_peaks)
-    return -vals, count
+    """Local minima in the window (`_extrema`): first n_peaks, NaN-padded, and their count."""
+    return _extrema(v, w, n_peaks)[2:]
 
 
 def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK_TOL,
@@ -275,8 +290,7 @@ def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK
     series = {"z": tr.z, "z_dot": tr.z_dot, "phi_dot": phid, "r": r, "r_dot": tr.r_dot}
     peaks, counts, troughs, t_counts = {}, {}, {}, {}
     for k in PEAK_VARIABLES:
-        peaks[k], counts[k] = _peaks(series[k], w, n_peaks)
-        troughs[k], t_counts[k] = _troughs(series[k], w, n_peaks)
+        peaks[k], counts[k], troughs[k], t_counts[k] = _extrema(series[k], w, n_peaks)
 
     ok = tr.result == SUCCESS
     metrics = {k: jnp.where(ok, v, jnp.nan) for k, v in metrics.items()}
