@@ -3,11 +3,11 @@ compiled, device-sharded call per chunk, keeping only the per-point records.
 
 Data flow: grid -> flat list of points -> chunks of `chunk_size` points -> each chunk
 solved under `shard_map` over the local devices by one engine -> per-point `Regime`
-records (flags, metrics, peaks, result code, steps, final state) -> one `SweepResult`.
-Dense trajectories exist only inside a chunk, on the window's save grid. The chunks run here
-(`execute.run_local`) or as tasks on a Dask cluster's workers (`client=`, `cluster.py`),
-with the same chunk code; `part=` keeps the chunks (or points) of one part of several
-(`parts.py`, `plan.plan_chunks`).
+records (flags, metrics, peaks and troughs, result code, steps, final state) -> one
+`SweepResult`. Dense trajectories exist only inside a chunk, on the window's save grid. The
+chunks run here (`execute.run_local`) or as tasks on a Dask cluster's workers (`client=`,
+`cluster.py`), with the same chunk code; `part=` keeps the chunks (or points) of one part of
+several (`parts.py`, `plan.plan_chunks`).
 
 Engines (`engine=`): "native" (`native/`: a compiled Tsit5 kernel called through the XLA
 FFI, SIMD lanes with refill; reset mode, Tsit5 with the I-controller, CPU devices),
@@ -296,7 +296,7 @@ def sweep(
       `client`, the pilot runs in this process).
     - `settings`: a `SolveSettings` (default `EXACT`), or its fields as keyword shortcuts
       (`rtol=`, `solver=`, `contact=`, ...). `save_dt`: spacing (s) of the window's save
-      grid; `stick_tol`, `n_peaks` (maxima kept per variable): the classification.
+      grid; `stick_tol`, `n_peaks` (maxima, and minima, kept per variable): the classification.
     - `start`: the named start state of every point ("steady", "wall" or "rest";
       docs/model.md section 5); default `p.start`. In continue mode it starts each walk.
       Or `y0`: every point's own start, an array of shape grid shape + (9,) (reset mode;
