@@ -48,7 +48,7 @@ from .progress import Progress
 from .native import build as native_build
 from .native.engine import check_native, native_solve
 from .refill import RefillConfig, check_refill_solver, refill_solve
-from .result import SweepResult
+from .result import FORMAT_VERSION, SweepResult
 from .store import ChunkStore
 
 __all__ = ["sweep", "SweepInterrupted", "TRACE_COUNT"]
@@ -395,7 +395,7 @@ def sweep(
                                  tuple(jax.local_devices()) if devices is None else devices, y0_all)
     whole = plan_chunks(grid, mode, axis, reverse, int(chunk_size), order_idx)
     meta = dict(params=p.to_dict(), grid={k: v.tolist() for k, v in grid.items()}, config=config_meta, mode=mode,
-                axis=axis, reverse=bool(reverse), order=order, version=__version__)
+                axis=axis, reverse=bool(reverse), order=order, version=__version__, record_format=FORMAT_VERSION)
     # The identity of the whole sweep, the same in each of its parts (`SweepResult.merge` checks it).
     meta["fingerprint"] = fp = fingerprint(dict(meta, chunks=[c["key"] for c in whole]))
     plan = whole if part is None else plan_chunks(grid, mode, axis, reverse, int(chunk_size), order_idx, part)

@@ -35,7 +35,7 @@ REGIME_NAMES = {
     6: "stick-slip + whirl",
     7: "bit-bounce + stick-slip + whirl",
 }
-FORMAT_VERSION = 2  # 2: the record's flat names (`metrics.mse`); 1: prefixes (`metric__mse`)
+FORMAT_VERSION = 3  # 3: troughs beside the peaks; 2: the record's flat names (`metrics.mse`); 1: prefixes (`metric__mse`)
 _V1_PREFIXES = {"flag__": "", "metric__": "metrics.", "peaks__": "peaks.", "peakcount__": "peak_counts."}
 
 
