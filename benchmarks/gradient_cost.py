@@ -17,7 +17,11 @@ Also (`--batches`): the same with several schedules vmapped, as `optimise_schedu
 starts; both sides batched alike.
 
     python benchmarks/gradient_cost.py [--horizon 50] [--repeats 3] [--checkpoints N] [--batches 4,16] [--norms]
-        [--adjoint checkpoint|backsolve|forward] [--fd]
+        [--adjoint checkpoint|backsolve|forward|discrete] [--fd] [--no-side-by-side]
+
+The side-by-side part (on by default) times the checkpoint adjoint and
+`schedule_objective(adjoint="discrete")` alternately with the forward objective in one
+process and compares their gradients.
 """
 
 from __future__ import annotations
@@ -69,10 +73,35 @@ def check_gradient(g, prm, fwd, objective, reference, kw, adjoint):
     print(f"  vs central differences: max relative error {np.max(np.abs(ga - gf) / scale):.2e} "
           f"(per parameter {np.round(np.abs(ga - gf) / scale, 6).tolist()})")
     if adjoint != "checkpoint":
-        gr = jax.jit(jax.grad(lambda q: objective(q, dict(kw, settings=reference))))(prm)
+        gr = jax.jit(jax.grad(lambda q: objective(q, dict(kw, settings=reference, adjoint="diffrax"))))(prm)
         gc = _flat(gr)
         print(f"  vs the checkpoint adjoint's gradient: max relative error "
               f"{np.max(np.abs(ga - gc) / np.maximum(np.abs(gc), 1e-12)):.2e}")
+
+
+def side_by_side(objective, prm, kw, repeats):
+    """The checkpoint adjoint and `adjoint="discrete"` timed alternately with the forward
+    objective in one process (best of `repeats` rounds; a loaded machine slows all alike),
+    and the two gradients compared."""
+    fwd = jax.jit(lambda q: objective(q, dict(kw, adjoint="diffrax")))
+    grads = {a: jax.jit(jax.value_and_grad(lambda q, a=a: objective(q, dict(kw, adjoint=a))))
+             for a in ("diffrax", "discrete")}
+    jax.block_until_ready(fwd(prm))
+    for gr in grads.values():
+        jax.block_until_ready(gr(prm))
+    t_f, t_g = [], {a: [] for a in grads}
+    for _ in range(repeats):
+        for a, gr in grads.items():
+            t_f.append(best_of(lambda: fwd(prm), 1))
+            t_g[a].append(best_of(lambda gr=gr: gr(prm), 1))
+    res = {a: gr(prm) for a, gr in grads.items()}
+    gc, gd = _flat(res["diffrax"][1]), _flat(res["discrete"][1])
+    print(f"side by side (best of {repeats}, alternating): forward {min(t_f):.4f} s")
+    for a, name in (("diffrax", "checkpoint adjoint"), ("discrete", "discrete adjoint  ")):
+        print(f"  {name} gradient {min(t_g[a]):.4f} s, ratio {min(t_g[a]) / min(t_f):5.2f}")
+    print(f"  discrete vs checkpoint gradient: max relative error "
+          f"{np.max(np.abs(gd - gc) / np.maximum(np.abs(gc), 1e-12)):.2e}; "
+          f"J equal: {float(res['diffrax'][0]) == float(res['discrete'][0])}")
 
 
 def main(argv=None):
@@ -83,10 +112,13 @@ def main(argv=None):
     ap.add_argument("--wob", type=float, default=44.76e3, help="starting level, N")
     ap.add_argument("--checkpoints", type=int, default=None,
                     help="RecursiveCheckpointAdjoint checkpoints (default: the step budget, no recomputation)")
-    ap.add_argument("--adjoint", choices=("checkpoint", "backsolve", "forward"), default="checkpoint",
+    ap.add_argument("--adjoint", choices=("checkpoint", "backsolve", "forward", "discrete"), default="checkpoint",
                     help="how the gradient is computed: reverse mode through the stored steps "
                     "(RecursiveCheckpointAdjoint, default), the continuous adjoint solved backwards in time "
-                    "(BacksolveAdjoint), or forward mode (ForwardMode + jax.jacfwd over the parameters)")
+                    "(BacksolveAdjoint), forward mode (ForwardMode + jax.jacfwd over the parameters), or "
+                    "schedule_objective(adjoint='discrete') (jaxdrill.solve.adjoint)")
+    ap.add_argument("--no-side-by-side", dest="side_by_side", action="store_false",
+                    help="skip the side-by-side timing of the checkpoint and the discrete adjoint")
     ap.add_argument("--fd", action="store_true",
                     help="also compare the gradient with central differences of the same objective (and, for "
                     "another --adjoint, with the checkpoint adjoint's gradient)")
@@ -117,6 +149,8 @@ def main(argv=None):
     elif args.adjoint == "forward":
         settings = settings.replace(adjoint=diffrax.ForwardMode())
     kw = dict(t1=h, horizon=h, window=0.5 * h, settings=settings)
+    if args.adjoint == "discrete":
+        kw["adjoint"] = "discrete"
 
     def objective(q, kw=kw):
         return jd.optimise.schedule_objective(q, p, s, **kw)[0]
@@ -154,6 +188,8 @@ def main(argv=None):
           f"{np.asarray(g['t_switch']).round(5).tolist()} per s")
     if args.fd:
         check_gradient(g, prm, fwd, objective, reference, kw, args.adjoint)
+    if args.side_by_side:
+        side_by_side(objective, prm, dict(kw, settings=reference), args.repeats)
 
     # The optimiser's form: several starts batched with vmap (both sides batched alike).
     for b in args.batches:

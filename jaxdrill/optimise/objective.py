@@ -41,9 +41,12 @@ from ..model.schedule import Schedule
 from ..model.vector_field import initial_state
 from ..solve.results import RESULTS
 from ..solve.settings import SMOOTH, SolveSettings, resolve_settings
-from ..solve.integrate import solve_arrays
+from ..solve.adjoint import solve_saved_discrete
+from ..solve.integrate import build_field, result_code, solve_arrays, start_state
 
-__all__ = ["schedule_objective", "schedule_params", "with_params", "reference_rop", "violation_penalty"]
+ADJOINTS = ("diffrax", "discrete")  # how `schedule_objective`'s segments are differentiated
+
+__all__ = ["ADJOINTS", "schedule_objective", "schedule_params", "with_params", "reference_rop", "violation_penalty"]
 
 
 def schedule_params(schedule: Schedule) -> dict:
@@ -113,6 +116,7 @@ def schedule_objective(
     y0=None,
     save_dt: float = 0.02,
     settings: SolveSettings | None = None,
+    adjoint: str = "diffrax",
     **shortcuts,
 ):
     """Differentiable objective of a schedule's levels and switch times (smooth contact).
@@ -188,6 +192,8 @@ def schedule_objective(
     if segments < 1:
         raise ValueError(f"`segments` must be >= 1, got {segments}.")
     settings = resolve_settings(settings, SMOOTH, shortcuts)
+    if adjoint not in ADJOINTS:
+        raise ValueError(f"`adjoint` must be one of {ADJOINTS}, got {adjoint!r}.")
     if bounce_measure not in BOUNCE_MEASURES:
         raise ValueError(f"`bounce_measure` must be 'indicator' or 'depth', got {bounce_measure!r}.")
     k_changes = template.t_switch.shape[0]
@@ -263,6 +269,11 @@ def schedule_objective(
     ts_local = jnp.linspace(horizon - window, horizon, n)
 
     def segment(y_a, t_a):
+        if adjoint == "discrete":
+            field = build_field(p, _Shifted(s, t_a), settings)
+            ys_seg, result = solve_saved_discrete(field, start_state(field, y_a), ts_local, horizon, settings,
+                                                  max_steps=settings.steps_for(horizon, differentiated=True))
+            return ys_seg, result_code(result, ys_seg, field.active)
         sol = solve_arrays(p, y_a, ts_local, horizon, _Shifted(s, t_a), settings, differentiated=True)
         return sol.ys, sol.code
 

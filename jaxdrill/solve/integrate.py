@@ -27,7 +27,8 @@ from .memory import check_save_memory
 from .results import RESULTS, SimulationError, Trajectory
 from .settings import EXACT, SolveSettings, resolve_settings
 
-__all__ = ["simulate", "solve_arrays", "Solution", "build_field", "start_state", "solve_field", "run_field", "trajectory",
+__all__ = ["simulate", "solve_arrays", "Solution", "build_field", "start_state", "solve_field", "run_field", "result_code",
+           "trajectory",
            "check_t1", "check_y0", "TRACE_COUNT", "DEFAULT_SAVE_DT"]
 
 DEFAULT_SAVE_DT = 0.01  # s; default spacing of the save grid
@@ -75,6 +76,16 @@ def start_state(field: DrillStringField, y0):
     return jnp.where(field.active & jnp.all(jnp.isfinite(own)), own, parked)
 
 
+def result_code(result, ys, active):
+    """The `RESULTS` code of a solve from diffrax's `result`, its saved states `ys` and the
+    field's `active` flag (None or a boolean array)."""
+    ok = result == diffrax.RESULTS.successful
+    code = jnp.where(ok, RESULTS.SUCCESS,
+                     jnp.where(result == diffrax.RESULTS.max_steps_reached, RESULTS.MAX_STEPS, RESULTS.SOLVER_FAILED))
+    code = jnp.where(ok & ~jnp.all(jnp.isfinite(ys)), RESULTS.NONFINITE, code)
+    return code if active is None else jnp.where(active, code, RESULTS.INVALID_PARAMS)
+
+
 def solve_field(field: DrillStringField, y0, ts, t1, settings: SolveSettings, *, max_steps: int, adjoint=None):
     """`diffeqsolve` of `field` from `y0` at t = 0 to `t1`, saving at `ts`. Returns
     `(ys, code, stats)`: states (len(ts), 9), the `RESULTS` code, the step counts."""
@@ -84,12 +95,7 @@ def solve_field(field: DrillStringField, y0, ts, t1, settings: SolveSettings, *,
         saveat=diffrax.SaveAt(ts=ts), stepsize_controller=settings.controller(field.inputs.jump_ts),
         max_steps=max_steps, throw=False, **kwargs,
     )
-    ok = sol.result == diffrax.RESULTS.successful
-    code = jnp.where(ok, RESULTS.SUCCESS,
-                     jnp.where(sol.result == diffrax.RESULTS.max_steps_reached, RESULTS.MAX_STEPS,
-                               RESULTS.SOLVER_FAILED))
-    code = jnp.where(ok & ~jnp.all(jnp.isfinite(sol.ys)), RESULTS.NONFINITE, code)
-    code = jnp.where(field.active, code, RESULTS.INVALID_PARAMS)
+    code = result_code(sol.result, sol.ys, field.active)
     stats = {k: sol.stats[k] for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")}
     return sol.ys, code, stats
 
