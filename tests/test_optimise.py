@@ -98,6 +98,45 @@ def test_whirl_term_in_wall_contact_and_its_gradient():
               steps={"rpm": 1e-3, "wob": 1.0})
 
 
+# `adjoint="discrete"` (jaxdrill.solve.adjoint, the hand-written VJP of the accepted steps):
+# a short bouncing start with both ramps inside the horizon; Dopri5 at rtol 1e-11 (compiles
+# faster than Dopri8): the solver's error over the FD step stays far below 1e-3.
+_S_SHORT = jd.Schedule(rpm=[40.0, 30.0, 50.0], wob=[44.76e3, 60e3, 70e3], t_switch=[0.5, 1.2], ramp=0.3,
+                       rpm_bounds=(10.0, 80.0), max_rpm_rate=1e3, max_wob_rate=1e6)
+_TIGHT5 = dict(rtol=1e-11, atol=1e-13)
+
+
+def test_discrete_adjoint_matches_central_differences():
+    params = schedule_params(_S_SHORT)
+    kw = dict(t1=2.0, horizon=2.0, window=1.0, **_TIGHT5)
+    (J, aux), g = jax.jit(jax.value_and_grad(
+        lambda q: schedule_objective(q, P, _S_SHORT, adjoint="discrete", **kw), has_aux=True))(params)
+    assert int(aux["code"]) == 0 and float(aux["violation"]) == 0.0
+    f = jax.jit(lambda q: schedule_objective(q, P, _S_SHORT, **kw)[0])
+    assert float(J) == float(f(params))  # the same forward solve as the default
+    for name in params:
+        for i in range(params[name].shape[0]):
+            h = _H[name]
+            fd = (float(f(dict(params, **{name: params[name].at[i].add(h)})))
+                  - float(f(dict(params, **{name: params[name].at[i].add(-h)})))) / (2 * h)
+            assert float(g[name][i]) != 0.0 and float(g[name][i]) == pytest.approx(fd, rel=1e-3), (name, i, fd)
+    with pytest.raises(ValueError, match="adjoint"):
+        schedule_objective(params, P, _S_SHORT, t1=2.0, adjoint="backsolve")
+
+
+@pytest.mark.slow
+def test_discrete_adjoint_equals_the_checkpoint_adjoint_through_vmapped_segments():
+    """diffrax's RecursiveCheckpointAdjoint differentiates the same discrete map (it, too,
+    treats the accepted step sizes as constants), so the two gradients agree to rounding,
+    here through two vmapped segments started from a warm-up."""
+    params = schedule_params(_S_SHORT)
+    kw = dict(t1=2.0, horizon=1.5, window=0.5, segments=2, **_TIGHT5)
+    g = jax.jit(jax.grad(lambda q: schedule_objective(q, P, _S_SHORT, adjoint="discrete", **kw)[0]))(params)
+    g_ref = jax.jit(jax.grad(lambda q: schedule_objective(q, P, _S_SHORT, **kw)[0]))(params)
+    for name in params:
+        np.testing.assert_allclose(np.asarray(g[name]), np.asarray(g_ref[name]), rtol=1e-8, atol=1e-14)
+
+
 def test_objective_arguments_are_checked():
     params = schedule_params(_S)
     with pytest.raises(ValueError, match="horizon"):

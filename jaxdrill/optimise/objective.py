@@ -161,6 +161,11 @@ def schedule_objective(
       differentiated=True)` (400 per simulated second + 2000 unless `max_steps` is set)
       and their adjoint `settings.adjoint`, by default
       `diffrax.RecursiveCheckpointAdjoint` with a checkpoint per step (no recomputation).
+    - `adjoint`: how the segments are differentiated in reverse mode: "diffrax" (default,
+      `settings.adjoint`) or "discrete" (`jaxdrill.solve.adjoint.solve_saved_discrete`: the
+      same forward solve, so the same J, differentiated by a hand-written VJP of the
+      accepted Runge-Kutta steps; it gives the checkpoint adjoint's gradient to rounding,
+      ~1e-13 relative, at about 0.75-0.8 of its cost; `settings.adjoint` is then unused).
 
     Returns `(J, aux)`: `aux` holds the final stage's terms (`bounce`, `stick_slip`,
     `whirl`, `rop` in m/s, `rop_ratio`), `violation`, `stage_bounce` (the bounce term of
@@ -168,18 +173,38 @@ def schedule_objective(
     a finite but meaningless J, so check it).
 
     Why `RecursiveCheckpointAdjoint`: it differentiates the discretised solve exactly
-    (discretise-then-optimise), so the gradient is the true gradient of the computed J,
-    which finite differences can check; with `checkpoints` = the step budget it stores
-    every step (memory ~ steps × solver state) and recomputes nothing; with fewer
-    checkpoints (down to O(log steps), diffrax's default) memory falls and recomputation
-    rises (measured: 200 checkpoints cost ~1.4x the time of a full set). One gradient
-    costs about 9-10 forward evaluations of the same objective on a 2-core CPU
-    (`benchmarks/gradient_cost.py`: 0.095 s against 0.010 s for 50 s); per solver step
-    the reverse pass of XLA:CPU is that much dearer than the forward one. Forward mode
-    (`diffrax.ForwardMode` with `jax.jacfwd` over the 8 parameters of a 2-change schedule)
-    measured 19.9x, so reverse mode stays the default. `BacksolveAdjoint` (solving the adjoint ODE backwards in time) is unstable
-    here: the forward dynamics are chaotic and nonsmooth, so the backward reconstruction
-    of the state diverges from the forward orbit and the gradient is wrong.
+    (discretise-then-optimise), so the gradient is the true gradient of the computed J
+    along the solve's accepted steps (diffrax treats the step sizes as constants), which
+    finite differences can check; with `checkpoints` = the step budget it stores every step
+    (memory ~ steps × solver state) and recomputes nothing; with fewer checkpoints (down to
+    O(log steps), diffrax's default) memory falls and recomputation rises (measured: 200
+    checkpoints cost ~1.4x the time of a full set).
+
+    **Gradient cost** (`benchmarks/gradient_cost.py`, the schedule of that benchmark, forward
+    and gradients timed alternately in one process, best of 5-7, 2 shared CPU cores; the
+    target of issue 10 item 3 is 5x one forward evaluation of the same objective):
+
+    | gradient | 5 s | 50 s | error vs checkpoint |
+    |---|---|---|---|
+    | `RecursiveCheckpointAdjoint` (default) | 9.8-12 | 11.0 | - |
+    | `adjoint="discrete"` | 7.5-8.4 | 8.4-8.8 | 4e-14 |
+    | window measures as quadrature states, diffrax, no dense saves | 16 | - | (other J, 8e-5) |
+    | only the final state saved (a lower bound of saving less) | 12-14 | - | - |
+    | `BacksolveAdjoint` | 33 | - | 3.5e-4 |
+    | `ForwardMode` + `jax.jacfwd`, 8 parameters | 19.9 | - | - |
+
+    Neither reaches 5: per accepted step the forward solve costs ~7 us (six evaluations of
+    the field at ~0.6 us and diffrax's loop), while the VJP of one Dopri5 step costs ~45 us
+    on XLA:CPU however it is written (the field's own VJP is ~1.5 us, but a differentiated
+    step splits into a few hundred small kernels: written out stage by stage 55-110 us,
+    its 9 x 9 Jacobian by forward mode ~75 us, batching steps' Jacobians over chunks of
+    32-512 steps no faster). Central differences of this bouncing benchmark schedule agree
+    with both gradients to 4e-3 at rtol 1e-7 (the step sequence's own noise); at rtol 1e-11
+    they agree to 1e-3 (tests/test_optimise.py). Forward mode measured 19.9x, so reverse
+    mode stays. `BacksolveAdjoint` (the adjoint ODE solved backwards in time, a different
+    discretisation of the derivative, hence its 3.5e-4) is accurate on this 5 s segment but
+    costs 33x; on long horizons it is unstable: the forward dynamics are chaotic and
+    nonsmooth, so the backward reconstruction of the state diverges from the forward orbit.
     """
     t1 = float(t1)
     horizon = t1 if horizon is None else float(horizon)
