@@ -165,7 +165,7 @@ def schedule_objective(
       `settings.adjoint`) or "discrete" (`jaxdrill.solve.adjoint.solve_saved_discrete`: the
       same forward solve, so the same J, differentiated by a hand-written VJP of the
       accepted Runge-Kutta steps; it gives the checkpoint adjoint's gradient to rounding,
-      ~1e-13 relative, at about 0.75-0.8 of its cost; `settings.adjoint` is then unused).
+      ~1e-13 relative, at 0.63-0.75 of its cost; `settings.adjoint` is then unused).
 
     Returns `(J, aux)`: `aux` holds the final stage's terms (`bounce`, `stick_slip`,
     `whirl`, `rop` in m/s, `rop_ratio`), `violation`, `stage_bounce` (the bounce term of
@@ -181,26 +181,27 @@ def schedule_objective(
     checkpoints cost ~1.4x the time of a full set).
 
     **Gradient cost** (`benchmarks/gradient_cost.py`, the schedule of that benchmark, forward
-    and gradients timed alternately in one process, best of 5-7, 2 shared CPU cores; the
-    target of issue 10 item 3 is 5x one forward evaluation of the same objective):
+    and gradients timed alternately in one process, best of 5-7, two runs each, 2 shared
+    CPU cores; ratios to one forward evaluation of the same objective, the target of
+    issue 10 item 3 being 5):
 
     | gradient | 5 s | 50 s | error vs checkpoint |
     |---|---|---|---|
-    | `RecursiveCheckpointAdjoint` (default) | 9.8-12 | 11.0 | - |
-    | `adjoint="discrete"` | 7.5-8.4 | 8.4-8.8 | 4e-14 |
+    | `RecursiveCheckpointAdjoint` (default) | 10.0-10.7 | 13.2-13.8 | - |
+    | `adjoint="discrete"` | 6.9-7.6 | 8.4-8.7 | 4e-14 |
     | window measures as quadrature states, diffrax, no dense saves | 16 | - | (other J, 8e-5) |
     | only the final state saved (a lower bound of saving less) | 12-14 | - | - |
     | `BacksolveAdjoint` | 33 | - | 3.5e-4 |
     | `ForwardMode` + `jax.jacfwd`, 8 parameters | 19.9 | - | - |
 
-    Neither reaches 5: per accepted step the forward solve costs ~7 us (six evaluations of
+    None reaches 5: per accepted step the forward solve costs ~7 us (six evaluations of
     the field at ~0.6 us and diffrax's loop), while the VJP of one Dopri5 step costs ~45 us
     on XLA:CPU however it is written (the field's own VJP is ~1.5 us, but a differentiated
     step splits into a few hundred small kernels: written out stage by stage 55-110 us,
     its 9 x 9 Jacobian by forward mode ~75 us, batching steps' Jacobians over chunks of
     32-512 steps no faster). Central differences of this bouncing benchmark schedule agree
-    with both gradients to 4e-3 at rtol 1e-7 (the step sequence's own noise); at rtol 1e-11
-    they agree to 1e-3 (tests/test_optimise.py). Forward mode measured 19.9x, so reverse
+    with both gradients to 4e-3 at rtol 1e-7 (the solver's error over the FD step); on a 2 s
+    schedule at rtol 1e-11 every parameter agrees to 1e-3 (tests/test_optimise.py). Forward mode measured 19.9x, so reverse
     mode stays. `BacksolveAdjoint` (the adjoint ODE solved backwards in time, a different
     discretisation of the derivative, hence its 3.5e-4) is accurate on this 5 s segment but
     costs 33x; on long horizons it is unstable: the forward dynamics are chaotic and

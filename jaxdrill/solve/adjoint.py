@@ -1,12 +1,15 @@
 """`solve_saved_discrete`: a solve whose reverse-mode derivative is a hand-written discrete
 adjoint of the accepted Runge-Kutta steps (a `jax.custom_vjp`), for the optimiser's segments.
 
-Why: one gradient through diffrax's `RecursiveCheckpointAdjoint` cost 9-12 forward
+Why: one gradient through diffrax's `RecursiveCheckpointAdjoint` cost 10-14 forward
 evaluations of the schedule objective on a 2-core CPU (`benchmarks/gradient_cost.py`); the
 time goes to XLA:CPU's reverse loop, which per step replays diffrax's whole loop body
 (controller, save logic, dynamic slices of the stored carry) as many small kernels. Saving
 fewer outputs does not help (measured: with only the final state saved the ratio was 12-14,
-and with the window measures as quadrature states 16).
+and with the window measures as quadrature states 16). This adjoint's reverse step is the
+VJP of the Runge-Kutta step alone: 6.9-8.7 forward evaluations instead of 10-14 (the table
+in `schedule_objective`), the rest being the step's VJP itself (~45 us against ~7 us for a
+forward step of diffrax's solve).
 
 What it does:
 
@@ -20,12 +23,15 @@ What it does:
   adding the saves' cotangents of that step's start state.
 
 The accepted step times are constants of the derivative (not differentiated): this is the
-exact derivative of the discrete map along the forward solve's own step sequence, which
-differs from differentiating the controller too (what `RecursiveCheckpointAdjoint` does)
-by terms of the order of the local error (checked against central differences and the
-checkpoint adjoint in tests/test_optimise.py and `benchmarks/gradient_cost.py`). The steps
-clipped to the schedule's kinks (`jump_ts`) start 1 ulp away in diffrax; the reverse steps
-start at the stored step end instead, a difference far below the tolerances.
+exact derivative of the discrete map along the forward solve's own step sequence. diffrax's
+`RecursiveCheckpointAdjoint` does the same (it does not differentiate the controller's
+choice of step): the two gradients agree to ~1e-13 relative (tests/test_optimise.py,
+`benchmarks/gradient_cost.py`); both match central differences of the objective. The steps
+clipped to the schedule's kinks (`jump_ts`) start 1 ulp after the kink in diffrax; the
+reverse steps start at the stored step end instead, a difference far below the tolerances.
+Only the perturbed leaves of the field (under `grad` of the schedule objective: the
+schedule's) are differentiated. Memory: `max_steps` rows of the state, as the checkpoint
+adjoint with one checkpoint per step.
 """
 
 from __future__ import annotations
