@@ -41,9 +41,12 @@ from ..model.schedule import Schedule
 from ..model.vector_field import initial_state
 from ..solve.results import RESULTS
 from ..solve.settings import SMOOTH, SolveSettings, resolve_settings
-from ..solve.integrate import solve_arrays
+from ..solve.adjoint import solve_saved_discrete
+from ..solve.integrate import build_field, result_code, solve_arrays, start_state
 
-__all__ = ["schedule_objective", "schedule_params", "with_params", "reference_rop", "violation_penalty"]
+ADJOINTS = ("diffrax", "discrete")  # how `schedule_objective`'s segments are differentiated
+
+__all__ = ["ADJOINTS", "schedule_objective", "schedule_params", "with_params", "reference_rop", "violation_penalty"]
 
 
 def schedule_params(schedule: Schedule) -> dict:
@@ -113,6 +116,7 @@ def schedule_objective(
     y0=None,
     save_dt: float = 0.02,
     settings: SolveSettings | None = None,
+    adjoint: str = "diffrax",
     **shortcuts,
 ):
     """Differentiable objective of a schedule's levels and switch times (smooth contact).
@@ -157,6 +161,11 @@ def schedule_objective(
       differentiated=True)` (400 per simulated second + 2000 unless `max_steps` is set)
       and their adjoint `settings.adjoint`, by default
       `diffrax.RecursiveCheckpointAdjoint` with a checkpoint per step (no recomputation).
+    - `adjoint`: how the segments are differentiated in reverse mode: "diffrax" (default,
+      `settings.adjoint`) or "discrete" (`jaxdrill.solve.adjoint.solve_saved_discrete`: the
+      same forward solve, so the same J, differentiated by a hand-written VJP of the
+      accepted Runge-Kutta steps; it gives the checkpoint adjoint's gradient to rounding,
+      ~1e-13 relative, at 0.63-0.75 of its cost; `settings.adjoint` is then unused).
 
     Returns `(J, aux)`: `aux` holds the final stage's terms (`bounce`, `stick_slip`,
     `whirl`, `rop` in m/s, `rop_ratio`), `violation`, `stage_bounce` (the bounce term of
@@ -164,18 +173,39 @@ def schedule_objective(
     a finite but meaningless J, so check it).
 
     Why `RecursiveCheckpointAdjoint`: it differentiates the discretised solve exactly
-    (discretise-then-optimise), so the gradient is the true gradient of the computed J,
-    which finite differences can check; with `checkpoints` = the step budget it stores
-    every step (memory ~ steps × solver state) and recomputes nothing; with fewer
-    checkpoints (down to O(log steps), diffrax's default) memory falls and recomputation
-    rises (measured: 200 checkpoints cost ~1.4x the time of a full set). One gradient
-    costs about 9-10 forward evaluations of the same objective on a 2-core CPU
-    (`benchmarks/gradient_cost.py`: 0.095 s against 0.010 s for 50 s); per solver step
-    the reverse pass of XLA:CPU is that much dearer than the forward one. Forward mode
-    (`diffrax.ForwardMode` with `jax.jacfwd` over the 8 parameters of a 2-change schedule)
-    measured 19.9x, so reverse mode stays the default. `BacksolveAdjoint` (solving the adjoint ODE backwards in time) is unstable
-    here: the forward dynamics are chaotic and nonsmooth, so the backward reconstruction
-    of the state diverges from the forward orbit and the gradient is wrong.
+    (discretise-then-optimise), so the gradient is the true gradient of the computed J
+    along the solve's accepted steps (diffrax treats the step sizes as constants), which
+    finite differences can check; with `checkpoints` = the step budget it stores every step
+    (memory ~ steps × solver state) and recomputes nothing; with fewer checkpoints (down to
+    O(log steps), diffrax's default) memory falls and recomputation rises (measured: 200
+    checkpoints cost ~1.4x the time of a full set).
+
+    **Gradient cost** (`benchmarks/gradient_cost.py`, the schedule of that benchmark, forward
+    and gradients timed alternately in one process, best of 5-7, two runs each, 2 shared
+    CPU cores; ratios to one forward evaluation of the same objective, the target of
+    issue 10 item 3 being 5):
+
+    | gradient | 5 s | 50 s | error vs checkpoint |
+    |---|---|---|---|
+    | `RecursiveCheckpointAdjoint` (default) | 10.0-10.7 | 13.2-13.8 | - |
+    | `adjoint="discrete"` | 6.9-7.6 | 8.4-8.7 | 4e-14 |
+    | window measures as quadrature states, diffrax, no dense saves | 16 | - | (other J, 8e-5) |
+    | only the final state saved (a lower bound of saving less) | 12-14 | - | - |
+    | `BacksolveAdjoint` | 33 | - | 3.5e-4 |
+    | `ForwardMode` + `jax.jacfwd`, 8 parameters | 19.9 | - | - |
+
+    None reaches 5: per accepted step the forward solve costs ~7 us (six evaluations of
+    the field at ~0.6 us and diffrax's loop), while the VJP of one Dopri5 step costs ~45 us
+    on XLA:CPU however it is written (the field's own VJP is ~1.5 us, but a differentiated
+    step splits into a few hundred small kernels: written out stage by stage 55-110 us,
+    its 9 x 9 Jacobian by forward mode ~75 us, batching steps' Jacobians over chunks of
+    32-512 steps no faster). Central differences of this bouncing benchmark schedule agree
+    with both gradients to 4e-3 at rtol 1e-7 (the solver's error over the FD step); on a 2 s
+    schedule at rtol 1e-11 every parameter agrees to 1e-3 (tests/test_optimise.py). Forward mode measured 19.9x, so reverse
+    mode stays. `BacksolveAdjoint` (the adjoint ODE solved backwards in time, a different
+    discretisation of the derivative, hence its 3.5e-4) is accurate on this 5 s segment but
+    costs 33x; on long horizons it is unstable: the forward dynamics are chaotic and
+    nonsmooth, so the backward reconstruction of the state diverges from the forward orbit.
     """
     t1 = float(t1)
     horizon = t1 if horizon is None else float(horizon)
@@ -188,6 +218,8 @@ def schedule_objective(
     if segments < 1:
         raise ValueError(f"`segments` must be >= 1, got {segments}.")
     settings = resolve_settings(settings, SMOOTH, shortcuts)
+    if adjoint not in ADJOINTS:
+        raise ValueError(f"`adjoint` must be one of {ADJOINTS}, got {adjoint!r}.")
     if bounce_measure not in BOUNCE_MEASURES:
         raise ValueError(f"`bounce_measure` must be 'indicator' or 'depth', got {bounce_measure!r}.")
     k_changes = template.t_switch.shape[0]
@@ -263,6 +295,11 @@ def schedule_objective(
     ts_local = jnp.linspace(horizon - window, horizon, n)
 
     def segment(y_a, t_a):
+        if adjoint == "discrete":
+            field = build_field(p, _Shifted(s, t_a), settings)
+            ys_seg, result = solve_saved_discrete(field, start_state(field, y_a), ts_local, horizon, settings,
+                                                  max_steps=settings.steps_for(horizon, differentiated=True))
+            return ys_seg, result_code(result, ys_seg, field.active)
         sol = solve_arrays(p, y_a, ts_local, horizon, _Shifted(s, t_a), settings, differentiated=True)
         return sol.ys, sol.code
 
