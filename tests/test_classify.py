@@ -271,15 +271,14 @@ def test_peaks_and_troughs_of_a_hand_made_signal():
     """The extrema rules on a signal with plateaus, edges and a window, against values
     read off by hand: maxima v[i-1] < v[i] >= v[i+1], minima v[i-1] > v[i] <= v[i+1]
     (a plateau counts once, at its first sample; the first and last samples never count)."""
-    from jaxdrill.analysis.regime import _peaks, _troughs
+    from jaxdrill.analysis.regime import _extrema
 
     v = np.array([5.0, 3, 1, 1, 2, 0, 5, -1, -1, -1, 4, 4, 2, 6, 7])
     #             0    1  2  3  4  5  6   7   8   9  10 11 12 13 14
     # maxima: i=4 (2), i=6 (5), i=10 (4: plateau 10-11 counted at 10); 14 is the edge.
     # minima: i=2 (1: plateau 2-3), i=5 (0), i=7 (-1: plateau 7-9), i=12 (2); 0 is the edge.
     w = np.ones(v.size, bool)
-    pk, npk = _peaks(jnp.asarray(v), jnp.asarray(w), 6)
-    tr, ntr = _troughs(jnp.asarray(v), jnp.asarray(w), 6)
+    pk, npk, tr, ntr = _extrema(jnp.asarray(v), jnp.asarray(w), 6)
     np.testing.assert_array_equal(np.asarray(pk), [2, 5, 4, np.nan, np.nan, np.nan])
     np.testing.assert_array_equal(np.asarray(tr), [1, 0, -1, 2, np.nan, np.nan])
     assert int(npk) == 3 and int(ntr) == 4
@@ -287,12 +286,12 @@ def test_peaks_and_troughs_of_a_hand_made_signal():
     np.testing.assert_array_equal(_np_peaks(v, w), [2, 5, 4])
     np.testing.assert_array_equal(_np_troughs(v, w), [1, 0, -1, 2])
     w6 = np.arange(v.size) >= 6
-    tr, ntr = _troughs(jnp.asarray(v), jnp.asarray(w6), 2)  # only the first 2 kept
+    tr, ntr = _extrema(jnp.asarray(v), jnp.asarray(w6), 2)[2:]  # only the first 2 kept
     np.testing.assert_array_equal(np.asarray(tr), [-1, 2])
     assert int(ntr) == 2
     # A sampled sine: minima of −1 at 3/4 of each period.
     t = np.arange(0, 4.0, 0.01)
-    tr, ntr = _troughs(jnp.asarray(np.sin(2 * np.pi * t)), jnp.ones(t.size, bool), 8)
+    tr, ntr = _extrema(jnp.asarray(np.sin(2 * np.pi * t)), jnp.ones(t.size, bool), 8)[2:]
     assert int(ntr) == 4
     np.testing.assert_allclose(np.asarray(tr)[:4], -1.0, atol=1e-12)
 

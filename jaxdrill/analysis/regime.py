@@ -224,15 +224,6 @@ def _extrema(v, w, n_peaks):
     return peaks, n_max, troughs, n_min
 
 
-def _peaks(v, w, n_peaks):
-    """Local maxima in the window (`_extrema`): first n_peaks, NaN-padded, and their count."""
-    return _extrema(v, w, n_peaks)[:2]
-
-
-def _troughs(v, w, n_peaks):
-    """Local minima in the window (`_extrema`): first n_peaks, NaN-padded, and their count."""
-    return _extrema(v, w, n_peaks)[2:]
-
 
 def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK_TOL,
                     n_peaks=DEFAULT_N_PEAKS, coeffs=None) -> Regime:
