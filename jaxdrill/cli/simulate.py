@@ -50,8 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--json", action="store_true", help="print one JSON object instead of the text summary")
 
 
-def _time_path(phase_path: Path, kind: str = "time") -> Path:
-    """`out.png` -> `out_time.png` (or `out_<kind>.png`)."""
+def _sibling_path(phase_path: Path, kind: str) -> Path:
+    """`out.png` -> `out_<kind>.png` (`out_time.png`, `out_spectra.png`)."""
     return phase_path.with_name(f"{phase_path.stem}_{kind}{phase_path.suffix}")
 
 
@@ -143,10 +143,10 @@ def run(args: argparse.Namespace) -> int:
             raise CLIError(f"--save {save_path}: {e.strerror or e}") from None
         files.append(save_path)
     if plot_path is not None:
-        files += write_figures(traj, p, regime, t_tr, plot_path, _time_path(plot_path),
+        files += write_figures(traj, p, regime, t_tr, plot_path, _sibling_path(plot_path, "time"),
                                figure_title(args.preset, changes, p), "--plot")
         if args.spectra:
-            files += _write_spectra(traj, p, t_tr, _time_path(plot_path, "spectra"),
+            files += _write_spectra(traj, p, t_tr, _sibling_path(plot_path, "spectra"),
                                     figure_title(args.preset, changes, p))
     record["files"] = [str(f) for f in files]
 
