@@ -2,11 +2,12 @@
 evaluation, and (with `--norms`) the gradient norm against the differentiated horizon.
 
 After a warm-up call (compilation excluded), prints the best-of-`--repeats` wall time of
-`jd.optimise.schedule_objective` (smooth contact, Dopri5 at rtol 1e-7 by default) and of its gradient with respect to every
-schedule parameter (`jax.value_and_grad`, through diffrax's `RecursiveCheckpointAdjoint`),
-on the same horizon, and their ratio (target: at most 5); also the time of `jd.simulate` of
-the same horizon and schedule at its defaults. The objective's run starts from the default
-initial state, so forward and gradient cover the same `--horizon` seconds.
+`jd.optimise.schedule_objective` (smooth contact, Dopri5 at rtol 1e-7 by default) and of its
+gradient with respect to every schedule parameter (`jax.value_and_grad`, by default through
+the objective's own discrete adjoint, `jaxdrill.solve.adjoint`), on the same horizon, and
+their ratio (target: at most 5); also the time of `jd.simulate` of the same horizon and
+schedule at its defaults. The objective's run starts from the default initial state, so
+forward and gradient cover the same `--horizon` seconds.
 
 `--norms`: for each horizon in `--norm-horizons`, the norm of dJ/d(levels) where the
 objective is averaged over the last 20 s of a run of `--norm-t1` s and only the last
@@ -17,11 +18,12 @@ Also (`--batches`): the same with several schedules vmapped, as `optimise_schedu
 starts; both sides batched alike.
 
     python benchmarks/gradient_cost.py [--horizon 50] [--repeats 3] [--checkpoints N] [--batches 4,16] [--norms]
-        [--adjoint checkpoint|backsolve|forward|discrete] [--fd] [--no-side-by-side]
+        [--adjoint discrete|checkpoint|backsolve|forward] [--fd] [--no-side-by-side]
 
-The side-by-side part (on by default) times the checkpoint adjoint and
-`schedule_objective(adjoint="discrete")` alternately with the forward objective in one
-process and compares their gradients.
+The side-by-side part (on by default) times diffrax's checkpoint adjoint
+(`schedule_objective(adjoint="diffrax")`) and the discrete adjoint (`adjoint="discrete"`,
+the default) alternately with the forward objective in one process and compares their
+gradients.
 """
 
 from __future__ import annotations
@@ -112,11 +114,11 @@ def main(argv=None):
     ap.add_argument("--wob", type=float, default=44.76e3, help="starting level, N")
     ap.add_argument("--checkpoints", type=int, default=None,
                     help="RecursiveCheckpointAdjoint checkpoints (default: the step budget, no recomputation)")
-    ap.add_argument("--adjoint", choices=("checkpoint", "backsolve", "forward", "discrete"), default="checkpoint",
-                    help="how the gradient is computed: reverse mode through the stored steps "
-                    "(RecursiveCheckpointAdjoint, default), the continuous adjoint solved backwards in time "
-                    "(BacksolveAdjoint), forward mode (ForwardMode + jax.jacfwd over the parameters), or "
-                    "schedule_objective(adjoint='discrete') (jaxdrill.solve.adjoint)")
+    ap.add_argument("--adjoint", choices=("discrete", "checkpoint", "backsolve", "forward"), default="discrete",
+                    help="how the gradient is computed: schedule_objective's default discrete adjoint "
+                    "(jaxdrill.solve.adjoint), reverse mode through diffrax's stored steps "
+                    "(RecursiveCheckpointAdjoint), the continuous adjoint solved backwards in time "
+                    "(BacksolveAdjoint), or forward mode (ForwardMode + jax.jacfwd over the parameters)")
     ap.add_argument("--no-side-by-side", dest="side_by_side", action="store_false",
                     help="skip the side-by-side timing of the checkpoint and the discrete adjoint")
     ap.add_argument("--fd", action="store_true",
@@ -148,9 +150,8 @@ def main(argv=None):
         settings = settings.replace(adjoint=diffrax.BacksolveAdjoint())
     elif args.adjoint == "forward":
         settings = settings.replace(adjoint=diffrax.ForwardMode())
-    kw = dict(t1=h, horizon=h, window=0.5 * h, settings=settings)
-    if args.adjoint == "discrete":
-        kw["adjoint"] = "discrete"
+    kw = dict(t1=h, horizon=h, window=0.5 * h, settings=settings,
+              adjoint="discrete" if args.adjoint == "discrete" else "diffrax")
 
     def objective(q, kw=kw):
         return jd.optimise.schedule_objective(q, p, s, **kw)[0]

@@ -132,7 +132,7 @@ def test_discrete_adjoint_equals_the_checkpoint_adjoint_through_vmapped_segments
     params = schedule_params(_S_SHORT)
     kw = dict(t1=2.0, horizon=1.5, window=0.5, segments=2, **_TIGHT5)
     g = jax.jit(jax.grad(lambda q: schedule_objective(q, P, _S_SHORT, adjoint="discrete", **kw)[0]))(params)
-    g_ref = jax.jit(jax.grad(lambda q: schedule_objective(q, P, _S_SHORT, **kw)[0]))(params)
+    g_ref = jax.jit(jax.grad(lambda q: schedule_objective(q, P, _S_SHORT, adjoint="diffrax", **kw)[0]))(params)
     for name in params:
         np.testing.assert_allclose(np.asarray(g[name]), np.asarray(g_ref[name]), rtol=1e-8, atol=1e-14)
 

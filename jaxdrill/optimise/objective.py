@@ -116,7 +116,7 @@ def schedule_objective(
     y0=None,
     save_dt: float = 0.02,
     settings: SolveSettings | None = None,
-    adjoint: str = "diffrax",
+    adjoint: str | None = None,
     **shortcuts,
 ):
     """Differentiable objective of a schedule's levels and switch times (smooth contact).
@@ -158,27 +158,26 @@ def schedule_objective(
     - `settings`: the solves (default `SMOOTH`: Dopri5, rtol 1e-7, atol 1e-9, smooth
       contact of width `delta` = 1e-4 m; a larger `delta` is smoother), or its fields as
       keyword shortcuts. The segments' step budget is `settings.steps_for(horizon,
-      differentiated=True)` (400 per simulated second + 2000 unless `max_steps` is set)
-      and their adjoint `settings.adjoint`, by default
-      `diffrax.RecursiveCheckpointAdjoint` with a checkpoint per step (no recomputation).
-    - `adjoint`: how the segments are differentiated in reverse mode: "diffrax" (default,
-      `settings.adjoint`) or "discrete" (`jaxdrill.solve.adjoint.solve_saved_discrete`: the
-      same forward solve, so the same J, differentiated by a hand-written VJP of the
-      accepted Runge-Kutta steps; it gives the checkpoint adjoint's gradient to rounding,
-      ~1e-13 relative, at 0.63-0.75 of its cost; `settings.adjoint` is then unused).
+      differentiated=True)` (400 per simulated second + 2000 unless `max_steps` is set).
+    - `adjoint`: how the segments are differentiated in reverse mode: "discrete"
+      (`jaxdrill.solve.adjoint.solve_saved_discrete`: the same forward solve, so the same J,
+      differentiated by a hand-written discrete adjoint of the accepted Runge-Kutta steps,
+      most of it done for many steps at once; it gives the checkpoint adjoint's gradient to
+      rounding, ~1e-13 relative, at 0.3-0.5 of its cost) or "diffrax" (`settings.adjoint`,
+      by default `diffrax.RecursiveCheckpointAdjoint`). Default None: "diffrax" where
+      `settings.adjoint` is set, else "discrete".
 
     Returns `(J, aux)`: `aux` holds the final stage's terms (`bounce`, `stick_slip`,
     `whirl`, `rop` in m/s, `rop_ratio`), `violation`, `stage_bounce` (the bounce term of
     each weighted stage) and the solver's result `code` (0 = success; a failed solve gives
     a finite but meaningless J, so check it).
 
-    Why `RecursiveCheckpointAdjoint`: it differentiates the discretised solve exactly
-    (discretise-then-optimise), so the gradient is the true gradient of the computed J
-    along the solve's accepted steps (diffrax treats the step sizes as constants), which
-    finite differences can check; with `checkpoints` = the step budget it stores every step
-    (memory ~ steps × solver state) and recomputes nothing; with fewer checkpoints (down to
-    O(log steps), diffrax's default) memory falls and recomputation rises (measured: 200
-    checkpoints cost ~1.4x the time of a full set).
+    Why discrete adjoints (both choices are): they differentiate the discretised solve
+    exactly (discretise-then-optimise), so the gradient is the true gradient of the computed
+    J along the solve's accepted steps (the step sizes are constants, as in diffrax), which
+    finite differences can check. Memory: every accepted step's state is stored (`max_steps`
+    rows; diffrax's checkpoint adjoint with a checkpoint per step stores its whole solver
+    state; fewer checkpoints trade memory for recomputation, 200 cost ~1.4x a full set).
 
     **Gradient cost** (`benchmarks/gradient_cost.py`, the schedule of that benchmark, forward
     and gradients timed alternately in one process, best of 5-7, two runs each, 2 shared
@@ -187,25 +186,28 @@ def schedule_objective(
 
     | gradient | 5 s | 50 s | error vs checkpoint |
     |---|---|---|---|
-    | `RecursiveCheckpointAdjoint` (default) | 10.0-10.7 | 13.2-13.8 | - |
-    | `adjoint="discrete"` | 6.9-7.6 | 8.4-8.7 | 4e-14 |
+    | `adjoint="discrete"` (default), blocked reverse pass | 2.9-4.4 | 2.8-4.2 | 4e-14, 1.4e-13 |
+    | `adjoint="diffrax"`: `RecursiveCheckpointAdjoint` | 7.4-8.9 | 7.8-9.7 | - |
+    | earlier: one VJP of diffrax's step per accepted step | 6.8-7.6 | 8.1-8.7 | 4e-14 |
     | window measures as quadrature states, diffrax, no dense saves | 16 | - | (other J, 8e-5) |
     | only the final state saved (a lower bound of saving less) | 12-14 | - | - |
     | `BacksolveAdjoint` | 33 | - | 3.5e-4 |
     | `ForwardMode` + `jax.jacfwd`, 8 parameters | 19.9 | - | - |
 
-    None reaches 5: per accepted step the forward solve costs ~7 us (six evaluations of
-    the field at ~0.6 us and diffrax's loop), while the VJP of one Dopri5 step costs ~45 us
-    on XLA:CPU however it is written (the field's own VJP is ~1.5 us, but a differentiated
-    step splits into a few hundred small kernels: written out stage by stage 55-110 us,
-    its 9 x 9 Jacobian by forward mode ~75 us, batching steps' Jacobians over chunks of
-    32-512 steps no faster). Central differences of this bouncing benchmark schedule agree
-    with both gradients to 4e-3 at rtol 1e-7 (the solver's error over the FD step); on a 2 s
-    schedule at rtol 1e-11 every parameter agrees to 1e-3 (tests/test_optimise.py). Forward mode measured 19.9x, so reverse
-    mode stays. `BacksolveAdjoint` (the adjoint ODE solved backwards in time, a different
-    discretisation of the derivative, hence its 3.5e-4) is accurate on this 5 s segment but
-    costs 33x; on long horizons it is unstable: the forward dynamics are chaotic and
-    nonsmooth, so the backward reconstruction of the state diverges from the forward orbit.
+    Several schedules vmapped (as `optimise_schedule` runs its starts): a batched forward is
+    almost free on this CPU (16 schedules cost 10x one) while the gradient's work grows with
+    the batch, so the batched ratio is 2.0-2.4 for 4 schedules and 5.2-5.3 for 16 (per
+    schedule 3.3-3.6 unbatched forwards). Where the time goes: per accepted step the forward
+    solve costs ~7 us (kernel launches of diffrax's loop on XLA:CPU), the differentiated step
+    ~45 us when done one step at a time (a few hundred small kernels), and ~13 us in the
+    blocked pass (the field's Jacobians at seven stages, 11 tangents each, for 128 steps at
+    once) plus ~50 us per block. Central differences of this bouncing benchmark schedule agree
+    with the gradients to 4e-3 at rtol 1e-7 (the solver's error over the FD step); on a 2 s
+    schedule at rtol 1e-11 every parameter agrees to 1e-3 (tests/test_optimise.py).
+    `BacksolveAdjoint` (the adjoint ODE solved backwards in time, a different discretisation
+    of the derivative, hence its 3.5e-4) is accurate on a 5 s segment but costs 33x; on long
+    horizons it is unstable: the forward dynamics are chaotic and nonsmooth, so the backward
+    reconstruction of the state diverges from the forward orbit.
     """
     t1 = float(t1)
     horizon = t1 if horizon is None else float(horizon)
@@ -218,6 +220,8 @@ def schedule_objective(
     if segments < 1:
         raise ValueError(f"`segments` must be >= 1, got {segments}.")
     settings = resolve_settings(settings, SMOOTH, shortcuts)
+    if adjoint is None:
+        adjoint = "diffrax" if settings.adjoint is not None else "discrete"
     if adjoint not in ADJOINTS:
         raise ValueError(f"`adjoint` must be one of {ADJOINTS}, got {adjoint!r}.")
     if bounce_measure not in BOUNCE_MEASURES:

@@ -1,0 +1,125 @@
+"""The hand-written discrete adjoint (`jaxdrill.solve.adjoint`) against independent
+references: diffrax's own step (the stage-by-stage step must reproduce it) and diffrax's
+`RecursiveCheckpointAdjoint` (reverse mode through diffrax's loop), which differentiates the
+same discrete map; central differences are in tests/test_optimise.py."""
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxdrill as jd
+from jaxdrill.solve import SMOOTH
+from jaxdrill.solve import adjoint as adj
+from jaxdrill.solve.integrate import build_field, solve_field, start_state
+
+P = jd.presets["mitigation"]
+# both ramps inside a 1 s run, from a bouncing start
+S = jd.Schedule(rpm=[40.0, 30.0, 50.0], wob=[44.76e3, 60e3, 70e3], t_switch=[0.3, 0.6], ramp=0.2,
+                rpm_bounds=(10.0, 80.0), max_rpm_rate=1e3, max_wob_rate=1e6)
+T1 = 1.0
+TS = jnp.linspace(0.5, T1, 26)
+TIGHT = SMOOTH.replace(rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("solver", ["dopri5", "tsit5", "dopri8"])
+def test_stage_by_stage_step_reproduces_diffrax_step(solver):
+    """`_stages` (the step as a function of its stage inputs) gives diffrax's end state and
+    dense information (the stage increments h f) to rounding, on a state in contact."""
+    settings = SMOOTH.replace(solver=solver)
+    field = build_field(P, S, settings)
+    y0 = start_state(field, jd.initial_state(P, S)) + jnp.array([1e-3, -2e-3, 0.05, 0.02, 0, 0, 0.3, 0.1, 0.0])
+    t0, t1 = jnp.asarray(0.55), jnp.asarray(0.57)  # inside the first ramp
+    tab = settings.solver.tableau
+    y1_ref, dense = adj._step(settings.solver, field, t0, t1, y0)
+    _, k, y1 = adj._stages(tab, field, y0, adj._inputs_at(field, adj._stage_times(tab, t0, t1)), t0, t1)
+    k_ref = dense["k"]
+    assert k.shape == k_ref.shape
+    np.testing.assert_allclose(np.asarray(y1), np.asarray(y1_ref), rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(k), np.asarray(k_ref), rtol=1e-12, atol=1e-14 * float(jnp.max(jnp.abs(k_ref))))
+
+
+def _objective(q, adjoint, settings):
+    """A function of the saved states of one smooth-contact solve of the schedule `q`."""
+    s = eqx.tree_at(lambda v: (v.rpm, v.wob, v.t_switch), S, (q["rpm"], q["wob"], q["t_switch"]))
+    field = build_field(P, s, settings)
+    y0 = start_state(field, jd.initial_state(P, S))
+    steps = settings.steps_for(T1, differentiated=True)
+    if adjoint == "discrete":
+        ys, _ = adj.solve_saved_discrete(field, y0, TS, T1, settings, max_steps=steps)
+    else:
+        ys = solve_field(field, y0, TS, T1, settings, max_steps=steps,
+                         adjoint=diffrax.RecursiveCheckpointAdjoint())[0]
+    # penetration below the rock, angular speed and radius: every state component counts
+    return jnp.mean(jax.nn.softplus(-(ys[:, 4] - 1e-3) / 1e-4)) + 1e-2 * jnp.mean(ys[:, 7] ** 2) \
+        + 1e3 * jnp.mean(ys[:, 0] ** 2 + ys[:, 1] ** 2)
+
+
+def _params():
+    return {"rpm": S.rpm, "wob": S.wob, "t_switch": S.t_switch}
+
+
+def _compare(settings, monkeypatch, block):
+    monkeypatch.setattr(adj, "BLOCK", block)
+    q = _params()
+    g = jax.jit(jax.grad(lambda v: _objective(v, "discrete", settings)))(q)
+    g_ref = jax.jit(jax.grad(lambda v: _objective(v, "checkpoint", settings)))(q)
+    for name in q:
+        assert np.all(np.asarray(g_ref[name]) != 0.0), name
+        np.testing.assert_allclose(np.asarray(g[name]), np.asarray(g_ref[name]), rtol=1e-9, atol=0.0, err_msg=name)
+
+
+def test_blocked_adjoint_equals_the_checkpoint_adjoint_over_many_blocks(monkeypatch):
+    """The blocked reverse pass (the schedule-only path; the general one is made to fail
+    here) with blocks of 8 steps, so that the run spans many blocks and ends inside one."""
+    monkeypatch.setattr(adj, "_looped", lambda *a: pytest.fail("the general path was taken"))
+    _compare(TIGHT, monkeypatch, block=8)
+
+
+@pytest.mark.slow
+def test_blocked_adjoint_with_tsit5(monkeypatch):
+    monkeypatch.setattr(adj, "_looped", lambda *a: pytest.fail("the general path was taken"))
+    _compare(TIGHT.replace(solver="tsit5"), monkeypatch, block=16)
+
+
+def test_general_path_differentiates_drill_string_parameters(monkeypatch):
+    """A derivative with respect to the drill string's parameters (here the axial damping
+    c_a and the rock stiffness k_c, through the derived coefficients) takes the general
+    path, and agrees with the checkpoint adjoint."""
+    monkeypatch.setattr(adj, "_blocked", lambda *a: pytest.fail("the blocked path was taken"))
+
+    def obj(c, adjoint):
+        p = eqx.tree_at(lambda v: (v.c_a, v.k_c), P, (c[0], c[1]))
+        field = build_field(p, S, TIGHT)
+        y0 = start_state(field, jd.initial_state(P, S))
+        steps = TIGHT.steps_for(T1, differentiated=True)
+        if adjoint == "discrete":
+            ys, _ = adj.solve_saved_discrete(field, y0, TS, T1, TIGHT, max_steps=steps)
+        else:
+            ys = solve_field(field, y0, TS, T1, TIGHT, max_steps=steps, adjoint=diffrax.RecursiveCheckpointAdjoint())[0]
+        return jnp.mean(ys[:, 4]) + 1e-2 * jnp.mean(ys[:, 7])
+
+    c = jnp.array([float(P.c_a), float(P.k_c)])
+    g = jax.jit(jax.grad(lambda v: obj(v, "discrete")))(c)
+    g_ref = jax.jit(jax.grad(lambda v: obj(v, "checkpoint")))(c)
+    assert np.all(np.asarray(g_ref) != 0.0)
+    np.testing.assert_allclose(np.asarray(g), np.asarray(g_ref), rtol=1e-9)
+
+
+def test_adjoint_of_a_failed_solve_is_finite():
+    """A solve that stops at its step budget: the gradient is finite (saves after the last
+    accepted step carry no cotangent, and nothing divides by a zero step)."""
+    field = build_field(P, S, TIGHT)
+    y0 = start_state(field, jd.initial_state(P, S))
+
+    def obj(q):
+        s = eqx.tree_at(lambda v: v.rpm, S, q)
+        f = eqx.tree_at(lambda v: v.inputs, field, build_field(P, s, TIGHT).inputs)
+        ys, result = adj.solve_saved_discrete(f, y0, TS, T1, TIGHT, max_steps=20)
+        return jnp.sum(jnp.where(jnp.isfinite(ys), ys, 0.0)), result
+
+    (_, result), g = jax.jit(jax.value_and_grad(obj, has_aux=True))(S.rpm)
+    assert result == diffrax.RESULTS.max_steps_reached
+    assert np.all(np.isfinite(np.asarray(g)))
