@@ -41,17 +41,21 @@ def test_stage_by_stage_step_reproduces_diffrax_step(solver):
     np.testing.assert_allclose(np.asarray(k), np.asarray(k_ref), rtol=1e-12, atol=1e-14 * float(jnp.max(jnp.abs(k_ref))))
 
 
-def _objective(q, adjoint, settings):
-    """A function of the saved states of one smooth-contact solve of the schedule `q`."""
-    s = eqx.tree_at(lambda v: (v.rpm, v.wob, v.t_switch), S, (q["rpm"], q["wob"], q["t_switch"]))
-    field = build_field(P, s, settings)
+def _saved_states(p, s, settings, adjoint):
+    """The states at `TS` of one solve, differentiated by the discrete adjoint or, as the
+    reference, by diffrax's checkpoint adjoint."""
+    field = build_field(p, s, settings)
     y0 = start_state(field, jd.initial_state(P, S))
     steps = settings.steps_for(T1, differentiated=True)
     if adjoint == "discrete":
-        ys, _ = adj.solve_saved_discrete(field, y0, TS, T1, settings, max_steps=steps)
-    else:
-        ys = solve_field(field, y0, TS, T1, settings, max_steps=steps,
-                         adjoint=diffrax.RecursiveCheckpointAdjoint())[0]
+        return adj.solve_saved_discrete(field, y0, TS, T1, settings, max_steps=steps)[0]
+    return solve_field(field, y0, TS, T1, settings, max_steps=steps, adjoint=diffrax.RecursiveCheckpointAdjoint())[0]
+
+
+def _objective(q, adjoint, settings):
+    """A function of the saved states of one smooth-contact solve of the schedule `q`."""
+    s = eqx.tree_at(lambda v: (v.rpm, v.wob, v.t_switch), S, (q["rpm"], q["wob"], q["t_switch"]))
+    ys = _saved_states(P, s, settings, adjoint)
     # penetration below the rock, angular speed and radius: every state component counts
     return jnp.mean(jax.nn.softplus(-(ys[:, 4] - 1e-3) / 1e-4)) + 1e-2 * jnp.mean(ys[:, 7] ** 2) \
         + 1e3 * jnp.mean(ys[:, 0] ** 2 + ys[:, 1] ** 2)
@@ -91,14 +95,7 @@ def test_general_path_differentiates_drill_string_parameters(monkeypatch):
     monkeypatch.setattr(adj, "_blocked", lambda *a: pytest.fail("the blocked path was taken"))
 
     def obj(c, adjoint):
-        p = eqx.tree_at(lambda v: (v.c_a, v.k_c), P, (c[0], c[1]))
-        field = build_field(p, S, TIGHT)
-        y0 = start_state(field, jd.initial_state(P, S))
-        steps = TIGHT.steps_for(T1, differentiated=True)
-        if adjoint == "discrete":
-            ys, _ = adj.solve_saved_discrete(field, y0, TS, T1, TIGHT, max_steps=steps)
-        else:
-            ys = solve_field(field, y0, TS, T1, TIGHT, max_steps=steps, adjoint=diffrax.RecursiveCheckpointAdjoint())[0]
+        ys = _saved_states(eqx.tree_at(lambda v: (v.c_a, v.k_c), P, (c[0], c[1])), S, TIGHT, adjoint)
         return jnp.mean(ys[:, 4]) + 1e-2 * jnp.mean(ys[:, 7])
 
     c = jnp.array([float(P.c_a), float(P.k_c)])

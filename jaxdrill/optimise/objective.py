@@ -188,7 +188,7 @@ def schedule_objective(
     |---|---|---|---|
     | `adjoint="discrete"` (default), blocked reverse pass | 2.9-4.4 | 2.8-4.2 | 4e-14, 1.4e-13 |
     | `adjoint="diffrax"`: `RecursiveCheckpointAdjoint` | 7.4-8.9 | 7.8-9.7 | - |
-    | earlier: one VJP of diffrax's step per accepted step | 6.8-7.6 | 8.1-8.7 | 4e-14 |
+    | earlier: one VJP of diffrax's step per accepted step | 6.6-7.6 | 7.2-8.7 | 4e-14 |
     | window measures as quadrature states, diffrax, no dense saves | 16 | - | (other J, 8e-5) |
     | only the final state saved (a lower bound of saving less) | 12-14 | - | - |
     | `BacksolveAdjoint` | 33 | - | 3.5e-4 |
