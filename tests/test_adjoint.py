@@ -120,3 +120,22 @@ def test_adjoint_of_a_failed_solve_is_finite():
     (_, result), g = jax.jit(jax.value_and_grad(obj, has_aux=True))(S.rpm)
     assert result == diffrax.RESULTS.max_steps_reached
     assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_schedule_objective_chooses_its_adjoint(monkeypatch):
+    """`adjoint=None`: the discrete adjoint unless `settings.adjoint` is set."""
+    import jaxdrill.optimise.objective as objective
+
+    def refuse(*args, **kwargs):
+        raise RuntimeError("discrete adjoint called")
+
+    monkeypatch.setattr(objective, "solve_saved_discrete", refuse)
+    q = _params()
+    kw = dict(t1=0.2, save_dt=0.05)
+    with pytest.raises(RuntimeError, match="discrete adjoint"):
+        objective.schedule_objective(q, P, S, **kw)
+    J, _ = objective.schedule_objective(q, P, S, settings=SMOOTH.replace(adjoint=diffrax.RecursiveCheckpointAdjoint()), **kw)
+    J_diffrax, _ = objective.schedule_objective(q, P, S, adjoint="diffrax", **kw)
+    assert np.isfinite(float(J)) and float(J) == float(J_diffrax)
+    with pytest.raises(RuntimeError, match="discrete adjoint"):
+        objective.schedule_objective(q, P, S, adjoint="discrete", settings=SMOOTH.replace(adjoint=diffrax.RecursiveCheckpointAdjoint()), **kw)

@@ -163,7 +163,7 @@ def schedule_objective(
       (`jaxdrill.solve.adjoint.solve_saved_discrete`: the same forward solve, so the same J,
       differentiated by a hand-written discrete adjoint of the accepted Runge-Kutta steps,
       most of it done for many steps at once; it gives the checkpoint adjoint's gradient to
-      rounding, ~1e-13 relative, at 0.3-0.5 of its cost) or "diffrax" (`settings.adjoint`,
+      rounding, ~1e-13 relative, at 0.3-0.6 of its cost) or "diffrax" (`settings.adjoint`,
       by default `diffrax.RecursiveCheckpointAdjoint`). Default None: "diffrax" where
       `settings.adjoint` is set, else "discrete".
 

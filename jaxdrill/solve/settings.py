@@ -85,9 +85,11 @@ class SolveSettings(eqx.Module):
     - `delta`: width of the smooth contact surrogate in m (default 1e-4 m = 0.1 s_o).
     - `max_steps`: the step budget of one solve; None (default) is automatic
       (`steps_for`). Hitting it is reported by the result code, never silent.
-    - `adjoint`: a diffrax adjoint for differentiated solves; None (default) is
-      `RecursiveCheckpointAdjoint` with one checkpoint per step of the budget (no
-      recomputation) for the optimiser's segments, diffrax's default elsewhere.
+    - `adjoint`: a diffrax adjoint for differentiated solves; None (default) is diffrax's
+      default, or `RecursiveCheckpointAdjoint` with one checkpoint per step of the budget
+      for a solve sized as differentiated (`run_field(..., differentiated=True)`).
+      `schedule_objective` differentiates its segments with jaxdrill's own discrete adjoint
+      (`jaxdrill.solve.adjoint`) unless this is set or `adjoint="diffrax"` is asked for.
 
     Concrete values are checked at construction (`ValueError` naming the field).
     """
