@@ -2,11 +2,11 @@
 adjoint of the accepted Runge-Kutta steps (a `jax.custom_vjp`), for the optimiser's segments
 (`schedule_objective`'s default).
 
-Why: one gradient through diffrax's `RecursiveCheckpointAdjoint` costs 8-14 forward
+Why: one gradient through diffrax's `RecursiveCheckpointAdjoint` costs 7-14 forward
 evaluations of the schedule objective on a 2-core CPU (`benchmarks/gradient_cost.py`): its
 reverse loop replays, per step, diffrax's whole loop body as a few hundred small XLA:CPU
 kernels (~45 us a step against ~7 us forward), and a reverse pass that is one VJP of the
-Runge-Kutta step per accepted step, in a loop, still costs 7-9 (the general path below).
+Runge-Kutta step per accepted step, in a loop, still costs 6.6-8.7 (the general path below).
 What is cheap on a CPU is work done for many steps at once; the only truly sequential part
 of the adjoint is a product of 9 x 9 matrices. Hence the blocked reverse pass:
 
