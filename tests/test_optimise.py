@@ -112,8 +112,8 @@ def test_discrete_adjoint_matches_central_differences():
     (J, aux), g = jax.jit(jax.value_and_grad(
         lambda q: schedule_objective(q, P, _S_SHORT, adjoint="discrete", **kw), has_aux=True))(params)
     assert int(aux["code"]) == 0 and float(aux["violation"]) == 0.0
-    f = jax.jit(lambda q: schedule_objective(q, P, _S_SHORT, **kw)[0])
-    assert float(J) == float(f(params))  # the same forward solve as the default
+    f = jax.jit(lambda q: schedule_objective(q, P, _S_SHORT, adjoint="diffrax", **kw)[0])
+    assert float(J) == float(f(params))  # the same forward solve as diffrax's path
     for name in params:
         for i in range(params[name].shape[0]):
             h = _H[name]

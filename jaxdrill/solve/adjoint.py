@@ -81,9 +81,6 @@ def _diffeqsolve(field, y0, saveat, t1, settings: SolveSettings, max_steps: int)
 # differentiate (diffrax's own step cannot: its stage loop is a custom_vjp).
 
 
-def _stage_times(tableau, t0, t1):
-    """The times (stages,) at which an explicit Runge-Kutta step of `tableau` evaluates."""
-    return jnp.concatenate([t0[None], t0 + jnp.asarray(tableau.c) * (t1 - t0)])
 
 
 def _inputs_at(field: DrillStringField, times):
@@ -107,6 +104,11 @@ def _tableau_arrays(tableau):
     for i in range(1, n):
         a[i, :i] = np.asarray(tableau.a_lower[i - 1], float)
     return a, np.asarray(tableau.b_sol, float), np.concatenate([[0.0], np.asarray(tableau.c, float)])
+
+
+def _stage_times(tableau, t0, t1):
+    """The times (stages,) at which an explicit Runge-Kutta step of `tableau` evaluates."""
+    return t0 + jnp.asarray(_tableau_arrays(tableau)[2]) * (t1 - t0)
 
 
 def _stages(tableau, field: DrillStringField, y0, u, t0, t1):
@@ -180,12 +182,11 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, ts, t1, settings, max_st
     t_a = jnp.where(valid, jnp.concatenate([jnp.zeros(1), steps_t[:-1]]), 0.0)
     t_b = jnp.where(valid, steps_t, 0.0)
     y_a = jnp.where(valid[:, None], jnp.concatenate([y0[None], steps_y[:-1]]), y0[None])
-    # The save times: the step holding each one (t_a < t <= t_b).
+    # The step holding each save time (t_a < t <= t_b). A save in no accepted step, as after
+    # a failed solve, has a zero cotangent and is given a unit step (a finite interpolation).
     k_save = jnp.clip(jnp.searchsorted(steps_t, ts, side="left"), 0, jnp.maximum(n - 1, 0))
     ok = (k_save < n)[:, None] & jnp.all(jnp.isfinite(ybar), axis=-1, keepdims=True)
     ybar = jnp.where(ok, ybar, 0.0)
-    # the steps holding the saves (a save in no accepted step, as after a failed solve, has
-    # a zero cotangent and is given a unit step, whose interpolation stays finite)
     saved = (t_a[k_save], jnp.where(valid[k_save], t_b[k_save], t_a[k_save] + 1.0), y_a[k_save])
     if _fast_path(solver, field, perturbed[0]):
         return _blocked(solver, fdiff, fstatic, y0, ybar, ts, k_save, saved, t_a, t_b, y_a, valid, n)
@@ -269,6 +270,8 @@ def _blocked(solver, fdiff, fstatic, y0, ybar, ts, k_save, saved, t_a, t_b, y_a,
         ta, tb, vb, ya, cyb, ckb = sl(t_a), sl(t_b), sl(valid), sl(y_a), sl(cy), sl(ck)
         times = times_of(ta, tb)
         u, vjp_u = jax.vjp(lambda fd: _inputs_at(eqx.combine(fd, fstatic), times), fdiff)
+        # The stage states first, then the Jacobians at all of them in one call (the field
+        # runs twice per stage; Jacobians inside the stage loop measured no faster).
         y_st = jax.vmap(lambda y, u, a, b: _stages(tab, field, y, u, a, b)[0])(ya, u, ta, tb)
         fy, fu = jacobians(y_st, u, times)  # (BLOCK, stages, 9, 9), (BLOCK, stages, 9, 2)
         h = tb - ta
