@@ -81,8 +81,6 @@ def _diffeqsolve(field, y0, saveat, t1, settings: SolveSettings, max_steps: int)
 # differentiate (diffrax's own step cannot: its stage loop is a custom_vjp).
 
 
-
-
 def _inputs_at(field: DrillStringField, times):
     """(Ω, W_ob) of `field.inputs` at `times` (any shape): an array of shape times.shape + (2,)."""
     f = field.inputs
@@ -259,7 +257,9 @@ def _blocked(solver, fdiff, fstatic, y0, ybar, ts, k_save, saved, t_a, t_b, y_a,
     cy = jnp.pad(jax.ops.segment_sum(cy_s, k_save, num_segments=rows), ((0, pad), (0, 0)))
     ck = jnp.pad(jax.ops.segment_sum(ck_s, k_save, num_segments=rows), ((0, pad), (0, 0), (0, 0)))
     t_a, t_b, valid = (jnp.pad(v, (0, pad)) for v in (t_a, t_b, valid))
-    y_a = jnp.pad(y_a, ((0, pad), (0, 0)))
+    # The padding steps start from a real state (not zeros), so their Jacobians, multiplied
+    # by h = 0, are finite wherever the field is (0 * inf would be NaN in the inputs' sum).
+    y_a = jnp.pad(y_a, ((0, pad), (0, 0)), mode="edge")
 
     # the field's Jacobians at every stage of a block's steps: one batched call
     jacobians = jax.vmap(jax.vmap(lambda y, u, t: _field_jacobians(field, y, u, t)))
