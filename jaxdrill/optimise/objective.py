@@ -180,14 +180,14 @@ def schedule_objective(
     state; fewer checkpoints trade memory for recomputation, 200 cost ~1.4x a full set).
 
     **Gradient cost** (`benchmarks/gradient_cost.py`, the schedule of that benchmark, forward
-    and gradients timed alternately in one process, best of 5-7, two runs each, 2 shared
+    and gradients timed alternately in one process, best of 3-7, three or four runs each, 2 shared
     CPU cores; ratios to one forward evaluation of the same objective, the target of
     issue 10 item 3 being 5):
 
     | gradient | 5 s | 50 s | error vs checkpoint |
     |---|---|---|---|
-    | `adjoint="discrete"` (default), blocked reverse pass | 2.9-4.4 | 2.8-4.2 | 4e-14, 1.4e-13 |
-    | `adjoint="diffrax"`: `RecursiveCheckpointAdjoint` | 7.4-8.9 | 7.8-9.7 | - |
+    | `adjoint="discrete"` (default), blocked reverse pass | 2.9-4.4 | 2.8-4.6 | 4e-14, 1.4e-13 |
+    | `adjoint="diffrax"`: `RecursiveCheckpointAdjoint` | 7.1-8.9 | 7.4-9.9 | - |
     | earlier: one VJP of diffrax's step per accepted step | 6.6-7.6 | 7.2-8.7 | 4e-14 |
     | window measures as quadrature states, diffrax, no dense saves | 16 | - | (other J, 8e-5) |
     | only the final state saved (a lower bound of saving less) | 12-14 | - | - |
@@ -196,8 +196,8 @@ def schedule_objective(
 
     Several schedules vmapped (as `optimise_schedule` runs its starts): a batched forward is
     almost free on this CPU (16 schedules cost 10x one) while the gradient's work grows with
-    the batch, so the batched ratio is 2.0-2.4 for 4 schedules and 5.2-5.3 for 16 (per
-    schedule 3.3-3.6 unbatched forwards). Where the time goes: per accepted step the forward
+    the batch, so the batched ratio is 1.9-2.5 for 4 schedules and 3.0-5.3 for 16 (per
+    schedule 3.3-4.7 unbatched forwards at 16). Where the time goes: per accepted step the forward
     solve costs ~7 us (kernel launches of diffrax's loop on XLA:CPU), the differentiated step
     ~45 us when done one step at a time (a few hundred small kernels), and ~13 us in the
     blocked pass (the field's Jacobians at seven stages, 11 tangents each, for 128 steps at
