@@ -166,14 +166,24 @@ def test_concurrent_writers_of_one_chunk_leave_a_whole_file(tmp_path):
         except Exception as e:  # noqa: BLE001 - reported below
             errors.append(e)
 
-    def read():
-        store = ChunkStore.attach(out, "fp-race")
-        for _ in range(60):
-            got = store.load_chunk(3)
-            if got is not None:
-                seen.append(all(np.array_equal(got[k], v) for k, v in arrays.items()))
+    writers = [threading.Thread(target=write) for _ in range(4)]
 
-    threads = [threading.Thread(target=write) for _ in range(4)] + [threading.Thread(target=read)]
+    def read():
+        # Read for as long as any writer runs (a fixed number of reads may all come before
+        # the first rename on a slow machine), then once more after the last one finished.
+        try:
+            store = ChunkStore.attach(out, "fp-race")
+            while True:
+                done = not any(t.is_alive() for t in writers)
+                got = store.load_chunk(3)
+                if got is not None:
+                    seen.append(all(np.array_equal(got[k], v) for k, v in arrays.items()))
+                if done:
+                    return
+        except Exception as e:  # noqa: BLE001 - a torn file read is a failure, reported below
+            errors.append(e)
+
+    threads = [*writers, threading.Thread(target=read)]
     for t in threads:
         t.start()
     for t in threads:
