@@ -46,32 +46,7 @@ from .sweeps.driver import sweep as sweep
 from .sweeps.basin import basin_stability as basin_stability
 from .sweeps.basin import whirl_threshold as whirl_threshold
 
-__version__ = "0.1.0"
-
-# Names that were top-level before 0.2 and now live in their subpackage: still reachable
-# here, with a DeprecationWarning that says where they went.
-_MOVED = {
-    "Coefficients": "jaxdrill.model", "rpm_to_rad_s": "jaxdrill.model", "friction": "jaxdrill.model",
-    "AbstractInput": "jaxdrill.model", "ConstantInput": "jaxdrill.model", "DrillStringField": "jaxdrill.model",
-    "SimulationError": "jaxdrill.solve", "RESULT_MESSAGES": "jaxdrill.solve",
-    "SweepInterrupted": "jaxdrill.sweeps", "REGIME_NAMES": "jaxdrill.sweeps",
-    "ObjectiveWeights": "jaxdrill.analysis", "Sensitivities": "jaxdrill.analysis",
-    "paper_strategy_rpm": "jaxdrill.optimise", "paper_strategy_rpm_wob": "jaxdrill.optimise",
-    "schedule_params": "jaxdrill.optimise", "schedule_objective": "jaxdrill.optimise",
-    "evaluate_schedule": "jaxdrill.optimise", "OptimiseResult": "jaxdrill.optimise",
-    "plot_schedule": "jaxdrill.plots",
-}
-
-
-def __getattr__(name):
-    if name in _MOVED:
-        import importlib
-        import warnings
-
-        warnings.warn(f"`jaxdrill.{name}` moved to `{_MOVED[name]}.{name}`; the top-level name will be removed.",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(importlib.import_module(_MOVED[name]), name)
-    raise AttributeError(f"module 'jaxdrill' has no attribute {name!r}")
+from .version import __version__ as __version__
 
 
 def __dir__():

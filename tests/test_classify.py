@@ -296,17 +296,14 @@ def test_peaks_and_troughs_of_a_hand_made_signal():
     np.testing.assert_allclose(np.asarray(tr)[:4], -1.0, atol=1e-12)
 
 
-def test_records_without_troughs_get_nan_troughs():
-    """Records made without troughs (files of older versions, hand-made ones)."""
+def test_record_codec_round_trips_and_refuses_a_record_without_troughs():
     reg = jd.classify(_synthetic(), P, 10.0, n_peaks=4)
-    flat = {k: v for k, v in reg.to_flat().items() if not k.startswith("trough")}
-    old = jd.Regime.from_flat(flat)
-    assert set(old.troughs) == set(reg.peaks) and set(old.trough_counts) == set(reg.peak_counts)
-    for k in reg.peaks:
-        assert np.asarray(old.troughs[k]).shape == (4,) and np.all(np.isnan(old.troughs[k]))
-        assert int(old.trough_counts[k]) == 0
     back = jd.Regime.from_flat(reg.to_flat())
-    np.testing.assert_array_equal(back.troughs["z"], np.asarray(reg.troughs["z"]))
+    for k, v in reg.to_flat().items():
+        np.testing.assert_array_equal(back.to_flat()[k], v)
+    flat = {k: v for k, v in reg.to_flat().items() if not k.startswith("trough")}
+    with pytest.raises(KeyError, match="troughs"):
+        jd.Regime.from_flat(flat)
 
 
 def test_failed_run_gives_nan_metrics_and_no_flags():

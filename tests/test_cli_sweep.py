@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
-from jaxdrill.sweeps import REGIME_NAMES
+from jaxdrill.analysis import REGIME_NAMES
 from jaxdrill.cli import main
 
 from _cli_util import is_png, run_cli

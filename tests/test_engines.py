@@ -3,13 +3,13 @@ diffrax's public solver surface (every explicit RK method against `diffeqsolve`)
 combinations that cannot be honoured, and `SweepResult` as a pytree."""
 
 import diffrax
-import equinox as eqx
 import jax
 import numpy as np
 import pytest
 
 import jaxdrill as jd
-import jaxdrill.sweeps.driver as driver
+import jaxdrill.sweeps.chunk as chunk_mod
+from jaxdrill.sweeps.engines import choose_engine
 from jaxdrill.analysis import FLAG_NAMES, Regime
 from jaxdrill.solve import EXACT, SMOOTH, RESULTS
 from jaxdrill.solve.integrate import TRACE_COUNT
@@ -71,10 +71,10 @@ def test_new_tolerance_does_not_retrace_simulate():
 
 def test_new_tolerance_does_not_retrace_sweep():
     jd.sweep(P, GRID, rtol=1e-6, atol=1e-8, **KW)
-    n = driver.TRACE_COUNT["chunk"]
+    n = chunk_mod.TRACE_COUNT["chunk"]
     a = jd.sweep(P, GRID, rtol=1e-7, atol=1e-9, **KW)
     b = jd.sweep(P, GRID, rtol=1e-9, atol=1e-11, **KW)
-    assert driver.TRACE_COUNT["chunk"] == n
+    assert chunk_mod.TRACE_COUNT["chunk"] == n
     assert np.all(b.num_steps > a.num_steps)
     assert a.meta["config"]["rtol"] == 1e-7 and b.meta["config"]["rtol"] == 1e-9
 
@@ -136,11 +136,11 @@ def test_refill_in_continue_mode_raises():
 
 def test_automatic_engine_is_recorded():
     auto = "native" if native_available()[0] else "refill"
-    assert driver._choose_engine(None, "reset", EXACT) == auto
-    assert driver._choose_engine(None, "reset", EXACT.replace(solver="dopri5")) == "refill"
-    assert driver._choose_engine(None, "continue", EXACT) == "vmap"
-    assert driver._choose_engine(None, "reset", EXACT.replace(solver=diffrax.Kvaerno5())) == "vmap"
-    assert driver._choose_engine("vmap", "reset", EXACT) == "vmap"
+    assert choose_engine(None, "reset", EXACT).kind == auto
+    assert choose_engine(None, "reset", EXACT.replace(solver="dopri5")).kind == "refill"
+    assert choose_engine(None, "continue", EXACT).kind == "vmap"
+    assert choose_engine(None, "reset", EXACT.replace(solver=diffrax.Kvaerno5())).kind == "vmap"
+    assert choose_engine("vmap", "reset", EXACT).kind == "vmap"
 
 
 # --------------------------------------------------------------------------------------
@@ -206,45 +206,21 @@ def test_select_save_load_round_trip(grid_result, tmp_path):
     assert isinstance(back.record, Regime) and back.record.bit_bounce.dtype == bool
 
 
-def test_load_reads_the_previous_file_format(grid_result, tmp_path):
-    # Format 1 named the arrays flag__*, metric__*, peaks__*, peakcount__*.
-    from jaxdrill.sweeps.store import atomic_savez
-
-    res = grid_result
-    old = {}
-    for k, v in res.record.to_flat().items():
-        group, _, name = k.partition(".")
-        if group in ("troughs", "trough_counts"):
-            continue  # newer than format 1
-        prefix = {"metrics": "metric__", "peaks": "peaks__", "peak_counts": "peakcount__"}.get(group)
-        old[prefix + name if prefix else (f"flag__{k}" if k in FLAG_NAMES else k)] = v
-    old.update({f"coord__{d}": np.asarray(v) for d, v in res.coords.items()})
-    atomic_savez(tmp_path / "v1.npz", old, dict(res.meta, dims=list(res.dims), format_version=1))
-    back = jd.SweepResult.load(tmp_path / "v1.npz")
-    _leaves_equal(back.record, _without_troughs(res.record))
-
-
-def _without_troughs(rec):
-    """`rec` as read from a file without troughs: NaN troughs, zero counts."""
-    return eqx.tree_at(lambda r: (r.troughs, r.trough_counts), rec,
-                       ({k: np.full(np.shape(v), np.nan) for k, v in rec.peaks.items()},
-                        {k: np.zeros_like(v) for k, v in rec.peak_counts.items()}))
-
-
-def test_load_reads_files_saved_before_troughs(grid_result, tmp_path):
-    # A format-2 file written before troughs were recorded: it loads, its troughs are NaN
-    # and counted 0, and it exports and plots (the maxima only).
-    from jaxdrill.sweeps.store import atomic_savez
+def test_load_refuses_records_of_another_format(grid_result, tmp_path):
+    # Only the current record format is read: a file of format 1 (prefixed names) or 2
+    # (no troughs) is refused by name, never read as if it were whole.
+    from jaxdrill.files import atomic_savez
 
     res = grid_result
     arrays = {k: v for k, v in res.record.to_flat().items() if not k.startswith("trough")}
     arrays.update({f"coord__{d}": np.asarray(v) for d, v in res.coords.items()})
-    atomic_savez(tmp_path / "old.npz", arrays, dict(res.meta, dims=list(res.dims), format_version=2))
-    back = jd.SweepResult.load(tmp_path / "old.npz")
-    _leaves_equal(back.record, _without_troughs(res.record))
-    assert set(back.troughs) == set(res.peaks)
-    assert all(np.all(np.isnan(v)) for v in back.troughs.values())
-    assert all(np.all(v == 0) for v in back.trough_counts.values())
-    assert back.troughs["z"].shape == res.peaks["z"].shape
-    back.save(tmp_path / "again.npz")  # and saves with the (NaN) troughs
-    _leaves_equal(jd.SweepResult.load(tmp_path / "again.npz").record, back.record)
+    for version in (1, 2):
+        atomic_savez(tmp_path / "old.npz", arrays, dict(res.meta, dims=list(res.dims), format_version=version))
+        with pytest.raises(ValueError, match=f"format {version}; this jaxdrill reads format 3 only"):
+            jd.SweepResult.load(tmp_path / "old.npz")
+    # the current format without its troughs is an incomplete file, not a record with NaN troughs
+    atomic_savez(tmp_path / "cut.npz", arrays, dict(res.meta, dims=list(res.dims), format_version=3))
+    with pytest.raises(ValueError, match=r"not a complete jaxdrill sweep file \(missing 'troughs"):
+        jd.SweepResult.load(tmp_path / "cut.npz")
+    res.save(tmp_path / "now.npz")
+    _leaves_equal(jd.SweepResult.load(tmp_path / "now.npz").record, res.record)

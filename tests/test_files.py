@@ -12,7 +12,7 @@ import jaxdrill as jd
 from jaxdrill.cli import main
 from jaxdrill.cli.common import CLIError, output_path
 from jaxdrill.solve.results import Trajectory
-from jaxdrill.sweeps.store import atomic_savez
+from jaxdrill.files import atomic_savez
 
 P = jd.presets["normal"]
 
@@ -101,7 +101,7 @@ def test_python_writers_never_create_a_missing_folder(tmp_path, monkeypatch):
     # A typo in a folder name must not silently create a tree (the CLI has --mkdir).
     missing = tmp_path / "no_such_dir" / "deeper"
     calls = []
-    monkeypatch.setattr(jd.sweeps.driver, "_run_chunk", lambda *a, **k: calls.append(1))
+    monkeypatch.setattr(jd.sweeps.chunk, "run_chunk", lambda *a, **k: calls.append(1))
     with pytest.raises(FileNotFoundError) as e:
         jd.sweep(P, {"rpm": [30.0]}, t1=2.0, out=missing / "map.npz", progress=False)
     assert str(missing) in str(e.value) and "does not exist" in str(e.value)

@@ -29,7 +29,8 @@ import jaxdrill as jd
 from jaxdrill.analysis import FLAG_NAMES
 from jaxdrill.solve import EXACT, RESULTS
 from jaxdrill.solve.integrate import build_field, start_state
-from jaxdrill.sweeps import driver
+from jaxdrill.sweeps import chunk as chunk_mod
+from jaxdrill.sweeps.engines import choose_engine
 from jaxdrill.sweeps.native import available, build, engine
 from jaxdrill.sweeps.plan import batched_params
 from jaxdrill.sweeps.refill import RefillConfig, refill_solve
@@ -266,13 +267,13 @@ def test_lane_efficiency_is_reported_and_high():
 
 
 def test_engine_choice_and_errors():
-    assert driver._choose_engine(None, "reset", EXACT) == "native"
-    assert driver._choose_engine(None, "reset", EXACT.replace(solver="dopri5")) == "refill"
-    assert driver._choose_engine(None, "reset", EXACT, platform="gpu") == "refill"
+    assert choose_engine(None, "reset", EXACT).kind == "native"
+    assert choose_engine(None, "reset", EXACT.replace(solver="dopri5")).kind == "refill"
+    assert choose_engine(None, "reset", EXACT, platform="gpu").kind == "refill"
     with pytest.raises(ValueError, match="engine='native' implements Tsit5"):
-        driver._choose_engine("native", "reset", EXACT.replace(solver="dopri5"))
+        choose_engine("native", "reset", EXACT.replace(solver="dopri5"))
     with pytest.raises(ValueError, match="engine='native' runs on the CPU"):
-        driver._choose_engine("native", "reset", EXACT, platform="gpu")
+        choose_engine("native", "reset", EXACT, platform="gpu")
     with pytest.raises(ValueError, match="engine='native' runs reset-mode"):
         jd.sweep(P, {"rpm": GRID_BOUNCE["rpm"]}, mode="continue", engine="native", **KW)
 
@@ -281,10 +282,10 @@ def test_new_tolerance_does_not_retrace():
     grid = {"rpm": np.array([60.0, 80.0]), "wob": np.array([50e3])}
     kw = {"t1": 1.0, "t_transient": 0.5, "progress": False, "engine": "native"}
     jd.sweep(P, grid, rtol=1e-6, atol=1e-8, **kw)
-    n = driver.TRACE_COUNT["chunk"]
+    n = chunk_mod.TRACE_COUNT["chunk"]
     a = jd.sweep(P, grid, rtol=1e-7, atol=1e-9, **kw)
     b = jd.sweep(P, grid, rtol=1e-9, atol=1e-11, delta=3e-4, **kw)
-    assert driver.TRACE_COUNT["chunk"] == n
+    assert chunk_mod.TRACE_COUNT["chunk"] == n
     assert np.all(b.num_steps > a.num_steps)  # ... and the new tolerance was used
     assert a.meta["config"]["engine"] == "native" and b.meta["config"]["rtol"] == 1e-9
 

@@ -34,8 +34,8 @@ Hence:
 Comparisons of two sweeps computed by the same compiled function (resume, reuse, a
 `max_steps` split) are exact.
 
-Only the public arguments of `jd.sweep` are used (plus `jaxdrill.sweeps.driver.TRACE_COUNT`, and
-monkeypatching `_run_chunk`/`_chunk_fn` to prove that nothing is computed).
+Only the public arguments of `jd.sweep` are used (plus `jaxdrill.sweeps.chunk.TRACE_COUNT`, and
+monkeypatching `run_chunk`/`chunk_fn` to prove that nothing is computed).
 """
 
 import json
@@ -50,7 +50,7 @@ import pytest
 
 import jaxdrill as jd
 from jaxdrill.sweeps import SweepInterrupted
-import jaxdrill.sweeps.driver as sweep_mod
+import jaxdrill.sweeps.chunk as chunk_mod
 from jaxdrill.analysis import FLAG_NAMES, METRIC_INFO
 
 P = jd.presets["bounce_whirl"].replace(start="steady")  # bouncing, on-centre: non-chaotic over short runs
@@ -528,8 +528,8 @@ def _forbid_compute(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("the sweep computed a chunk")
 
-    monkeypatch.setattr(sweep_mod, "_run_chunk", boom)
-    monkeypatch.setattr(sweep_mod, "_chunk_fn", boom)
+    monkeypatch.setattr(chunk_mod, "run_chunk", boom)
+    monkeypatch.setattr(chunk_mod, "chunk_fn", boom)
 
 
 def test_finished_result_is_reused(finished, monkeypatch, chunked2_ref):
@@ -826,24 +826,24 @@ def test_save_load_round_trip_continue(tmp_path, down_sweep):
 def test_second_sweep_with_other_values_does_not_retrace(request, engine):
     ref = request.getfixturevalue("reset_refill" if engine == "refill" else "reset_vmap")
     jd.sweep(P, GRID, chunk_size=6, engine=engine, **KW)  # compiled (by the fixture already)
-    n = sweep_mod.TRACE_COUNT["chunk"]
+    n = chunk_mod.TRACE_COUNT["chunk"]
     assert n > 0
     other = {"rpm": np.array([35.0, 50.0, 55.0]), "wob": np.array([45e3, 55e3])}
     res = jd.sweep(P, other, chunk_size=6, engine=engine, **KW)
-    assert sweep_mod.TRACE_COUNT["chunk"] == n
+    assert chunk_mod.TRACE_COUNT["chunk"] == n
     # Other fields and another base point: same chunk shape and configuration.
     jd.sweep(P.replace(c_a=4500.0), {"l_dp": np.array([4000.0, 4500.0, 5000.0]), "rpm": np.array([40.0, 50.0])},
              chunk_size=6, engine=engine, **KW)
-    assert sweep_mod.TRACE_COUNT["chunk"] == n
+    assert chunk_mod.TRACE_COUNT["chunk"] == n
     assert not np.array_equal(res.metrics["mean_torque"], ref.metrics["mean_torque"])
 
 
 def test_second_continue_sweep_does_not_retrace(up_sweep):
     jd.sweep(P_PATH, RPM_PATH, mode="continue", axis="rpm", **KW)
-    n = sweep_mod.TRACE_COUNT["chunk"]
+    n = chunk_mod.TRACE_COUNT["chunk"]
     jd.sweep(P, {"rpm": np.array([25.0, 35.0, 55.0])}, mode="continue", axis="rpm", **KW)
     jd.sweep(P, {"rpm": np.array([25.0, 35.0, 55.0])}, mode="continue", axis="rpm", reverse=True, **KW)
-    assert sweep_mod.TRACE_COUNT["chunk"] == n
+    assert chunk_mod.TRACE_COUNT["chunk"] == n
 
 
 def test_default_lanes_half_a_device_share_within_8_to_64():

@@ -18,7 +18,7 @@ import pytest
 from matplotlib.collections import PatchCollection
 
 import jaxdrill as jd
-from jaxdrill.sweeps import REGIME_NAMES
+from jaxdrill.analysis import REGIME_NAMES
 from jaxdrill import plots
 
 T1, T_TR = 6.0, 3.0
@@ -314,17 +314,6 @@ def test_bifurcation_extrema_option():
             plots.bifurcation(res, "z", extrema=bad)
     with pytest.raises(ValueError, match="`extrema`"):
         plots.bifurcation_panels(res, extrema="maxima")
-
-
-def test_bifurcation_of_a_result_without_troughs():
-    # A file saved before troughs existed: NaN troughs, nothing to draw but the peaks.
-    res = known([0, 1, 2])
-    old = jd.Regime.from_flat({k: v for k, v in res.record.to_flat().items() if not k.startswith("trough")})
-    res = jd.SweepResult(dims=res.dims, axes=res.axes, record=old, meta=res.meta)
-    fig = plots.bifurcation(res, "z")
-    (rings,) = _rings(fig.axes[0])
-    assert len(rings.get_xdata()) == 0
-    _assert_drawn(_dots(fig.axes[0])[0], res, "peaks")
 
 
 def test_bifurcation_overlay_up_down():

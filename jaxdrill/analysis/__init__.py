@@ -6,6 +6,7 @@ from .regime import DEFAULT_N_PEAKS as DEFAULT_N_PEAKS
 from .regime import FLAG_NAMES as FLAG_NAMES
 from .regime import METRIC_INFO as METRIC_INFO
 from .regime import PEAK_VARIABLES as PEAK_VARIABLES
+from .regime import REGIME_NAMES as REGIME_NAMES
 from .regime import SEVERITY_CONVENTION as SEVERITY_CONVENTION
 from .regime import STICK_TOL as STICK_TOL
 from .regime import Regime as Regime

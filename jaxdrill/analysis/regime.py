@@ -27,7 +27,7 @@ from ..solve.results import RESULT_MESSAGES, RESULTS, Trajectory
 from ..solve.integrate import trajectory
 
 __all__ = ["default_t_transient", "classify", "classify_window", "point_record", "Regime", "FLAG_NAMES", "METRIC_INFO",
-           "PEAK_VARIABLES", "SEVERITY_CONVENTION", "STICK_TOL", "DEFAULT_N_PEAKS"]
+           "PEAK_VARIABLES", "REGIME_NAMES", "SEVERITY_CONVENTION", "STICK_TOL", "DEFAULT_N_PEAKS"]
 
 SUCCESS = RESULTS.SUCCESS
 FLAG_NAMES = ("bit_bounce", "stick_slip", "whirl", "backward_whirl")
@@ -35,8 +35,21 @@ STICK_TOL = 0.05  # φ̇ ≤ STICK_TOL·Ω counts as stuck (docs/model.md sectio
 
 PEAK_VARIABLES = ("z", "z_dot", "phi_dot", "r", "r_dot")
 SEVERITY_CONVENTION = "(max φ̇ − min φ̇) / (2 · mean φ̇)"
-DEFAULT_N_PEAKS = 64
+DEFAULT_N_PEAKS = 32  # maxima (and minima) kept per variable: the one default of `classify` and `sweep`
 
+# The categorical regime code of a record, 1·bit_bounce + 2·stick_slip + 4·whirl, and its
+# name; -1 for a failed (or not computed) point (`SweepResult.regime_code`).
+REGIME_NAMES = {
+    -1: "failed",
+    0: "normal",
+    1: "bit-bounce",
+    2: "stick-slip",
+    3: "bit-bounce + stick-slip",
+    4: "whirl",
+    5: "bit-bounce + whirl",
+    6: "stick-slip + whirl",
+    7: "bit-bounce + stick-slip + whirl",
+}
 MAX_DEFAULT_TRANSIENT = 100.0  # s: the axial mode decays in ~80 s (docs/model.md section 6)
 
 
@@ -84,9 +97,6 @@ class Regime(eqx.Module):
     `result`: the run's result code (`RESULTS`); metrics of a failed run are NaN and flags
     False. `num_steps`: solver steps (-1 where unknown). `y_final`: the state (9,) at the
     end of the classified trajectory (to continue a run from).
-
-    `troughs` and `trough_counts` may be left out (records written before they existed):
-    they are then NaN troughs shaped like `peaks` and zero counts.
     """
 
     bit_bounce: Any
@@ -99,15 +109,8 @@ class Regime(eqx.Module):
     result: Any
     num_steps: Any
     y_final: Any
-    troughs: dict = None
-    trough_counts: dict = None
-
-    def __post_init__(self):
-        # Older files and hand-made records have no troughs: NaN troughs, zero counts.
-        if self.troughs is None:
-            self.troughs = {k: _filled(v, np.nan) for k, v in self.peaks.items()}
-        if self.trough_counts is None:
-            self.trough_counts = {k: _filled(v, 0) for k, v in self.peak_counts.items()}
+    troughs: dict
+    trough_counts: dict
 
     def summary(self) -> str:
         """Readable text summary of a single (unbatched) run."""
@@ -164,15 +167,15 @@ class Regime(eqx.Module):
 
     @classmethod
     def from_flat(cls, arrays: dict) -> "Regime":
-        """Inverse of `to_flat` (other keys are ignored). Arrays without troughs (files
-        written before they existed) give NaN troughs and zero trough counts."""
+        """Inverse of `to_flat` (other keys are ignored); a missing field raises `KeyError`
+        naming it."""
         kw = {}
         for f in dataclasses.fields(cls):
             if f.name in _DICT_FIELDS:
                 prefix = f.name + "."
                 kw[f.name] = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
-                if not kw[f.name] and f.name in _OPTIONAL_FIELDS:
-                    kw[f.name] = None
+                if not kw[f.name]:
+                    raise KeyError(f"{f.name}.*")
             else:
                 kw[f.name] = arrays[f.name]
         for k in FLAG_NAMES:
@@ -181,17 +184,6 @@ class Regime(eqx.Module):
 
 
 _DICT_FIELDS = ("metrics", "peaks", "peak_counts", "troughs", "trough_counts")
-_OPTIONAL_FIELDS = ("troughs", "trough_counts")
-
-
-def _filled(like, value):
-    """An array shaped like `like` full of `value` (numpy for numpy, JAX for JAX/traced)."""
-    if isinstance(like, jax.Array):
-        return jnp.full(jnp.shape(like), value, jnp.result_type(like) if value == 0 else jnp.float64)
-    like = np.asarray(like)
-    return np.full(like.shape, value, like.dtype if value == 0 else np.float64)
-
-
 def _masked_mean(v, w):
     n = jnp.sum(w, axis=-1)
     return jnp.sum(jnp.where(w, v, 0.0), axis=-1) / jnp.maximum(n, 1)

@@ -15,7 +15,7 @@ import numpy as np
 import jaxdrill as jd
 
 from ..model import PARAMETER_INFO
-from ..sweeps import REGIME_NAMES
+from ..analysis import REGIME_NAMES
 from ..sweeps.parts import parse_part
 from .common import (
     DEFAULT_T1, PROG, CLIError, add_mkdir_option, add_parameter_options, add_solver_options, jsonable,

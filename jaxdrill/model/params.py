@@ -8,9 +8,10 @@ graph.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
-from typing import Any, NamedTuple
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -56,12 +57,12 @@ def _num(default):
 # which unit suffixes `jaxdrill.model.units.parse_quantity` accepts for the field.
 
 
-class ParameterInfo(NamedTuple):
+@dataclasses.dataclass(frozen=True)
+class ParameterInfo:
     """What one `DrillString` field is: `unit` (the model's unit: SI, `rpm` in rev/min),
     `rule` (the check: "pos", "nonneg", "any", "ge1"), `description`, `name`, `default`
     (the paper's value, Tables 1-2), `valid` (the valid range, in words) and `dimension`
-    (the kind of quantity, for unit suffixes). Positions 0-2 are (unit, rule,
-    description), as the plain tuples of earlier versions."""
+    (the kind of quantity, for unit suffixes)."""
 
     unit: str
     rule: str
@@ -239,7 +240,8 @@ class DrillString(eqx.Module):
 
 
 def _check_concrete(values: dict[str, np.ndarray]) -> None:
-    for name, (unit, rule, desc, *_rest) in PARAMETER_INFO.items():
+    for name, info in PARAMETER_INFO.items():
+        unit, rule, desc = info.unit, info.rule, info.description
         v = values[name]
         shown = v.item() if v.ndim == 0 else v
         if not np.all(np.isfinite(v)):

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .inputs import AbstractInput
+from ..version import __version__
 from .params import rpm_to_rad_s
 
 __all__ = ["Schedule"]
@@ -186,8 +187,6 @@ class Schedule(AbstractInput):
         return cls(**{k: d[k] for k in known if k in d})
 
     def save(self, path) -> None:
-        from .. import __version__
-
         pathlib.Path(path).write_text(json.dumps(dict(self.to_dict(), kind="jaxdrill.Schedule",
                                                       jaxdrill_version=__version__), indent=2))
 

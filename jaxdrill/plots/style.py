@@ -145,7 +145,7 @@ def as_results(results) -> list:
 def coord_scale(name: str, units: dict | None) -> tuple[float, str]:
     """(scale from SI, unit) of a swept field on an axis: rpm in rev/min, wob in kN,
     lengths in m unless `units` names another ("mm", "in", "ft")."""
-    si_unit = PARAMETER_INFO[name][0] if name in PARAMETER_INFO else ""
+    si_unit = PARAMETER_INFO[name].unit if name in PARAMETER_INFO else ""
     if name == "wob":
         options, default = {"kN": 1e-3, "N": 1.0}, "kN"
     elif name == "rpm":
@@ -165,7 +165,7 @@ def coord_label(name: str, units: dict | None) -> str:
     _, unit = coord_scale(name, units)
     what = _COORD_NAMES.get(name)
     if what is None:
-        what = f"{PARAMETER_INFO[name][2]} {name}" if name in PARAMETER_INFO else name
+        what = f"{PARAMETER_INFO[name].description} {name}" if name in PARAMETER_INFO else name
     return f"{what} ({unit})" if unit and unit != "-" else what
 
 

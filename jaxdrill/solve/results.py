@@ -5,14 +5,21 @@ from __future__ import annotations
 import dataclasses
 import enum
 import errno
+import json
 import os
+import pathlib
 from typing import Any
 
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["RESULTS", "RESULT_MESSAGES", "SimulationError", "Trajectory", "TIME_FIELDS", "json_default"]
+from ..files import json_default
+from ..model.coefficients import derive
+from ..model.params import DrillString
+from .export import trajectory_dataset, write_netcdf
+
+__all__ = ["RESULTS", "RESULT_MESSAGES", "SimulationError", "Trajectory", "TIME_FIELDS"]
 
 
 class RESULTS(enum.IntEnum):
@@ -184,24 +191,17 @@ class Trajectory(eqx.Module):
         counts, the parameters of `p` (a `DrillString`, JSON-encoded) and `meta`. Needs
         `pip install 'jaxdrill[xarray]'`. `ds.to_dataframe()` gives a pandas table
         indexed by time (then `.to_csv(path)`)."""
-        from .export import trajectory_dataset
-
         return trajectory_dataset(self, p, meta)
 
     def to_netcdf(self, path, p=None, meta: dict | None = None, **kwargs):
         """Write `to_xarray(p, meta)` to the netCDF file `path` (h5netcdf engine); read it
         back with `xarray.open_dataset(path)`. Returns the path."""
-        from .export import write_netcdf
-
         return write_netcdf(self.to_xarray(p, meta), path, **kwargs)
 
     def save(self, path, meta: dict | None = None):
         """Write the named arrays of `to_dict` and JSON metadata (key `metadata`: `meta` plus
         the contact law and step counts) to the `.npz` file `path`, the format of
         `jaxdrill simulate --save`. A failure raises `OSError` naming the path."""
-        import json
-        import pathlib
-
         path = pathlib.Path(path)
         head = {"kind": "jaxdrill.Trajectory", "contact": self.contact,
                 "stats": {k: np.asarray(v).tolist() for k, v in self.stats.items()}}
@@ -218,9 +218,6 @@ class Trajectory(eqx.Module):
     def load(cls, path) -> Trajectory:
         """Read a file written by `save` (or `jaxdrill simulate --save`). A missing file
         raises `FileNotFoundError`, a file of another kind `ValueError` saying what it is."""
-        import json
-        import pathlib
-
         path = pathlib.Path(path)
         if not path.exists():
             raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
@@ -239,19 +236,16 @@ class Trajectory(eqx.Module):
         try:
             meta = json.loads(str(arrays["metadata"])) if "metadata" in arrays else {}
         except ValueError:
-            meta = {}
-        stats = {k: np.asarray(v) for k, v in (meta.get("stats") or {}).items()}
-        if not stats and "num_steps" in meta:
-            stats = {"num_steps": np.asarray(meta["num_steps"])}
+            raise ValueError(f"{path} is not a readable jaxdrill trajectory file: its metadata is not JSON.") from None
+        if meta.get("kind") != "jaxdrill.Trajectory" or "contact" not in meta or "stats" not in meta:
+            raise ValueError(f"{path} is not a jaxdrill trajectory file of this version (its metadata lacks the kind, "
+                             "contact law or step counts that `Trajectory.save` writes).")
+        stats = {k: np.asarray(v) for k, v in meta["stats"].items()}
         ys = np.stack([arrays[n] for n in _STATE_FIELDS], axis=-1)
-        return cls(ys=ys, stats=stats, contact=meta.get("contact") or (meta.get("solver") or {}).get("contact", "exact"),
-                   **{n: arrays[n] for n in ("t", *TIME_FIELDS[2:], "result")})
+        return cls(ys=ys, stats=stats, contact=meta["contact"], **{n: arrays[n] for n in ("t", *TIME_FIELDS[2:], "result")})
 
 
 def _coeffs(p):
-    from ..model.coefficients import derive
-    from ..model.params import DrillString
-
     if not isinstance(p, DrillString):
         raise TypeError(f"`p` must be the jaxdrill.DrillString of the run, got {type(p).__name__}.")
     return derive(p)
@@ -263,13 +257,3 @@ def _per_lane(k):
 
 
 _STATE_FIELDS = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt")
-
-
-def json_default(o):
-    """`json.dumps(..., default=json_default)`: numpy arrays as lists, numpy scalars as
-    Python numbers; the one JSON encoder of jaxdrill's files and metadata."""
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

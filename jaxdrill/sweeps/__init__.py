@@ -1,10 +1,11 @@
-"""Sweeps over grids of operating points: planning, the two batched engines (vmap of
-diffrax solves, and the lane-refilling integrator), resumable chunk files, and the
-`SweepResult` pytree of per-point records."""
+"""Sweeps over grids of operating points: planning, the chunks and their engines (vmap of
+diffrax solves, the lane-refilling integrator, the compiled native kernel), where they run
+(`Execution`: locally, on a Dask cluster, in parts), resumable chunk files, the
+`SweepResult` pytree of per-point records, basin stability and whirl thresholds."""
 
 from .plan import default_lanes as default_lanes
-from .result import REGIME_NAMES as REGIME_NAMES
 from .result import SweepResult as SweepResult
+from .execution import Execution as Execution
 from .driver import SweepInterrupted as SweepInterrupted
 from .driver import sweep as sweep
 from .basin import BasinResult as BasinResult

@@ -243,7 +243,8 @@ def whirl_threshold(
     ux = np.where(r > 0, y0[..., 0] / np.where(r > 0, r, 1.0), 1.0)
     uy = np.where(r > 0, y0[..., 1] / np.where(r > 0, r, 1.0), 0.0)
     t_tr = default_t_transient(t1, t_transient)
-    sweep_kw.setdefault("progress", False)
+    if "progress" not in sweep_kw and getattr(sweep_kw.get("execution"), "progress", None) is None:
+        sweep_kw["progress"] = False  # one sweep per halving: a bar each would be noise
 
     def whirls(v):
         y = y0.copy()

@@ -49,9 +49,9 @@ def _distributed():
 
 def _device_info():
     # Run on each worker by `client.run`: its JAX platform and local device count.
+    # (float64 is on: unpickling this function imported jaxdrill.sweeps.cluster, and with it
+    # the package, whose import enables it.)
     import jax
-
-    import jaxdrill  # noqa: F401  (float64 on, as in every jaxdrill process)
 
     devices = jax.local_devices()
     return devices[0].platform, len(devices)

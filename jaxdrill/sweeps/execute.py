@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
+from . import chunk as chunk_code
 from .result import empty_flat
 
 __all__ = ["SweepJob", "Assembly", "run_local", "LANE_STEPS"]
@@ -22,16 +23,17 @@ LANE_STEPS = "__lane_steps_executed__"  # the chunk-file entry of the refill and
 
 class SweepJob(NamedTuple):
     """What computes any chunk of one sweep: the base parameters `p`, the checked `grid`,
-    the static configuration `cfg` (horizon, window, classification), the `settings`, the
-    chunk function's kind ("reset" for vmap, "refill", "native", "continue"), the refill
-    engine's `lanes` and the number of points. Picklable (numpy leaves, see `portable`)."""
+    the static configuration `cfg` (`chunk.ChunkConfig`: horizon, window, classification),
+    the `settings`, the chunk function's kind ("reset" for vmap, "refill", "native",
+    "continue"), the lane engines' `lanes` (None: their default) and the number of
+    points. Picklable (numpy leaves, see `portable`)."""
 
     p: Any
     grid: dict
     cfg: Any
     settings: Any
     kind: str
-    lanes: int
+    lanes: int | None
     n_points: int
 
     def portable(self) -> "SweepJob":
@@ -47,11 +49,9 @@ class SweepJob(NamedTuple):
         """Compute one chunk on `devices`: its flat record arrays (numpy, leading axis its
         points in `chunk["idx"]` C order), with the lane-steps executed under `LANE_STEPS`
         for the engines that count them. `y0`: the chunk's start states or None (see
-        `driver._run_chunk`)."""
-        from . import driver  # the driver's chunk code, looked up at call time (tests replace it)
-
-        flat, executed = driver._run_chunk(self.p, self.grid, self.cfg, self.settings, self.kind, chunk, y0,
-                                           tuple(devices), int(self.lanes))
+        `chunk.run_chunk`, looked up at call time, so a test can replace it)."""
+        flat, executed = chunk_code.run_chunk(self.p, self.grid, self.cfg, self.settings, self.kind, chunk, y0,
+                                              tuple(devices), self.lanes)
         flat = {k: np.asarray(v) for k, v in flat.items()}
         if executed is not None:
             flat[LANE_STEPS] = np.asarray(executed)

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.params import PARAMETER_INFO, DrillString
-from ..solve.results import json_default
+from ..files import json_default
 
 __all__ = ["INDEX_AXES", "check_grid", "check_point_starts", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "default_chunk_size",
            "pad_lanes"]

@@ -16,27 +16,16 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from ..analysis.regime import FLAG_NAMES, Regime
+from ..analysis.regime import FLAG_NAMES, REGIME_NAMES, Regime
+from ..files import atomic_savez, load_npz
+from ..solve.export import write_netcdf
 from ..solve.results import RESULT_MESSAGES, RESULTS
+from .export import sweep_dataset
 from .parts import check_parts
-from .store import atomic_savez, load_npz
 
-__all__ = ["SweepResult", "REGIME_NAMES", "FORMAT_VERSION"]
+__all__ = ["SweepResult", "FORMAT_VERSION"]
 
-# Categorical regime code = 1·bit_bounce + 2·stick_slip + 4·whirl; -1 for failed points.
-REGIME_NAMES = {
-    -1: "failed",
-    0: "normal",
-    1: "bit-bounce",
-    2: "stick-slip",
-    3: "bit-bounce + stick-slip",
-    4: "whirl",
-    5: "bit-bounce + whirl",
-    6: "stick-slip + whirl",
-    7: "bit-bounce + stick-slip + whirl",
-}
-FORMAT_VERSION = 3  # 3: troughs beside the peaks; 2: the record's flat names (`metrics.mse`); 1: prefixes (`metric__mse`)
-_V1_PREFIXES = {"flag__": "", "metric__": "metrics.", "peaks__": "peaks.", "peakcount__": "peak_counts."}
+FORMAT_VERSION = 3  # of the record's arrays in a file (3: troughs beside the peaks); only this one is read
 
 
 class SweepResult(eqx.Module):
@@ -231,28 +220,26 @@ class SweepResult(eqx.Module):
         df.to_csv("map.csv")
         ```
         """
-        from ..solve.export import sweep_dataset
-
         return sweep_dataset(self)
 
     def to_netcdf(self, path, **kwargs):
         """Write `to_xarray()` to the netCDF file `path` (h5netcdf engine); read it back with
         `xarray.open_dataset(path)`. Returns the path."""
-        from ..solve.export import write_netcdf
-
         return write_netcdf(self.to_xarray(), path, **kwargs)
 
     @classmethod
     def load(cls, path) -> "SweepResult":
-        """Read a file written by `save` (this format or the previous one). A missing file
-        raises `FileNotFoundError`; any other file that is not a sweep result `ValueError`
-        saying what it is."""
+        """Read a file written by `save`. A missing file raises `FileNotFoundError`; any
+        other file that is not a sweep result of this format `ValueError` saying what it
+        is."""
         arrays, meta = load_npz(path)
+        version = meta.get("format_version")
+        if version != FORMAT_VERSION:
+            raise ValueError(f"{path} holds sweep records of format {version}; this jaxdrill reads format "
+                             f"{FORMAT_VERSION} only (rerun the sweep).")
         try:
             dims = tuple(meta["dims"])
             axes = tuple(arrays.pop(f"coord__{d}") for d in dims)
-            if meta.get("format_version", 1) < 2:
-                arrays = _from_v1(arrays)
             record = Regime.from_flat(arrays)
         except KeyError as e:
             raise ValueError(f"{path} is not a complete jaxdrill sweep file (missing {e}).") from None
@@ -268,18 +255,6 @@ class SweepResult(eqx.Module):
         record = eqx.tree_at(lambda r: (r.result, r.num_steps), record,
                              (record.result.astype(np.int64), record.num_steps.astype(np.int64)))
         return cls(dims=tuple(grid), axes=tuple(np.asarray(v) for v in grid.values()), record=record, meta=meta)
-
-
-def _from_v1(arrays: dict) -> dict:
-    """Names of format 1 (`flag__bit_bounce`, `metric__mse`, ...) -> the record's names."""
-    out = {}
-    for k, v in arrays.items():
-        for old, new in _V1_PREFIXES.items():
-            if k.startswith(old):
-                k = new + k[len(old):]
-                break
-        out[k] = v
-    return out
 
 
 def empty_flat(template: dict[str, Any], n: int) -> dict[str, np.ndarray]:
