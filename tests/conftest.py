@@ -7,7 +7,23 @@ configuration per stiffness form: Dopri8, rtol 1e-12, atol 1e-14, an explicit y0
 """
 
 import os
+import pathlib
 import sys
+
+# One compilation cache for the whole run, shared by every process it starts (pytest-xdist
+# workers, CLI subprocesses, notebook kernels, Dask workers), so a function compiled once is
+# read back elsewhere instead of compiled again: set in the environment before JAX (and
+# equinox) are imported, so subprocesses inherit it. It lives under .pytest_cache/ (ignored
+# by git) and is kept between runs; `JAX_COMPILATION_CACHE_DIR` chooses another folder.
+# JAX writes no cache entry for a computation with host callbacks, which is what equinox's
+# runtime checks (`eqx.error_if`, used inside diffrax) compile to unless EQX_ON_ERROR=nan,
+# under which a failed check gives NaN instead of raising: jaxdrill itself raises no such
+# errors (its solves run with throw=False and report result codes), so the tests' outcomes
+# do not depend on it.
+_ROOT = pathlib.Path(__file__).resolve().parents[1]
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(_ROOT / ".pytest_cache" / "jax-compilation-cache"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
+os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 import jax
 
