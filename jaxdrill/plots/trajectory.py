@@ -72,7 +72,8 @@ def _arrays(traj, mask):
     return {k: (v[mask] if np.ndim(v) == 1 and v.shape[0] == mask.shape[0] else v) for k, v in d.items()}
 
 
-def _regime_for(traj, p, regime, t_transient, mask):
+def _regime_for(traj, p, regime, mask):
+    """`regime` if given (checked), else `classify` over the save times in `mask`."""
     if regime is not None:
         if not isinstance(regime, Regime):
             raise TypeError(f"`regime` must be a jaxdrill.Regime, got {type(regime).__name__}.")
@@ -208,7 +209,84 @@ def _omega_level(omega):
     return 0.5 * (lo + hi), hi - lo > 1e-9 * max(abs(hi), 1.0)
 
 
+def _omega_label(symbol: str, om: float, varies: bool) -> str:
+    return f"{symbol} = Ω = {om:.3g} rad/s" + (" (mean)" if varies else "")
+
+
+def _finish(fig, p, title, t_start, t_end, regime):
+    """The title (operating point and drawn window) and the box of critical vibrations."""
+    head = title if title is not None else run_title(p)
+    fig.suptitle(f"{head}   [t = {t_start:g}..{t_end:g} s]", fontsize=FONT + 2)
+    _regime_box(fig, regime)
+
+
+_CURVE_KW = dict(color=CURVE, lw=0.6, zorder=2)  # every data curve of these figures
+
+
 # ----------------------------------------------------------------------- phase portraits
+
+
+def _axial_phase(ax, a, s_o):
+    """(a) z against ż (mm, mm/s) with the rock band |z| ≤ s_o, z = 0 and z = −s_o (mm)."""
+    ax.axvspan(-s_o, s_o, color="#f3e5d0", alpha=0.7, lw=0, zorder=0.5,
+               label=f"rock surface |z| ≤ s_o = {s_o:g} mm")
+    _vline(ax, 0.0, REFERENCE, ":", "z = 0")
+    _vline(ax, -s_o, CRITICAL, "--", "z = −s_o (bit-bounce)")
+    ax.plot(1e3 * a["z"], 1e3 * a["z_dot"], **_CURVE_KW)
+    ax.set_xlabel("bit displacement z (mm)", fontsize=FONT)
+    ax.set_ylabel("axial velocity ż (mm/s)", fontsize=FONT)
+
+
+def _torsional_phase(ax, a, om, om_varies):
+    """(b) the twist φ_rt − φ (rad) against φ̇ (rad/s), with φ̇ = 0 and φ̇ = Ω."""
+    # The twist on the abscissa, as in the paper's Figs. 2b-4b (its reference [17]). The
+    # printed text says "(φ̇_rt − φ̇) ... instead of φ̇", but Ω − φ̇ against φ̇ is a straight
+    # line for constant Ω; the twist is bounded and informative.
+    hline(ax, 0.0, CRITICAL, "--", "φ̇ = 0 (stick)")
+    hline(ax, om, TABLE, "-.", _omega_label("φ̇", om, om_varies))
+    ax.plot(a["phi_rt"] - a["phi"], a["phi_dot"], **_CURVE_KW)
+    ax.set_xlabel("twist φ_rt − φ (rad)", fontsize=FONT)
+    ax.set_ylabel("bit speed φ̇ (rad/s)", fontsize=FONT)
+
+
+def _radial_phase(ax, a, c_w):
+    """(c) r against ṙ (mm, mm/s), with the wall r = c_w (mm) when the orbit comes near it."""
+    r_mm, rd_mm = 1e3 * a["r"], 1e3 * a["r_dot"]
+    ax.plot(r_mm, rd_mm, **_CURVE_KW)
+    if wall_visible(float(np.nanmax(r_mm)), c_w):
+        ax.axvspan(c_w, max(float(np.nanmax(r_mm)), c_w) * 1.02, color=SHADE["wall"][0],
+                   alpha=0.12, lw=0, zorder=0.5)
+        _vline(ax, c_w, CRITICAL, "--", f"r = c_w = {c_w:.1f} mm (wall)")
+    else:
+        _wall_note(ax, c_w)
+    ax.set_xlabel("radial displacement r (mm)", fontsize=FONT)
+    ax.set_ylabel("radial velocity ṙ (mm/s)", fontsize=FONT)
+
+
+def _whirl_phase(ax, a, om, om_varies):
+    """(d) θ (rad, wrapped to [0, 2π)) against θ̇ (rad/s), with θ̇ = Ω and θ̇ = 0."""
+    th = np.mod(a["theta"], 2 * math.pi)
+    th_line, thd_line = _break_wraps(th, a["theta_dot"])
+    hline(ax, om, TABLE, "-.", _omega_label("θ̇", om, om_varies))
+    hline(ax, 0.0, CRITICAL, "--", "θ̇ = 0 (backward below)")
+    ax.plot(th_line, thd_line, **_CURVE_KW)
+    ax.set_xlim(0, 2 * math.pi)
+    _whirl_speed_limits(ax, a["theta_dot"], om)
+    ax.set_xticks([0, math.pi / 2, math.pi, 3 * math.pi / 2, 2 * math.pi],
+                  ["0", "π/2", "π", "3π/2", "2π"])
+    ax.set_xlabel("whirl angle θ (rad, mod 2π)", fontsize=FONT)
+    ax.set_ylabel("whirl speed θ̇ (rad/s)", fontsize=FONT)
+
+
+def _phase_decorations(axs):
+    """Panel letters and names; legends at the top with room kept above the data."""
+    for ax, letter, name in zip(axs.flat, "abcd", ("axial", "torsional", "radial", "whirl angle")):
+        style_axes(ax)
+        ax.set_title(f"({letter}) {name}", fontsize=FONT + 1, loc="left")
+        n = len(ax.get_legend_handles_labels()[0])
+        if n:
+            _headroom(ax, 0.09 * ((n + 1) // 2) + 0.04)
+            _legend(ax, loc="upper center", ncol=2)
 
 
 def phase_portraits(
@@ -242,77 +320,96 @@ def phase_portraits(
     """
     t = check_run(traj, p)
     t_tr = _default_transient(t) if t_transient is None else float(t_transient)
-    lo, hi, mask = _resolve_window(t, window, t_tr, _finite(traj))
-    regime = _regime_for(traj, p, regime, t_tr if window is None else lo, mask)
+    lo, _, mask = _resolve_window(t, window, t_tr, _finite(traj))
+    regime = _regime_for(traj, p, regime, mask)
     a = _arrays(traj, mask)
-
-    s_o = 1e3 * scalar(p.s_o)
-    c_w = 1e3 * scalar(derive(p).c_w)
     om, om_varies = _omega_level(a["omega"])
 
     fig = Figure(figsize=(9.0, 7.6), layout="constrained")
     axs = fig.subplots(2, 2)
     (ax_a, ax_b), (ax_c, ax_d) = axs
-    kw = dict(color=CURVE, lw=0.6, zorder=2)
-
-    # (a) axial
-    ax_a.axvspan(-s_o, s_o, color="#f3e5d0", alpha=0.7, lw=0, zorder=0.5,
-                 label=f"rock surface |z| ≤ s_o = {s_o:g} mm")
-    _vline(ax_a, 0.0, REFERENCE, ":", "z = 0")
-    _vline(ax_a, -s_o, CRITICAL, "--", "z = −s_o (bit-bounce)")
-    ax_a.plot(1e3 * a["z"], 1e3 * a["z_dot"], **kw)
-    ax_a.set_xlabel("bit displacement z (mm)", fontsize=FONT)
-    ax_a.set_ylabel("axial velocity ż (mm/s)", fontsize=FONT)
-
-    # (b) torsional: the twist φ_rt − φ on the abscissa, as in the paper's Figs. 2b-4b
-    # (its reference [17]). The printed text says "(φ̇_rt − φ̇) ... instead of φ̇", but Ω − φ̇
-    # against φ̇ is a straight line for constant Ω; the twist is bounded and informative.
-    hline(ax_b, 0.0, CRITICAL, "--", "φ̇ = 0 (stick)")
-    hline(ax_b, om, TABLE, "-.", f"φ̇ = Ω = {om:.3g} rad/s" + (" (mean)" if om_varies else ""))
-    ax_b.plot(a["phi_rt"] - a["phi"], a["phi_dot"], **kw)
-    ax_b.set_xlabel("twist φ_rt − φ (rad)", fontsize=FONT)
-    ax_b.set_ylabel("bit speed φ̇ (rad/s)", fontsize=FONT)
-
-    # (c) radial
-    r_mm, rd_mm = 1e3 * a["r"], 1e3 * a["r_dot"]
-    ax_c.plot(r_mm, rd_mm, **kw)
-    if wall_visible(float(np.nanmax(r_mm)), c_w):
-        ax_c.axvspan(c_w, max(float(np.nanmax(r_mm)), c_w) * 1.02, color=SHADE["wall"][0],
-                     alpha=0.12, lw=0, zorder=0.5)
-        _vline(ax_c, c_w, CRITICAL, "--", f"r = c_w = {c_w:.1f} mm (wall)")
-    else:
-        _wall_note(ax_c, c_w)
-    ax_c.set_xlabel("radial displacement r (mm)", fontsize=FONT)
-    ax_c.set_ylabel("radial velocity ṙ (mm/s)", fontsize=FONT)
-
-    # (d) whirl angle
-    th = np.mod(a["theta"], 2 * math.pi)
-    th_line, thd_line = _break_wraps(th, a["theta_dot"])
-    hline(ax_d, om, TABLE, "-.", f"θ̇ = Ω = {om:.3g} rad/s" + (" (mean)" if om_varies else ""))
-    hline(ax_d, 0.0, CRITICAL, "--", "θ̇ = 0 (backward below)")
-    ax_d.plot(th_line, thd_line, **kw)
-    ax_d.set_xlim(0, 2 * math.pi)
-    _whirl_speed_limits(ax_d, a["theta_dot"], om)
-    ax_d.set_xticks([0, math.pi / 2, math.pi, 3 * math.pi / 2, 2 * math.pi],
-                    ["0", "π/2", "π", "3π/2", "2π"])
-    ax_d.set_xlabel("whirl angle θ (rad, mod 2π)", fontsize=FONT)
-    ax_d.set_ylabel("whirl speed θ̇ (rad/s)", fontsize=FONT)
-
-    for ax, letter, name in zip(axs.flat, "abcd", ("axial", "torsional", "radial", "whirl angle")):
-        style_axes(ax)
-        ax.set_title(f"({letter}) {name}", fontsize=FONT + 1, loc="left")
-        n = len(ax.get_legend_handles_labels()[0])
-        if n:
-            _headroom(ax, 0.09 * ((n + 1) // 2) + 0.04)
-            _legend(ax, loc="upper center", ncol=2)
-
-    head = title if title is not None else run_title(p)
-    fig.suptitle(f"{head}   [t = {lo:g}..{float(a['t'][-1]):g} s]", fontsize=FONT + 2)
-    _regime_box(fig, regime)
+    _axial_phase(ax_a, a, 1e3 * scalar(p.s_o))
+    _torsional_phase(ax_b, a, om, om_varies)
+    _radial_phase(ax_c, a, 1e3 * scalar(derive(p).c_w))
+    _whirl_phase(ax_d, a, om, om_varies)
+    _phase_decorations(axs)
+    _finish(fig, p, title, lo, float(a["t"][-1]), regime)
     return fig
 
 
 # ------------------------------------------------------------------------ time histories
+
+
+def _z_history(ax, t, a, s_o):
+    """z (mm) with z = −s_o (mm) and the spans with the bit off the rock shaded."""
+    _shade(ax, t, a["p_b"] <= 0, "off_rock", "bit off rock (p_b ≤ 0)")
+    hline(ax, -s_o, CRITICAL, "--", "z = −s_o")
+    ax.plot(t, 1e3 * a["z"], **_CURVE_KW)
+    hline(ax, 0.0, REFERENCE, ":", None)
+    ax.set_ylabel("z (mm)", fontsize=FONT)
+
+
+def _phi_history(ax, t, a):
+    """φ̇ and the table's Ω(t) (rad/s), with the stuck spans shaded."""
+    om = a["omega"]
+    _shade(ax, t, a["phi_dot"] <= STICK_TOL * om, "stuck", f"stuck (φ̇ ≤ {STICK_TOL:g} Ω)")
+    ax.plot(t, a["phi_dot"], label="bit φ̇", **_CURVE_KW)
+    ax.plot(t, om, color=TABLE, ls="-.", lw=1.1, label="table Ω(t)", zorder=3)
+    hline(ax, 0.0, CRITICAL, "--", "φ̇ = 0")
+    ax.set_ylabel("φ̇ (rad/s)", fontsize=FONT)
+
+
+def _r_history(ax, t, a, c_w):
+    """r (mm) with the wall r = c_w (mm) when the orbit comes near it, contact spans shaded."""
+    r_mm = 1e3 * a["r"]
+    _shade(ax, t, r_mm > c_w, "wall", "wall contact (r > c_w)")
+    ax.plot(t, r_mm, **_CURVE_KW)
+    if wall_visible(float(np.nanmax(r_mm)), c_w):
+        hline(ax, c_w, CRITICAL, "--", f"wall r = c_w = {c_w:.1f} mm")
+    else:
+        _wall_note(ax, c_w, where="bottom")
+    ax.set_ylabel("r (mm)", fontsize=FONT)
+
+
+def _theta_history(ax, t, a):
+    """θ̇ and Ω(t) (rad/s), with θ̇ = 0 and the spikes near r ≈ 0 clipped."""
+    ax.plot(t, a["theta_dot"], label="whirl θ̇", **_CURVE_KW)
+    ax.plot(t, a["omega"], color=TABLE, ls="-.", lw=1.1, label="Ω(t)", zorder=3)
+    hline(ax, 0.0, CRITICAL, "--", "θ̇ = 0")
+    ax.set_ylabel("θ̇ (rad/s)", fontsize=FONT)
+    _whirl_speed_limits(ax, a["theta_dot"], float(np.max(a["omega"])))
+
+
+def _load_histories(ax_f, ax_t, t, a, surface, traj, p, mask):
+    """The bit force F_ob (kN) with W_ob and the bit torque T_ob (kN m); with `surface`,
+    also the weight on bit and torque read at the surface."""
+    ax_f.plot(t, 1e-3 * a["F_ob"], label="bit F_ob" if surface else None, **_CURVE_KW)
+    hline(ax_f, 1e-3 * float(np.mean(a["wob"])), TABLE, "-.", "W_ob")
+    ax_t.plot(t, 1e-3 * a["T_ob"], label="bit T_ob" if surface else None, **_CURVE_KW)
+    if surface:
+        ax_f.plot(t, 1e-3 * np.asarray(traj.surface_wob(p))[mask], color=SURFACE, lw=0.9,
+                  label="surface W_ob − k_a z", zorder=2.5)
+        ax_t.plot(t, 1e-3 * np.asarray(traj.surface_torque(p))[mask], color=SURFACE, lw=0.9,
+                  label="surface k_t (φ_rt − φ)", zorder=2.5)
+    ax_f.set_ylabel("force (kN)" if surface else "F_ob (kN)", fontsize=FONT)
+    ax_t.set_ylabel("torque (kN m)" if surface else "T_ob (kN m)", fontsize=FONT)
+    ax_t.set_xlabel("time t (s)", fontsize=FONT)
+    ax_t.set_xlim(float(t[0]), float(t[-1]))
+
+
+def _history_decorations(axs, transient, t_tr):
+    """Aligned labels, the transient named in the top legend, legends with headroom."""
+    for ax in axs:
+        style_axes(ax)
+        ax.yaxis.set_label_coords(-0.06, 0.5)  # aligned labels whatever the tick widths
+    if np.any(transient):
+        axs[0].plot([], [], color=SHADE["transient"][0], alpha=0.8, lw=6,
+                    label=f"transient (t < {t_tr:g} s)")
+    for ax in axs:
+        n = len(ax.get_legend_handles_labels()[0])
+        if n:
+            _headroom(ax, 0.25)
+            _legend(ax, loc="upper right", ncol=n)
 
 
 def time_histories(
@@ -350,84 +447,24 @@ def time_histories(
     """
     t_all = check_run(traj, p)
     t_tr = _default_transient(t_all) if t_transient is None else float(t_transient)
-    lo, hi, mask = _resolve_window(t_all, window, float(t_all[0]), _finite(traj))
+    lo, _, mask = _resolve_window(t_all, window, float(t_all[0]), _finite(traj))
     after = mask & (t_all >= t_tr)
     if regime is None and not np.any(after):
         after = mask  # the window lies inside the transient: classify what is drawn
-    regime = _regime_for(traj, p, regime, t_tr, after)
+    regime = _regime_for(traj, p, regime, after)
     a = _arrays(traj, mask)
     t = a["t"]
 
-    s_o = 1e3 * scalar(p.s_o)
-    c_w = 1e3 * scalar(derive(p).c_w)
-    om = a["omega"]
-
     fig = Figure(figsize=(9.0, 11.0), layout="constrained")
     axs = fig.subplots(6, 1, sharex=True)
-    ax_z, ax_p, ax_r, ax_th, ax_f, ax_t = axs
-    kw = dict(color=CURVE, lw=0.6, zorder=2)
     transient = t < t_tr
     for ax in axs:
         _shade(ax, t, transient, "transient")
-
-    # z
-    _shade(ax_z, t, a["p_b"] <= 0, "off_rock", "bit off rock (p_b ≤ 0)")
-    hline(ax_z, -s_o, CRITICAL, "--", "z = −s_o")
-    ax_z.plot(t, 1e3 * a["z"], **kw)
-    hline(ax_z, 0.0, REFERENCE, ":", None)
-    ax_z.set_ylabel("z (mm)", fontsize=FONT)
-
-    # φ̇ and Ω
-    _shade(ax_p, t, a["phi_dot"] <= STICK_TOL * om, "stuck", f"stuck (φ̇ ≤ {STICK_TOL:g} Ω)")
-    ax_p.plot(t, a["phi_dot"], label="bit φ̇", **kw)
-    ax_p.plot(t, om, color=TABLE, ls="-.", lw=1.1, label="table Ω(t)", zorder=3)
-    hline(ax_p, 0.0, CRITICAL, "--", "φ̇ = 0")
-    ax_p.set_ylabel("φ̇ (rad/s)", fontsize=FONT)
-
-    # r and the wall
-    r_mm = 1e3 * a["r"]
-    _shade(ax_r, t, r_mm > c_w, "wall", "wall contact (r > c_w)")
-    ax_r.plot(t, r_mm, **kw)
-    if wall_visible(float(np.nanmax(r_mm)), c_w):
-        hline(ax_r, c_w, CRITICAL, "--", f"wall r = c_w = {c_w:.1f} mm")
-    else:
-        _wall_note(ax_r, c_w, where="bottom")
-    ax_r.set_ylabel("r (mm)", fontsize=FONT)
-
-    # θ̇
-    ax_th.plot(t, a["theta_dot"], label="whirl θ̇", **kw)
-    ax_th.plot(t, om, color=TABLE, ls="-.", lw=1.1, label="Ω(t)", zorder=3)
-    hline(ax_th, 0.0, CRITICAL, "--", "θ̇ = 0")
-    ax_th.set_ylabel("θ̇ (rad/s)", fontsize=FONT)
-    _whirl_speed_limits(ax_th, a["theta_dot"], float(np.max(om)))
-
-    # bit force and torque
-    ax_f.plot(t, 1e-3 * a["F_ob"], label="bit F_ob" if surface else None, **kw)
-    hline(ax_f, 1e-3 * float(np.mean(a["wob"])), TABLE, "-.", "W_ob")
-    ax_t.plot(t, 1e-3 * a["T_ob"], label="bit T_ob" if surface else None, **kw)
-    if surface:
-        ax_f.plot(t, 1e-3 * np.asarray(traj.surface_wob(p))[mask], color=SURFACE, lw=0.9,
-                  label="surface W_ob − k_a z", zorder=2.5)
-        ax_t.plot(t, 1e-3 * np.asarray(traj.surface_torque(p))[mask], color=SURFACE, lw=0.9,
-                  label="surface k_t (φ_rt − φ)", zorder=2.5)
-    ax_f.set_ylabel("force (kN)" if surface else "F_ob (kN)", fontsize=FONT)
-    ax_t.set_ylabel("torque (kN m)" if surface else "T_ob (kN m)", fontsize=FONT)
-    ax_t.set_xlabel("time t (s)", fontsize=FONT)
-    ax_t.set_xlim(float(t[0]), float(t[-1]))
-
-    for ax in axs:
-        style_axes(ax)
-        ax.yaxis.set_label_coords(-0.06, 0.5)  # aligned labels whatever the tick widths
-    if np.any(transient):
-        ax_z.plot([], [], color=SHADE["transient"][0], alpha=0.8, lw=6,
-                  label=f"transient (t < {t_tr:g} s)")
-    for ax in axs:
-        n = len(ax.get_legend_handles_labels()[0])
-        if n:
-            _headroom(ax, 0.25)
-            _legend(ax, loc="upper right", ncol=n)
-
-    head = title if title is not None else run_title(p)
-    fig.suptitle(f"{head}   [t = {lo:g}..{float(t[-1]):g} s]", fontsize=FONT + 2)
-    _regime_box(fig, regime)
+    _z_history(axs[0], t, a, 1e3 * scalar(p.s_o))
+    _phi_history(axs[1], t, a)
+    _r_history(axs[2], t, a, 1e3 * scalar(derive(p).c_w))
+    _theta_history(axs[3], t, a)
+    _load_histories(axs[4], axs[5], t, a, surface, traj, p, mask)
+    _history_decorations(axs, transient, t_tr)
+    _finish(fig, p, title, lo, float(t[-1]), regime)
     return fig
