@@ -47,6 +47,76 @@ def marked_frequencies(p: DrillString, omega_mean: float) -> dict[str, float]:
     return out
 
 
+def _analysed_window(t, t_transient, window) -> tuple[float, float]:
+    """(t_start, t_end) in s of the analysed data: `window`, else t ≥ `t_transient` (default
+    the package's min(100 s, half the run), counted from the first save time)."""
+    if window is None:
+        if t_transient is None:
+            return float(t[0]) + default_t_transient(float(t[-1]) - float(t[0])), float(t[-1])
+        return float(t_transient), float(t[-1])
+    try:
+        lo, hi = (float(v) for v in window)
+    except (TypeError, ValueError):
+        raise ValueError(f"`window` must be a pair (t_start, t_end) in s, got {window!r}.") from None
+    if not (lo < hi):
+        raise ValueError(f"`window` must have t_start < t_end, got {window!r}.")
+    return lo, hi
+
+
+def _highest_frequency(fmax, marks, spec) -> float:
+    """The highest frequency drawn (Hz): `fmax` checked, or a margin above the highest
+    marked frequency; at most the Nyquist frequency of `spec`."""
+    nyquist = float(spec.frequency[-1])
+    if fmax is None:
+        return min(nyquist, _FMAX_MARGIN * max(v for v in marks.values() if math.isfinite(v)))
+    fmax = float(fmax)
+    if not (math.isfinite(fmax) and fmax > spec.resolution):
+        raise ValueError(f"`fmax` must be a frequency above the resolution {spec.resolution:g} Hz, got {fmax!r}.")
+    return min(fmax, nyquist)
+
+
+def _amplitudes(ax_z, ax_p, spec_z, spec_p, fmax):
+    """The two amplitude curves, z in mm and φ̇ in rad/s, for 0 < f ≤ fmax (Hz)."""
+    f = np.asarray(spec_z.frequency)
+    sel = (f > 0) & (f <= fmax)  # f = 0 holds the removed mean: nothing to draw on a log axis
+    ax_z.plot(f[sel], 1e3 * np.asarray(spec_z.amplitude)[sel], color=CURVE, lw=0.8, zorder=2)
+    ax_p.plot(f[sel], np.asarray(spec_p.amplitude)[sel], color=CURVE, lw=0.8, zorder=2)
+    ax_z.set_ylabel("amplitude of z (mm)", fontsize=FONT)
+    ax_p.set_ylabel("amplitude of φ̇ (rad/s)", fontsize=FONT)
+    ax_p.set_xlabel("frequency f (Hz)", fontsize=FONT)
+
+
+def _frequency_marks(axes, marks, fmax):
+    """A vertical line on every axes at each marked frequency up to `fmax` (Hz); returns the
+    legend handles and the notes on the marks not drawn (none, or above fmax)."""
+    handles, notes = [], []
+    for key, (label, color, ls) in _MARKS.items():
+        v = marks[key]
+        if not math.isfinite(v):
+            notes.append("lateral: none (k_r ≤ 0, buckled BHA)")
+            continue
+        if v > fmax:
+            notes.append(f"{key.replace('_', ' ')} {v:.3g} Hz above fmax")
+            continue
+        for ax in axes:
+            ax.axvline(v, color=color, ls=ls, lw=1.1, zorder=3, gid=key)
+        handles.append(Line2D([], [], color=color, ls=ls, lw=1.1, label=f"{label} = {v:.3g} Hz"))
+    return handles, notes
+
+
+def _spectrum_decorations(fig, ax_z, ax_p, fmax, handles, notes):
+    """Log amplitude axes, panel names, the notes and one legend under the panels."""
+    for ax, letter, name in ((ax_z, "a", "axial: bit displacement z"), (ax_p, "b", "torsional: bit speed φ̇")):
+        ax.set_yscale("log")
+        style_axes(ax)
+        ax.set_title(f"({letter}) {name}", fontsize=FONT + 1, loc="left")
+    ax_p.set_xlim(0.0, fmax)
+    if notes:
+        ax_z.text(0.99, 0.97, "; ".join(notes), transform=ax_z.transAxes, ha="right", va="top",
+                  fontsize=FONT - 1.5, color=REFERENCE)
+    fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=FONT - 1, framealpha=0.9)
+
+
 def spectra(
     traj: Trajectory,
     p: DrillString,
@@ -74,62 +144,18 @@ def spectra(
     frequency axis.
     """
     t = check_run(traj, p)
-    if window is not None:
-        try:
-            lo, hi = (float(v) for v in window)
-        except (TypeError, ValueError):
-            raise ValueError(f"`window` must be a pair (t_start, t_end) in s, got {window!r}.") from None
-        if not (lo < hi):
-            raise ValueError(f"`window` must have t_start < t_end, got {window!r}.")
-    else:
-        lo = float(t[0]) + default_t_transient(float(t[-1]) - float(t[0])) if t_transient is None else float(t_transient)
-        hi = float(t[-1])
+    lo, hi = _analysed_window(t, t_transient, window)
     spec_z = spectrum(traj, "z", lo, t_end=hi)
     spec_p = spectrum(traj, "phi_dot", lo, t_end=hi)
     inside = (t >= lo) & (t <= hi)
-    omega = np.asarray(traj.omega)[inside]
-    marks = marked_frequencies(p, float(np.mean(omega)))
-    nyquist = float(spec_z.frequency[-1])
-    if fmax is None:
-        fmax = min(nyquist, _FMAX_MARGIN * max(v for v in marks.values() if math.isfinite(v)))
-    else:
-        fmax = float(fmax)
-        if not (math.isfinite(fmax) and fmax > spec_z.resolution):
-            raise ValueError(f"`fmax` must be a frequency above the resolution {spec_z.resolution:g} Hz, got {fmax!r}.")
-        fmax = min(fmax, nyquist)
+    marks = marked_frequencies(p, float(np.mean(np.asarray(traj.omega)[inside])))
+    fmax = _highest_frequency(fmax, marks, spec_z)
 
     fig = Figure(figsize=(9.0, 6.6), layout="constrained")
     ax_z, ax_p = fig.subplots(2, 1, sharex=True)
-    f = np.asarray(spec_z.frequency)
-    sel = (f > 0) & (f <= fmax)  # f = 0 holds the removed mean: nothing to draw on a log axis
-    ax_z.plot(f[sel], 1e3 * np.asarray(spec_z.amplitude)[sel], color=CURVE, lw=0.8, zorder=2)
-    ax_p.plot(f[sel], np.asarray(spec_p.amplitude)[sel], color=CURVE, lw=0.8, zorder=2)
-    ax_z.set_ylabel("amplitude of z (mm)", fontsize=FONT)
-    ax_p.set_ylabel("amplitude of φ̇ (rad/s)", fontsize=FONT)
-    ax_p.set_xlabel("frequency f (Hz)", fontsize=FONT)
-
-    handles, notes = [], []
-    for key, (label, color, ls) in _MARKS.items():
-        v = marks[key]
-        if not math.isfinite(v):
-            notes.append("lateral: none (k_r ≤ 0, buckled BHA)")
-            continue
-        if v > fmax:
-            notes.append(f"{key.replace('_', ' ')} {v:.3g} Hz above fmax")
-            continue
-        for ax in (ax_z, ax_p):
-            ax.axvline(v, color=color, ls=ls, lw=1.1, zorder=3, gid=key)
-        handles.append(Line2D([], [], color=color, ls=ls, lw=1.1, label=f"{label} = {v:.3g} Hz"))
-    for ax, letter, name in ((ax_z, "a", "axial: bit displacement z"), (ax_p, "b", "torsional: bit speed φ̇")):
-        ax.set_yscale("log")
-        style_axes(ax)
-        ax.set_title(f"({letter}) {name}", fontsize=FONT + 1, loc="left")
-    ax_p.set_xlim(0.0, fmax)
-    if notes:
-        ax_z.text(0.99, 0.97, "; ".join(notes), transform=ax_z.transAxes, ha="right", va="top",
-                  fontsize=FONT - 1.5, color=REFERENCE)
-    fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=FONT - 1, framealpha=0.9)
-
+    _amplitudes(ax_z, ax_p, spec_z, spec_p, fmax)
+    handles, notes = _frequency_marks((ax_z, ax_p), marks, fmax)
+    _spectrum_decorations(fig, ax_z, ax_p, fmax, handles, notes)
     t_win = t[inside]
     head = title if title is not None else run_title(p)
     fig.suptitle(f"{head}   [Hann window, t = {t_win[0]:g}..{t_win[-1]:g} s, Δf = {spec_z.resolution:.3g} Hz]",
