@@ -143,6 +143,38 @@ def _pct(n: int, total: int) -> str:
     return f"{p:.0f} %" if p >= 1 or p == 0 else f"{p:.1f} %"
 
 
+def _regime_cells(ax, g: _Grid2D, codes) -> list:
+    """Every cell in its regime's colour, failed ones hatched; returns the legend handles of
+    the categories present, with their share of the grid."""
+    keys = sorted(_REGIME_COLORS)
+    cmap = ListedColormap([_REGIME_COLORS[k] for k in keys])
+    norm = BoundaryNorm(np.arange(keys[0] - 0.5, keys[-1] + 1.0), cmap.N)
+    ax.pcolormesh(g.xe, g.ye, codes.astype(float), cmap=cmap, norm=norm, shading="flat",
+                  edgecolors="white" if max(codes.shape) <= 24 else "face", linewidth=0.3, zorder=1)
+    n_failed = _hatch_cells(ax, g, codes == -1)
+    total = codes.size
+    handles = []
+    for k in keys:
+        n = int(np.sum(codes == k))
+        if n == 0 or k == -1:
+            continue
+        handles.append(Patch(facecolor=_REGIME_COLORS[k], edgecolor="#9e9e9e", lw=0.5,
+                             label=f"{REGIME_NAMES[k]} ({_pct(n, total)})"))
+    if n_failed:
+        handles.append(_failed_patch(n_failed, total))
+    return handles
+
+
+def _backward_dots(ax, g: _Grid2D, back) -> list:
+    """A white dot on each cell where `back` (ny, nx) holds; its legend handle, if any."""
+    if not np.any(back):
+        return []
+    iy, ix = np.nonzero(back)
+    dot = dict(ls="", marker="o", mfc="white", mec="black", mew=0.8)  # seen on every colour
+    ax.plot(g.cx[ix], g.cy[iy], ms=2.5 if back.size > 600 else 4.0, zorder=4, **dot)
+    return [Line2D([], [], ms=4.0, label=f"backward whirl ({_pct(int(back.sum()), back.size)})", **dot)]
+
+
 def regime_map(
     result: SweepResult,
     *,
@@ -171,34 +203,14 @@ def regime_map(
     as_results(result)
     g = _Grid2D(result, x, y, units)
     codes = g.image(result.regime_code())
-    total = codes.size
     if ax is None:
         fig = Figure(figsize=(8.4, 5.6), layout="constrained")
         ax = fig.subplots()
     else:
         fig = ax.figure
-    keys = sorted(_REGIME_COLORS)
-    cmap = ListedColormap([_REGIME_COLORS[k] for k in keys])
-    norm = BoundaryNorm(np.arange(keys[0] - 0.5, keys[-1] + 1.0), cmap.N)
-    ax.pcolormesh(g.xe, g.ye, codes.astype(float), cmap=cmap, norm=norm, shading="flat",
-                  edgecolors="white" if max(codes.shape) <= 24 else "face", linewidth=0.3, zorder=1)
-    n_failed = _hatch_cells(ax, g, codes == -1)
-    handles = []
-    for k in keys:
-        n = int(np.sum(codes == k))
-        if n == 0 or k == -1:
-            continue
-        handles.append(Patch(facecolor=_REGIME_COLORS[k], edgecolor="#9e9e9e", lw=0.5,
-                             label=f"{REGIME_NAMES[k]} ({_pct(n, total)})"))
-    if n_failed:
-        handles.append(_failed_patch(n_failed, total))
+    handles = _regime_cells(ax, g, codes)
     if mark_backward and "backward_whirl" in result.flags:
-        back = g.image(result.flags["backward_whirl"]) & (codes >= 0)
-        if np.any(back):
-            iy, ix = np.nonzero(back)
-            dot = dict(ls="", marker="o", mfc="white", mec="black", mew=0.8)  # seen on every colour
-            ax.plot(g.cx[ix], g.cy[iy], ms=2.5 if total > 600 else 4.0, zorder=4, **dot)
-            handles.append(Line2D([], [], ms=4.0, label=f"backward whirl ({_pct(int(back.sum()), total)})", **dot))
+        handles += _backward_dots(ax, g, g.image(result.flags["backward_whirl"]) & (codes >= 0))
     g.axes(ax)
     ax.legend(handles=handles, title="critical vibrations", title_fontsize=FONT, fontsize=FONT - 0.5,
               loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, framealpha=0.95)
@@ -212,6 +224,85 @@ def _metric_display(name: str):
         known = [k for k in _METRIC_DISPLAY]
         raise ValueError(f"unknown metric {name!r}; known: {known}.")
     return _METRIC_DISPLAY[name]
+
+
+def _check_metrics(result: SweepResult, metrics) -> list:
+    """The names to draw, each known to `_METRIC_DISPLAY` and held by `result`."""
+    metrics = [metrics] if isinstance(metrics, str) else list(metrics)
+    if not metrics:
+        raise ValueError("`metrics` must name at least one metric.")
+    for m in metrics:
+        _metric_display(m)
+        if m not in result.metrics:
+            raise ValueError(f"metric {m!r} is not in this result (it has {sorted(result.metrics)}).")
+    return metrics
+
+
+def _metric_image(result: SweepResult, g: _Grid2D, name: str) -> np.ndarray:
+    """The metric as an (ny, nx) image in display units; the whirl ratio NaN (drawn as
+    "none") where the collars never touch the wall."""
+    v = g.image(result.metrics[name]).astype(float) * _metric_display(name)[0]
+    if name == "whirl_ratio" and "wall_contact_fraction" in result.metrics:
+        # 0 by convention without wall contact: no whirl to rate, so shown as "none".
+        no_contact = g.image(result.metrics["wall_contact_fraction"]) == 0
+        v = np.where(no_contact, np.nan, v)
+    return v
+
+
+def _metric_norm(name: str, v: np.ndarray):
+    """The colour scale of a panel: signed around 0 for the whirl ratio, log for an MSE
+    spanning more than a decade, else the finite range (widened when it is one value)."""
+    finite = v[np.isfinite(v)]
+    if name == "whirl_ratio":
+        m = float(np.max(np.abs(finite))) if finite.size else 0.0
+        m = m if m > 0 else 1.0
+        return Normalize(-m, m)
+    if name == "mse" and finite.size and finite.min() > 0 and finite.max() / finite.min() > 10:
+        return LogNorm(finite.min(), finite.max())
+    if finite.size and finite.max() > finite.min():
+        return Normalize(finite.min(), finite.max())
+    if finite.size:
+        c = float(finite[0])
+        norm = Normalize(c - 0.5 if c == 0 else c * 0.95, c + 0.5 if c == 0 else c * 1.05)
+        return Normalize(min(norm.vmin, norm.vmax), max(norm.vmin, norm.vmax))
+    return Normalize(0.0, 1.0)
+
+
+def _metric_colorbar(fig, ax, mesh, name: str):
+    """The panel's colour bar, labelled with the metric's short name and display unit."""
+    cb = fig.colorbar(mesh, ax=ax, pad=0.02, fraction=0.07)
+    cb.set_label(f"{_short_metric(name)} ({_metric_display(name)[1]})", fontsize=FONT - 0.5)
+    cb.ax.tick_params(which="both", labelsize=FONT - 1)
+    if isinstance(mesh.norm, LogNorm):  # 30, 100, 300 rather than 3×10¹, 10², 3×10²
+        cb.ax.yaxis.set_major_formatter(LogFormatter(labelOnlyBase=False))
+        cb.ax.yaxis.set_minor_formatter(LogFormatter(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
+
+
+def _panel_notes(ax, name: str, bad, n_failed: int):
+    """What the light grey (not finite at a successful point) and hatched cells mean."""
+    notes = []
+    if np.any(bad):
+        why = {"mse": " (ROP = 0: MSE infinite)", "whirl_ratio": ""}.get(name, " (not finite)")
+        notes.append(("light grey: no wall contact" if name == "whirl_ratio" else "light grey") + why)
+    if n_failed:
+        notes.append(f"hatched: failed ({n_failed})")
+    if notes:
+        ax.text(0.01, 0.01, "; ".join(notes), transform=ax.transAxes, ha="left", va="bottom",
+                fontsize=FONT - 2, color="#424242", zorder=5,
+                bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.85))
+
+
+def _metric_panel(fig, ax, result: SweepResult, g: _Grid2D, name: str, failed, letter: str):
+    """One heatmap: the metric cell by cell, failed cells hatched, colour bar, notes."""
+    v = _metric_image(result, g, name)
+    cmap = matplotlib.colormaps[_metric_display(name)[3]].with_extremes(bad="#e6e6e6")
+    mesh = ax.pcolormesh(g.xe, g.ye, np.ma.masked_invalid(v), cmap=cmap, norm=_metric_norm(name, v),
+                         shading="flat", zorder=1)
+    n_failed = _hatch_cells(ax, g, failed)
+    _metric_colorbar(fig, ax, mesh, name)
+    g.axes(ax)
+    ax.set_title(f"({letter}) {_metric_display(name)[2]}", fontsize=FONT, loc="left")
+    _panel_notes(ax, name, ~np.isfinite(v) & ~failed, n_failed)
 
 
 def severity_maps(
@@ -241,13 +332,7 @@ def severity_maps(
     Returns the `Figure`.
     """
     as_results(result)
-    metrics = [metrics] if isinstance(metrics, str) else list(metrics)
-    if not metrics:
-        raise ValueError("`metrics` must name at least one metric.")
-    for m in metrics:
-        _metric_display(m)
-        if m not in result.metrics:
-            raise ValueError(f"metric {m!r} is not in this result (it has {sorted(result.metrics)}).")
+    metrics = _check_metrics(result, metrics)
     g = _Grid2D(result, x, y, units)
     ncols = min(3, len(metrics)) if ncols is None else int(ncols)
     if ncols < 1:
@@ -257,50 +342,7 @@ def severity_maps(
     axs = fig.subplots(nrows, ncols, squeeze=False)
     failed = g.image(result.failed)
     for k, (ax, name) in enumerate(zip(axs.flat, metrics)):
-        scale, unit, label, cmap_name = _metric_display(name)
-        v = g.image(result.metrics[name]).astype(float) * scale
-        if name == "whirl_ratio" and "wall_contact_fraction" in result.metrics:
-            # 0 by convention without wall contact: no whirl to rate, so shown as "none".
-            no_contact = g.image(result.metrics["wall_contact_fraction"]) == 0
-            v = np.where(no_contact, np.nan, v)
-        bad = ~np.isfinite(v) & ~failed
-        data = np.ma.masked_invalid(v)
-        cmap = matplotlib.colormaps[cmap_name].with_extremes(bad="#e6e6e6")
-        finite = v[np.isfinite(v)]
-        if name == "whirl_ratio":
-            m = float(np.max(np.abs(finite))) if finite.size else 0.0
-            m = m if m > 0 else 1.0
-            norm = Normalize(-m, m)
-        elif name == "mse" and finite.size and finite.min() > 0 and finite.max() / finite.min() > 10:
-            norm = LogNorm(finite.min(), finite.max())
-        elif finite.size and finite.max() > finite.min():
-            norm = Normalize(finite.min(), finite.max())
-        elif finite.size:
-            c = float(finite[0])
-            norm = Normalize(c - 0.5 if c == 0 else c * 0.95, c + 0.5 if c == 0 else c * 1.05)
-            norm = Normalize(min(norm.vmin, norm.vmax), max(norm.vmin, norm.vmax))
-        else:
-            norm = Normalize(0.0, 1.0)
-        mesh = ax.pcolormesh(g.xe, g.ye, data, cmap=cmap, norm=norm, shading="flat", zorder=1)
-        n_failed = _hatch_cells(ax, g, failed)
-        cb = fig.colorbar(mesh, ax=ax, pad=0.02, fraction=0.07)
-        cb.set_label(f"{_short_metric(name)} ({unit})", fontsize=FONT - 0.5)
-        cb.ax.tick_params(which="both", labelsize=FONT - 1)
-        if isinstance(norm, LogNorm):  # 30, 100, 300 rather than 3×10¹, 10², 3×10²
-            cb.ax.yaxis.set_major_formatter(LogFormatter(labelOnlyBase=False))
-            cb.ax.yaxis.set_minor_formatter(LogFormatter(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
-        g.axes(ax)
-        ax.set_title(f"({chr(ord('a') + k)}) {label}", fontsize=FONT, loc="left")
-        notes = []
-        if np.any(bad):
-            why = {"mse": " (ROP = 0: MSE infinite)", "whirl_ratio": ""}.get(name, " (not finite)")
-            notes.append(("light grey: no wall contact" if name == "whirl_ratio" else "light grey") + why)
-        if n_failed:
-            notes.append(f"hatched: failed ({n_failed})")
-        if notes:
-            ax.text(0.01, 0.01, "; ".join(notes), transform=ax.transAxes, ha="left", va="bottom",
-                    fontsize=FONT - 2, color="#424242", zorder=5,
-                    bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.85))
+        _metric_panel(fig, ax, result, g, name, failed, chr(ord("a") + k))
     for ax in list(axs.flat)[len(metrics):]:
         fig.delaxes(ax)
     head = title if title is not None else sweep_title(result, "Severity maps")
