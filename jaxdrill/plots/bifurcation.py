@@ -122,44 +122,46 @@ def _truncated(res: SweepResult, variable: str, kind: str) -> bool:
     return bool(np.any(counts > np.asarray(getattr(res, kind)[variable]).shape[-1]))
 
 
+def _level(ax, x, values, color, ls, label):
+    """One critical level over the swept axis `x` (plot units): a horizontal line where it
+    is the same at every point, else a curve through the points in increasing x."""
+    if values is None:
+        return
+    v = np.asarray(values, float)
+    if np.ptp(v) <= 1e-12 * max(abs(float(v[0])), 1.0):
+        hline(ax, float(v[0]), color, ls, label)
+    else:
+        order = np.argsort(x)
+        ax.plot(x[order], v[order], color=color, ls=ls, lw=1.1, label=label, zorder=3)
+
+
 def _reference_lines(ax, res: SweepResult, variable: str, xscale: float, peak_max: float):
     """Critical levels of the variable, as a line over the swept axis if it varies."""
     dim = res.dims[0]
     x = np.asarray(res.coords[dim], float) * xscale
-    order = np.argsort(x)
-
-    def level(values, color, ls, label):
-        if values is None:
-            return
-        v = np.asarray(values, float)
-        if np.ptp(v) <= 1e-12 * max(abs(float(v[0])), 1.0):
-            hline(ax, float(v[0]), color, ls, label)
-        else:
-            ax.plot(x[order], v[order], color=color, ls=ls, lw=1.1, label=label, zorder=3)
-
     if variable == "z":
         s_o = _along(res, "s_o")
-        level(np.zeros(len(x)), REFERENCE, ":", None)
+        _level(ax, x, np.zeros(len(x)), REFERENCE, ":", None)
         if s_o is not None:
-            level(-1e3 * s_o, CRITICAL, "--", "z = −s_o (bit-bounce)")
+            _level(ax, x, -1e3 * s_o, CRITICAL, "--", "z = −s_o (bit-bounce)")
     elif variable == "phi_dot":
-        level(np.zeros(len(x)), CRITICAL, "--", "φ̇ = 0 (stick)")
+        _level(ax, x, np.zeros(len(x)), CRITICAL, "--", "φ̇ = 0 (stick)")
         rpm = _along(res, "rpm")
         if rpm is not None:
-            level(rpm_to_rad_s(rpm), TABLE, "-.", "φ̇ = Ω")
+            _level(ax, x, rpm_to_rad_s(rpm), TABLE, "-.", "φ̇ = Ω")
     elif variable == "r":
         dw, dc = _along(res, "d_well"), _along(res, "d_co_out")
         if dw is not None and dc is not None:
             # the derived clearance of the drill strings along the axis (it varies with d_well)
             c_w = 1e3 * np.asarray(derive(DrillString(d_well=dw, d_co_out=dc)).c_w)
             if math.isfinite(peak_max) and wall_visible(peak_max, float(np.min(c_w))):
-                level(c_w, CRITICAL, "--", "r = c_w (wall)")
+                _level(ax, x, c_w, CRITICAL, "--", "r = c_w (wall)")
             else:  # named in the legend only: drawing it would flatten the data
                 wall = f"{float(np.min(c_w)):.1f}" if np.ptp(c_w) < 1e-9 else \
                     f"{float(np.min(c_w)):.1f}..{float(np.max(c_w)):.1f}"
                 ax.plot([], [], color=CRITICAL, ls="--", lw=1.1, label=f"wall r = c_w = {wall} mm (off scale)")
     else:  # velocities
-        level(np.zeros(len(x)), REFERENCE, ":", None)
+        _level(ax, x, np.zeros(len(x)), REFERENCE, ":", None)
 
 
 def _extrema_label(label, band, overlay, kind, kinds) -> str:
@@ -254,6 +256,43 @@ def _common_dim(res_list) -> str:
     return dims.pop()
 
 
+def _check_sweeps(res_list, extrema, layout, labels, units):
+    """The checks both figures share, in order; returns the drawn extrema kinds, the
+    swept field, the layout, the swept field's plot scale and the axes groups."""
+    kinds = _check_extrema(extrema)
+    dim = _common_dim(res_list)
+    layout = _check_layout(layout, res_list)
+    labels = _check_labels(labels, res_list)
+    xscale, _ = coord_scale(dim, units)
+    return kinds, dim, layout, xscale, _entries(res_list, labels, layout)
+
+
+def _diagram_axes(ax, n: int, layout: str):
+    """A new figure with `n` axes side by side sharing y, or the given axes (one per group);
+    returns (figure, axes, whether the figure is new)."""
+    if ax is None:
+        fig = Figure(figsize=(5.2 * n + 1.4, 5.0), layout="constrained")
+        return fig, np.atleast_1d(fig.subplots(1, n, sharey=True, squeeze=False)[0]), True
+    axs = np.atleast_1d(np.asarray(ax, dtype=object))
+    if len(axs) != n:
+        raise ValueError(f"`ax` must hold {n} axes for layout {layout!r}, got {len(axs)}.")
+    return axs[0].figure, axs, False
+
+
+def _given_axes_legend(axs, entries, legend_title, title):
+    """On axes the caller gave: the legend in the last one, `title` (if any) on the first."""
+    handles, labs = unique(entries)
+    axs[-1].legend(handles, labs, fontsize=FONT - 1.5, framealpha=0.9, loc="best",
+                   title=legend_title, title_fontsize=FONT - 1.5)
+    if title is not None:
+        axs[0].set_title(title, fontsize=FONT + 1, loc="left")
+
+
+def _figure_title(fig, res_list, title, what, with_mode):
+    head = title if title is not None else sweep_title(res_list[0], what, with_mode=with_mode)
+    fig.suptitle(wrap_title(head, title_width(fig, FONT + 2)), fontsize=FONT + 2)
+
+
 def bifurcation(
     results,
     variable: str = "z",
@@ -298,43 +337,75 @@ def bifurcation(
     """
     res_list = as_results(results)
     _check_variable(variable)
-    kinds = _check_extrema(extrema)
-    dim = _common_dim(res_list)
-    layout = _check_layout(layout, res_list)
-    labels = _check_labels(labels, res_list)
-    xscale, _ = coord_scale(dim, units)
-    groups = _entries(res_list, labels, layout)
-
-    if ax is None:
-        ncol = len(groups)
-        fig = Figure(figsize=(5.2 * ncol + 1.4, 5.0), layout="constrained")
-        axs = np.atleast_1d(fig.subplots(1, ncol, sharey=True, squeeze=False)[0])
-        own = True
-    else:
-        axs = np.atleast_1d(np.asarray(ax, dtype=object))
-        if len(axs) != len(groups):
-            raise ValueError(f"`ax` must hold {len(groups)} axes for layout {layout!r}, got {len(axs)}.")
-        fig, own = axs[0].figure, False
+    kinds, dim, layout, xscale, groups = _check_sweeps(res_list, extrema, layout, labels, units)
+    fig, axs, own = _diagram_axes(ax, len(groups), layout)
     pairs = list(zip(axs, groups))
     entries = _bifurcation_axes(pairs, variable, coord_label(dim, units), xscale, kinds,
                                 show_ylabel=lambda a: a is axs[0])
     legend_title = _extrema_title(res_list, [variable], kinds)
-    kind = _PEAK_INFO[variable][3]
     if layout == "side" and len(groups) > 1:
         for a, g in pairs:
             a.set_title(g[0][1], fontsize=FONT + 1, loc="left")
-    if own:
-        figure_legend(fig, entries, legend_title)
-        head = title if title is not None else sweep_title(
-            res_list[0], f"Bifurcation diagram, {kind}", with_mode=len(groups) == 1 and layout == "side")
-        fig.suptitle(wrap_title(head, title_width(fig, FONT + 2)), fontsize=FONT + 2)
-    else:
-        handles, labs = unique(entries)
-        axs[-1].legend(handles, labs, fontsize=FONT - 1.5, framealpha=0.9, loc="best",
-                       title=legend_title, title_fontsize=FONT - 1.5)
-        if title is not None:
-            axs[0].set_title(title, fontsize=FONT + 1, loc="left")
+    if not own:
+        _given_axes_legend(axs, entries, legend_title, title)
+        return fig
+    figure_legend(fig, entries, legend_title)
+    _figure_title(fig, res_list, title, f"Bifurcation diagram, {_PEAK_INFO[variable][3]}",
+                  len(groups) == 1 and layout == "side")
     return fig
+
+
+def _check_rows(variables, metrics) -> tuple[list, list]:
+    """The rows of `bifurcation_panels`: variables known to `_PEAK_INFO` (at least one),
+    metrics known to `curves`."""
+    variables = [variables] if isinstance(variables, str) else list(variables)
+    metrics = [metrics] if isinstance(metrics, str) else list(metrics)
+    if not variables:
+        raise ValueError("`variables` must name at least one of " + ", ".join(_PEAK_INFO) + ".")
+    for v in variables:
+        _check_variable(v)
+    for m in metrics:
+        curves.metric_title(m)  # unknown names: ValueError
+    return variables, metrics
+
+
+def _letter(i: int) -> str:
+    return chr(ord("a") + i)
+
+
+def _variable_rows(axs, variables, groups, layout, xlabel, xscale, kinds) -> list:
+    """One row of bifurcation axes per variable, titled (letter, panel name, and the
+    result's label when side by side); returns the legend entries of every row."""
+    nrow, ncol = axs.shape
+    entries = []
+    for i, v in enumerate(variables):
+        row = list(axs[i])
+        entries += _bifurcation_axes(list(zip(row, groups)), v, xlabel if i == nrow - 1 else "", xscale, kinds,
+                                     show_ylabel=lambda a, first=row[0]: a is first)
+        for j, a in enumerate(row):
+            if j:
+                a.tick_params(labelleft=False)
+            col = f", {groups[j][0][1]}" if layout == "side" and ncol > 1 else ""
+            a.set_title(f"({_letter(i)}) {_PEAK_INFO[v][3]}" + col, fontsize=FONT + 1, loc="left")
+    return entries
+
+
+def _metric_rows(axs, metrics, first: int, groups, xlabel, xscale):
+    """One row of metric curves per metric, from row `first` down, each row sharing a y
+    range (the results' labels stay out of the legend: the diagrams name them)."""
+    nrow = axs.shape[0]
+    for i, m in enumerate(metrics, start=first):
+        row = list(axs[i])
+        for j, (a, g) in enumerate(zip(row, groups)):
+            curves.metric_axes(a, [(res, "_" + lab, color) for res, lab, color, _ in g], m, xscale,
+                               xlabel if i == nrow - 1 else "", show_ylabel=j == 0)
+            _set_xlim(a, [e[0] for e in g], xscale)
+            if j:
+                a.tick_params(labelleft=False)
+            a.set_title(f"({_letter(i)}) {curves.metric_title(m)}", fontsize=FONT + 1, loc="left")
+        lo, hi = min(a.get_ylim()[0] for a in row), max(a.get_ylim()[1] for a in row)
+        for a in row:
+            a.set_ylim(lo, hi)
 
 
 def bifurcation_panels(
@@ -361,52 +432,16 @@ def bifurcation_panels(
     columns axes.
     """
     res_list = as_results(results)
-    variables = [variables] if isinstance(variables, str) else list(variables)
-    metrics = [metrics] if isinstance(metrics, str) else list(metrics)
-    if not variables:
-        raise ValueError("`variables` must name at least one of " + ", ".join(_PEAK_INFO) + ".")
-    for v in variables:
-        _check_variable(v)
-    for m in metrics:
-        curves.metric_title(m)  # unknown names: ValueError
-    kinds = _check_extrema(extrema)
-    dim = _common_dim(res_list)
-    layout = _check_layout(layout, res_list)
-    labels = _check_labels(labels, res_list)
-    xscale, _ = coord_scale(dim, units)
-    groups = _entries(res_list, labels, layout)
+    variables, metrics = _check_rows(variables, metrics)
+    kinds, dim, layout, xscale, groups = _check_sweeps(res_list, extrema, layout, labels, units)
     ncol, nrow = len(groups), len(variables) + len(metrics)
 
     heights = [1.0] * len(variables) + [0.7] * len(metrics)
     fig = Figure(figsize=(5.2 * ncol + 1.4, 2.75 * sum(heights) + 1.6), layout="constrained")
     axs = fig.subplots(nrow, ncol, sharex=True, squeeze=False, gridspec_kw={"height_ratios": heights})
     xlabel = coord_label(dim, units)
-    entries = []
-    for i, v in enumerate(variables):
-        row = list(axs[i])
-        entries += _bifurcation_axes(list(zip(row, groups)), v, xlabel if i == nrow - 1 else "", xscale, kinds,
-                                     show_ylabel=lambda a, first=row[0]: a is first)
-        for j, a in enumerate(row):
-            if j:
-                a.tick_params(labelleft=False)
-            name = f"({chr(ord('a') + i)}) {_PEAK_INFO[v][3]}"
-            col = f", {groups[j][0][1]}" if layout == "side" and ncol > 1 else ""
-            a.set_title(name + col, fontsize=FONT + 1, loc="left")
-    for i, m in enumerate(metrics, start=len(variables)):
-        row = list(axs[i])
-        for j, (a, g) in enumerate(zip(row, groups)):
-            curves.metric_axes(a, [(res, "_" + lab, color) for res, lab, color, _ in g], m, xscale,
-                               xlabel if i == nrow - 1 else "", show_ylabel=j == 0)
-            _set_xlim(a, [e[0] for e in g], xscale)
-            if j:
-                a.tick_params(labelleft=False)
-            a.set_title(f"({chr(ord('a') + i)}) {curves.metric_title(m)}", fontsize=FONT + 1, loc="left")
-        lo, hi = min(a.get_ylim()[0] for a in row), max(a.get_ylim()[1] for a in row)
-        for a in row:
-            a.set_ylim(lo, hi)
-    head = title if title is not None else sweep_title(
-        res_list[0], "Bifurcation diagrams", with_mode=ncol == 1 and layout == "side")
+    entries = _variable_rows(axs, variables, groups, layout, xlabel, xscale, kinds)
+    _metric_rows(axs, metrics, len(variables), groups, xlabel, xscale)
     figure_legend(fig, entries, _extrema_title(res_list, variables, kinds))
-    fig.suptitle(wrap_title(head, title_width(fig, FONT + 2)), fontsize=FONT + 2)
+    _figure_title(fig, res_list, title, "Bifurcation diagrams", ncol == 1 and layout == "side")
     return fig
-
