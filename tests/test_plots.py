@@ -240,6 +240,48 @@ def test_window(run):
         plots.time_histories(tr, p, window=(5.0, 2.0))
 
 
+def test_plot_schedule_draws_the_run(run):
+    # The figure draws the trajectory it is given, whatever schedule produced it: so the
+    # module's run serves, with a hand-made schedule (one ramp, 3 to 5 s) and stage records.
+    tr, p = run
+    schedule = jd.Schedule(rpm=[40.0, 20.0], wob=[50e3, 50e3], t_switch=[3.0], ramp=2.0)
+    stages = [dict(t_start=0.0, t_end=3.0, off_rock_fraction=0.25, window=(1.5, 3.0)),
+              dict(t_start=5.0, t_end=10.0, off_rock_fraction=0.0, window=(7.5, 10.0))]
+    before = plt.get_fignums()
+    fig = plots.plot_schedule(p, schedule, tr, stages=stages)
+    assert plt.get_fignums() == before
+    ax_s, ax_z, ax_p, ax_r, ax_f, ax_w = fig.axes  # the five panels, then W_ob's twin axis
+    t, om = np.asarray(tr.t), np.asarray(tr.omega)
+    _assert_drawn(ax_s, t, om * 60 / (2 * np.pi))  # rev/min
+    _assert_drawn(ax_w, t, np.asarray(tr.wob) / 1e3)  # kN
+    _assert_drawn(ax_z, t, 1e3 * np.asarray(tr.z))  # mm
+    (phid, table) = _curves(ax_p)
+    np.testing.assert_allclose(phid.get_ydata(), np.asarray(tr.phi_dot), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(table.get_ydata(), om, rtol=1e-12, atol=0)
+    _assert_drawn(ax_r, t, 1e3 * np.asarray(tr.r))
+    _assert_drawn(ax_f, t, np.asarray(tr.F_ob) / 1e3)
+    for ax, unit in ((ax_s, "rev/min"), (ax_w, "kN"), (ax_z, "mm"), (ax_p, "rad/s"), (ax_r, "mm"), (ax_f, "kN")):
+        assert f"({unit})" in ax.get_ylabel()
+    # z = −s_o; the ramp's start and end dotted on every panel
+    levels = [float(ln.get_ydata()[0]) for ln in ax_z.get_lines() if len(ln.get_xdata()) == 2 and ln.get_ls() == "--"]
+    assert levels == [pytest.approx(-1e3 * float(p.s_o))]
+    for ax in (ax_s, ax_z, ax_p, ax_r, ax_f):
+        xs = sorted(float(ln.get_xdata()[0]) for ln in ax.get_lines() if ln.get_ls() == ":")
+        assert xs == [3.0, 5.0]
+    # each stage's off-rock share over the z panel, at its middle
+    texts = {t_.get_text(): t_.get_position()[0] for t_ in ax_z.texts}
+    assert texts == {"off rock 25%": 1.5, "off rock 0%": 7.5}
+    # the off-rock spans cover every save time with p_b <= 0 and none strictly inside has p_b > 0
+    off = np.asarray(tr.p_b) <= 0
+    assert off.any() and not off.all()
+    spans = [(r.get_x(), r.get_x() + r.get_width()) for r in ax_z.patches]
+    inside = np.array([any(a <= ti <= b for a, b in spans) for ti in t])
+    strictly = np.array([any(a < ti < b for a, b in spans) for ti in t])
+    assert np.all(inside[off]) and not np.any(strictly[~off])
+    # the classification windows shaded on the schedule panel
+    assert sorted((r.get_x(), r.get_x() + r.get_width()) for r in ax_s.patches) == [(1.5, 3.0), (7.5, 10.0)]
+
+
 def test_no_pyplot_state(run):
     tr, p = run
     before = plt.get_fignums()
