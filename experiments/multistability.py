@@ -28,6 +28,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import numpy as np  # noqa: E402
 
 import jaxdrill as jd  # noqa: E402
+from jaxdrill import plots  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
 
@@ -56,7 +57,7 @@ def main(argv=None):
     basin_s = time.perf_counter() - t0
     basin.save(args.out / "basin.npz")
     for regime, name in (("whirl", "basin_whirl"), ("bit_bounce", "basin_bounce")):
-        basin.plot(regime).savefig(args.out / f"{name}.png", dpi=110)
+        plots.basin_map(basin, regime).savefig(args.out / f"{name}.png", dpi=110)
     pw, pb = basin.probability("whirl"), basin.probability("bit_bounce")
     runs = args.n * args.n * args.samples
     engine = basin.sweep.meta["config"]["engine"]
@@ -70,7 +71,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     th = jd.whirl_threshold(p, tg, v_max=0.2, iterations=args.iterations, t1=min(args.t1, 100.0))
     th_s = time.perf_counter() - t0
-    th.plot().savefig(args.out / "whirl_threshold.png", dpi=110)
+    plots.threshold_map(th).savefig(args.out / "whirl_threshold.png", dpi=110)
     est, lin = th.estimate, th.linear
     ratio = est / lin
     whirls = np.isfinite(th.hi)

@@ -1,12 +1,16 @@
 """Sweeps from per-point starts, basin stability and the whirl threshold (docs/model.md
 section 5b), against explicit loops of `simulate` + `classify` and hand-derived values."""
 
+import types
+
 import numpy as np
 import pytest
 
 import jaxdrill as jd
+from jaxdrill import plots
 from jaxdrill.model.coefficients import derive
 from jaxdrill.model.perturbation import perturb_states
+from jaxdrill.sweeps import BasinResult, WhirlThreshold
 from jaxdrill.sweeps.basin import wilson_interval
 
 T1, TT = 12.0, 6.0
@@ -103,10 +107,61 @@ def test_basin_probabilities_equal_explicit_loop(tmp_path):
     assert again.config["perturbation"]["lateral_velocity"] == [0.0, 0.08]
     with pytest.raises(ValueError, match="not a basin-stability result"):
         jd.sweeps.BasinResult.load(b.sweep.select(sample=0).save(tmp_path / "plain.npz"))
-    fig = b.plot("whirl")  # 1-D grid: probabilities with their intervals against rpm
+    fig = plots.basin_map(b, "whirl")  # 1-D grid: probabilities with their intervals against rpm
     line = fig.axes[0].lines[0]
     np.testing.assert_array_equal(line.get_xdata(), grid["rpm"])
     np.testing.assert_array_equal(line.get_ydata(), b.probability("whirl"))
+    assert not hasattr(b, "plot")  # one convention: the figure is a function of jaxdrill.plots
+
+
+def _hand_basin(whirl):
+    """A BasinResult over rpm (2) x wob (3, decreasing) x sample (n) with the given whirl
+    flags and no failed sample (the fields `BasinResult` reads, nothing else)."""
+    shape = whirl.shape
+    coords = {"rpm": np.array([30.0, 50.0]), "wob": np.array([60e3, 40e3, 20e3]), "sample": np.arange(shape[-1])}
+    no = np.zeros(shape, bool)
+    sweep = types.SimpleNamespace(
+        dims=tuple(coords), coords=coords, flags=dict(bit_bounce=no, stick_slip=no, whirl=whirl, backward_whirl=no),
+        failed=no, computed=~no, meta={"basin": dict(n=shape[-1], seed=0, start="steady", perturbation={})})
+    return BasinResult(sweep)
+
+
+def test_basin_map_draws_the_probabilities():
+    whirl = np.random.default_rng(0).random((2, 3, 5)) < 0.5
+    fig = plots.basin_map(_hand_basin(whirl))
+    ax = fig.axes[0]
+    # cells (wob rows, increasing; rpm columns): the fraction of whirling samples by hand
+    expected = whirl.mean(axis=-1).T[::-1]
+    np.testing.assert_allclose(np.asarray(ax.collections[0].get_array()), expected, rtol=0, atol=1e-15)
+    assert ax.get_xlabel() == "rotary speed Ω (rev/min)" and "(kN)" in ax.get_ylabel()
+    assert "n = 5 kicked steady starts" in ax.get_title()
+    # each of the 6 cells annotated with P and its Wilson half-width, at the cell centre
+    k = whirl.sum(axis=-1)
+    lo, hi = wilson_interval(k, 5)
+    want = {(r, w / 1e3): f"{k[i, j] / 5:.2f}\n±{0.5 * (hi - lo)[i, j]:.2f}"
+            for i, r in enumerate([30.0, 50.0]) for j, w in enumerate([60e3, 40e3, 20e3])}
+    got = {tuple(np.round(t.get_position(), 9)): t.get_text() for t in ax.texts}
+    assert got == want
+    with pytest.raises(TypeError, match="BasinResult"):
+        plots.basin_map(_hand_basin(whirl).sweep)
+
+
+def test_threshold_map_draws_the_threshold_and_its_ratio():
+    lo = np.array([[0.01, 0.02, 0.0], [0.03, 0.05, 0.04]])
+    hi = np.array([[0.02, 0.03, 0.0], [0.04, np.nan, 0.06]])  # NaN: no whirl up to v_max
+    linear = np.array([[0.03, 0.05, 0.01], [0.07, 0.05, 0.02]])
+    th = WhirlThreshold(coords={"rpm": np.array([30.0, 50.0]), "wob": np.array([20e3, 40e3, 60e3])}, lo=lo, hi=hi,
+                        linear=linear, start="steady", v_max=0.1)
+    fig = plots.threshold_map(th)
+    main = [a for a in fig.axes if a.collections and a.get_xlabel() == "rotary speed Ω (rev/min)"]
+    assert len(main) == 2
+    est = 0.5 * (lo + hi)
+    for ax, want in zip(main, (est, est / linear)):
+        got = np.ma.filled(np.asarray(ax.collections[0].get_array(), float), np.nan)
+        np.testing.assert_allclose(got, want.T, rtol=1e-15, atol=0)  # rows: wob, columns: rpm
+    assert "steady start" in main[0].get_title() and "linear estimate" in main[1].get_title()
+    with pytest.raises(TypeError, match="WhirlThreshold"):
+        plots.threshold_map(lo)
 
 
 def test_whirl_threshold_brackets_the_transition():

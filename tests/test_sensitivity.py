@@ -1,5 +1,5 @@
 """`jd.sensitivities`: reverse-mode gradients against central finite differences of the
-same measures, and argument errors."""
+same measures, argument errors, and its figure (`plots.sensitivity_bars`)."""
 
 import io
 
@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
+from jaxdrill import plots
 
 _FIELDS = ("wob", "rpm", "tau", "l_dp")
 _KW = dict(t1=3.0, window=1.5, solver="dopri8", rtol=1e-11, atol=1e-13, save_dt=0.01)
@@ -88,7 +89,7 @@ def test_noise_floor_not_ranked_and_bars_are_the_data():
     assert "negligible" in s.table("stick_slip") and "wob" not in s.table("stick_slip")
     assert f"{SENSITIVITY_FLOOR:g}" in s.table("bounce") and "wob" in s.table("bounce")
     before = plt.get_fignums()
-    fig = s.plot()
+    fig = plots.sensitivity_bars(s)
     assert plt.get_fignums() == before  # built as a Figure, not through pyplot
     from matplotlib.figure import Figure
 
@@ -102,4 +103,14 @@ def test_noise_floor_not_ranked_and_bars_are_the_data():
     assert f"{SENSITIVITY_FLOOR:g}" in fig.axes[0].get_xlabel()
     fig.savefig(io.BytesIO(), format="png")  # renders without pyplot
     with pytest.raises(ValueError, match="measures"):
-        s.plot(measures=("nope",))
+        plots.sensitivity_bars(s, measures=("nope",))
+    with pytest.raises(TypeError, match="Sensitivities"):
+        plots.sensitivity_bars(s.scaled)
+    assert not hasattr(s, "plot")  # one convention: the figure is a function of jaxdrill.plots
+    # Into given axes, two measures in the order asked, the top 1 bar only.
+    fig = Figure()
+    axs = fig.subplots(1, 2)
+    assert plots.sensitivity_bars(s, measures=("whirl", "bounce"), top=1, ax=axs) is fig
+    assert "negligible" in axs[0].texts[0].get_text() and not axs[0].patches
+    assert [b.get_width() for b in axs[1].patches] == [0.3]
+    assert axs[1].get_title() == "bounce = 0.25"

@@ -53,6 +53,8 @@ class Sensitivities:
     - `scaled[m][f]`: f · ∂m/∂f, the change of the measure for a 100% change of f to first
       order: comparable across fields of different units.
     - `fields`: the differentiated fields, `params`: the operating point (`to_dict()`).
+
+    Its figure is `jaxdrill.plots.sensitivity_bars`.
     """
 
     values: dict
@@ -90,42 +92,6 @@ class Sensitivities:
         for f, v in rows:
             lines.append(f"{f:>16s} {v:+12.4g} {self.gradient[measure][f]:+12.4g} {PARAMETER_INFO[f][0]}")
         return "\n".join(lines)
-
-    def plot(self, measures=MEASURES, top: int = 12, ax=None):
-        """Ranked horizontal bar charts of the scaled sensitivities, one panel per measure; a
-        negligible measure (below `floor`) gets a panel that says so instead of bars.
-
-        Returns a `matplotlib.figure.Figure` built directly, as every figure of
-        `jaxdrill.plots` is: nothing is registered in pyplot's global state. `ax`: one axes
-        per measure to draw into instead (their figure is returned)."""
-        from matplotlib.figure import Figure
-
-        measures = tuple(measures)
-        bad = [m for m in measures if m not in MEASURES]
-        if bad or not measures:
-            raise ValueError(f"`measures` must be names among {MEASURES}, got {list(measures)}.")
-        if ax is None:
-            fig = Figure(figsize=(4.2 * len(measures), 0.32 * top + 1.4), layout="constrained")
-            axes = fig.subplots(1, len(measures), squeeze=False)[0]
-        else:
-            axes = np.atleast_1d(ax)
-            fig = axes[0].figure
-        for a, m in zip(axes, measures):
-            if self.negligible(m):
-                a.text(0.5, 0.5, f"negligible:\n|{m}| and every |f·∂m/∂f|\nbelow {self.floor:g}", ha="center",
-                       va="center", transform=a.transAxes)
-                a.set_title(f"{m} = {self.values[m]:.3g}")
-                a.set_xticks([])
-                a.set_yticks([])
-                continue
-            rows = self.ranked(m)[:top][::-1]
-            names = [f for f, _ in rows]
-            vals = np.array([v for _, v in rows])
-            a.barh(names, vals, color=np.where(vals >= 0, "tab:red", "tab:blue"))
-            a.axvline(0.0, color="k", lw=0.6)
-            a.set_title(f"{m} = {self.values[m]:.3g}")
-            a.set_xlabel(f"f · ∂measure/∂f (noise floor {self.floor:g})")
-        return fig
 
 
 def sensitivities(

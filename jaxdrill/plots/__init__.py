@@ -52,6 +52,24 @@ stages, tr = jd.replay_strategy(jd.presets["mitigation"], schedule, t1=470.0, re
 plots.plot_schedule(jd.presets["mitigation"], schedule, tr, stages=stages).savefig("schedule.png", dpi=150)
 ```
 
+Figures of basin stability and of the whirl threshold (docs/model.md section 5b), and of
+parameter sensitivities:
+
+```python
+q = jd.presets["normal"]
+grid = {"rpm": np.linspace(30, 60, 8), "wob": np.linspace(30e3, 60e3, 8)}
+kick = jd.Perturbation(lateral_velocity=(0.0, 0.08))
+basin = jd.basin_stability(q, grid, n=32, perturbation=kick)
+plots.basin_map(basin, "whirl").savefig("basin_whirl.png", dpi=150)  # P(whirl) per cell
+plots.threshold_map(jd.whirl_threshold(q, grid)).savefig("threshold.png", dpi=150)
+s = jd.sensitivities(q, t1=20.0)
+plots.sensitivity_bars(s).savefig("sensitivity.png", dpi=150)  # ranked f·∂m/∂f per measure
+```
+
+Every figure of a result is a function here that takes the result and returns the
+`Figure` (with `ax=` to draw into given axes where the figure has them); results carry
+no `plot` method.
+
 Bifurcation diagrams draw both envelopes by default, the peaks (local maxima, dots) and
 the troughs (local minima, rings) of each point: the troughs are where bit-bounce
 (z < −s_o) and stick (φ̇ = 0) show.
@@ -59,16 +77,20 @@ the troughs (local minima, rings) of each point: the troughs are where bit-bounc
 Modules, each one figure family read top to bottom: `trajectory` (phase portraits, time
 histories), `spectrum` (amplitude spectra with the natural frequencies), `bifurcation` (with
 its marker rows and legend in `bifurcation_marks`), `curves` (a metric against the swept
-field), `maps` (regime and severity maps), `schedule`; `style` holds the colours, units and
-helpers they share.
+field), `maps` (regime and severity maps), `schedule`, `basin` (basin-stability and
+whirl-threshold maps), `sensitivity` (ranked sensitivity bars); `style` holds the colours,
+units and helpers they share.
 """
 
+from .basin import basin_map as basin_map
+from .basin import threshold_map as threshold_map
 from .bifurcation import bifurcation as bifurcation
 from .bifurcation import bifurcation_panels as bifurcation_panels
 from .curves import sweep_metric as sweep_metric
 from .maps import regime_map as regime_map
 from .maps import severity_maps as severity_maps
 from .schedule import plot_schedule as plot_schedule
+from .sensitivity import sensitivity_bars as sensitivity_bars
 from .spectrum import spectra as spectra
 from .trajectory import phase_portraits as phase_portraits
 from .trajectory import time_histories as time_histories
@@ -76,5 +98,5 @@ from .trajectory import time_histories as time_histories
 __all__ = [
     "phase_portraits", "time_histories", "spectra",
     "bifurcation", "bifurcation_panels", "sweep_metric", "regime_map", "severity_maps",
-    "plot_schedule",
+    "plot_schedule", "basin_map", "threshold_map", "sensitivity_bars",
 ]

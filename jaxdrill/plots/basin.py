@@ -1,5 +1,11 @@
-"""Maps of basin stability (probability of a regime after random kicks) and of the whirl
-threshold (smallest lateral kick that ends in whirl) over a 2-D grid of operating points."""
+"""Maps of basin stability (probability of a regime after random kicks, `jd.basin_stability`)
+and of the whirl threshold (smallest lateral kick that ends in whirl, `jd.whirl_threshold`)
+over a grid of operating points: `basin_map` (a 1-D grid: a curve with error bars) and
+`threshold_map`.
+
+Swept coordinates are drawn in user units as in `style.coord_scale` (rpm in rev/min, W_ob
+in kN); probabilities from 0 to 1, lateral velocity kicks in m/s.
+"""
 
 from __future__ import annotations
 
@@ -8,10 +14,11 @@ import types
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..sweeps.basin import BasinResult, WhirlThreshold
 from .maps import _Grid2D
 from .style import FONT, coord_label, coord_scale
 
-__all__ = ["plot_probability_map", "plot_threshold_map"]
+__all__ = ["basin_map", "threshold_map"]
 
 
 def _axes(ax):
@@ -21,9 +28,24 @@ def _axes(ax):
     return ax.figure, ax
 
 
-def plot_probability_map(basin, regime: str = "whirl", ax=None, units=None):
-    """Cells coloured by P(regime) (0 to 1) over the grid's two axes; each cell is
-    annotated with its Wilson 95 % half-width where the grid is small. Returns the figure."""
+def basin_map(basin: BasinResult, regime: str = "whirl", *, ax=None, units: dict | None = None) -> Figure:
+    """The probability P(regime) (0 to 1) over the grid of a basin-stability run.
+
+    A 2-D grid: cells coloured by P(regime) over the grid's two axes, each annotated with
+    its Wilson 95 % half-width where the grid has at most 64 points. A 1-D grid: P(regime)
+    against the swept field with its Wilson 95 % interval as error bars.
+
+    **Arguments**
+    - `basin`: a `BasinResult` (`jd.basin_stability`).
+    - `regime`: "bit_bounce", "stick_slip", "whirl" (default), "backward_whirl" or "normal".
+    - `ax`: draw on this axes instead of a new figure.
+    - `units`: unit of a swept field, e.g. `{"d_well": "in"}` (default rpm in rev/min, wob
+      in kN, lengths in m).
+
+    Returns the `matplotlib.figure.Figure`.
+    """
+    if not isinstance(basin, BasinResult):
+        raise TypeError(f"`basin` must be a jaxdrill.sweeps.BasinResult, got {type(basin).__name__}.")
     prob = basin.probability(regime)
     c = basin.config
     if len(basin.dims) == 1:
@@ -60,9 +82,20 @@ def _probability_line(basin, regime, prob, c, ax, units):
     return fig
 
 
-def plot_threshold_map(th, ax=None, units=None):
-    """Two panels: the measured whirl threshold (bracket midpoint, m/s; grey where no
-    whirl up to `v_max`) and its ratio to the linear estimate ω_n (c_w − e_o)."""
+def threshold_map(th: WhirlThreshold, *, ax=None, units: dict | None = None) -> Figure:
+    """Two panels over a 2-D grid: the measured whirl threshold (bracket midpoint, m/s;
+    grey where no whirl up to `v_max`) and its ratio to the linear estimate ω_n (c_w − e_o)
+    (0 to 2; grey where not finite).
+
+    **Arguments**
+    - `th`: a `WhirlThreshold` (`jd.whirl_threshold`) over a 2-D grid.
+    - `ax`: two axes to draw into instead of a new figure (their figure is returned).
+    - `units`: as in `basin_map`.
+
+    Returns the `matplotlib.figure.Figure`.
+    """
+    if not isinstance(th, WhirlThreshold):
+        raise TypeError(f"`th` must be a jaxdrill.sweeps.WhirlThreshold, got {type(th).__name__}.")
     dims = tuple(th.coords)
     g = _Grid2D(types.SimpleNamespace(dims=dims, coords=th.coords), None, None, units)
     if ax is None:

@@ -134,11 +134,6 @@ class BasinResult:
             raise ValueError(f"{path} is a sweep file but not a basin-stability result.")
         return cls(res)
 
-    def plot(self, regime: str = "whirl", ax=None):
-        from ..plots.basin import plot_probability_map
-
-        return plot_probability_map(self, regime, ax=ax)
-
 
 def basin_stability(
     p: DrillString,
@@ -159,7 +154,7 @@ def basin_stability(
     the point's flat index in C order), as one `sweep` over `grid` plus an index axis
     `"sample"`; `**sweep_kw` go to `sweep` (`out=` to resume, `progress`, `devices`,
     `settings`, ...). `t_transient` defaults to min(100 s, t1/2), as for `sweep`. Returns a `BasinResult`
-    (`probability`, `interval`, `save`/`load`, `plot`).
+    (`probability`, `interval`, `save`/`load`).
     """
     n = int(n)
     if n < 1:
@@ -196,11 +191,6 @@ class WhirlThreshold:
     @property
     def estimate(self) -> np.ndarray:
         return 0.5 * (self.lo + self.hi)
-
-    def plot(self, ax=None):
-        from ..plots.basin import plot_threshold_map
-
-        return plot_threshold_map(self, ax=ax)
 
 
 def _linear_threshold(p, grid, y0):
