@@ -1,5 +1,6 @@
 """`jd.sensitivities`: reverse-mode gradients against central finite differences of the
-same measures, argument errors, and its figure (`plots.sensitivity_bars`)."""
+same measures, the measures against the means of `smooth_terms` over a plain `simulate`
+after the transient, argument errors, and its figure (`plots.sensitivity_bars`)."""
 
 import io
 
@@ -8,9 +9,14 @@ import pytest
 
 import jaxdrill as jd
 from jaxdrill import plots
+from jaxdrill.analysis import ObjectiveWeights, smooth_terms
+from jaxdrill.solve import SMOOTH
 
 _FIELDS = ("wob", "rpm", "tau", "l_dp")
-_KW = dict(t1=3.0, window=1.5, solver="dopri8", rtol=1e-11, atol=1e-13, save_dt=0.01)
+_TIGHT = dict(solver="dopri8", rtol=1e-11, atol=1e-13)
+# t_transient = 1 s of a 3 s run: the measured part (2 s) differs from the discarded one,
+# so a window length taken for the transient (or back) shows in the reference test.
+_KW = dict(t1=3.0, t_transient=1.0, save_dt=0.01, **_TIGHT)
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +59,28 @@ def test_scaled_and_ranking(sens, point):
     assert "bounce" in sens.table("bounce")
 
 
+def test_measures_are_means_after_the_transient(point, sens):
+    # The same run through the public forward path (smooth contact, the same tolerances),
+    # saved over t_transient <= t <= t1: the measures are the means of its smooth terms.
+    t1, t_tr, dt = _KW["t1"], _KW["t_transient"], _KW["save_dt"]
+    ts = np.linspace(t_tr, t1, int(round((t1 - t_tr) / dt)) + 1)
+    tr = jd.simulate(point, t1=t1, ts=ts, settings=SMOOTH, **_TIGHT)
+    terms = smooth_terms(tr.ys, tr.omega, point, ObjectiveWeights())
+    for m, v in zip(("bounce", "stick_slip", "whirl"), terms):
+        assert sens.values[m] == pytest.approx(float(np.mean(v)), rel=1e-7, abs=1e-15), m
+    assert sens.settings["t1"] == t1 and sens.settings["t_transient"] == t_tr
+    assert "window" not in sens.settings
+
+
+def test_default_transient_is_the_package_rule(point):
+    # min(100 s, t1/2): 1.5 s of a 3 s run; given explicitly, the same numbers.
+    kw = {k: v for k, v in _KW.items() if k != "t_transient"}
+    s = jd.sensitivities(point, fields=_FIELDS, **kw)
+    assert s.settings["t_transient"] == jd.analysis.default_t_transient(3.0) == 1.5
+    given = jd.sensitivities(point, fields=_FIELDS, t_transient=1.5, **kw)
+    assert given.values == s.values and given.gradient == s.gradient
+
+
 def test_every_field_by_default():
     s = jd.sensitivities(jd.presets["normal"], **_KW)  # same settings: no new compilation
     assert set(s.fields) == set(jd.DrillString().to_dict()) - {"lateral_stiffness", "start", "n_b"}
@@ -60,8 +88,11 @@ def test_every_field_by_default():
 
 
 @pytest.mark.parametrize("kw,match", [
-    (dict(t1=-1.0), "t1"), (dict(t1=2.0, window=3.0), "window"), (dict(fields=("nope",)), "fields"),
+    (dict(t1=-1.0), "t1"), (dict(t1=2.0, t_transient=2.0), "t_transient"),
+    (dict(t_transient=-0.5), "t_transient"), (dict(t_transient="late"), "t_transient"),
+    (dict(t1=2.0, t_transient=1.0, save_dt=1.5), "save_dt"), (dict(fields=("nope",)), "fields"),
     (dict(y0=[0.0] * 3), "y0"), (dict(save_dt=0.0), "save_dt"),
+    (dict(window=1.0), "window"),  # the old name of t_transient's complement: no alias
 ])
 def test_bad_arguments(kw, match):
     with pytest.raises(ValueError, match=match):

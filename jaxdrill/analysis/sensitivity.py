@@ -7,8 +7,9 @@ the window means of `smooth_terms` (the same ones the schedule optimiser minimis
 they are differentiable counterparts of `classify`'s time fractions, not equal to them.
 
 Gradients of a chaotic run grow with the differentiated horizon (benchmarks/gradient_cost.py
-`--norms`), so the default horizon is short (20 s, window the last 10 s): the result is a
-local, finite-horizon sensitivity. Where the bit stays on the rock the measures are smooth
+`--norms`), so the default horizon is short (20 s, the first 10 s discarded as the
+transient, the measures taken over the last 10 s): the result is a local, finite-horizon
+sensitivity. Where the bit stays on the rock the measures are smooth
 and the gradient is well conditioned; in a bouncing run, compare signs and orders of
 magnitude, not digits.
 """
@@ -28,6 +29,7 @@ from ..solve.results import RESULT_MESSAGES, RESULTS
 from ..solve.settings import SMOOTH, SolveSettings, resolve_settings
 from ..solve.integrate import check_t1, check_y0, solve_arrays
 from .measures import ObjectiveWeights, smooth_terms
+from .regime import default_t_transient
 
 __all__ = ["sensitivities", "Sensitivities"]
 
@@ -53,6 +55,7 @@ class Sensitivities:
     - `scaled[m][f]`: f · ∂m/∂f, the change of the measure for a 100% change of f to first
       order: comparable across fields of different units.
     - `fields`: the differentiated fields, `params`: the operating point (`to_dict()`).
+    - `settings`: the run (`t1`, `t_transient`, `save_dt` in s) and the solve settings.
 
     Its figure is `jaxdrill.plots.sensitivity_bars`.
     """
@@ -94,11 +97,39 @@ class Sensitivities:
         return "\n".join(lines)
 
 
+def _check_arguments(p, t1, t_transient, save_dt, fields, y0, settings, shortcuts):
+    """The checked arguments of `sensitivities`: (settings, t1, t_transient, fields, y0),
+    or `TypeError`/`ValueError` naming the argument and its value."""
+    if not isinstance(p, DrillString):
+        raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
+    if any(np.ndim(getattr(p, f)) != 0 for f in PARAMETER_INFO):
+        raise ValueError("`p` must be a single operating point (scalar fields), not a batch.")
+    settings = resolve_settings(settings, SMOOTH, shortcuts)
+    if settings.contact != "smooth":
+        raise ValueError(f"`contact` must be 'smooth' for sensitivities, got {settings.contact!r}.")
+    t1 = check_t1(t1)
+    try:
+        t_tr = float(default_t_transient(t1, t_transient))
+    except (TypeError, ValueError):
+        raise ValueError(f"`t_transient` must be a number of seconds, got {t_transient!r}.") from None
+    if not (0 <= t_tr < t1):
+        raise ValueError(f"`t_transient` must be in [0, t1={t1:g}) s, got {t_transient!r}.")
+    if not (np.isfinite(save_dt) and 0 < save_dt <= t1 - t_tr):
+        raise ValueError(f"`save_dt` must be in (0, t1 - t_transient = {t1 - t_tr:g}] s, got {save_dt!r}.")
+    known = tuple(PARAMETER_INFO)
+    fields = DEFAULT_FIELDS if fields is None else tuple(fields)
+    bad = [f for f in fields if f not in known]
+    if bad or not fields:
+        raise ValueError(f"`fields` must be names among {list(known)}, got {list(fields)}.")
+    y0a = check_y0(y0)
+    return settings, t1, t_tr, fields, None if y0a is None else jnp.asarray(y0a)
+
+
 def sensitivities(
     p: DrillString,
     *,
     t1: float = 20.0,
-    window: float | None = None,
+    t_transient: float | None = None,
     fields=None,
     weights: ObjectiveWeights = ObjectiveWeights(),
     y0=None,
@@ -113,7 +144,9 @@ def sensitivities(
     - `p`: the operating point, a scalar `DrillString`.
     - `t1` (s, default 20): the run, from the initial state (which depends on the fields
       too: docs/model.md section 5, so its dependence is part of the derivative unless `y0` is
-      given). `window` (s, default `t1/2`): the measured last part of the run.
+      given). `t_transient` (s): the discarded start of the run, in [0, t1); the measures
+      are means over t_transient ≤ t ≤ t1. Default the package's rule min(100 s, t1/2)
+      (`default_t_transient`): 10 s for the default t1.
     - `fields`: names to differentiate (default every numeric field of docs/model.md section 4
       except the lobe count `n_b`, whose derivative grows with the bit angle; name it to
       include it).
@@ -128,31 +161,12 @@ def sensitivities(
     Returns a `Sensitivities`. Raises `ValueError` on bad arguments and `RuntimeError`
     (naming the result code) if the solve fails.
     """
-    if not isinstance(p, DrillString):
-        raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
-    if any(np.ndim(getattr(p, f)) != 0 for f in PARAMETER_INFO):
-        raise ValueError("`p` must be a single operating point (scalar fields), not a batch.")
-    settings = resolve_settings(settings, SMOOTH, shortcuts)
-    if settings.contact != "smooth":
-        raise ValueError(f"`contact` must be 'smooth' for sensitivities, got {settings.contact!r}.")
-    t1 = check_t1(t1)
-    window = 0.5 * t1 if window is None else float(window)
-    if not (0 < window <= t1):
-        raise ValueError(f"`window` must be in (0, t1={t1:g}] s, got {window!r}.")
-    if not (np.isfinite(save_dt) and 0 < save_dt <= window):
-        raise ValueError(f"`save_dt` must be in (0, window={window:g}] s, got {save_dt!r}.")
-    known = tuple(PARAMETER_INFO)
-    fields = DEFAULT_FIELDS if fields is None else tuple(fields)
-    bad = [f for f in fields if f not in known]
-    if bad or not fields:
-        raise ValueError(f"`fields` must be names among {list(known)}, got {list(fields)}.")
-    y0a = check_y0(y0)
-    y0a = None if y0a is None else jnp.asarray(y0a)
-    n = int(round(window / save_dt)) + 1
-    ts = jnp.linspace(t1 - window, t1, n)
+    settings, t1, t_tr, fields, y0a = _check_arguments(p, t1, t_transient, save_dt, fields, y0, settings, shortcuts)
+    n = int(round((t1 - t_tr) / save_dt)) + 1
+    ts = jnp.linspace(t_tr, t1, n)
     # Reverse mode costs the same for one field or all of them, so the compiled function
     # always differentiates every field (one compilation serves any `fields`).
-    theta = {f: jnp.asarray(getattr(p, f), float) for f in known}
+    theta = {f: jnp.asarray(getattr(p, f), float) for f in PARAMETER_INFO}
     # One compiled function gives the values (as aux) and the Jacobian. The settings'
     # numbers (tolerances, delta) are traced: a new one does not recompile. The step
     # budget follows the horizon (`SolveSettings.steps_for`), so a new t1 does.
@@ -168,7 +182,7 @@ def sensitivities(
         badg = [f for f, v in gradient[m].items() if not np.isfinite(v)]
         if badg:
             raise RuntimeError(f"sensitivities: non-finite gradient of {m} with respect to {badg}.")
-    record = dict(t1=t1, window=window, save_dt=save_dt, **settings.to_dict())
+    record = dict(t1=t1, t_transient=t_tr, save_dt=save_dt, **settings.to_dict())
     return Sensitivities(values, gradient, scaled, fields, p.to_dict(), record)
 
 

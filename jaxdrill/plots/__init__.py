@@ -62,7 +62,7 @@ kick = jd.Perturbation(lateral_velocity=(0.0, 0.08))
 basin = jd.basin_stability(q, grid, n=32, perturbation=kick)
 plots.basin_map(basin, "whirl").savefig("basin_whirl.png", dpi=150)  # P(whirl) per cell
 plots.threshold_map(jd.whirl_threshold(q, grid)).savefig("threshold.png", dpi=150)
-s = jd.sensitivities(q, t1=20.0)
+s = jd.sensitivities(q, t1=20.0)             # the first t_transient = 10 s discarded
 plots.sensitivity_bars(s).savefig("sensitivity.png", dpi=150)  # ranked f·∂m/∂f per measure
 ```
 
