@@ -93,7 +93,7 @@ class Sensitivities:
         lines = [f"{measure} = {self.values[measure]:.4g}; f·∂/∂f, largest first (below {self.floor:g}: noise)",
                  f"{'field':>16s} {'f·∂m/∂f':>12s} {'∂m/∂f':>12s} unit of f"]
         for f, v in rows:
-            lines.append(f"{f:>16s} {v:+12.4g} {self.gradient[measure][f]:+12.4g} {PARAMETER_INFO[f][0]}")
+            lines.append(f"{f:>16s} {v:+12.4g} {self.gradient[measure][f]:+12.4g} {PARAMETER_INFO[f].unit}")
         return "\n".join(lines)
 
 

@@ -22,7 +22,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 from matplotlib.ticker import LogFormatter
 
-from ..sweeps.result import REGIME_NAMES, SweepResult
+from ..analysis.regime import REGIME_NAMES
+from ..sweeps.result import SweepResult
 from .style import FONT, as_results, coord_label, coord_scale, sweep_title, title_width, wrap_title
 
 _FAILED_HATCH = "xxx"  # failed cells: grey and cross-hatched, told apart on any colour map
@@ -186,7 +187,7 @@ def regime_map(
     mark_backward: bool = True,
 ) -> Figure:
     """Categorical map of the critical vibrations over a 2-D sweep (e.g. rpm × wob): each
-    cell coloured by its regime code (`jaxdrill.REGIME_NAMES`: the combination of
+    cell coloured by its regime code (`jaxdrill.analysis.REGIME_NAMES`: the combination of
     bit-bounce, stick-slip and whirl; failed points grey and hatched). The legend lists
     only the categories present, with their share of the grid. Cells with backward whirl
     carry a white dot when `mark_backward`.
