@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from _cli_util import run_cli
+from _cli_util import run_main
 
 import jaxdrill as jd
 from jaxdrill.cli import main
@@ -181,9 +181,9 @@ def test_plot_sweep_of_missing_and_of_trajectory_files(tmp_path, capsys):
 
 def test_cli_unwritable_out_is_one_line():
     # A path nobody (root included) can create: one line, no traceback, nothing computed.
-    proc = run_cli("sweep", "--grid", "rpm=20,30", "--t1", "4", "--quiet", "--out", "/proc/jaxdrill_test/map.npz")
+    proc = run_main("sweep", "--grid", "rpm=20,30", "--t1", "4", "--quiet", "--out", "/proc/jaxdrill_test/map.npz")
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.startswith("jaxdrill: error: --out /proc/jaxdrill_test/map.npz") and \
         proc.stderr.count("\n") == 1, proc.stderr
-    proc = run_cli("sweep", "--grid", "rpm=20,30", "--t1", "4", "--quiet", "--out", "/proc/map.npz")
+    proc = run_main("sweep", "--grid", "rpm=20,30", "--t1", "4", "--quiet", "--out", "/proc/map.npz")
     assert proc.returncode == 2 and "cannot write in /proc" in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr

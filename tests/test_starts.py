@@ -87,13 +87,13 @@ def test_wall_start_whirls_backward_where_steady_does_not():
 def test_cli_simulate_start():
     import json
 
-    from _cli_util import run_cli
+    from _cli_util import run_main
 
-    proc = run_cli("simulate", "--preset", "normal", "--t1", "2", "--start", "rest", "--json")
+    proc = run_main("simulate", "--preset", "normal", "--t1", "2", "--start", "rest", "--json")
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert out["start"] == "rest"
-    bad = run_cli("simulate", "--preset", "normal", "--t1", "2", "--start", "spin")
+    bad = run_main("simulate", "--preset", "normal", "--t1", "2", "--start", "spin")
     assert bad.returncode == 2 and "--start" in bad.stderr and "spin" in bad.stderr
 
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..model.coefficients import derive
 from ..model.inputs import AbstractInput, ConstantInput
-from ..model.params import DrillString
+from ..model.params import START_STATES, DrillString
 from ..model.vector_field import DrillStringField, check_start, initial_state
 from .memory import check_save_memory
 from .results import RESULTS, SimulationError, Trajectory
@@ -150,14 +150,24 @@ def trajectory(field: DrillStringField, ts, ys, code, stats) -> Trajectory:
 
 
 @eqx.filter_jit
-def _solve(p, y0, use_default_y0, ts, t1, inputs, settings, start):
+def _solve(p, y0, use_default_y0, ts, t1, inputs, settings, start_index):
     TRACE_COUNT["solve"] += 1  # Python side effect: runs once per trace only
-    # One compilation serves both a given y0 and the named start (a traced switch, not
-    # `y0=None`, which would be a second static configuration); `start` is static.
+    # One compilation serves a given y0 and every named start: traced switches, not
+    # `y0=None` or a start name, which would be static configurations of their own.
     field = build_field(p, inputs, settings)
-    y0 = jnp.where(use_default_y0, initial_state(field.p, field.inputs, field.coeffs, start), y0)
+    named = jnp.stack([initial_state(field.p, field.inputs, field.coeffs, s) for s in START_STATES])
+    y0 = jnp.where(use_default_y0, named[start_index], y0)
     sol = run_field(field, y0, ts, t1, settings)
     return trajectory(field, ts, sol.ys, sol.code, sol.stats)
+
+
+def _canonical(p: DrillString) -> DrillString:
+    """`p` with its `start` field set to the default: the start a run begins from is given
+    to `_solve` as traced data, so that the static field does not make a new compilation."""
+    if p.start == START_STATES[0]:
+        return p
+    treedef = jax.tree_util.tree_structure(DrillString(lateral_stiffness=p.lateral_stiffness))
+    return jax.tree_util.tree_unflatten(treedef, jax.tree_util.tree_leaves(p))  # values checked already
 
 
 def check_t1(t1, name: str = "t1") -> float:
@@ -242,8 +252,8 @@ def simulate(
     if not isinstance(inputs, AbstractInput):
         raise TypeError(f"`schedule` must be a jaxdrill schedule, got {type(schedule).__name__}.")
 
-    traj = _solve(p, jnp.zeros(9) if y0 is None else jnp.asarray(y0), jnp.asarray(y0 is None), jnp.asarray(ts),
-                  jnp.asarray(t1f), inputs, settings, start)
+    traj = _solve(_canonical(p), jnp.zeros(9) if y0 is None else jnp.asarray(y0), jnp.asarray(y0 is None),
+                  jnp.asarray(ts), jnp.asarray(t1f), inputs, settings, jnp.asarray(START_STATES.index(start)))
     if not traj.success:
         msg = f"simulate: {traj.message} (result code {np.asarray(traj.result).tolist()})."
         if throw:
