@@ -90,7 +90,11 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=2, help="numba threads of the parallel loop (default 2)")
     ap.add_argument("--numba-serial-points", type=int, default=None,
                     help="the 1-core numba loop runs K points spread over the grid (default all), extrapolated")
-    ap.add_argument("--lanes", type=int, default=None, help="jd.sweep lanes per device (default: its own)")
+    ap.add_argument("--lanes", type=int, default=None,
+                    help="lanes per device of the refill engine (jd.sweep lanes=; default: its own)")
+    ap.add_argument("--native-lanes", type=int, default=None,
+                    help="SIMD lanes of the native kernel, 4, 8, 16 or 32 (jd.sweep lanes=; default one native "
+                    "vector; each lane count is compiled once)")
     ap.add_argument("--chunk-size", type=int, default=None, help="jd.sweep points per call (default: its own)")
     ap.add_argument("--json", type=str, default=None, help="also write the figures to this JSON file")
     ap.add_argument("--engines", type=str, default="native1,native2,refill1,numba1,numba2,scipy",
@@ -109,7 +113,8 @@ def main(argv=None):
     threads = min(args.threads, numba.config.NUMBA_NUM_THREADS)
     numba.set_num_threads(threads)
     kw = dict(t1=t1, t_transient=tt, save_dt=args.save_dt, rtol=args.rtol, atol=args.atol)
-    jkw = {k: v for k, v in (("lanes", args.lanes), ("chunk_size", args.chunk_size)) if v is not None}
+    jkw = {} if args.chunk_size is None else {"chunk_size": args.chunk_size}
+    lanes = {"native": args.native_lanes, "refill": args.lanes}
     k_nb = npts if args.numba_serial_points is None else min(args.numba_serial_points, npts)
     nb_idx = np.linspace(0, npts - 1, k_nb).round().astype(int)
 
@@ -128,7 +133,8 @@ def main(argv=None):
         if warm:
             rows = min(n, -(-int(args.chunk_size or 1024) // n))
             g = {"rpm": grid["rpm"][:rows], "wob": grid["wob"]}
-        return lambda: jd.sweep(p, g, progress=False, devices=devs[:nd], engine=engine, **kw, **jkw)
+        return lambda: jd.sweep(p, g, progress=False, devices=devs[:nd], engine=engine, lanes=lanes[engine], **kw,
+                                **jkw)
 
     def nb_run(parallel):
         pts = points if parallel else [points[i] for i in nb_idx]
@@ -205,7 +211,8 @@ def main(argv=None):
         if k in steps:
             extra = f"{steps[k]:.0f}"
             if k.startswith("jaxdrill"):
-                extra += f"   lane efficiency {last[k].meta['lane_efficiency']:.2f}"
+                extra += (f"   lane efficiency {last[k].meta['lane_efficiency']:.2f}, "
+                          f"{last[k].meta['config']['lanes']} lanes")
         else:
             nfev = float(np.mean(last[k]))
             extra = f"nfev {nfev:.0f}" + (f" (~{(nfev - 2) / 6:.0f} steps)" if k.endswith("RK45") else "")

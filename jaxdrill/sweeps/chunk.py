@@ -111,7 +111,8 @@ def _native_body(cfg, static, lanes, p, y0_given, use_y0, dyn):
     s = eqx.combine(dyn, static)
     fields, y0 = _fields_and_starts(p, y0_given, use_y0, s)
     rec, executed = native_solve(fields, y0, s, t1=cfg.t1, t_transient=cfg.t_transient, n_save=cfg.n_save,
-                                 stick_tol=cfg.stick_tol, n_peaks=cfg.n_peaks, max_steps=s.steps_for(cfg.t1))
+                                 stick_tol=cfg.stick_tol, n_peaks=cfg.n_peaks, max_steps=s.steps_for(cfg.t1),
+                                 lanes=lanes)
     return rec, jnp.full(y0.shape[:1], executed.astype(jnp.float64) / y0.shape[0])
 
 
@@ -135,9 +136,9 @@ _BODIES = {"reset": _reset_body, "refill": _refill_body, "native": _native_body,
 
 def chunk_fn(cfg: ChunkConfig, static, mode: str, devices: tuple, lanes: int | None = None):
     """The compiled function of one chunk, cached per configuration, mode, device set and
-    (refill) lane count. `static` is the static part of the `SolveSettings` (its numbers
-    are arguments)."""
-    key = (cfg, static, mode, devices, lanes if mode == "refill" else None)
+    (refill, native) lane count. `static` is the static part of the `SolveSettings` (its
+    numbers are arguments)."""
+    key = (cfg, static, mode, devices, lanes if mode in ("refill", "native") else None)
     if key in _COMPILED:
         return _COMPILED[key]
     mesh = Mesh(np.asarray(devices), ("batch",))

@@ -131,7 +131,7 @@ def _resources(req: _Request, settings: SolveSettings, ex: Execution) -> _Resour
     else:
         devices = tuple(jax.local_devices() if ex.devices is None else ex.devices)
         platform, ndev = devices[0].platform, len(devices)
-    engine = choose_engine(ex.engine, req.mode, settings, platform)
+    engine = choose_engine(ex.engine, req.mode, settings, platform, ex.lanes)
     kind = engine.kind
     chunk_size = ex.chunk_size
     if chunk_size is None:
@@ -156,7 +156,11 @@ def _metadata(req: _Request, settings: SolveSettings, ex: Execution, res: _Resou
     """The result's metadata, with the identity (fingerprint) of the whole sweep, the same
     in each of its parts (`SweepResult.merge` checks it)."""
     c = req.cfg
-    lanes = res.lanes if res.engine.kind == "refill" else (native_build.lanes() if res.engine.kind == "native" else None)
+    # The lanes that ran: the refill engine's, or the native kernel's (None: one native
+    # vector of this machine); the vmap engine has none.
+    lanes = res.lanes if res.engine.kind == "refill" else None
+    if res.engine.kind == "native":
+        lanes = native_build.kernel_lanes(res.lanes)
     config = dict(engine=res.engine.kind, engine_reason=res.engine.reason, lanes=lanes, t1=c.t1,
                   t_transient=c.t_transient, start="y0" if req.y0_all is not None else req.p.start,
                   y0_sha=None if req.y0_all is None else fingerprint(req.y0_all.tolist()),

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .engines import ENGINES
+from .native.build import check_lanes
 from .parts import check_part
 
 __all__ = ["Execution", "EXECUTION_FIELDS", "resolve_execution"]
@@ -34,9 +35,12 @@ class Execution:
     **Engine and batching**
     - `engine`: None (default: the first that applies of "native", "refill", "vmap"; see
       `jaxdrill.sweeps.engines`) or one of them (`ValueError` if it cannot run the sweep).
-    - `lanes`: lanes per device of a lane engine: the refill engine's (default about half a
-      device's share of a chunk, 8 to 64) or the native kernel's SIMD lanes (4, 8, 16 or
-      32; default one native vector).
+    - `lanes`: lanes per device of a lane engine: the refill engine's (any positive count;
+      default about half a device's share of a chunk, 8 to 64) or the native kernel's SIMD
+      lanes (4, 8, 16 or 32 doubles, a multiple of the CPU's vector width; default one
+      native vector, 4 with AVX2, 8 with AVX-512). The native kernel is compiled once per
+      lane count (30-60 s, then cached); with `engine=None` a lane count it has no kernel
+      for leaves it out (`res.meta["config"]["engine_reason"]` says so).
     - `chunk_size`: points per compiled call (default on the CPU 1024 for the native and
       refill engines, 128 for vmap and continue mode, 64x that on an accelerator; with a
       `client`, ceil(points / (4 x workers)) at most that).
@@ -74,6 +78,8 @@ class Execution:
         if self.engine is not None and self.engine not in ENGINES:
             raise ValueError(f"`engine` must be 'native', 'refill', 'vmap' or None (automatic), got {self.engine!r}.")
         _count("lanes", self.lanes, 1)
+        if self.engine == "native":
+            check_lanes(self.lanes)
         _count("chunk_size", self.chunk_size, 1)
         _count("max_chunks", self.max_chunks, 0)
         if self.order not in ("given", "pilot"):

@@ -1,19 +1,28 @@
 """Lazy build of the native sweep kernel (`kernel.cc`) and its registration with XLA.
 
-At first use the kernel (with its header `vmath.h`) is compiled with the system's `g++` (`-O3 -march=native
--std=c++17 -shared -fPIC`, no `-ffast-math`: IEEE float64 arithmetic as in the JAX engines)
-into a cache directory (`$JAXDRILL_CACHE`, else `$XDG_CACHE_HOME/jaxdrill`, else
-`~/.cache/jaxdrill`). The file name is a hash of the sources, the flags, the compiler's
-version, jaxlib's version and the CPU's flags line, so a `-march=native` binary is never
-reused on another CPU or against other XLA headers. The library is written to a temporary
-file and renamed into place, so two processes building at once both end up with a complete
-library. `available()` says whether the kernel can be used here, and why not.
+At first use the kernel (with its header `vmath.h`) is compiled with the system's `g++`, or
+`$CXX` (`-O3 -march=native -std=c++17 -shared -fPIC`, no `-ffast-math`: IEEE float64
+arithmetic as in the JAX engines), into a cache directory (`$JAXDRILL_CACHE`, else
+`$XDG_CACHE_HOME/jaxdrill`, else `~/.cache/jaxdrill`). One library per lane count
+(`-DJD_LANES`: 4, 8, 16 or 32 doubles; default one native vector), loaded on demand, its
+FFI targets suffixed with the lane count (`target_name`).
+
+The file name is a key: a hash of the sources, the flags (the lane count included), the
+compiler's version, jaxlib's version and headers and the CPU's flags line, so a
+`-march=native` binary is never reused on another CPU or against other XLA headers. The
+library is written to a temporary file and renamed into place, so two processes building
+at once both end up with a complete library. A failed compile leaves
+`jaxdrill_native_<key>.failed` in its place, holding the compiler's messages: later
+processes read it instead of running the compiler again (a build can take up to 600 s to
+time out), until the sources, flags, compiler or CPU change (a new key) or the file is
+deleted. `available()` says whether the kernel can be used here, and why not.
 """
 
 from __future__ import annotations
 
 import ctypes
 import hashlib
+import numbers
 import os
 import pathlib
 import shutil
@@ -21,20 +30,27 @@ import subprocess
 import sys
 import tempfile
 
-__all__ = ["BUILD_COUNT", "FLAGS", "TARGETS", "available", "cache_dir", "lanes", "library_path", "load"]
+__all__ = ["FLAGS", "LANE_COUNTS", "TARGETS", "available", "cache_dir", "check_lanes", "compiler", "kernel_lanes",
+           "library_path", "load", "status", "target_name"]
 
 SOURCE = pathlib.Path(__file__).with_name("kernel.cc")
 HEADERS = (pathlib.Path(__file__).with_name("vmath.h"),)  # included by kernel.cc (part of the key)
 FLAGS = ("-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-Wno-psabi")
 LIBS = ("-lmvec", "-lm")
-# FFI target name -> exported handler symbol of kernel.cc.
+# Doubles per kernel vector (vmath.h's JD_LANES), a multiple of the native width. The default
+# is one native vector: on AVX2, 8 lanes (64-byte vectors) measured 3x slower than 4, the
+# vectors no longer fit the registers.
+LANE_COUNTS = (4, 8, 16, 32)
+# FFI target name (before its lane suffix, `target_name`) -> exported handler symbol of kernel.cc.
 TARGETS = {
     "jaxdrill_tsit5_exact": "JaxdrillTsit5Exact",
     "jaxdrill_tsit5_smooth": "JaxdrillTsit5Smooth",
     "jaxdrill_vmath": "JaxdrillVmath",
 }
-BUILD_COUNT = {"compile": 0}  # compiler runs in this process (tests check cache reuse)
+BUILD_TIMEOUT_S = 600
 
+# Per process: "width" -> the CPU's native vector width in doubles; a lane count -> its
+# loaded kernel (dict of lib, path, info) or the reason it cannot be loaded (str).
 _STATE: dict = {}
 
 
@@ -45,6 +61,20 @@ def cache_dir() -> pathlib.Path:
         return pathlib.Path(os.environ["JAXDRILL_CACHE"])
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return pathlib.Path(base) / "jaxdrill"
+
+
+def target_name(name: str, lanes: int) -> str:
+    """The FFI target `name` (a key of `TARGETS`) of the library built for `lanes` lanes."""
+    return f"{name}_w{lanes}"
+
+
+def check_lanes(lanes) -> None:
+    """Raise `ValueError` unless `lanes` is None (one native vector) or a lane count the
+    kernel is built for (4, 8, 16, 32)."""
+    ok = isinstance(lanes, numbers.Integral) and not isinstance(lanes, bool) and lanes in LANE_COUNTS
+    if lanes is not None and not ok:
+        raise ValueError(f"`lanes` of the native engine must be 4, 8, 16 or 32 doubles (or None: one native "
+                         f"vector of this CPU), got {lanes!r}.")
 
 
 def _cpu_flags() -> str:
@@ -60,23 +90,69 @@ def _cpu_flags() -> str:
     return platform.processor() or platform.machine()
 
 
-def _compiler() -> str | None:
-    return os.environ.get("CXX") or shutil.which("g++")
+def compiler() -> str:
+    """The C++ compiler: `$CXX` where set, else `g++` on PATH. Raises `RuntimeError`
+    naming what is missing."""
+    cxx = os.environ.get("CXX")
+    if cxx:
+        found = shutil.which(cxx)
+        if found is None:
+            raise RuntimeError(f"no C++ compiler ($CXX={cxx!r} is not an executable file)")
+        return found
+    found = shutil.which("g++")
+    if found is None:
+        raise RuntimeError("no C++ compiler (g++ is not on PATH and $CXX is not set)")
+    return found
 
 
-def _flags() -> tuple[str, ...]:
-    """FLAGS plus the lane count where `$JAXDRILL_NATIVE_LANES` sets one (4, 8, 16 or 32: a
-    multiple of the CPU's vector width); default one native vector, 4 doubles with AVX2, 8
-    with AVX-512 (wider on AVX2 measured 3x slower: 64-byte vectors leave the registers)."""
-    lanes = os.environ.get("JAXDRILL_NATIVE_LANES")
+def _first_error(stderr: str) -> str:
+    """The compiler's first error line (the one a user needs: later ones often follow from
+    it), else its last line."""
+    lines = [ln.strip() for ln in stderr.splitlines() if ln.strip()]
+    for marker in ("error:", "error"):
+        for ln in lines:
+            if marker in ln:
+                return ln
+    return lines[-1] if lines else "no message from the compiler"
+
+
+def _native_width(cxx: str) -> int:
+    """Doubles per native vector under `-march=native`, as vmath.h decides it: 8 where the
+    compiler enables AVX-512, else 4 (AVX2 or scalar code). Asked of the compiler's
+    preprocessor, not guessed from the CPU: it is the compiler's choice that counts."""
+    if "width" not in _STATE:
+        cmd = [cxx, "-march=native", "-dM", "-E", "-x", "c++", os.devnull]
+        try:
+            r = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=60)
+        except (OSError, subprocess.SubprocessError) as e:
+            raise RuntimeError(f"the C++ compiler {cxx} does not run: {e}") from e
+        if r.returncode != 0:
+            raise RuntimeError(f"the C++ compiler {cxx} fails on `{' '.join(cmd)}`: {_first_error(r.stderr)}")
+        _STATE["width"] = 8 if "__AVX512F__" in r.stdout else 4
+    return _STATE["width"]
+
+
+def kernel_lanes(lanes: int | None = None) -> int:
+    """The lane count the kernel runs for `lanes`: `lanes` itself (checked: 4, 8, 16 or 32,
+    a multiple of the CPU's vector width, else `ValueError`) or, for None, one native
+    vector. Raises `RuntimeError` where no compiler can say the vector width."""
+    check_lanes(lanes)
+    if sys.platform != "linux":
+        raise RuntimeError(f"the native kernel is built on Linux only (this platform is {sys.platform!r})")
+    width = _native_width(compiler())
     if lanes is None:
-        return FLAGS
-    if not lanes.isdigit() or int(lanes) not in (4, 8, 16, 32):
-        raise RuntimeError(f"$JAXDRILL_NATIVE_LANES must be 4, 8, 16 or 32, got {lanes!r}")
+        return width
+    if lanes % width:
+        raise ValueError(f"`lanes` of the native engine must be a multiple of this CPU's vector width "
+                         f"({width} doubles), got {lanes}.")
+    return int(lanes)
+
+
+def _flags(lanes: int) -> tuple[str, ...]:
     return (*FLAGS, f"-DJD_LANES={int(lanes)}")
 
 
-def _key(cxx: str) -> str:
+def _key(cxx: str, lanes: int) -> str:
     import jax
     import jaxlib
 
@@ -86,7 +162,7 @@ def _key(cxx: str) -> str:
         version = "?"
     h = hashlib.sha256()
     sources = (SOURCE.read_bytes(), *(hd.read_bytes() for hd in HEADERS))
-    for part in (*sources, " ".join(_flags() + LIBS).encode(), version.encode(),
+    for part in (*sources, " ".join(_flags(lanes) + LIBS).encode(), version.encode(),
                  jaxlib.__version__.encode(), jax.ffi.include_dir().encode(), _cpu_flags().encode(),
                  sys.platform.encode()):
         h.update(part)
@@ -94,75 +170,118 @@ def _key(cxx: str) -> str:
     return h.hexdigest()[:24]
 
 
-def library_path(directory: os.PathLike | None = None) -> pathlib.Path:
-    """The compiled kernel for this source, compiler, jaxlib and CPU, built into
-    `directory` (default `cache_dir()`) if it is not there yet. Raises `RuntimeError` when
-    it cannot be built (no compiler, compile error)."""
+def _write_atomic(path: pathlib.Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+def _compile(cmd: list[str], tmp: str, lib: pathlib.Path, failed: pathlib.Path, what: str) -> None:
+    """Run the compile `cmd` (writing `tmp`) and rename its output to `lib`; a failure is
+    written to `failed` (first line: the reason) and raised as `RuntimeError`."""
+    try:
+        r = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=BUILD_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        summary, details = f"{what} did not finish in {BUILD_TIMEOUT_S} s", ""
+    except OSError as e:  # the compiler could not be started: nothing to remember
+        raise RuntimeError(f"{what} could not start the compiler: {e}") from e
+    else:
+        if r.returncode == 0:
+            os.replace(tmp, lib)  # atomic: a concurrent build renames an identical file
+            return
+        summary, details = f"{what} failed: {_first_error(r.stderr)}", r.stderr
+    _write_atomic(failed, f"{summary}\n\n$ {' '.join(cmd)}\n{details}")
+    raise RuntimeError(f"{summary} (the compiler's messages are in {failed})")
+
+
+def library_path(lanes: int, directory: os.PathLike | None = None) -> pathlib.Path:
+    """The compiled kernel of `lanes` lanes (4, 8, 16, 32) for this source, compiler,
+    jaxlib and CPU, built into `directory` (default `cache_dir()`) if it is not there yet.
+    Raises `RuntimeError` when it cannot be built (no compiler, compile error), also where
+    an earlier build of the same key failed (its `.failed` file, read, not rerun)."""
     import jax
 
-    cxx = _compiler()
-    if cxx is None:
-        raise RuntimeError("no C++ compiler (g++ not found on PATH, $CXX not set)")
+    if lanes not in LANE_COUNTS:
+        raise ValueError(f"`lanes` must be one of {LANE_COUNTS}, got {lanes!r}.")
+    cxx = compiler()
     out_dir = pathlib.Path(directory) if directory is not None else cache_dir()
-    lib = out_dir / f"jaxdrill_native_{_key(cxx)}.so"
+    stem = f"jaxdrill_native_{_key(cxx, lanes)}"
+    lib, failed = out_dir / f"{stem}.so", out_dir / f"{stem}.failed"
     if lib.exists():
         return lib
+    if failed.exists():
+        summary = failed.read_text().partition("\n")[0]
+        raise RuntimeError(f"{summary} (remembered from an earlier build with the same compiler, flags and "
+                           f"sources: delete {failed} to retry)")
     out_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=lib.stem + ".", suffix=".tmp.so", dir=out_dir)
+    fd, tmp = tempfile.mkstemp(prefix=stem + ".", suffix=".tmp.so", dir=out_dir)
     os.close(fd)
-    cmd = [cxx, *_flags(), "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp, *LIBS]
+    cmd = [cxx, *_flags(lanes), "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp, *LIBS]
     try:
-        BUILD_COUNT["compile"] += 1
-        r = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=600)
-        if r.returncode != 0:
-            errors = [ln for ln in r.stderr.splitlines() if "error" in ln] or r.stderr.splitlines()[-20:]
-            raise RuntimeError(f"compiling {SOURCE.name} failed ({' '.join(cmd)}):\n" + "\n".join(errors[:20]))
-        os.replace(tmp, lib)  # atomic: a concurrent build renames an identical file
+        _compile(cmd, tmp, lib, failed, f"compiling {SOURCE.name} ({lanes} lanes) with {cxx}")
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return lib
 
 
-def load():
-    """Build (if needed), load and register the kernel once per process; returns the
-    `ctypes.CDLL`. Raises `RuntimeError` when that is not possible."""
-    if "lib" in _STATE:
-        return _STATE["lib"]
-    if "error" in _STATE:
-        raise RuntimeError(_STATE["error"])
+def _register(lanes: int) -> dict:
+    """Build (if needed) and load the library of `lanes` lanes, register its FFI targets."""
     import jax
 
-    try:
-        if sys.platform != "linux":
-            raise RuntimeError(f"the native kernel is built for Linux only (platform {sys.platform})")
-        path = library_path()
-        lib = ctypes.CDLL(str(path))
-        for name, sym in TARGETS.items():
-            jax.ffi.register_ffi_target(name, jax.ffi.pycapsule(getattr(lib, sym)), platform="cpu")
-        lib.jaxdrill_native_info.restype = ctypes.c_char_p
-    except Exception as e:  # any failure: remembered, reported by available()
-        _STATE["error"] = f"{type(e).__name__}: {e}"
-        raise RuntimeError(_STATE["error"]) from e
-    _STATE["lib"], _STATE["path"] = lib, path
-    _STATE["info"] = lib.jaxdrill_native_info().decode()
-    return lib
+    path = library_path(lanes)
+    lib = ctypes.CDLL(str(path))  # RTLD_LOCAL: each lane count's symbols stay in its own library
+    lib.jaxdrill_native_info.restype = ctypes.c_char_p
+    info = lib.jaxdrill_native_info().decode()
+    if f"lanes={lanes} " not in info + " ":
+        raise RuntimeError(f"the kernel {path} reports {info!r}, not {lanes} lanes: delete it to rebuild")
+    for name, sym in TARGETS.items():
+        jax.ffi.register_ffi_target(target_name(name, lanes), jax.ffi.pycapsule(getattr(lib, sym)), platform="cpu")
+    return {"lib": lib, "path": path, "info": info}
 
 
-def available() -> tuple[bool, str]:
-    """`(True, description)` where the native kernel is built and registered, else
-    `(False, reason)`. Builds it at the first call (seconds); later calls are free."""
+def load(lanes: int | None = None):
+    """Build (if needed), load and register the kernel of `lanes` lanes (None: one native
+    vector) once per process; returns the `ctypes.CDLL`. Raises `RuntimeError` where that
+    is not possible here (the reason is kept for the process), `ValueError` for a lane
+    count the kernel cannot run (`kernel_lanes`)."""
+    n = kernel_lanes(lanes)
+    if n not in _STATE:
+        try:
+            _STATE[n] = _register(n)
+        except (RuntimeError, OSError, AttributeError) as e:  # remembered, reported by available()
+            _STATE[n] = str(e) if isinstance(e, RuntimeError) else f"loading the native kernel failed: {e}"
+    if isinstance(_STATE[n], str):
+        raise RuntimeError(_STATE[n])
+    return _STATE[n]["lib"]
+
+
+def available(lanes: int | None = None) -> tuple[bool, str]:
+    """`(True, description)` where the native kernel of `lanes` lanes (None: one native
+    vector) is built and registered, else `(False, reason)`. Builds it at the first call
+    (30-60 s); later calls are free. `ValueError` for a lane count it cannot run."""
     try:
-        load()
+        load(lanes)
     except RuntimeError as e:
         return False, str(e)
-    return True, f"native kernel {_STATE['info']} ({_STATE['path']})"
+    kernel = _STATE[kernel_lanes(lanes)]
+    return True, f"native kernel {kernel['info']} ({kernel['path']})"
 
 
-def lanes() -> int | None:
-    """SIMD lanes of the loaded kernel (None where it is not loaded)."""
-    info = _STATE.get("info", "")
-    for part in info.split():
-        if part.startswith("lanes="):
-            return int(part[6:])
-    return None
+def status(lanes: int | None = None) -> dict:
+    """The kernel of `lanes` lanes (None: one native vector) as `jaxdrill info` reports it:
+    `available`, else the `reason`; where available its `lanes`, `kernel` (ISA, lanes,
+    columns) and `library` path; the `compiler` (or why there is none) and the `cache`
+    directory. Builds the kernel like `available()`."""
+    ok, why = available(lanes)
+    try:
+        cxx = compiler()
+    except RuntimeError as e:
+        cxx = str(e)
+    out = {"available": ok, "reason": None if ok else why, "lanes": None, "kernel": None, "library": None,
+           "compiler": cxx, "cache": str(cache_dir())}
+    if ok:
+        n = kernel_lanes(lanes)
+        out.update(lanes=n, kernel=_STATE[n]["info"], library=str(_STATE[n]["path"]))
+    return out

@@ -32,7 +32,8 @@ from ...solve.results import RESULTS
 from ...solve.settings import SolveSettings
 from . import build
 
-__all__ = ["COLUMNS", "check_native", "default_group", "field_columns", "native_solve", "tableau", "vmath"]
+__all__ = ["COLUMNS", "NativeUnavailable", "check_native", "default_group", "field_columns", "native_solve", "tableau",
+           "vmath"]
 
 # The kernel's per-point coefficient columns, in order (kernel.cc's `enum Col` must match;
 # tests/test_native_engine.py checks it). SI units; eq. numbers of the paper.
@@ -103,8 +104,15 @@ def tableau() -> np.ndarray:
                            np.asarray(tab.c, np.float64)])
 
 
-def check_native(settings: SolveSettings, platform: str) -> None:
-    """Raise `ValueError` naming why `engine="native"` cannot run `settings` on `platform`."""
+class NativeUnavailable(ValueError):
+    """`engine="native"` cannot run here because of the environment (no compiler, not Linux,
+    a failed build), not because of what the sweep asks for."""
+
+
+def check_native(settings: SolveSettings, platform: str, lanes: int | None = None) -> None:
+    """Raise `ValueError` naming why `engine="native"` cannot run `settings` on `platform`
+    with `lanes` (None: one native vector): `NativeUnavailable` where the kernel cannot be
+    built or loaded here; a plain `ValueError` where the request itself rules it out."""
     if platform != "cpu":
         raise ValueError(f"engine='native' runs on the CPU only; the devices are {platform!r} (use engine='refill').")
     if type(settings.solver) is not diffrax.Tsit5:
@@ -113,9 +121,10 @@ def check_native(settings: SolveSettings, platform: str) -> None:
     c = settings.controller()
     if c.pcoeff != 0 or c.dcoeff != 0:
         raise ValueError("engine='native' implements the I-controller (pcoeff = dcoeff = 0) only.")
-    ok, why = build.available()
+    build.check_lanes(lanes)
+    ok, why = build.available(lanes)  # may build it (30-60 s, once); ValueError for a lane count
     if not ok:
-        raise ValueError(f"engine='native' is not available here: {why}")
+        raise NativeUnavailable(f"engine='native' is not available here: {why}")
 
 
 def default_group(n_save: int, n_points: int) -> int:
@@ -125,25 +134,28 @@ def default_group(n_save: int, n_points: int) -> int:
     return int(max(1, min(g, n_points)))
 
 
-def _kernel_call(cols, y0, ts, scalars, contact: str, max_steps: int):
+def _kernel_call(cols, y0, ts, scalars, contact: str, max_steps: int, lanes: int):
     g, n_save = cols.shape[0], ts.shape[0]
     out_types = (jax.ShapeDtypeStruct((g, n_save, 9), jnp.float64), jax.ShapeDtypeStruct((g, 9), jnp.float64),
                  jax.ShapeDtypeStruct((g,), jnp.int32), jax.ShapeDtypeStruct((g,), jnp.int32),
                  jax.ShapeDtypeStruct((1,), jnp.int64))
-    fn = jax.ffi.ffi_call(_TARGET[contact], out_types, vmap_method="sequential")
+    fn = jax.ffi.ffi_call(build.target_name(_TARGET[contact], lanes), out_types, vmap_method="sequential")
     return fn(cols, y0, ts, scalars, jnp.asarray(tableau()), max_steps=np.int64(max_steps))
 
 
 def native_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, *, t1: float, t_transient: float,
-                 n_save: int, stick_tol: float, n_peaks: int, max_steps: int, group: int | None = None):
+                 n_save: int, stick_tol: float, n_peaks: int, max_steps: int, group: int | None = None,
+                 lanes: int | None = None):
     """Solve and classify every point of the batched `fields_all` (leaves with leading axis
     N, from `build_field` under `vmap`) from `y0_all` (N, 9) to `t1` (s), saving the window
-    `linspace(t_transient, t1, n_save)`.
+    `linspace(t_transient, t1, n_save)`, with the kernel of `lanes` SIMD lanes (4, 8, 16,
+    32; None: one native vector, `build.kernel_lanes`).
 
     Returns `(records, executed)`: the per-point `Regime` records (leading axis N) and the
     lane-steps the kernel executed (int64). Traceable (jit, shard_map); `settings.rtol`,
     `atol` and `delta` are traced (no retrace on new values)."""
-    build.load()
+    lanes = build.kernel_lanes(lanes)
+    build.load(lanes)
     n = y0_all.shape[0]
     ts = jnp.linspace(t_transient, t1, n_save)
     cols = jax.vmap(field_columns)(fields_all)
@@ -160,7 +172,7 @@ def native_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, 
 
     def one_group(args):
         fld, cl, yy = args
-        ys, y_final, code, nst, executed = _kernel_call(cl, yy, ts, scalars, settings.contact, max_steps)
+        ys, y_final, code, nst, executed = _kernel_call(cl, yy, ts, scalars, settings.contact, max_steps, lanes)
         # As the refill engine: a success whose window is not finite is NONFINITE, an
         # invalid lane INVALID_PARAMS (the kernel says so too), then the one classifier.
         code = jnp.where(jnp.all(jnp.isfinite(ys), axis=(1, 2)) | (code != RESULTS.SUCCESS), code,
@@ -177,10 +189,12 @@ def native_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, 
     return rec, jnp.sum(executed)
 
 
-def vmath(x):
+def vmath(x, lanes: int | None = None):
     """The kernel's transcendentals at the float64 array `x` (flattened): a dict of
     sin, cos, atan, exp, log1p, sqrt (for the accuracy tests)."""
-    build.load()
+    lanes = build.kernel_lanes(lanes)
+    build.load(lanes)
     x = jnp.asarray(x, jnp.float64).ravel()
-    out = jax.ffi.ffi_call("jaxdrill_vmath", jax.ShapeDtypeStruct((6, x.shape[0]), jnp.float64))(x)
+    out_type = jax.ShapeDtypeStruct((6, x.shape[0]), jnp.float64)
+    out = jax.ffi.ffi_call(build.target_name("jaxdrill_vmath", lanes), out_type)(x)
     return dict(zip(("sin", "cos", "atan", "exp", "log1p", "sqrt"), np.asarray(out)))

@@ -13,7 +13,9 @@
 
 
 #define JD_INLINE static inline __attribute__((always_inline))
-#ifndef JD_LANES  // default: one native vector (4 doubles with AVX2, 8 with AVX-512)
+// Lanes per kernel vector: build.py passes -DJD_LANES (sweep(lanes=...), default one native
+// vector); the default below is the same rule, for a compile by hand.
+#ifndef JD_LANES  // one native vector (4 doubles with AVX2, 8 with AVX-512)
 #if defined(__AVX512F__)
 #define JD_LANES 8
 #else
