@@ -9,11 +9,9 @@ import pytest
 
 import jaxdrill as jd
 import jaxdrill.sweeps.chunk as chunk_mod
-from jaxdrill.sweeps.engines import choose_engine
 from jaxdrill.analysis import FLAG_NAMES, Regime
 from jaxdrill.solve import EXACT, SMOOTH, RESULTS
 from jaxdrill.solve.integrate import TRACE_COUNT
-from jaxdrill.sweeps.native import available as native_available
 
 P = jd.presets["bounce_whirl"].replace(start="steady")  # bouncing points, on-centre start
 # No contact switching within the run (rpm 60-80 at 50-60 kN: the bit stays on the rock),
@@ -132,15 +130,6 @@ def test_refill_with_an_implicit_solver_raises():
 def test_refill_in_continue_mode_raises():
     with pytest.raises(ValueError, match="engine='refill' runs reset-mode"):
         jd.sweep(P, {"rpm": GRID["rpm"]}, mode="continue", engine="refill", **KW)
-
-
-def test_automatic_engine_is_recorded():
-    auto = "native" if native_available()[0] else "refill"
-    assert choose_engine(None, "reset", EXACT).kind == auto
-    assert choose_engine(None, "reset", EXACT.replace(solver="dopri5")).kind == "refill"
-    assert choose_engine(None, "continue", EXACT).kind == "vmap"
-    assert choose_engine(None, "reset", EXACT.replace(solver=diffrax.Kvaerno5())).kind == "vmap"
-    assert choose_engine("vmap", "reset", EXACT).kind == "vmap"
 
 
 # --------------------------------------------------------------------------------------

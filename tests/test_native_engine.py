@@ -1,9 +1,10 @@
 """The native CPU sweep engine (`engine="native"`, `jaxdrill/sweeps/native/`): the compiled
 Tsit5 kernel against `jd.simulate` + `jd.classify` (diffrax) and against the pure-JAX refill
 engine, on bouncing points, wall-contact starts and smooth contact; its failure codes
-(max_steps, non-finite lanes), no retrace on a new tolerance, its own transcendentals
-against numpy with stated ulp bounds, its column table against the C++ enum, and the
-build cache.
+(max_steps, non-finite lanes), its lane counts (`lanes=`: one library each), no retrace
+on a new tolerance, and its own transcendentals against numpy with stated ulp bounds.
+Its column table against the C++ enum, the build cache and the engine choice without a
+kernel are in tests/test_engine_choice.py (they need no compiler).
 
 Tolerances. The kernel follows diffrax's Tsit5 step sequence, but its sin/cos/atan are its
 own (<= 1-2 ulp) and XLA's differ from them by an ulp: at the switching contact of a
@@ -15,10 +16,6 @@ within a few % (bounds and measured values at `REL`); where no contact switches 
 
 Skipped, with the reason, where the kernel cannot be built (no g++, not Linux).
 """
-
-import os
-import pathlib
-import re
 
 import jax
 import jax.numpy as jnp
@@ -254,6 +251,27 @@ def test_nonfinite_lane_reported_others_unchanged():
     np.testing.assert_array_equal(rec.y_final[others], good.y_final[others])
 
 
+def test_lanes_choose_the_kernel_that_runs():
+    # The kernel's lane count changes nothing in a point's record (lanes are independent:
+    # the same bits in any lane), only the idle lanes: 3 points fill 3 of 8 lanes (AVX-512;
+    # 3 of 4 with AVX2), 3 of 16.
+    grid = {"rpm": np.array([40.0, 55.0, 70.0])}
+    kw = dict(t1=1.0, t_transient=0.5, progress=False, engine="native", devices=jax.devices()[:1])
+    default = jd.sweep(P, grid, **kw)
+    wide = jd.sweep(P, grid, lanes=16, **kw)
+    assert default.meta["config"]["lanes"] == build.kernel_lanes() and wide.meta["config"]["lanes"] == 16
+    assert build.target_name("jaxdrill_tsit5_exact", 16) != build.target_name("jaxdrill_tsit5_exact", 8)
+    for k in ("mean_phi_dot", "max_r", "min_z"):
+        np.testing.assert_array_equal(wide.metrics[k], default.metrics[k], err_msg=k)
+    np.testing.assert_array_equal(wide.num_steps, default.num_steps)
+    # 3 points in one group: lane-steps executed = the longest point's steps x the lanes
+    steps = int(np.max(default.num_steps))
+    assert wide.meta["lane_efficiency"] == pytest.approx(int(np.sum(default.num_steps)) / (16 * steps), rel=0.02)
+    assert wide.meta["lane_efficiency"] < default.meta["lane_efficiency"]
+    with pytest.raises(ValueError, match=r"`lanes` of the native engine must be 4, 8, 16 or 32"):
+        jd.sweep(P, grid, lanes=12, **kw)
+
+
 def test_lane_efficiency_is_reported_and_high():
     grid = {"rpm": np.linspace(40.0, 70.0, 8), "wob": np.array([40e3, 60e3])}
     res = jd.sweep(P, grid, engine="native", t1=2.0, t_transient=1.0, progress=False)
@@ -291,23 +309,8 @@ def test_new_tolerance_does_not_retrace():
 
 
 # --------------------------------------------------------------------------------------
-# Kernel internals: columns, tableau, transcendentals, build cache
+# Kernel internals: transcendentals
 # --------------------------------------------------------------------------------------
-
-SOURCE = pathlib.Path(engine.__file__).with_name("kernel.cc").read_text()
-
-
-def test_columns_match_the_kernel_enum():
-    body = re.search(r"enum Col \{(.*?)\};", SOURCE, re.DOTALL).group(1)
-    names = [n.strip() for n in body.replace("\n", " ").split(",") if n.strip()]
-    assert names[-1] == "N_COLS"
-    assert [n.lower() for n in names[:-1]] == [c.lower() for c in engine.COLUMNS]
-    assert int(re.search(r"constexpr int N_TAB = ([0-9 +]+);", SOURCE).group(1).replace(" ", "").count("+")) == 3
-    assert engine.tableau().size == 56
-    codes = dict(re.findall(r"([A-Z_]+) = ([0-9]+)", re.search(r"enum Code \{(.*?)\};", SOURCE, re.DOTALL).group(1)))
-    assert {k: int(v) for k, v in codes.items()} == {k: int(RESULTS[k]) for k in codes}
-    assert set(codes) == {"SUCCESS", "MAX_STEPS", "NONFINITE", "SOLVER_FAILED", "INVALID_PARAMS"}
-
 
 def _ulp(got, ref):
     return float(np.max(np.abs(got - ref) / np.spacing(np.abs(ref))))
@@ -336,22 +339,3 @@ def test_transcendentals_against_numpy():
     assert _ulp(engine.vmath(x)["exp"], np.exp(x)) <= 4.0
     x = np.exp(rng.uniform(-40.0, 40.0, 100_000)) - 0.5
     assert _ulp(engine.vmath(x)["log1p"], np.log1p(x)) <= 4.0
-
-
-def test_build_cache_is_reused(tmp_path, monkeypatch):
-    monkeypatch.setenv("JAXDRILL_CACHE", str(tmp_path))
-    n = build.BUILD_COUNT["compile"]
-    lib = build.library_path()
-    assert build.BUILD_COUNT["compile"] == n + 1 and lib.parent == tmp_path and lib.exists()
-    mtime = lib.stat().st_mtime_ns
-    assert build.library_path() == lib and build.BUILD_COUNT["compile"] == n + 1  # no second compile
-    assert lib.stat().st_mtime_ns == mtime
-    assert build.available()[0] and build.BUILD_COUNT["compile"] == n + 1  # already loaded: free
-    assert [p.name for p in tmp_path.iterdir()] == [lib.name]  # no temporary file left behind
-    # another lane count is another binary (the flags are part of the key)
-    monkeypatch.setenv("JAXDRILL_NATIVE_LANES", "8")
-    assert build._key("g++") != lib.stem.split("_")[-1]
-    monkeypatch.setenv("JAXDRILL_NATIVE_LANES", "5")
-    with pytest.raises(RuntimeError, match="JAXDRILL_NATIVE_LANES"):
-        build.library_path()
-    assert os.environ["JAXDRILL_CACHE"] == str(tmp_path)

@@ -1,0 +1,275 @@
+"""Which engine runs a sweep, and the native kernel's build, without a real compile: each
+case of `choose_engine` forced (kernel available, no compiler, a failing compiler, the
+user's own choices), the fallback of `jd.sweep` end to end with its one warning and its
+recorded reason, the build cache and the memory of a failed build with a stub compiler
+(a shell script that answers `--version` and "compiles" by writing its `-o` file), the
+lane-count checks, and kernel.cc's column and result enums against the Python side.
+
+Runs everywhere: nothing here needs g++. The build state is per process (`build._STATE`,
+`engines._WARNED`); each test that changes the environment starts from empty ones
+(monkeypatch restores the real ones afterwards, so the real kernel keeps working for the
+other tests) and builds into a temporary `JAXDRILL_CACHE`.
+"""
+
+import os
+import pathlib
+import re
+import stat
+import subprocess
+import sys
+import warnings
+
+import diffrax
+import numpy as np
+import pytest
+
+import jaxdrill as jd
+from jaxdrill.solve import EXACT, RESULTS
+from jaxdrill.sweeps import Execution, engines
+from jaxdrill.sweeps.engines import choose_engine
+from jaxdrill.sweeps.native import build, engine
+
+P = jd.presets["bounce_whirl"].replace(start="steady")
+GRID = {"rpm": np.array([60.0, 80.0])}
+KW = dict(t1=1.0, t_transient=0.5, progress=False)
+
+
+_STUB = """#!/bin/sh
+case " $* " in
+  *" --version "*) echo "stub c++ VERSION"; exit 0;;
+  *" -dM "*) WIDTH exit 0;;
+esac
+echo "$*" >> "LOG"
+COMPILE
+"""
+_WRITE_OUTPUT = """out=""; prev=""
+for a in "$@"; do [ "$prev" = "-o" ] && out="$a"; prev="$a"; done
+printf "stub library" > "$out"
+"""
+_REFUSE = """echo "kernel.cc:12:3: error: stub compiler refuses" >&2
+echo "kernel.cc:40:1: error: a later error" >&2
+exit 1
+"""
+
+
+def _stub(tmp_path, version="1.0", fail=False, avx512=False):
+    """A stand-in C++ compiler: prints `version` for --version, answers the vector-width
+    query (`-dM -E`; AVX-512 or not), logs every other call's arguments to a file and
+    writes a file to its `-o` argument, or (`fail`) prints two error lines and exits 1.
+    Returns (its path, its log)."""
+    path = tmp_path / f"stub-cxx-{version}{'-fail' if fail else ''}"
+    log = tmp_path / f"{path.name}.log"
+    script = (_STUB.replace("VERSION", version).replace("LOG", str(log))
+              .replace("WIDTH", 'echo "#define __AVX512F__ 1";' if avx512 else "")
+              .replace("COMPILE", _REFUSE if fail else _WRITE_OUTPUT))
+    path.write_text(script)
+    path.chmod(path.stat().st_mode | stat.S_IXUSR)
+    return path, log
+
+
+def _runs(log) -> list[str]:
+    """The compile commands a stub compiler ran (one line each)."""
+    return log.read_text().splitlines() if log.exists() else []
+
+
+@pytest.fixture
+def fresh(monkeypatch, tmp_path):
+    """Empty per-process build and warning state, a temporary kernel cache."""
+    monkeypatch.setattr(build, "_STATE", {})
+    monkeypatch.setattr(engines, "_WARNED", set())
+    monkeypatch.setenv("JAXDRILL_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+# --------------------------------------------------------------------------------------
+# kernel.cc's enums against the Python side (no compiler needed)
+# --------------------------------------------------------------------------------------
+
+SOURCE = pathlib.Path(engine.__file__).with_name("kernel.cc").read_text()
+
+
+def test_columns_match_the_kernel_enum():
+    body = re.search(r"enum Col \{(.*?)\};", SOURCE, re.DOTALL).group(1)
+    names = [n.strip() for n in body.replace("\n", " ").split(",") if n.strip()]
+    assert names[-1] == "N_COLS"
+    assert [n.lower() for n in names[:-1]] == [c.lower() for c in engine.COLUMNS]
+    assert int(re.search(r"constexpr int N_TAB = ([0-9 +]+);", SOURCE).group(1).replace(" ", "").count("+")) == 3
+    assert engine.tableau().size == 56
+    codes = dict(re.findall(r"([A-Z_]+) = ([0-9]+)", re.search(r"enum Code \{(.*?)\};", SOURCE, re.DOTALL).group(1)))
+    assert {k: int(v) for k, v in codes.items()} == {k: int(RESULTS[k]) for k in codes}
+    assert set(codes) == {"SUCCESS", "MAX_STEPS", "NONFINITE", "SOLVER_FAILED", "INVALID_PARAMS"}
+
+
+# --------------------------------------------------------------------------------------
+# The build cache: one library per key, reused; a failed build remembered
+# --------------------------------------------------------------------------------------
+
+
+def test_build_cache_is_keyed_and_reused(fresh, tmp_path, monkeypatch):
+    cxx, log = _stub(tmp_path, "1.0")
+    monkeypatch.setenv("CXX", str(cxx))
+    lib = build.library_path(8)  # into $JAXDRILL_CACHE
+    assert lib.parent == fresh and lib.read_text() == "stub library"
+    assert len(_runs(log)) == 1 and "-DJD_LANES=8" in _runs(log)[0].split()
+    mtime = lib.stat().st_mtime_ns
+    assert build.library_path(8) == lib and len(_runs(log)) == 1  # cached: the compiler is not run
+    assert lib.stat().st_mtime_ns == mtime
+    assert [p.name for p in fresh.iterdir()] == [lib.name]  # no temporary file left behind
+    # Each lane count is its own library, compiled with its own -DJD_LANES.
+    lib16 = build.library_path(16)
+    assert lib16 != lib and len(_runs(log)) == 2 and "-DJD_LANES=16" in _runs(log)[1].split()
+    # Another compiler version is another key (the same lane count compiles again) ...
+    cxx2, log2 = _stub(tmp_path, "2.0")
+    monkeypatch.setenv("CXX", str(cxx2))
+    assert build.library_path(8) not in (lib, lib16) and len(_runs(log2)) == 1
+    # ... and so is a changed source.
+    monkeypatch.setenv("CXX", str(cxx))
+    changed = tmp_path / "kernel.cc"
+    changed.write_text(build.SOURCE.read_text() + "\n// changed\n")
+    monkeypatch.setattr(build, "SOURCE", changed)
+    assert build.library_path(8) not in (lib, lib16) and len(_runs(log)) == 3
+
+
+def test_failed_build_is_remembered_until_the_key_changes(fresh, tmp_path, monkeypatch):
+    cxx, log = _stub(tmp_path, "1.0", fail=True)
+    monkeypatch.setenv("CXX", str(cxx))
+    with pytest.raises(RuntimeError, match="kernel.cc:12:3: error: stub compiler refuses") as first:
+        build.library_path(8)
+    assert "a later error" not in str(first.value)  # the first error line, the rest in the file
+    (failed,) = fresh.glob("*.failed")
+    assert str(failed) in str(first.value) and "a later error" in failed.read_text()
+    assert not list(fresh.glob("*.so")) and not list(fresh.glob("*.tmp*"))
+    assert len(_runs(log)) == 1
+    # The same key again: the remembered failure, without running the compiler.
+    with pytest.raises(RuntimeError, match="stub compiler refuses.*remembered from an earlier build"):
+        build.library_path(8)
+    assert len(_runs(log)) == 1
+    # A later process reads the file too (its own, empty build state).
+    env = dict(os.environ, CXX=str(cxx), JAXDRILL_CACHE=str(fresh), JAX_PLATFORMS="cpu")
+    code = "from jaxdrill.sweeps.native import build; print(build.available(8))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert "(False" in out.stdout and "remembered from an earlier build" in out.stdout, out.stdout + out.stderr
+    assert len(_runs(log)) == 1
+    # Another lane count, or another compiler, is another key: that one is tried.
+    with pytest.raises(RuntimeError, match="stub compiler refuses"):
+        build.library_path(16)
+    assert len(_runs(log)) == 2
+    cxx2, log2 = _stub(tmp_path, "2.0", fail=True)
+    monkeypatch.setenv("CXX", str(cxx2))
+    with pytest.raises(RuntimeError, match="stub compiler refuses"):
+        build.library_path(8)
+    assert len(_runs(log2)) == 1
+    # Deleting the file retries.
+    monkeypatch.setenv("CXX", str(cxx))
+    failed.unlink()
+    with pytest.raises(RuntimeError, match="stub compiler refuses"):
+        build.library_path(8)
+    assert len(_runs(log)) == 3
+
+
+# --------------------------------------------------------------------------------------
+# Lane counts
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("lanes", [0, 3, 12, 64, 8.0, True, "8"])
+def test_native_lanes_must_be_a_kernel_lane_count(lanes):
+    with pytest.raises(ValueError, match=r"`lanes`"):
+        Execution(engine="native", lanes=lanes)
+    with pytest.raises(ValueError, match=r"`lanes` of the native engine must be 4, 8, 16 or 32"):
+        build.check_lanes(lanes)
+
+
+def test_lanes_resolve_to_the_compilers_vector_width(fresh, tmp_path, monkeypatch):
+    Execution(lanes=12)  # another engine may run 12 lanes: checked where the engine is known
+    cxx, _ = _stub(tmp_path, "1.0", avx512=True)
+    monkeypatch.setenv("CXX", str(cxx))
+    assert build.kernel_lanes() == 8 and build.kernel_lanes(16) == 16
+    with pytest.raises(ValueError, match=r"multiple of this CPU's vector width \(8 doubles\), got 4"):
+        build.kernel_lanes(4)
+    monkeypatch.setattr(build, "_STATE", {})
+    cxx, _ = _stub(tmp_path, "2.0", avx512=False)
+    monkeypatch.setenv("CXX", str(cxx))
+    assert build.kernel_lanes() == 4 and build.kernel_lanes(4) == 4
+    assert build.target_name("jaxdrill_tsit5_exact", 16) != build.target_name("jaxdrill_tsit5_exact", 8)
+
+
+# --------------------------------------------------------------------------------------
+# choose_engine, each case forced
+# --------------------------------------------------------------------------------------
+
+
+def test_automatic_choice_is_native_where_the_kernel_runs(monkeypatch):
+    monkeypatch.setattr(build, "available", lambda lanes=None: (True, "native kernel (stub)"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert choose_engine(None, "reset", EXACT) == ("native", None)
+        assert choose_engine(None, "reset", EXACT, lanes=16) == ("native", None)
+    assert choose_engine("vmap", "reset", EXACT) == ("vmap", None)
+
+
+USER_CHOICES = [  # (mode, settings, platform, lanes) -> kind, words of the reason
+    (("reset", EXACT.replace(solver="dopri5"), "cpu", None), "refill", "implements Tsit5 only; got solver Dopri5"),
+    (("reset", EXACT, "gpu", None), "refill", "runs on the CPU only; the devices are 'gpu'"),
+    (("reset", EXACT, "cpu", 12), "refill", "`lanes` of the native engine must be 4, 8, 16 or 32"),
+    (("continue", EXACT, "cpu", None), "vmap", "continue mode walks an axis"),
+    (("reset", EXACT.replace(solver=diffrax.Kvaerno5()), "cpu", None), "vmap", "Kvaerno5"),
+]
+
+
+@pytest.mark.parametrize("args, kind, words", USER_CHOICES)
+def test_the_users_own_choice_is_recorded_without_a_warning(args, kind, words, fresh, tmp_path, monkeypatch):
+    # No compiler either: the user's choice rules the kernel out first, so nothing warns.
+    monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        choice = choose_engine(None, *args)
+    assert choice.kind == kind and words in choice.reason, choice
+
+
+def test_a_lane_count_off_the_vector_width_is_the_users_choice(fresh, tmp_path, monkeypatch):
+    cxx, log = _stub(tmp_path, "1.0", avx512=True)
+    monkeypatch.setenv("CXX", str(cxx))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        choice = choose_engine(None, "reset", EXACT, lanes=4)
+    assert choice.kind == "refill" and "vector width (8 doubles)" in choice.reason
+    assert _runs(log) == []  # nothing was compiled
+
+
+# --------------------------------------------------------------------------------------
+# The fallback end to end: no compiler, a failing compiler
+# --------------------------------------------------------------------------------------
+
+
+def _native_warnings(caught):
+    return [w for w in caught if issubclass(w.category, RuntimeWarning) and "engine='native'" in str(w.message)]
+
+
+@pytest.mark.parametrize("case", ["missing", "failing"])
+def test_sweep_falls_back_to_refill_warns_once_and_records_why(case, fresh, tmp_path, monkeypatch):
+    if case == "missing":
+        cxx, log = tmp_path / "no-such-compiler", None
+        words = f"no C++ compiler ($CXX='{cxx}' is not an executable file)"
+    else:
+        cxx, log = _stub(tmp_path, "1.0", fail=True)
+        words = "failed: kernel.cc:12:3: error: stub compiler refuses"
+    monkeypatch.setenv("CXX", str(cxx))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        a = jd.sweep(P, GRID, **KW)
+        b = jd.sweep(P, GRID, **KW)
+    (w,) = _native_warnings(caught)  # once per process
+    assert w.filename == __file__  # it points at the user's call of jd.sweep
+    text = str(w.message)
+    assert text.startswith("engine='native' is not available here: ") and words in text, text
+    assert "Sweeps run on the refill engine instead" in text and "jaxdrill info" in text
+    for res in (a, b):
+        assert res.meta["config"]["engine"] == "refill"
+        assert words in res.meta["config"]["engine_reason"]
+        np.testing.assert_array_equal(res.result, RESULTS.SUCCESS)
+    with pytest.raises(ValueError, match=re.escape("engine='native' is not available here: ") + ".*"
+                       + re.escape(words)):
+        jd.sweep(P, GRID, engine="native", **KW)
+    if log is not None:
+        assert len(_runs(log)) == 1  # the failed build, tried once in this process
