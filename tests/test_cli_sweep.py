@@ -189,3 +189,90 @@ def test_out_mismatch_refused(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--overwrite" in err[0], err
     assert out.read_bytes() == b"precious"
+
+
+# --------------------------------------------------------------------------------------
+# The engine on the command line, and `jaxdrill info` (in-process)
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def no_compiler(monkeypatch, tmp_path):
+    """Empty per-process build state, no C++ compiler, a temporary kernel cache (the real
+    state comes back afterwards)."""
+    from jaxdrill.sweeps import engines
+    from jaxdrill.sweeps.native import build
+
+    monkeypatch.setattr(build, "_STATE", {})
+    monkeypatch.setattr(engines, "_WARNED", set())
+    monkeypatch.setenv("JAXDRILL_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
+    return f"no C++ compiler ($CXX='{tmp_path / 'no-such-compiler'}' is not an executable file)"
+
+
+def test_sweep_help_names_every_engine_and_what_auto_does(capsys):
+    assert main(["sweep", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--engine {auto,native,refill,vmap}" in text
+    assert "auto (default): the first of native, refill, vmap that can run the sweep" in text
+
+
+def test_sweep_engine_native_without_a_compiler_is_one_error_line(no_compiler, capsys):
+    assert main(["sweep", "--grid", "rpm=10,20", "--t1", "1", "--engine", "native", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0] == f"jaxdrill: error: engine='native' is not available here: {no_compiler}", err
+    assert main(["sweep", "--grid", "rpm=10,20", "--t1", "1", "--engine", "native", "--lanes", "12"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--lanes of the native engine must be 4, 8, 16 or 32" in err[0], err
+
+
+def test_sweep_auto_without_a_compiler_warns_and_says_why(no_compiler, capsys):
+    args = ["sweep", "--grid", "rpm=60,80", "--t1", "1", "--quiet"]
+    assert main(args) == 0
+    cap = capsys.readouterr()
+    warning = f"jaxdrill: warning: engine='native' is not available here: {no_compiler}. Sweeps run on the refill"
+    assert [ln for ln in cap.err.splitlines() if ln.startswith("jaxdrill: warning:")] == [
+        warning + " engine instead, slower on the CPU; `jaxdrill info` shows the native kernel's status, and "
+        "engine='refill' chooses it without this warning."], cap.err
+    assert "engine refill" in cap.out and f"engine chosen automatically: engine='native' is not available here: " \
+        f"{no_compiler}" in cap.out
+    assert main([*args, "--json"]) == 0
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
+    assert out["engine"] == "refill" and no_compiler in out["engine_reason"] and out["lanes"] >= 1
+    assert "warning" not in cap.err  # once per process
+
+
+def test_info_without_a_compiler(no_compiler, capsys):
+    import jax
+
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"jaxdrill {jd.__version__}: jax {jax.__version__}, jaxlib ")
+    assert "JAX devices (" in out and "$XLA_FLAGS: " in out
+    assert f"native kernel: not available: {no_compiler}" in out
+    assert "sweeps with engine=None run on the refill engine" in out and "kernel cache: " in out
+    assert main(["info", "--json"]) == 0
+    rec = json.loads(capsys.readouterr().out)
+    assert set(rec["versions"]) == {"jaxdrill", "jax", "jaxlib", "diffrax", "equinox", "optax", "numpy", "python"}
+    assert rec["versions"]["jax"] == jax.__version__ and rec["devices"][0]["platform"] == "cpu"
+    assert rec["native"]["available"] is False and rec["native"]["reason"] == no_compiler
+    assert rec["native"]["cache"].endswith("cache") and rec["native"]["compiler"] == no_compiler
+
+
+def test_info_with_the_kernel(capsys, monkeypatch):
+    from jaxdrill.sweeps.native import build
+
+    ok, why = build.available()
+    if not ok:
+        pytest.skip(f"native kernel not available: {why}")
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")  # printed as it is
+    assert main(["info", "--json"]) == 0
+    nat = json.loads(capsys.readouterr().out)
+    assert nat["xla_flags"] == "--xla_force_host_platform_device_count=2"
+    nat = nat["native"]
+    assert nat["available"] and nat["reason"] is None and nat["lanes"] == build.kernel_lanes()
+    assert f"lanes={nat['lanes']}" in nat["kernel"] and nat["library"].endswith(".so")
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert f"native kernel: available, {nat['lanes']} lanes ({nat['kernel']})" in out and nat["library"] in out

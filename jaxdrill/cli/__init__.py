@@ -15,6 +15,7 @@ jaxdrill sweep ... --part 0/4 --out map.part0.npz      # part 0 of 4 (a job arra
 jaxdrill merge map.part*.npz --out map.npz              # the 4 parts joined
 jaxdrill optimise --preset mitigation --max-changes 3 --out schedule.json --plot schedule.png
 jaxdrill simulate --schedule schedule.json              # replay it, per-stage summary
+jaxdrill info [--json]                  # versions, JAX devices, $XLA_FLAGS, the native kernel's status
 ```
 
 Subcommands live in `SUBCOMMANDS` (name -> `Subcommand`); a new one is a function that
@@ -22,8 +23,8 @@ adds its options to an `argparse` parser and a function `run(args) -> int`, regi
 with `register(...)`. The helpers in `jaxdrill.cli.common` (`add_parameter_options`,
 `parameters_from_args`, `add_solver_options`, `solve_settings`, `CLIError`, ...) are
 meant to be shared by them; each of the built-in subcommands is one module of this
-package (`simulate`, `demo`, `sweep`, `merge`, `plot_sweep`, `optimise`, `info`: params and
-presets).
+package (`simulate`, `demo`, `sweep`, `merge`, `plot_sweep`, `optimise`, `info`: params,
+presets and info).
 
 Exit codes: 0 success; 1 a run failed (solver result code not 0); 2 bad arguments (one
 line `jaxdrill: error: ...` on stderr, no traceback).

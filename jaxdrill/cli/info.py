@@ -1,15 +1,22 @@
-"""`jaxdrill params` and `jaxdrill presets`: what the model's fields are (units, defaults,
-valid ranges, accepted unit suffixes) and what the named operating points hold."""
+"""`jaxdrill params`, `jaxdrill presets` and `jaxdrill info`: what the model's fields are
+(units, defaults, valid ranges, accepted unit suffixes), what the named operating points
+hold, and what this installation runs on (versions, devices, the native kernel)."""
 
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
+import os
+import platform
+
+import jax
 
 import jaxdrill as jd
 
 from ..model.params import PARAMETER_INFO
 from ..model.units import format_units
+from ..sweeps.native import build as native_build
 from .common import markdown_table, register
 
 # The key values of a preset: (field, column head, scale from the model's unit).
@@ -67,6 +74,43 @@ def run_presets(args: argparse.Namespace) -> int:
     return 0
 
 
+VERSIONED = ("jax", "jaxlib", "diffrax", "equinox", "optax", "numpy")
+
+
+def environment_record() -> dict:
+    """What `jaxdrill info` prints: versions, JAX devices, $XLA_FLAGS, the native kernel."""
+    versions = {"jaxdrill": jd.__version__}
+    for name in VERSIONED:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    versions["python"] = platform.python_version()
+    devices = [{"id": d.id, "platform": d.platform, "kind": d.device_kind} for d in jax.devices()]
+    return {"versions": versions, "devices": devices, "xla_flags": os.environ.get("XLA_FLAGS"),
+            "native": native_build.status()}
+
+
+def run_info(args: argparse.Namespace) -> int:
+    record = environment_record()
+    if args.json:
+        print(json.dumps(record, indent=2, ensure_ascii=False))
+        return 0
+    v, nat = record["versions"], record["native"]
+    print(f"jaxdrill {v['jaxdrill']}: " + ", ".join(f"{k} {v[k] or 'not installed'}" for k in (*VERSIONED, "python")))
+    devs = record["devices"]
+    print(f"JAX devices ({len(devs)}): " + ", ".join(f"{d['platform']}:{d['id']} ({d['kind']})" for d in devs))
+    print(f"$XLA_FLAGS: {record['xla_flags'] or '(not set)'}")
+    if nat["available"]:
+        print(f"native kernel: available, {nat['lanes']} lanes ({nat['kernel']})\n  library {nat['library']}")
+    else:
+        print(f"native kernel: not available: {nat['reason']}\n  sweeps with engine=None run on the refill engine")
+    if nat["compiler"] != nat["reason"]:
+        print(f"  compiler: {nat['compiler']}")
+    print(f"  kernel cache: {nat['cache']} (set by $JAXDRILL_CACHE, else $XDG_CACHE_HOME/jaxdrill)")
+    return 0
+
+
 register("params", help="list the DrillString fields: units, defaults, valid ranges, unit suffixes",
          add_arguments=_json_arg, run=run_params,
          description="Print every DrillString field with its unit, the paper's default, the valid range, the "
@@ -75,3 +119,10 @@ register("presets", help="list the named operating points and their key values",
          add_arguments=_json_arg, run=run_presets,
          description="Print each preset's rotary speed, weight on bit, lengths and diameters and the fields in "
          "which it differs from the defaults (jd.presets).")
+register("info", help="print the versions, the JAX devices and the native sweep kernel's status",
+         add_arguments=lambda parser: parser.add_argument("--json", action="store_true",
+                                                          help="print one JSON object instead of the text"),
+         run=run_info,
+         description="Print the versions of jaxdrill and its dependencies, the JAX devices, $XLA_FLAGS and "
+         "whether the native sweep kernel runs here (else why not: no compiler, not Linux, a failed build), "
+         "with its compiler and cache directory. Builds the kernel if it is not cached yet (30-60 s, once).")

@@ -9,6 +9,8 @@ import json
 import os
 import sys
 import time
+from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -76,12 +78,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="the field walked in continue mode (default the only one of a 1-D grid)")
     g.add_argument("--reverse", action="store_true", help="walk --axis backwards (e.g. a down-sweep)")
     g.add_argument("--chunk-size", type=positive_int("--chunk-size"), default=None,
-                   help="points per compiled call (default 1024 for the refill engine, 128 otherwise)")
-    g.add_argument("--engine", choices=("auto", "refill", "vmap"), default="auto",
-                   help="refill: lanes take the next point when theirs finishes; vmap: vmap of diffrax solves; "
-                   "auto (default): refill for reset mode, vmap for continue mode")
+                   help="points per compiled call (default on the CPU 1024 for the native and refill engines, "
+                   "128 for vmap and continue mode)")
+    g.add_argument("--engine", choices=("auto", "native", "refill", "vmap"), default="auto",
+                   help="native: the compiled CPU kernel (Tsit5, a C++ compiler, CPU devices); refill: pure-JAX "
+                   "lanes that take the next point when theirs finishes (any explicit Runge-Kutta solver, any "
+                   "device); vmap: vmap of diffrax solves (any solver, continue mode); auto (default): the first "
+                   "of native, refill, vmap that can run the sweep, with a warning where the native kernel "
+                   "cannot run here (`jaxdrill info` says why)")
     g.add_argument("--lanes", type=positive_int("--lanes"), default=None,
-                   help="lanes per device of the refill engine (default: about half a device's points, 8-64)")
+                   help="lanes per device: the refill engine's (default about half a device's points, 8-64) or "
+                   "the native kernel's SIMD lanes (4, 8, 16 or 32, a multiple of the CPU's vector width; "
+                   "default one native vector)")
     g.add_argument("--order", choices=("given", "pilot"), default="given",
                    help="pilot: group points of similar step counts into chunks (default given)")
     add_solver_options(parser)
@@ -144,7 +152,23 @@ def _client(address: str | None):
         yield client
 
 
-def run(args: argparse.Namespace) -> int:
+class _Request(NamedTuple):
+    """A sweep's arguments, checked and converted."""
+
+    p: jd.DrillString
+    changes: dict
+    grid: dict
+    axis: str | None
+    t_transient: float
+    plot_path: Path | None
+    out_path: Path | None
+    out_mtime: int | None  # of an --out file there before the run (None: none)
+    part: tuple[int, int] | None
+    settings: jd.SolveSettings
+
+
+def _request(args: argparse.Namespace) -> _Request:
+    """The command line's sweep, checked; `CLIError` naming the option otherwise."""
     p, changes = parameters_from_args(args)
     grid = _parse_grid(args.grid)
     both = sorted(set(grid) & set(changes))
@@ -164,91 +188,115 @@ def run(args: argparse.Namespace) -> int:
             raise CLIError(f"--axis {axis}: not a swept field; the grid sweeps {', '.join(grid)}")
     plot_path = output_path(args.plot, "--plot", args.mkdir, figure=True) if args.plot else None
     out_path = output_path(args.out, "--out", args.mkdir, suffix=".npz") if args.out else None
-    before = None
-    if out_path is not None:
-        before = out_path.stat().st_mtime_ns if out_path.exists() else None
-
+    out_mtime = out_path.stat().st_mtime_ns if out_path is not None and out_path.exists() else None
     try:
         part = None if args.part is None else parse_part(args.part)
     except ValueError as e:
         raise CLIError(str(e).rstrip(".")) from None
-    settings = solve_settings(args)
-    start = time.perf_counter()
+    return _Request(p, changes, grid, axis, t_tr, plot_path, out_path, out_mtime, part, solve_settings(args))
+
+
+def _run_sweep(args: argparse.Namespace, req: _Request):
+    """`jd.sweep` of the request, its errors as `CLIError` in the options' names."""
     try:
         with _client(args.scheduler) as client:
-            res = jd.sweep(
-                p, grid, t1=args.t1, t_transient=t_tr, mode=args.mode, axis=axis, reverse=args.reverse,
-                chunk_size=args.chunk_size, engine=None if args.engine == "auto" else args.engine, lanes=args.lanes,
-                out=out_path, overwrite=args.overwrite, progress=False if args.quiet else None, order=args.order,
-                settings=settings, save_dt=args.save_dt, part=part, client=client,
+            return jd.sweep(
+                req.p, req.grid, t1=args.t1, t_transient=req.t_transient, mode=args.mode, axis=req.axis,
+                reverse=args.reverse, chunk_size=args.chunk_size,
+                engine=None if args.engine == "auto" else args.engine, lanes=args.lanes, out=req.out_path,
+                overwrite=args.overwrite, progress=False if args.quiet else None, order=args.order,
+                settings=req.settings, save_dt=args.save_dt, part=req.part, client=client,
             )
     except (ValueError, TypeError) as e:
         raise _sweep_error(e) from None
     except OSError as e:  # writing --out or its chunks (the message names the file)
         raise CLIError(f"--out: {e.strerror or e}") from None
     except KeyboardInterrupt:
-        if out_path is not None:
-            print(f"{PROG}: finished chunks are kept in {out_path}.parts/; rerun the same command to resume",
+        if req.out_path is not None:
+            print(f"{PROG}: finished chunks are kept in {req.out_path}.parts/; rerun the same command to resume",
                   file=sys.stderr)
         raise
 
-    wall = time.perf_counter() - start
-    # `jd.sweep` returns a finished result of the same sweep from --out without computing.
-    reused = before is not None and out_path.exists() and out_path.stat().st_mtime_ns == before
-    files = [out_path] if out_path is not None and not reused else []
-    if plot_path is not None:
-        files += sweep_figures(res, plot_path, "--plot", what=preset_text(args.preset, changes))
 
-    n_failed = int(np.sum(res.failed))
+def _files(args: argparse.Namespace, req: _Request, res) -> tuple[list, bool]:
+    """The files written (the result, the figures) and whether the result was read from a
+    finished --out of the same sweep (`jd.sweep` then computes nothing)."""
+    out = req.out_path
+    reused = req.out_mtime is not None and out.exists() and out.stat().st_mtime_ns == req.out_mtime
+    files = [out] if out is not None and not reused else []
+    if req.plot_path is not None:
+        files += sweep_figures(res, req.plot_path, "--plot", what=preset_text(args.preset, req.changes))
+    return files, reused
+
+
+def _json_report(args: argparse.Namespace, req: _Request, res, files: list, reused: bool, wall: float) -> None:
+    meta = res.meta
+    record = {
+        **record_head(args, req.changes, req.p),
+        "dims": list(res.dims),
+        "shape": list(res.shape),
+        "coords": {k: np.asarray(v).tolist() for k, v in res.coords.items()},
+        "mode": args.mode,
+        "axis": req.axis,
+        "reverse": args.reverse,
+        "order": args.order,
+        "chunk_size": args.chunk_size,
+        "t1": args.t1,
+        "t_transient": req.t_transient,
+        "save_dt": args.save_dt,
+        "solver": req.settings.to_dict(),
+        "engine": meta["config"].get("engine"),
+        "engine_reason": meta["config"].get("engine_reason"),
+        "lanes": meta["config"].get("lanes"),
+        "part": list(req.part) if req.part is not None else None,
+        "scheduler": args.scheduler,
+        "regime_counts": _regime_counts(res),
+        "failed_points": int(np.sum(res.failed)),
+        "result_codes": {str(int(c)): int(np.sum(res.result == c)) for c in np.unique(res.result)},
+        "timing": meta.get("timing", {}),
+        "lane_efficiency": meta.get("lane_efficiency"),
+        "resumed_chunks": meta.get("resumed_chunks", 0),
+        "reused_result": reused,
+        "wall_time_s": wall,
+        "out": str(req.out_path) if req.out_path is not None else None,
+        "files": [str(f) for f in files],
+    }
+    print(json.dumps(jsonable(record), indent=2, ensure_ascii=False))
+
+
+def _text_report(args: argparse.Namespace, req: _Request, res, files: list, reused: bool) -> None:
+    print(f"jaxdrill {jd.__version__}: sweep of preset {preset_text(args.preset, req.changes, ', changed ')}")
+    walk = f", walking {req.axis}{' backwards' if args.reverse else ''}" if args.mode == "continue" else ""
+    print(f"  {settings_text(req.settings)}, engine {res.meta['config'].get('engine')}, "
+          f"chunks of {args.chunk_size or 'default size'}, order {args.order}{walk}")
+    if res.meta["config"].get("engine_reason"):
+        print(f"  engine chosen automatically: {res.meta['config']['engine_reason']}")
+    print(res.summary())
+    if req.part is not None:
+        k, n = req.part
+        print(f"  part {k}/{n}: {int(np.sum(res.computed))} of {res.computed.size} points; "
+              f"join the {n} parts with `{PROG} merge PARTS... --out FILE`")
+    if reused:
+        print(f"  (the finished result of this sweep was read from {req.out_path}: nothing computed; "
+              "timing above is from its run)")
+    elif resumed := res.meta.get("resumed_chunks", 0):
+        print(f"  resumed: {resumed} finished chunks read from {req.out_path}.parts/")
+    for f in files:
+        print(f"wrote {f}")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Arguments -> sweep -> files -> report; exit code 1 where some point failed."""
+    req = _request(args)
+    start = time.perf_counter()
+    res = _run_sweep(args, req)
+    wall = time.perf_counter() - start
+    files, reused = _files(args, req, res)
     if args.json:
-        meta = res.meta
-        record = {
-            **record_head(args, changes, p),
-            "dims": list(res.dims),
-            "shape": list(res.shape),
-            "coords": {k: np.asarray(v).tolist() for k, v in res.coords.items()},
-            "mode": args.mode,
-            "axis": axis,
-            "reverse": args.reverse,
-            "order": args.order,
-            "chunk_size": args.chunk_size,
-            "t1": args.t1,
-            "t_transient": t_tr,
-            "save_dt": args.save_dt,
-            "solver": settings.to_dict(),
-            "engine": res.meta["config"].get("engine"),
-            "part": list(part) if part is not None else None,
-            "scheduler": args.scheduler,
-            "regime_counts": _regime_counts(res),
-            "failed_points": n_failed,
-            "result_codes": {str(int(c)): int(np.sum(res.result == c)) for c in np.unique(res.result)},
-            "timing": meta.get("timing", {}),
-            "lane_efficiency": meta.get("lane_efficiency"),
-            "resumed_chunks": meta.get("resumed_chunks", 0),
-            "reused_result": reused,
-            "wall_time_s": wall,
-            "out": str(out_path) if out_path is not None else None,
-            "files": [str(f) for f in files],
-        }
-        print(json.dumps(jsonable(record), indent=2, ensure_ascii=False))
+        _json_report(args, req, res, files, reused, wall)
     else:
-        print(f"jaxdrill {jd.__version__}: sweep of preset {preset_text(args.preset, changes, ', changed ')}")
-        walk = f", walking {axis}{' backwards' if args.reverse else ''}" if args.mode == "continue" else ""
-        print(f"  {settings_text(settings)}, engine {res.meta['config'].get('engine')}, "
-              f"chunks of {args.chunk_size or 'default size'}, "
-              f"order {args.order}{walk}")
-        print(res.summary())
-        if part is not None:
-            print(f"  part {part[0]}/{part[1]}: {int(np.sum(res.computed))} of {res.computed.size} points; "
-                  f"join the {part[1]} parts with `{PROG} merge PARTS... --out FILE`")
-        if reused:
-            print(f"  (the finished result of this sweep was read from {out_path}: nothing computed; "
-                  "timing above is from its run)")
-        elif meta_resumed := res.meta.get("resumed_chunks", 0):
-            print(f"  resumed: {meta_resumed} finished chunks read from {out_path}.parts/")
-        for f in files:
-            print(f"wrote {f}")
-    return 0 if n_failed == 0 else 1
+        _text_report(args, req, res, files, reused)
+    return 0 if int(np.sum(res.failed)) == 0 else 1
 
 
 register(
