@@ -2,7 +2,9 @@
 
 Grids are 2×2 (and 2 points) with t1 = 6 s: each subprocess pays the JAX import and one
 compilation (about 5-10 s on 2 cores). Argument errors are checked in-process through
-`main` (they stop before anything is compiled) and once in a subprocess.
+`main` (they stop before anything is compiled) and once in a subprocess; so are
+`--engine` (its help, native without a compiler, the fallback's warning and reason) and
+`jaxdrill info`.
 """
 
 import json
