@@ -88,7 +88,8 @@ def test_parameter_info_is_public_and_complete():
     for name, info in jd.PARAMETER_INFO.items():
         assert info.name == name and info.default == float(getattr(p, name)), name
         assert info.unit and info.description and info.valid
-        assert info[0] == info.unit and info[2] == info.description  # positions of the old tuples
+        with pytest.raises(TypeError):  # named fields only: no positions of the old tuples
+            info[0]
     assert jd.PARAMETER_INFO["wob"].unit == "N" and jd.PARAMETER_INFO["rpm"].unit == "rev/min"
     assert jd.PARAMETER_INFO["d_co_out"].valid == "> 0, > d_co_in, < d_well"
 
