@@ -114,7 +114,7 @@ def test_adjoint_of_a_failed_solve_is_finite():
     def obj(q):
         s = eqx.tree_at(lambda v: v.rpm, S, q)
         f = eqx.tree_at(lambda v: v.inputs, field, build_field(P, s, TIGHT).inputs)
-        ys, result = adj.solve_saved_discrete(f, y0, TS, T1, TIGHT, max_steps=20)
+        ys, result, _ = adj.solve_saved_discrete(f, y0, TS, T1, TIGHT, max_steps=20)
         return jnp.sum(jnp.where(jnp.isfinite(ys), ys, 0.0)), result
 
     (_, result), g = jax.jit(jax.value_and_grad(obj, has_aux=True))(S.rpm)
@@ -122,20 +122,70 @@ def test_adjoint_of_a_failed_solve_is_finite():
     assert np.all(np.isfinite(np.asarray(g)))
 
 
-def test_schedule_objective_chooses_its_adjoint(monkeypatch):
-    """`adjoint=None`: the discrete adjoint unless `settings.adjoint` is set."""
-    import jaxdrill.optimise.objective as objective
+def test_settings_adjoint_is_checked():
+    """`SolveSettings.adjoint`: None, "discrete" or a diffrax adjoint; anything else is a
+    `ValueError` naming the field."""
+    for bad in ("diffrax", "checkpoint", 3, diffrax.Tsit5()):
+        with pytest.raises(ValueError, match="adjoint"):
+            SMOOTH.replace(adjoint=bad)
+    assert SMOOTH.replace(adjoint="discrete").to_dict()["adjoint"] == "discrete"
+    assert SMOOTH.replace(adjoint=diffrax.BacksolveAdjoint()).to_dict()["adjoint"] == "BacksolveAdjoint"
+
+
+def test_run_field_with_the_discrete_adjoint(monkeypatch):
+    """`adjoint="discrete"` in a solve sized as differentiated (`solve_arrays(...,
+    differentiated=True)`): the same forward values, step counts and result as diffrax's
+    checkpoint adjoint (the default there), and the same gradient; a forward solve with
+    the same settings keeps diffrax's own loop (the discrete adjoint is not called)."""
+    from jaxdrill.solve import integrate
+
+    discrete = TIGHT.replace(adjoint="discrete")
+
+    def obj(q, settings):
+        s = eqx.tree_at(lambda v: v.rpm, S, q)
+        sol = integrate.solve_arrays(P, jd.initial_state(P, S), TS, T1, s, settings, differentiated=True)
+        return jnp.mean(sol.ys[:, 7] ** 2) + jnp.mean(sol.ys[:, 4]), sol
+
+    (J, sol), g = jax.jit(jax.value_and_grad(lambda q: obj(q, discrete), has_aux=True))(S.rpm)
+    (J_ref, sol_ref), g_ref = jax.jit(jax.value_and_grad(lambda q: obj(q, TIGHT), has_aux=True))(S.rpm)
+    assert int(sol.code) == 0 and float(J) == float(J_ref)
+    np.testing.assert_array_equal(np.asarray(sol.ys), np.asarray(sol_ref.ys))
+    for k in ("num_steps", "num_accepted_steps", "num_rejected_steps"):
+        assert int(sol.stats[k]) == int(sol_ref.stats[k]) > 0, k
+    assert np.all(np.asarray(g_ref) != 0.0)
+    np.testing.assert_allclose(np.asarray(g), np.asarray(g_ref), rtol=1e-9)
 
     def refuse(*args, **kwargs):
         raise RuntimeError("discrete adjoint called")
 
-    monkeypatch.setattr(objective, "solve_saved_discrete", refuse)
+    monkeypatch.setattr(integrate, "solve_saved_discrete", refuse)
+    fwd = integrate.solve_arrays(P, None, TS, T1, S, discrete)  # not differentiated
+    np.testing.assert_allclose(np.asarray(fwd.ys), np.asarray(sol_ref.ys), rtol=1e-6, atol=1e-9)
+
+
+def test_schedule_objective_takes_its_adjoint_from_the_settings(monkeypatch):
+    """`settings.adjoint` None (default) or "discrete": the segments use the discrete
+    adjoint; a diffrax adjoint: that one (and the same J, from the same forward solve)."""
+    from jaxdrill.optimise import schedule_objective
+    from jaxdrill.solve import integrate
+
     q = _params()
     kw = dict(t1=0.2, save_dt=0.05)
-    with pytest.raises(RuntimeError, match="discrete adjoint"):
-        objective.schedule_objective(q, P, S, **kw)
-    J, _ = objective.schedule_objective(q, P, S, settings=SMOOTH.replace(adjoint=diffrax.RecursiveCheckpointAdjoint()), **kw)
-    J_diffrax, _ = objective.schedule_objective(q, P, S, adjoint="diffrax", **kw)
-    assert np.isfinite(float(J)) and float(J) == float(J_diffrax)
-    with pytest.raises(RuntimeError, match="discrete adjoint"):
-        objective.schedule_objective(q, P, S, adjoint="discrete", settings=SMOOTH.replace(adjoint=diffrax.RecursiveCheckpointAdjoint()), **kw)
+    J_default, _ = schedule_objective(q, P, S, **kw)  # eager, like the calls below (same rounding)
+    calls = []
+    real = integrate.solve_saved_discrete
+
+    def spy(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(integrate, "solve_saved_discrete", spy)
+    for adjoint in (None, "discrete"):
+        n = len(calls)
+        schedule_objective(q, P, S, adjoint=adjoint, **kw)
+        assert len(calls) > n, adjoint
+    n = len(calls)
+    for adjoint in (diffrax.RecursiveCheckpointAdjoint(), diffrax.RecursiveCheckpointAdjoint(checkpoints=50)):
+        J, _ = schedule_objective(q, P, S, settings=SMOOTH.replace(adjoint=adjoint), **kw)
+        assert float(J) == float(J_default)
+    assert len(calls) == n  # a diffrax adjoint: the discrete adjoint was not called

@@ -1,6 +1,7 @@
 """`solve_saved_discrete`: a solve whose reverse-mode derivative is a hand-written discrete
-adjoint of the accepted Runge-Kutta steps (a `jax.custom_vjp`), for the optimiser's segments
-(`schedule_objective`'s default).
+adjoint of the accepted Runge-Kutta steps (a `jax.custom_vjp`): what `run_field(...,
+differentiated=True)` runs for `SolveSettings(adjoint="discrete")`, and what the segments of
+`schedule_objective` run by default (`adjoint=None`).
 
 Why: one gradient through diffrax's `RecursiveCheckpointAdjoint` costs 7-14 forward
 evaluations of the schedule objective on a 2-core CPU (`benchmarks/gradient_cost.py`): its
@@ -30,7 +31,7 @@ of the adjoint is a product of 9 x 9 matrices. Hence the blocked reverse pass:
 Measured (`benchmarks/gradient_cost.py`, side by side in one run, 2-core CPU): one
 gradient with the blocked pass costs 2.9-4.4 forward evaluations on a 5 s horizon and
 2.8-4.6 on 50 s, against 6.6-8.7 with the general path and 7.1-9.9 with the checkpoint
-adjoint; `schedule_objective` has the table.
+adjoint; the module docstring of `jaxdrill.optimise.objective` has the table.
 
 The accepted step times are constants of the derivative (not differentiated): this is the
 exact derivative of the discrete map along the forward solve's own step sequence. diffrax's
@@ -143,11 +144,16 @@ def _fast_path(solver, field, perturbed) -> bool:
     return n_all == n_inputs
 
 
+def _stats(sol) -> dict:
+    """The step counts of a diffrax solution (the keys `solve_field` reports)."""
+    return {k: sol.stats[k] for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")}
+
+
 @eqx.filter_custom_vjp
 def _solve(vjp_arg, ts, t1, settings: SolveSettings, max_steps: int):
     field, y0 = vjp_arg
     sol = _diffeqsolve(field, y0, diffrax.SaveAt(ts=ts), t1, settings, max_steps)
-    return sol.ys, sol.result
+    return sol.ys, sol.result, _stats(sol)
 
 
 @_solve.def_fwd
@@ -158,7 +164,7 @@ def _solve_fwd(perturbed, vjp_arg, ts, t1, settings, max_steps):
     sol = _diffeqsolve(field, y0, saveat, t1, settings, max_steps)
     ys, steps_t, steps_y = sol.ys[0], sol.ts[1], sol.ys[1]
     n = sol.stats["num_accepted_steps"]
-    return (ys, sol.result), (steps_t, steps_y, n)
+    return (ys, sol.result, _stats(sol)), (steps_t, steps_y, n)
 
 
 @_solve.def_bwd
@@ -167,7 +173,7 @@ def _solve_bwd(residuals, grad_obj, perturbed, vjp_arg, ts, t1, settings, max_st
     steps_t, steps_y, n = residuals
     field, y0 = vjp_arg
     solver = settings.solver
-    ybar = grad_obj[0]
+    ybar = grad_obj[0]  # the result code and the step counts have no cotangent
     # Only the perturbed leaves (e.g. the schedule's, not the drill string's) are
     # differentiated: every other leaf would add its own reductions to each step's VJP.
     fdiff, fstatic = eqx.partition(field, perturbed[0])
@@ -302,7 +308,8 @@ def _blocked(solver, fdiff, fstatic, y0, ybar, ts, k_save, saved, t_a, t_b, y_a,
 def solve_saved_discrete(field: DrillStringField, y0, ts, t1, settings: SolveSettings, *, max_steps: int):
     """`diffeqsolve` of `field` from `y0` at t = 0 to `t1` (s), saving at `ts`, like
     `solve_field`, but differentiated in reverse mode by the discrete adjoint of the accepted
-    steps (module docstring). Returns `(ys, result)`: the states (len(ts), 9) and diffrax's
-    result. Differentiable with respect to `field` (parameters, schedule) and `y0`; `ts`,
+    steps (module docstring). Returns `(ys, result, stats)`: the states (len(ts), 9),
+    diffrax's result and the step counts (`num_steps`, `num_accepted_steps`,
+    `num_rejected_steps`). Differentiable with respect to `field` (parameters, schedule) and `y0`; `ts`,
     `t1` and `settings` are constants. `max_steps` rows of 9 numbers are stored."""
     return _solve((field, y0), ts, t1, settings, max_steps)

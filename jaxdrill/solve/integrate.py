@@ -23,6 +23,7 @@ from ..model.coefficients import derive
 from ..model.inputs import AbstractInput, ConstantInput
 from ..model.params import DrillString
 from ..model.vector_field import DrillStringField, check_start, initial_state
+from .adjoint import solve_saved_discrete
 from .memory import check_save_memory
 from .results import RESULTS, SimulationError, Trajectory
 from .settings import EXACT, SolveSettings, resolve_settings
@@ -115,17 +116,25 @@ def run_field(field: DrillStringField, y0, ts, t1, settings: SolveSettings, *,
               differentiated: bool = False) -> Solution:
     """Solve an already built `field` from `y0` (None: the default initial state).
 
-    `differentiated=True` sizes the step budget for a solve that is differentiated in
-    reverse mode (`SolveSettings.steps_for`, whose duration is `t1`, which must then be
-    concrete) and uses one checkpoint per step unless `settings.adjoint` says otherwise."""
+    `differentiated=True`: a solve that is differentiated in reverse mode. Its step budget
+    is `settings.steps_for(t1, differentiated=True)` (`t1` must then be concrete) and its
+    adjoint `settings.adjoint`: None is diffrax's `RecursiveCheckpointAdjoint` with one
+    checkpoint per step of the budget, "discrete" jaxdrill's discrete adjoint
+    (`solve_saved_discrete`: the same forward solve and values), a diffrax adjoint that
+    one. A forward solve (`differentiated=False`) takes the forward budget, and a diffrax
+    adjoint where `settings.adjoint` is one (diffrax's default otherwise)."""
     y0 = start_state(field, y0)
     adjoint = settings.adjoint
-    if differentiated:
-        max_steps = settings.steps_for(float(t1), differentiated=True)
-        if adjoint is None:
-            adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)
-    else:
-        max_steps = settings.steps_for(0.0)
+    if not differentiated:
+        adjoint = None if isinstance(adjoint, str) else adjoint
+        ys, code, stats = solve_field(field, y0, ts, t1, settings, max_steps=settings.steps_for(0.0), adjoint=adjoint)
+        return Solution(field, ys, code, stats)
+    max_steps = settings.steps_for(float(t1), differentiated=True)
+    if isinstance(adjoint, str):  # "discrete", the one name `SolveSettings` accepts
+        ys, result, stats = solve_saved_discrete(field, y0, ts, t1, settings, max_steps=max_steps)
+        return Solution(field, ys, result_code(result, ys, field.active), stats)
+    if adjoint is None:
+        adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)
     ys, code, stats = solve_field(field, y0, ts, t1, settings, max_steps=max_steps, adjoint=adjoint)
     return Solution(field, ys, code, stats)
 

@@ -1,9 +1,13 @@
 """`SolveSettings`: every solver choice of a run, in one object that checks itself once.
 
 Every entry point that solves the model (`simulate`, `sweep`, `replay_strategy`,
-`evaluate_schedule`, `schedule_objective`, `optimise_schedule`, `sensitivities`, and the
-command line) takes a `settings=` argument, and accepts any field of it as a keyword
+`schedule_objective`, `optimise_schedule`, `sensitivities`, and the command line) takes a
+`settings=` argument, and accepts any field of it as a keyword
 shortcut (`simulate(p, t1=5.0, rtol=1e-10)` is `settings=EXACT.replace(rtol=1e-10)`).
+
+`SolveSettings.adjoint` is the one place where the reverse-mode adjoint of a
+differentiated solve is chosen (the field's docstring says what None, "discrete" and a
+diffrax adjoint do).
 
 The numbers (`rtol`, `atol`, `delta`) are float64 array leaves, so under `eqx.filter_jit`
 a new tolerance or contact width is new data, not a new compilation (like diffrax's own
@@ -14,7 +18,7 @@ The two documented defaults:
 
 | name | used by | solver | rtol | atol | contact |
 |---|---|---|---|---|---|
-| `EXACT` | `simulate`, `sweep`, `replay_strategy`, `evaluate_schedule` (the exact model) | Tsit5 | 1e-8 | 1e-10 | exact |
+| `EXACT` | `simulate`, `sweep`, `replay_strategy`, `optimise_schedule(validate=)` | Tsit5 | 1e-8 | 1e-10 | exact |
 | `SMOOTH` | `schedule_objective`, `optimise_schedule(train=)`, `sensitivities` (gradients) | Dopri5 | 1e-7 | 1e-9 | smooth |
 
 Both use `delta = 1e-4 m` (0.1 s_o) and the automatic step budget (`max_steps=None`, see
@@ -33,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["SolveSettings", "EXACT", "SMOOTH", "SOLVERS", "DEFAULT_MAX_STEPS", "resolve_settings"]
+__all__ = ["SolveSettings", "EXACT", "SMOOTH", "SOLVERS", "ADJOINT_NAMES", "DEFAULT_MAX_STEPS", "resolve_settings"]
 
 # Solvers known by name (any other diffrax adaptive solver may be passed as an object).
 SOLVERS = {
@@ -44,6 +48,8 @@ SOLVERS = {
     "heun": diffrax.Heun,
 }
 CONTACTS = ("exact", "smooth")
+# Adjoints known by name: "discrete" is jaxdrill's own (`jaxdrill.solve.adjoint`).
+ADJOINT_NAMES = ("discrete",)
 DEFAULT_MAX_STEPS = 1_000_000  # forward solves: a loop bound only, no memory is sized by it
 # Differentiated solves store every step (their checkpoint buffer is sized by the budget):
 # ~75 accepted steps per simulated second at rtol 1e-8 on the presets, a few times more in
@@ -85,11 +91,16 @@ class SolveSettings(eqx.Module):
     - `delta`: width of the smooth contact surrogate in m (default 1e-4 m = 0.1 s_o).
     - `max_steps`: the step budget of one solve; None (default) is automatic
       (`steps_for`). Hitting it is reported by the result code, never silent.
-    - `adjoint`: a diffrax adjoint for differentiated solves; None (default) is diffrax's
-      default, or `RecursiveCheckpointAdjoint` with one checkpoint per step of the budget
-      for a solve sized as differentiated (`run_field(..., differentiated=True)`).
-      `schedule_objective` differentiates its segments with jaxdrill's own discrete adjoint
-      (`jaxdrill.solve.adjoint`) unless this is set or `adjoint="diffrax"` is asked for.
+    - `adjoint`: how a solve is differentiated in reverse mode, the one place this is
+      chosen. None (default, automatic): jaxdrill's discrete adjoint
+      (`jaxdrill.solve.adjoint.solve_saved_discrete`) for the segments of
+      `schedule_objective`, diffrax's `RecursiveCheckpointAdjoint` with one checkpoint per
+      step of the budget for every other solve sized as differentiated
+      (`run_field(..., differentiated=True)`), diffrax's default for other solves.
+      "discrete": jaxdrill's discrete adjoint for every solve sized as differentiated
+      (other solves keep diffrax's default). A diffrax `AbstractAdjoint` (e.g.
+      `RecursiveCheckpointAdjoint(checkpoints=200)`, `BacksolveAdjoint()`): that one, for
+      every solve.
 
     Concrete values are checked at construction (`ValueError` naming the field).
     """
@@ -118,8 +129,10 @@ class SolveSettings(eqx.Module):
         m = self.max_steps
         if m is not None and (isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m <= 0):
             raise ValueError(f"`max_steps` must be a positive integer or None, got {m!r}.")
-        if self.adjoint is not None and not isinstance(self.adjoint, diffrax.AbstractAdjoint):
-            raise ValueError(f"`adjoint` must be a diffrax adjoint or None, got {self.adjoint!r}.")
+        a = self.adjoint
+        if not (a is None or isinstance(a, diffrax.AbstractAdjoint) or (isinstance(a, str) and a in ADJOINT_NAMES)):
+            raise ValueError(f"`adjoint` must be None (automatic), one of {ADJOINT_NAMES} or a diffrax adjoint "
+                             f"(diffrax.AbstractAdjoint), got {a!r}.")
         if not isinstance(self.solver, diffrax.AbstractAdaptiveSolver):
             raise ValueError(f"`solver` must be an adaptive diffrax solver (with an error estimate), "
                              f"got {type(self.solver).__name__}.")
@@ -171,7 +184,8 @@ class SolveSettings(eqx.Module):
 
         return dict(solver=self.solver_name, rtol=num(self.rtol), atol=num(self.atol), contact=self.contact,
                     delta=num(self.delta), max_steps=self.max_steps,
-                    adjoint=None if self.adjoint is None else type(self.adjoint).__name__)
+                    adjoint=self.adjoint if self.adjoint is None or isinstance(self.adjoint, str)
+                    else type(self.adjoint).__name__)
 
 
 EXACT = SolveSettings()
