@@ -56,9 +56,6 @@ _MOVED = {
     "SimulationError": "jaxdrill.solve", "RESULT_MESSAGES": "jaxdrill.solve",
     "SweepInterrupted": "jaxdrill.sweeps", "REGIME_NAMES": "jaxdrill.sweeps",
     "ObjectiveWeights": "jaxdrill.analysis", "Sensitivities": "jaxdrill.analysis",
-    "paper_strategy_rpm": "jaxdrill.optimise", "paper_strategy_rpm_wob": "jaxdrill.optimise",
-    "schedule_params": "jaxdrill.optimise", "schedule_objective": "jaxdrill.optimise",
-    "evaluate_schedule": "jaxdrill.optimise", "OptimiseResult": "jaxdrill.optimise",
     "plot_schedule": "jaxdrill.plots",
 }
 

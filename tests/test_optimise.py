@@ -12,7 +12,9 @@ import pytest
 import jaxdrill as jd
 from jaxdrill.solve import SMOOTH
 from jaxdrill.analysis import ObjectiveWeights
-from jaxdrill.optimise import evaluate_schedule, paper_strategy_rpm, paper_strategy_rpm_wob, schedule_objective, schedule_params
+import diffrax
+
+from jaxdrill.optimise import paper_strategy_rpm, paper_strategy_rpm_wob, schedule_objective, schedule_params
 from jaxdrill.optimise.projection import from_u as _from_u
 from jaxdrill.optimise.projection import frozen_masks as _frozen_masks
 from jaxdrill.optimise.projection import project as _project
@@ -53,7 +55,7 @@ def _fd_check(objective, params, names_idx, rel=1e-3, steps=None):
 
 def test_objective_gradient_matches_finite_differences_every_parameter():
     params = schedule_params(_S)
-    kw = dict(t1=12.0, horizon=12.0, window=6.0, **_TIGHT)
+    kw = dict(t1=12.0, horizon=12.0, t_transient=6.0, **_TIGHT)
     J, aux = jax.jit(lambda q: schedule_objective(q, P, _S, **kw))(params)
     assert int(aux["code"]) == 0
     assert 0.05 < float(aux["bounce"]) < 1.0  # the bit is off the rock part of the window
@@ -70,7 +72,7 @@ def test_truncated_segments_gradient_matches_finite_differences():
     s = jd.Schedule(rpm=[40.0, 50.0], wob=[44.76e3, 60e3], t_switch=[8.0], ramp=2.0, rpm_bounds=(10.0, 80.0))
     params = schedule_params(s)
     # segments [8, 16] and [6, 14]; both start from warm-up states (t > 0)
-    kw = dict(t1=16.0, horizon=8.0, window=2.0, segments=2, **_TIGHT)
+    kw = dict(t1=16.0, horizon=8.0, t_transient=6.0, segments=2, **_TIGHT)
     _fd_check(lambda q: schedule_objective(q, P, s, **kw), params, [("rpm", 1), ("wob", 1)])
     # ... while the first level acts before the segments start: its gradient is truncated
     g = jax.jit(jax.grad(lambda q: schedule_objective(q, P, s, **kw)[0]))(params)
@@ -86,7 +88,7 @@ def test_whirl_term_in_wall_contact_and_its_gradient():
     y0[0:4] = [0.078, 0.0, 0.0, 0.2]
     s = jd.Schedule(rpm=[30.0, 33.0], wob=[44.76e3, 46e3], t_switch=[0.2], ramp=0.5, rpm_bounds=(10.0, 80.0))
     w = ObjectiveWeights(bounce=0.0, stick_slip=0.0, whirl=1.0, rop=0.0)
-    kw = dict(t1=1.0, horizon=1.0, window=0.5, weights=w, y0=y0, **_TIGHT)
+    kw = dict(t1=1.0, horizon=1.0, t_transient=0.5, weights=w, y0=y0, **_TIGHT)
     params = schedule_params(s)
     J, aux = jax.jit(lambda q: schedule_objective(q, p, s, **kw))(params)
     assert int(aux["code"]) == 0
@@ -98,7 +100,8 @@ def test_whirl_term_in_wall_contact_and_its_gradient():
               steps={"rpm": 1e-3, "wob": 1.0})
 
 
-# `adjoint="discrete"` (jaxdrill.solve.adjoint, the hand-written VJP of the accepted steps):
+# The default adjoint of the segments (`SolveSettings.adjoint` None: jaxdrill.solve.adjoint,
+# the hand-written VJP of the accepted steps), against diffrax's checkpoint adjoint:
 # a short bouncing start with both ramps inside the horizon; Dopri5 at rtol 1e-11 (compiles
 # faster than Dopri8): the solver's error over the FD step stays far below 1e-3.
 _S_SHORT = jd.Schedule(rpm=[40.0, 30.0, 50.0], wob=[44.76e3, 60e3, 70e3], t_switch=[0.5, 1.2], ramp=0.3,
@@ -108,11 +111,11 @@ _TIGHT5 = dict(rtol=1e-11, atol=1e-13)
 
 def test_discrete_adjoint_matches_central_differences():
     params = schedule_params(_S_SHORT)
-    kw = dict(t1=2.0, horizon=2.0, window=1.0, **_TIGHT5)
+    kw = dict(t1=2.0, horizon=2.0, t_transient=1.0, **_TIGHT5)
     (J, aux), g = jax.jit(jax.value_and_grad(
-        lambda q: schedule_objective(q, P, _S_SHORT, adjoint="discrete", **kw), has_aux=True))(params)
+        lambda q: schedule_objective(q, P, _S_SHORT, **kw), has_aux=True))(params)
     assert int(aux["code"]) == 0 and float(aux["violation"]) == 0.0
-    f = jax.jit(lambda q: schedule_objective(q, P, _S_SHORT, adjoint="diffrax", **kw)[0])
+    f = jax.jit(lambda q: schedule_objective(q, P, _S_SHORT, adjoint=diffrax.RecursiveCheckpointAdjoint(), **kw)[0])
     assert float(J) == float(f(params))  # the same forward solve as diffrax's path
     for name in params:
         for i in range(params[name].shape[0]):
@@ -120,7 +123,7 @@ def test_discrete_adjoint_matches_central_differences():
             fd = (float(f(dict(params, **{name: params[name].at[i].add(h)})))
                   - float(f(dict(params, **{name: params[name].at[i].add(-h)})))) / (2 * h)
             assert float(g[name][i]) != 0.0 and float(g[name][i]) == pytest.approx(fd, rel=1e-3), (name, i, fd)
-    with pytest.raises(ValueError, match="adjoint"):
+    with pytest.raises(ValueError, match="adjoint"):  # a `SolveSettings` field, checked there
         schedule_objective(params, P, _S_SHORT, t1=2.0, adjoint="backsolve")
 
 
@@ -130,9 +133,10 @@ def test_discrete_adjoint_equals_the_checkpoint_adjoint_through_vmapped_segments
     treats the accepted step sizes as constants), so the two gradients agree to rounding,
     here through two vmapped segments started from a warm-up."""
     params = schedule_params(_S_SHORT)
-    kw = dict(t1=2.0, horizon=1.5, window=0.5, segments=2, **_TIGHT5)
+    kw = dict(t1=2.0, horizon=1.5, t_transient=1.0, segments=2, **_TIGHT5)
     g = jax.jit(jax.grad(lambda q: schedule_objective(q, P, _S_SHORT, adjoint="discrete", **kw)[0]))(params)
-    g_ref = jax.jit(jax.grad(lambda q: schedule_objective(q, P, _S_SHORT, adjoint="diffrax", **kw)[0]))(params)
+    checkpoint = diffrax.RecursiveCheckpointAdjoint()
+    g_ref = jax.jit(jax.grad(lambda q: schedule_objective(q, P, _S_SHORT, adjoint=checkpoint, **kw)[0]))(params)
     for name in params:
         np.testing.assert_allclose(np.asarray(g[name]), np.asarray(g_ref[name]), rtol=1e-8, atol=1e-14)
 
@@ -141,10 +145,13 @@ def test_objective_arguments_are_checked():
     params = schedule_params(_S)
     with pytest.raises(ValueError, match="horizon"):
         schedule_objective(params, P, _S, t1=10.0, horizon=20.0)
-    with pytest.raises(ValueError, match="window"):
-        schedule_objective(params, P, _S, t1=10.0, horizon=5.0, window=6.0)
-    with pytest.raises(ValueError, match="segments"):
-        schedule_objective(params, P, _S, t1=10.0, horizon=5.0, window=5.0, segments=3)
+    for bad in (5.0, 6.0, -1.0, float("nan")):  # the discarded start must leave a window
+        with pytest.raises(ValueError, match="t_transient"):
+            schedule_objective(params, P, _S, t1=10.0, horizon=5.0, t_transient=bad)
+    with pytest.raises(ValueError, match="segments"):  # 3 segments of 5 s, 5 s apart, in 10 s
+        schedule_objective(params, P, _S, t1=10.0, horizon=5.0, t_transient=0.0, segments=3)
+    with pytest.raises(ValueError, match="window"):  # the old name is gone, not aliased
+        schedule_objective(params, P, _S, t1=10.0, window=5.0)
     with pytest.raises(ValueError, match="bounce_measure"):
         schedule_objective(params, P, _S, t1=10.0, bounce_measure="area")
 
@@ -183,7 +190,7 @@ def small_run():
     # Deterministic short objective (no warm-up: horizon = t1), widths wide enough that a
     # small learning rate descends steadily.
     return jd.optimise_schedule(
-        P, _S0, t1=10.0, steps=6, lr=0.02, horizon=10.0, window=5.0, segments=1, n_starts=3,
+        P, _S0, t1=10.0, steps=6, lr=0.02, horizon=10.0, t_transient=5.0, segments=1, n_starts=3,
         weights=ObjectiveWeights(bounce_width=1e-3), train=SMOOTH.replace(delta=3e-4), min_stage=1.0,
         perturb={"rpm": 5.0, "wob": 5e3, "t_switch": 5.0},
     )
@@ -215,9 +222,9 @@ def test_optimise_result_keeps_the_best_replay(small_run):
     assert isinstance(tr, jd.Trajectory) and int(tr.result) == 0
     assert float(tr.t[-1]) == pytest.approx(10.0)
     assert all("trajectory" not in e for e in res.evaluations)  # only the best's is kept
-    from jaxdrill.optimise import stage_records
-
-    np.testing.assert_equal(stage_records(tr, P, res.best.stage_intervals(10.0)), res.final["stages"])
+    stages, again = jd.replay_strategy(P, res.best, t1=10.0, return_trajectory=True)
+    np.testing.assert_array_equal(np.asarray(again.ys), np.asarray(tr.ys))
+    np.testing.assert_equal(stages, res.final["stages"])
 
 
 def test_second_optimisation_does_not_retrace_the_step(small_run):
@@ -228,7 +235,7 @@ def test_second_optimisation_does_not_retrace_the_step(small_run):
     n = TRACE_COUNT["step"]
     assert n > 0
     jd.optimise_schedule(
-        P, _S0, t1=10.0, steps=1, lr=0.05, horizon=10.0, window=5.0, segments=1, n_starts=3,
+        P, _S0, t1=10.0, steps=1, lr=0.05, horizon=10.0, t_transient=5.0, segments=1, n_starts=3,
         weights=ObjectiveWeights(bounce_width=1e-3), train=SMOOTH.replace(delta=3e-4), min_stage=1.0,
         perturb={"rpm": 2.0, "wob": 2e3, "t_switch": 1.0}, clip_norm=0.5,
     )
@@ -241,26 +248,39 @@ def test_replaying_a_saved_schedule_reproduces_the_final_evaluation(small_run, t
     res.best.save(path)
     loaded = jd.Schedule.load(path)
     np.testing.assert_array_equal(np.asarray(loaded.rpm), np.asarray(res.best.rpm))
-    ev = evaluate_schedule(P, loaded, **res.evaluate_kwargs)
-    assert ev["objective"] == pytest.approx(res.final["objective"], rel=1e-12, abs=1e-15)
+    # the exact replay (validate settings: the EXACT default) gives the same records ...
+    stages = jd.replay_strategy(P, loaded, t1=10.0)
     for k, v in res.final["final_stage"].items():
         if isinstance(v, float) and np.isfinite(v):
-            assert ev["final_stage"][k] == pytest.approx(v, rel=1e-12, abs=1e-15), k
+            assert stages[-1][k] == pytest.approx(v, rel=1e-12, abs=1e-15), k
         else:
-            assert ev["final_stage"][k] == v, k
-    assert ev["score"] == pytest.approx(res.final["score"], rel=1e-12)
+            assert stages[-1][k] == v, k
+    # ... the objective with the recorded arguments the same J (train settings as given) ...
+    rec = res.settings
+    assert rec["t_transient"] == 5.0 and rec["horizon"] == 10.0 and rec["stage_weights"] == (0.0, 1.0)
+    w = ObjectiveWeights(bounce_width=1e-3)
+    J, _ = jax.jit(lambda q: schedule_objective(
+        q, P, loaded, t1=10.0, horizon=10.0, t_transient=5.0, segments=1, stage_weights=(0.0, 1.0), weights=w,
+        rop_ref=rec["rop_ref"], settings=SMOOTH.replace(delta=3e-4)))(schedule_params(loaded))
+    assert float(J) == pytest.approx(res.final["objective"], rel=1e-12, abs=1e-15)
+    # ... and the score is the weights applied to the exact final stage
+    f = stages[-1]
+    score = (w.bounce * f["off_rock_fraction"] + w.stick_slip * f["stuck_fraction"]
+             + w.whirl * f["wall_contact_fraction"] - w.rop * f["mean_rop"] / rec["rop_ref"])
+    assert score == pytest.approx(res.final["score"], rel=1e-12)
+    assert not hasattr(res, "evaluate_kwargs") and not hasattr(jd.optimise, "evaluate_schedule")
 
 
 def test_optimise_arguments_are_checked():
     with pytest.raises(ValueError, match="t1"):
         jd.optimise_schedule(P, _S0, t1=3.0)
-    ok = dict(t1=10.0, horizon=10.0, window=5.0, segments=1, min_stage=1.0)
+    ok = dict(t1=10.0, horizon=10.0, t_transient=5.0, segments=1, min_stage=1.0)
     with pytest.raises(ValueError, match="freeze"):
         jd.optimise_schedule(P, _S0, freeze=("speed",), **ok)
     with pytest.raises(ValueError, match="steps"):
         jd.optimise_schedule(P, _S0, steps=-1, **ok)
     with pytest.raises(ValueError, match="min_stage"):
-        jd.optimise_schedule(P, _S0, t1=10.0, horizon=10.0, window=5.0, min_stage=20.0)
+        jd.optimise_schedule(P, _S0, t1=10.0, horizon=10.0, t_transient=5.0, min_stage=20.0)
     with pytest.raises(TypeError, match="schedule0"):
         jd.optimise_schedule(P, {"rpm": [40.0]}, t1=10.0)
 
@@ -311,11 +331,32 @@ def test_replay_strategy_matches_simulate_and_classify():
     assert stages[0]["off_rock_fraction"] == pytest.approx(float(reg0.metrics["off_rock_fraction"]), abs=0.01)
     assert stages[0]["mean_rop"] == pytest.approx(float(reg0.metrics["mean_rop"]), rel=1e-9)
     assert stages[0]["stick_slip_severity"] == pytest.approx(float(reg0.metrics["stick_slip_severity"]), rel=1e-3)
-    # settle: classify from t_start + settle
-    st2 = jd.replay_strategy(P, s, t1=t1, settle=1.0)
-    assert st2[2]["window"] == (27.0, 34.0)
+    # t_transient: classify from t_start + t_transient (at most the stage's end)
+    st2 = jd.replay_strategy(P, s, t1=t1, t_transient=1.0)
+    assert [st["window"] for st in st2] == [(1.0, 8.0), (14.0, 21.0), (27.0, 34.0)]
+    assert jd.replay_strategy(P, s, t1=t1, t_transient=50.0)[2]["window"] == (34.0, 34.0)
+    # custom stages: the default discards the first half of each
+    st3 = jd.replay_strategy(P, s, t1=t1, stages=[(0.0, 34.0), (21.0, 34.0)])
+    assert [st["window"] for st in st3] == [(17.0, 34.0), (27.5, 34.0)]
+    with pytest.raises(ValueError, match="t_transient"):
+        jd.replay_strategy(P, s, t1=t1, t_transient=-1.0)
+    with pytest.raises(ValueError, match="settle"):  # the old name is gone, not aliased
+        jd.replay_strategy(P, s, t1=t1, settle=1.0)
     with pytest.raises(ValueError, match="t1"):
         jd.replay_strategy(P, s, t1=20.0)
+
+
+def test_replay_strategy_from_a_named_start():
+    """`start=` (as in `jd.simulate`): the replay is simulate's run from that start."""
+    s = jd.Schedule(rpm=[40.0, 45.0], wob=[44.76e3, 48e3], t_switch=[0.5], ramp=0.5, rpm_bounds=(10.0, 80.0))
+    stages, tr = jd.replay_strategy(P, s, t1=2.0, start="rest", return_trajectory=True)
+    direct = jd.simulate(P, t1=2.0, ts=np.asarray(tr.t), schedule=s, start="rest")
+    np.testing.assert_array_equal(np.asarray(direct.ys), np.asarray(tr.ys))
+    assert float(tr.ys[0, 7]) == 0.0  # the bit at rest (docs/model.md section 5)
+    assert stages[-1]["mean_rop"] == float(jd.classify(direct, P, t_transient=stages[-1]["window"][0])
+                                            .metrics["mean_rop"])
+    with pytest.raises(ValueError, match="y0"):
+        jd.replay_strategy(P, s, t1=2.0, start="rest", y0=np.asarray(jd.initial_state(P)))
 
 
 # --------------------------------------------------------------------------------------
@@ -328,9 +369,11 @@ def test_cli_optimise_then_simulate_schedule(tmp_path, capsys):
 
     out, fig = tmp_path / "schedule.json", tmp_path / "schedule.png"
     rc = main(["optimise", "--preset", "mitigation", "--max-changes", "1", "--stage", "12", "--ramp", "4",
-               "--steps", "1", "--starts", "1", "--segments", "2", "--out", str(out), "--plot", str(fig), "--json"])
+               "--steps", "1", "--starts", "1", "--segments", "2", "--t-transient", "3", "--out", str(out),
+               "--plot", str(fig), "--json"])
     rec = __import__("json").loads(capsys.readouterr().out)
     assert rc == 0 and out.exists() and fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert rec["settings"]["t_transient"] == 3.0 and rec["settings"]["horizon"] == 5.0
     s = jd.Schedule.load(out)  # the file is a Schedule (with the run's record under "objective")
     assert s.t_switch.shape == (1,) and rec["t1"] == 28.0 and len(rec["stages"]) == 2
     rc = main(["simulate", "--schedule", str(out), "--json"])  # preset and t1 from the file

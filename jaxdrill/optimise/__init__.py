@@ -1,12 +1,11 @@
-"""Mitigation: replay RPM/WOB schedules on the exact model, and optimise them by gradient
-descent through the smooth-contact solver (replay → objective → projection → optimiser)."""
+"""Mitigation: replay RPM/WOB schedules on the exact model stage by stage
+(`replay_strategy`), and optimise them by gradient descent through the smooth-contact solver
+(replay → objective → projection → optimiser)."""
 
 from .objective import schedule_objective as schedule_objective
 from .objective import schedule_params as schedule_params
 from .optimiser import OptimiseResult as OptimiseResult
-from .optimiser import evaluate_schedule as evaluate_schedule
 from .optimiser import optimise_schedule as optimise_schedule
 from .replay import paper_strategy_rpm as paper_strategy_rpm
 from .replay import paper_strategy_rpm_wob as paper_strategy_rpm_wob
 from .replay import replay_strategy as replay_strategy
-from .replay import stage_records as stage_records

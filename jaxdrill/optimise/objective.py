@@ -2,6 +2,11 @@
 penalties minus a drilling-efficiency term, plus a penalty of the schedule's constraint
 violations, through short smooth-contact solves (see `schedule_objective`).
 
+`schedule_objective` reads as steps: check the arguments and place the segments
+(`_plan`), solve the warm-up that gives the segments their start states
+(`_start_states`), solve the differentiated segments (`_solve_segments`), and take the
+terms over their measured windows (`_terms`).
+
 **Gradients on long chaotic horizons** (measured with `benchmarks/gradient_cost.py
 --norms`: preset mitigation held at 40 rpm and 44.76 kN, which bounces; objective averaged
 over the last 20 s of a 220 s run with the default weights, Dopri5 at rtol 1e-7,
@@ -22,11 +27,53 @@ no consistent sign. In a regime that stays on the rock the gradient does not gro
 starts from the state of an undifferentiated warm-up solve (`stop_gradient`, truncated
 backpropagation) and only `horizon` seconds are differentiated (`optimise_schedule`
 explains the rest of the remedy).
+
+**Why discrete adjoints.** Both adjoints the segments can use (`SolveSettings.adjoint`:
+None or "discrete", jaxdrill's `jaxdrill.solve.adjoint.solve_saved_discrete`; or diffrax's
+`RecursiveCheckpointAdjoint`) differentiate the discretised solve exactly
+(discretise-then-optimise), so the gradient is the true gradient of the computed J along the
+solve's accepted steps (the step sizes are constants, as in diffrax), which finite
+differences can check. The discrete adjoint runs the same forward solve, so the same J, and
+gives the checkpoint adjoint's gradient to rounding (~1e-13 relative) at 0.3-0.6 of its
+cost. Memory: every accepted step's state is stored (`max_steps` rows; diffrax's checkpoint
+adjoint with a checkpoint per step stores its whole solver state; fewer checkpoints trade
+memory for recomputation, 200 cost ~1.4x a full set).
+
+**Gradient cost** (`benchmarks/gradient_cost.py`, the schedule of that benchmark, forward
+and gradients timed alternately in one process, best of 3-7, three or four runs each, 2
+shared CPU cores; ratios to one forward evaluation of the same objective, the target of
+issue 10 item 3 being 5):
+
+| gradient (`settings.adjoint`) | 5 s | 50 s | error vs checkpoint |
+|---|---|---|---|
+| None (default) or "discrete": blocked reverse pass | 2.9-4.4 | 2.8-4.6 | 4e-14, 1.4e-13 |
+| `RecursiveCheckpointAdjoint(checkpoints=budget)` | 7.1-8.9 | 7.4-9.9 | - |
+| earlier: one VJP of diffrax's step per accepted step | 6.6-7.6 | 7.2-8.7 | 4e-14 |
+| window measures as quadrature states, diffrax, no dense saves | 16 | - | (other J, 8e-5) |
+| only the final state saved (a lower bound of saving less) | 12-14 | - | - |
+| `BacksolveAdjoint` | 33 | - | 3.5e-4 |
+| `ForwardMode` + `jax.jacfwd`, 8 parameters | 19.9 | - | - |
+
+Several schedules vmapped (as `optimise_schedule` runs its starts): a batched forward is
+almost free on this CPU (16 schedules cost 10x one) while the gradient's work grows with
+the batch, so the batched ratio is 1.9-2.5 for 4 schedules and 3.0-5.3 for 16 (per
+schedule 3.3-4.7 unbatched forwards at 16). Where the time goes: per accepted step the
+forward solve costs ~7 us (kernel launches of diffrax's loop on XLA:CPU), the
+differentiated step ~45 us when done one step at a time (a few hundred small kernels), and
+~13 us in the blocked pass (the field's Jacobians at seven stages, 11 tangents each, for 128
+steps at once) plus ~50 us per block. Central differences of this bouncing benchmark
+schedule agree with the gradients to 4e-3 at rtol 1e-7 (the solver's error over the FD
+step); on a 2 s schedule at rtol 1e-11 every parameter agrees to 1e-3
+(tests/test_optimise.py). `BacksolveAdjoint` (the adjoint ODE solved backwards in time, a
+different discretisation of the derivative, hence its 3.5e-4) is accurate on a 5 s segment
+but costs 33x; on long horizons it is unstable: the forward dynamics are chaotic and
+nonsmooth, so the backward reconstruction of the state diverges from the forward orbit.
 """
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+import functools
+from typing import Any, NamedTuple, Sequence
 
 import equinox as eqx
 import jax
@@ -34,6 +81,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..analysis.measures import BOUNCE_MEASURES, ObjectiveWeights, smooth_terms
+from ..analysis.regime import default_t_transient
 from ..model.contact import cutting
 from ..model.inputs import AbstractInput
 from ..model.params import DrillString
@@ -41,12 +89,9 @@ from ..model.schedule import Schedule
 from ..model.vector_field import initial_state
 from ..solve.results import RESULTS
 from ..solve.settings import SMOOTH, SolveSettings, resolve_settings
-from ..solve.adjoint import solve_saved_discrete
-from ..solve.integrate import build_field, result_code, solve_arrays, start_state
+from ..solve.integrate import solve_arrays
 
-ADJOINTS = ("diffrax", "discrete")  # how `schedule_objective`'s segments are differentiated
-
-__all__ = ["ADJOINTS", "schedule_objective", "schedule_params", "with_params", "reference_rop", "violation_penalty"]
+__all__ = ["schedule_objective", "schedule_params", "with_params", "reference_rop", "violation_penalty"]
 
 
 def schedule_params(schedule: Schedule) -> dict:
@@ -106,7 +151,7 @@ def schedule_objective(
     *,
     t1: float,
     horizon: float | None = None,
-    window: float | None = None,
+    t_transient: float | None = None,
     segments: int = 1,
     stage_weights: Sequence[float] | None = None,
     stage_ends: Sequence[float] | None = None,
@@ -116,119 +161,100 @@ def schedule_objective(
     y0=None,
     save_dt: float = 0.02,
     settings: SolveSettings | None = None,
-    adjoint: str | None = None,
     **shortcuts,
 ):
     """Differentiable objective of a schedule's levels and switch times (smooth contact).
 
-    `J = bounce·B + stick_slip·S + whirl·R − rop·ROP/ROP_ref + violation·V`, the means
-    taken over the save times of the measured windows (see `horizon`, `window`,
-    `segments`), where
-
-    - B: mean sigmoid(−p_b/w_b) (smooth fraction of time off the rock, p_b = z − s_o
-      sin(n_b φ)); or with `bounce_measure="depth"` mean w_b·softplus(−p_b/w_b)/s_o;
-    - S: mean w_s·softplus((tol − φ̇/Ω)/w_s) (smooth stick-slip shortfall);
-    - R: mean w_r·softplus((r − c_w)/w_r)/e_o (smooth wall penetration, whirl);
-    - ROP: mean of eq. 9 at the scheduled Ω(t), W_ob(t); ROP_ref = `rop_ref` (m/s) or
-      eq. 9 at the template's first level;
-    - V: the sum of squared, normalised `Schedule.violation_dict()` entries (see
-      `ObjectiveWeights`).
+    `J = Σ_k stage_weights[k] (bounce·B_k + stick_slip·S_k + whirl·R_k − rop·ROP_k/ROP_ref)
+    + violation·V`, each stage's terms the means over the save times of its segments'
+    measured windows (`ObjectiveWeights` holds the weights and widths):
+    B: mean sigmoid(−p_b/w_b), the smooth fraction of time off the rock (p_b = z − s_o
+    sin(n_b φ)), or with `bounce_measure="depth"` mean w_b·softplus(−p_b/w_b)/s_o;
+    S: mean w_s·softplus((tol − φ̇/Ω)/w_s), the smooth stick-slip shortfall;
+    R: mean w_r·softplus((r − c_w)/w_r)/e_o, the smooth wall penetration (whirl);
+    ROP: mean of eq. 9 at the scheduled Ω(t), W_ob(t), over ROP_ref (m/s: `rop_ref`, or
+    eq. 9 at the template's first level); V: the sum of squared, normalised
+    `Schedule.violation_dict()` entries (`violation_penalty`).
 
     **Arguments**
-    - `params`: `{"rpm": (K+1,), "wob": (K+1,), "t_switch": (K,)}` (rev/min, N, s), e.g.
-      `schedule_params(schedule)`; every entry is differentiable.
-    - `p`: the `DrillString`; `template`: a `Schedule` of the same shape giving the ramp
-      durations and the limits.
-    - `t1`: end of the run in s.
-    - `horizon` (s, default `t1`): the length of each differentiated segment;
-      `window` (s, default `horizon / 2`): its measured last part; `segments` (default 1):
-      the number of segments, ending at `t1`, `t1 − window`, `t1 − 2 window`, ... so that
-      their windows tile the last `segments · window` seconds. A segment that starts after
-      t = 0 starts from the state of an undifferentiated warm-up solve from the initial
-      state (`stop_gradient`: truncated backpropagation, see the module docstring), so
-      its gradient only sees the last `horizon` seconds.
-    - `stage_weights` (default: the final stage only): one weight per stage (K+1); a
-      stage k < K with weight > 0 gets its own `segments` segments ending where its ramp
-      starts (at the schedule's `t_switch[k]`, not differentiated, or at `stage_ends[k]`
-      s if given), and J sums the stages' terms times their weights. This lets the
-      intermediate levels, which act long before the final stage, get a gradient. (A
-      segment that would start before t = 0 starts there, shorter.)
-    - `weights`: an `ObjectiveWeights`. `y0`: the state at t = 0 (default docs/model.md
-      section 5). `save_dt`: sample spacing of the windows in s.
+    - `params`: `{"rpm": (K+1,) rev/min, "wob": (K+1,) N, "t_switch": (K,) s}`, e.g.
+      `schedule_params(schedule)`; every entry is differentiable. `p`: the `DrillString`;
+      `template`: a `Schedule` of the same shape (ramp durations and limits). `t1`: end of
+      the run (s).
+    - `horizon` (s, default `t1`): the length of each differentiated segment.
+      `t_transient` (s, default `jaxdrill.analysis.default_t_transient(horizon)` =
+      min(100 s, horizon/2)): the discarded start of each segment, which is measured over
+      its last `window = horizon − t_transient` s. `segments` (default 1): segments per
+      weighted stage, `window` s apart, so their windows tile the stage's last
+      `segments · window` s. A segment that starts after t = 0 starts from the state of an
+      undifferentiated warm-up solve (`stop_gradient`, truncated backpropagation; module
+      docstring), so its gradient only sees its own `horizon` seconds.
+    - `stage_weights` (default: the final stage only): one weight ≥ 0 per stage (K+1). The
+      final stage's segments end at `t1`; an earlier stage k with a weight > 0 gets its
+      own, ending where its ramp starts (the schedule's `t_switch[k]`, not
+      differentiated, or `stage_ends[k]` s if given; a segment that would start before
+      t = 0 starts there, shorter). So the intermediate levels, which act long before the
+      final stage, get a gradient too.
+    - `weights`: an `ObjectiveWeights`; `y0`: the state at t = 0 (default docs/model.md
+      section 5); `save_dt`: sample spacing of the windows (s).
     - `settings`: the solves (default `SMOOTH`: Dopri5, rtol 1e-7, atol 1e-9, smooth
-      contact of width `delta` = 1e-4 m; a larger `delta` is smoother), or its fields as
-      keyword shortcuts. The segments' step budget is `settings.steps_for(horizon,
-      differentiated=True)` (400 per simulated second + 2000 unless `max_steps` is set).
-    - `adjoint`: how the segments are differentiated in reverse mode: "discrete"
-      (`jaxdrill.solve.adjoint.solve_saved_discrete`: the same forward solve, so the same J,
-      differentiated by a hand-written discrete adjoint of the accepted Runge-Kutta steps,
-      most of it done for many steps at once; it gives the checkpoint adjoint's gradient to
-      rounding, ~1e-13 relative, at 0.3-0.6 of its cost) or "diffrax" (`settings.adjoint`,
-      by default `diffrax.RecursiveCheckpointAdjoint`). Default None: "diffrax" where
-      `settings.adjoint` is set, else "discrete".
+      contact of width `delta` = 1e-4 m), or its fields as keyword shortcuts. The
+      segments' step budget is `settings.steps_for(horizon, differentiated=True)`;
+      `settings.adjoint` says how they are differentiated: None (default) or "discrete"
+      by jaxdrill's discrete adjoint, a diffrax adjoint by that one (same J either way;
+      the module docstring compares their costs).
 
-    Returns `(J, aux)`: `aux` holds the final stage's terms (`bounce`, `stick_slip`,
-    `whirl`, `rop` in m/s, `rop_ratio`), `violation`, `stage_bounce` (the bounce term of
-    each weighted stage) and the solver's result `code` (0 = success; a failed solve gives
-    a finite but meaningless J, so check it).
-
-    Why discrete adjoints (both choices are): they differentiate the discretised solve
-    exactly (discretise-then-optimise), so the gradient is the true gradient of the computed
-    J along the solve's accepted steps (the step sizes are constants, as in diffrax), which
-    finite differences can check. Memory: every accepted step's state is stored (`max_steps`
-    rows; diffrax's checkpoint adjoint with a checkpoint per step stores its whole solver
-    state; fewer checkpoints trade memory for recomputation, 200 cost ~1.4x a full set).
-
-    **Gradient cost** (`benchmarks/gradient_cost.py`, the schedule of that benchmark, forward
-    and gradients timed alternately in one process, best of 3-7, three or four runs each, 2 shared
-    CPU cores; ratios to one forward evaluation of the same objective, the target of
-    issue 10 item 3 being 5):
-
-    | gradient | 5 s | 50 s | error vs checkpoint |
-    |---|---|---|---|
-    | `adjoint="discrete"` (default), blocked reverse pass | 2.9-4.4 | 2.8-4.6 | 4e-14, 1.4e-13 |
-    | `adjoint="diffrax"`: `RecursiveCheckpointAdjoint` | 7.1-8.9 | 7.4-9.9 | - |
-    | earlier: one VJP of diffrax's step per accepted step | 6.6-7.6 | 7.2-8.7 | 4e-14 |
-    | window measures as quadrature states, diffrax, no dense saves | 16 | - | (other J, 8e-5) |
-    | only the final state saved (a lower bound of saving less) | 12-14 | - | - |
-    | `BacksolveAdjoint` | 33 | - | 3.5e-4 |
-    | `ForwardMode` + `jax.jacfwd`, 8 parameters | 19.9 | - | - |
-
-    Several schedules vmapped (as `optimise_schedule` runs its starts): a batched forward is
-    almost free on this CPU (16 schedules cost 10x one) while the gradient's work grows with
-    the batch, so the batched ratio is 1.9-2.5 for 4 schedules and 3.0-5.3 for 16 (per
-    schedule 3.3-4.7 unbatched forwards at 16). Where the time goes: per accepted step the forward
-    solve costs ~7 us (kernel launches of diffrax's loop on XLA:CPU), the differentiated step
-    ~45 us when done one step at a time (a few hundred small kernels), and ~13 us in the
-    blocked pass (the field's Jacobians at seven stages, 11 tangents each, for 128 steps at
-    once) plus ~50 us per block. Central differences of this bouncing benchmark schedule agree
-    with the gradients to 4e-3 at rtol 1e-7 (the solver's error over the FD step); on a 2 s
-    schedule at rtol 1e-11 every parameter agrees to 1e-3 (tests/test_optimise.py).
-    `BacksolveAdjoint` (the adjoint ODE solved backwards in time, a different discretisation
-    of the derivative, hence its 3.5e-4) is accurate on a 5 s segment but costs 33x; on long
-    horizons it is unstable: the forward dynamics are chaotic and nonsmooth, so the backward
-    reconstruction of the state diverges from the forward orbit.
+    Returns `(J, aux)`: `aux` holds the final (last weighted) stage's terms (`bounce`,
+    `stick_slip`, `whirl`, `rop` in m/s, `rop_ratio`), `violation`, `stage_bounce` (the
+    bounce term of each weighted stage) and the solver's result `code` (0 = success; a
+    failed solve gives a finite but meaningless J, so check it).
     """
+    plan = _plan(template, t1, horizon, t_transient, segments, stage_weights, stage_ends, bounce_measure)
+    settings = resolve_settings(settings, SMOOTH, shortcuts)
+    s = with_params(template, params)
+    y_init = initial_state(p, s) if y0 is None else jnp.asarray(y0, float)
+    y_starts, starts, code = _start_states(p, s, y_init, plan, settings)
+    ys, ts, seg_codes = _solve_segments(p, s, y_starts, starts, plan, save_dt, settings)
+    code = jnp.where(code == RESULTS.SUCCESS, jnp.max(seg_codes), code)
+    return _terms(p, template, s, ys, ts, plan, weights, bounce_measure, rop_ref, code)
+
+
+class _Plan(NamedTuple):
+    """Where `schedule_objective` measures (checked, concrete): segment length, discarded
+    start and measured window (s), segments per weighted stage, the stages' weights, the
+    weighted stages (`groups`, increasing), the number of changes K, `stage_ends` (s or
+    None), the segments' offsets from their stage's end (s) and the final stage's segment
+    starts (s; empty if the final stage has no weight)."""
+
+    horizon: float
+    t_transient: float
+    window: float
+    segments: int
+    stage_weights: tuple
+    groups: list
+    k_changes: int
+    stage_ends: tuple | None
+    offsets: np.ndarray
+    final_starts: np.ndarray
+
+
+def _plan(template, t1, horizon, t_transient, segments, stage_weights, stage_ends, bounce_measure) -> _Plan:
+    """Check `schedule_objective`'s arguments (`ValueError` naming the argument) and place
+    the segments."""
     t1 = float(t1)
     horizon = t1 if horizon is None else float(horizon)
-    window = 0.5 * horizon if window is None else float(window)
-    segments = int(segments)
     if not (0 < horizon <= t1):
         raise ValueError(f"`horizon` must be in (0, t1={t1:g}] s, got {horizon!r}.")
-    if not (0 < window <= horizon):
-        raise ValueError(f"`window` must be in (0, horizon={horizon:g}] s, got {window!r}.")
+    t_tr = float(default_t_transient(horizon, t_transient))
+    if not (0 <= t_tr < horizon):
+        raise ValueError(f"`t_transient` must be in [0, horizon={horizon:g}) s, got {t_transient!r}.")
+    window = horizon - t_tr
+    segments = int(segments)
     if segments < 1:
         raise ValueError(f"`segments` must be >= 1, got {segments}.")
-    settings = resolve_settings(settings, SMOOTH, shortcuts)
-    if adjoint is None:
-        adjoint = "diffrax" if settings.adjoint is not None else "discrete"
-    if adjoint not in ADJOINTS:
-        raise ValueError(f"`adjoint` must be one of {ADJOINTS}, got {adjoint!r}.")
     if bounce_measure not in BOUNCE_MEASURES:
         raise ValueError(f"`bounce_measure` must be 'indicator' or 'depth', got {bounce_measure!r}.")
     k_changes = template.t_switch.shape[0]
-    # Groups of segments: the final stage (ending at t1) and, with `stage_weights`, the
-    # stages before it (ending where their ramp starts, at `stage_ends`).
     if stage_weights is None:
         stage_weights = (0.0,) * k_changes + (1.0,)
     stage_weights = tuple(float(v) for v in stage_weights)
@@ -242,33 +268,35 @@ def schedule_objective(
     if not groups:
         raise ValueError("`stage_weights` must give some stage a weight > 0.")
     offsets = window * np.arange(segments)
-    w = weights
-    s = with_params(template, params)
-    y_init = initial_state(p, s) if y0 is None else jnp.asarray(y0, float)
+    final_starts = np.zeros(0)
+    if groups[-1] == k_changes:  # the final stage's segments end at t1, t1 − window, ...
+        st = t1 - offsets - horizon
+        if st[-1] < -1e-9:
+            raise ValueError(f"`segments` must fit: {segments} segments of {horizon:g} s, {window:g} s apart, "
+                             f"ending at t1 = {t1:g} s, would start at {float(st[-1]):g} s (before t = 0).")
+        final_starts = np.maximum(st, 0.0)
+    return _Plan(horizon, t_tr, window, segments, stage_weights, groups, k_changes, stage_ends, offsets, final_starts)
 
-    # Segment ends: the final stage's are fixed (t1, t1 − window, ...); an earlier stage's
-    # end where its ramp starts, at the schedule's own switch time (or `stage_ends`),
-    # with the placement not differentiated (it says where to measure, not what).
-    static_starts, traced_ends = [], []
-    for k in groups:
-        if k == k_changes:
-            st = t1 - offsets - horizon
-            if st[-1] < -1e-9:
-                raise ValueError(f"`segments` must fit: {segments} segments of {horizon:g} s, {window:g} s apart, "
-                                 f"ending at t1 = {t1:g} s, would start at {float(st[-1]):g} s (before t = 0).")
-            static_starts.append(np.maximum(st, 0.0))
-        else:
-            base = stage_ends[k] if stage_ends is not None else jax.lax.stop_gradient(s.t_switch[k])
-            traced_ends.append(base - offsets)
+
+def _start_states(p, s: Schedule, y_init, plan: _Plan, settings: SolveSettings):
+    """The segments' start states and times (s), and the warm-up's result code.
+
+    The segments come in the order of `plan.groups`: the earlier stages' first, whose ends
+    lie where their ramps start (the schedule's own switch times, or `stage_ends`; the
+    placement is not differentiated: it says where to measure, not what), then the final
+    stage's. A segment starting at t = 0 keeps the gradient of `y_init`; every other one
+    starts from one warm-up solve that is not differentiated (truncation, module docstring)."""
+    final_starts = plan.final_starts
+    traced_ends = []
+    for k in plan.groups:
+        if k != plan.k_changes:
+            base = plan.stage_ends[k] if plan.stage_ends is not None else jax.lax.stop_gradient(s.t_switch[k])
+            traced_ends.append(base - plan.offsets)
     n_traced = sum(e.shape[0] for e in traced_ends)
-    final_starts = static_starts[0] if static_starts else np.zeros(0)
-
-    # Segment start states: a fixed start at t = 0 keeps the gradient; every other one comes
-    # from one warm-up solve that is not differentiated (truncation; module docstring).
     code = jnp.asarray(RESULTS.SUCCESS)
     warm = []  # start times solved by the warm-up
     if n_traced:
-        warm.append(jnp.maximum(jnp.concatenate(traced_ends) - horizon, 0.0))
+        warm.append(jnp.maximum(jnp.concatenate(traced_ends) - plan.horizon, 0.0))
     later = final_starts[final_starts > 0]
     if later.size:
         warm.append(jnp.asarray(later))
@@ -281,7 +309,6 @@ def schedule_objective(
         ys_w = jax.lax.stop_gradient(warm_up.ys)[jnp.argsort(order)]
         code = warm_up.code
         y_traced, y_later = ys_w[:n_traced], ys_w[n_traced:]
-    # the order of the segments below: the earlier stages' (in `groups` order), then the final stage's
     y_starts, t_starts = [], []
     if n_traced:
         y_starts.append(y_traced)
@@ -291,47 +318,52 @@ def schedule_objective(
         rows = [y_later[next(later_i)] if st > 0 else y_init for st in final_starts]
         y_starts.append(jnp.stack(rows))
         t_starts.append(jnp.asarray(final_starts))
-    y_starts = jnp.concatenate(y_starts)
-    starts = jnp.concatenate(t_starts)
-    group_sizes = [segments] * len(groups)
+    return jnp.concatenate(y_starts), jnp.concatenate(t_starts), code
 
-    n = int(round(window / save_dt)) + 1
-    ts_local = jnp.linspace(horizon - window, horizon, n)
 
-    def segment(y_a, t_a):
-        if adjoint == "discrete":
-            field = build_field(p, _Shifted(s, t_a), settings)
-            ys_seg, result = solve_saved_discrete(field, start_state(field, y_a), ts_local, horizon, settings,
-                                                  max_steps=settings.steps_for(horizon, differentiated=True))
-            return ys_seg, result_code(result, ys_seg, field.active)
-        sol = solve_arrays(p, y_a, ts_local, horizon, _Shifted(s, t_a), settings, differentiated=True)
-        return sol.ys, sol.code
+def _segment(y_a, t_a, *, p, s, ts_local, horizon, settings):
+    """One differentiated segment: the solve of `horizon` s from `y_a` at t = `t_a` (s),
+    saved at `ts_local` (s after `t_a`). Returns `(ys, code)`."""
+    sol = solve_arrays(p, y_a, ts_local, horizon, _Shifted(s, t_a), settings, differentiated=True)
+    return sol.ys, sol.code
 
+
+def _solve_segments(p, s: Schedule, y_starts, starts, plan: _Plan, save_dt: float, settings: SolveSettings):
+    """Every segment, from its start state, saved every ~`save_dt` s over its measured
+    window: `(ys, ts, codes)`, shapes (n_seg, n, 9), (n_seg, n) (absolute times, s) and
+    (n_seg,). `settings.adjoint` None means jaxdrill's discrete adjoint here."""
+    if settings.adjoint is None:
+        settings = settings.replace(adjoint="discrete")
+    n = int(round(plan.window / save_dt)) + 1
+    ts_local = jnp.linspace(plan.t_transient, plan.horizon, n)
+    segment = functools.partial(_segment, p=p, s=s, ts_local=ts_local, horizon=plan.horizon, settings=settings)
     if y_starts.shape[0] == 1:
         # One segment: no vmap (a batched while loop costs more than a plain one).
         ys, codes = jax.tree_util.tree_map(lambda a: a[None], segment(y_starts[0], starts[0]))
     else:
-        ys, codes = jax.vmap(segment)(y_starts, starts)  # (n_seg, n, 9)
-    code = jnp.where(code == RESULTS.SUCCESS, jnp.max(codes), code)
-    ts = starts[:, None] + ts_local[None, :]  # (n_seg, n)
+        ys, codes = jax.vmap(segment)(y_starts, starts)
+    return ys, starts[:, None] + ts_local[None, :], codes
 
+
+def _terms(p, template: Schedule, s: Schedule, ys, ts, plan: _Plan, w: ObjectiveWeights, bounce_measure, rop_ref,
+           code):
+    """`(J, aux)` of `schedule_objective` from the segments' states `ys` at the times `ts`
+    (s): each weighted stage's terms over its segments, weighted and summed, plus the
+    violation penalty."""
     omega, wob = jax.vmap(jax.vmap(s))(ts)
     bounce, stick, whirl = smooth_terms(ys, omega, p, w, bounce_measure)
     rop = cutting(p, omega, wob)[0]
     if rop_ref is None:
         rop_ref = reference_rop(p, template)
     rop_ref = jax.lax.stop_gradient(jnp.maximum(jnp.asarray(rop_ref, float), 1e-6))
-
     J = 0.0
     per_stage = []
-    i0 = 0
-    for k, size in zip(groups, group_sizes):
-        sl = slice(i0, i0 + size)
-        i0 += size
+    for i, k in enumerate(plan.groups):
+        sl = slice(i * plan.segments, (i + 1) * plan.segments)
         terms = {"bounce": jnp.mean(bounce[sl]), "stick_slip": jnp.mean(stick[sl]), "whirl": jnp.mean(whirl[sl]),
                  "rop": jnp.mean(rop[sl])}
-        J = J + stage_weights[k] * (w.bounce * terms["bounce"] + w.stick_slip * terms["stick_slip"]
-                                    + w.whirl * terms["whirl"] - w.rop * terms["rop"] / rop_ref)
+        J = J + plan.stage_weights[k] * (w.bounce * terms["bounce"] + w.stick_slip * terms["stick_slip"]
+                                         + w.whirl * terms["whirl"] - w.rop * terms["rop"] / rop_ref)
         per_stage.append(terms)
     viol = violation_penalty(s)
     J = J + w.violation * viol

@@ -1,6 +1,7 @@
 """`optimise_schedule`: optax Adam on the schedule objective (`objective.py`), several
 starts batched with `vmap`, projection onto the schedule's bounds after every step
-(`projection.py`), and the result validated on the exact model (`evaluate_schedule`).
+(`projection.py`), and the result validated on the exact model (`_evaluate`: the objective
+and `replay_strategy` of every start's final schedule).
 
 How the optimiser copes with the gradients of chaotic bouncing runs, which grow like
 exp(0.2-0.3 t) with the differentiated horizon (measurements in `objective.py`): (1) it
@@ -16,6 +17,10 @@ on the exact model. What drives the levels out of a chaotic bouncing band is the
 the deterministic drilling-efficiency term (ROP of eq. 9 depends only on the schedule),
 while the bounce term acts as a margin where the run stays on the rock; the exact-model
 evaluation is the arbiter.
+
+`optimise_schedule` reads as steps: check the arguments (`_check_arguments`,
+`_objective_arguments`), draw the starts (`_starts`), descend (`_descend`), evaluate the
+final schedules on the exact model and choose the best (`_result`).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ import numpy as np
 import optax
 
 from ..analysis.measures import ObjectiveWeights
+from ..analysis.regime import default_t_transient
 from ..model.params import DrillString
 from ..model.schedule import Schedule
 from ..solve.results import RESULTS, Trajectory
@@ -39,7 +45,7 @@ from .objective import reference_rop, schedule_objective, schedule_params
 from .projection import PARAM_NAMES, SCALE, from_u, frozen_masks, project, to_u
 from .replay import replay_strategy
 
-__all__ = ["optimise_schedule", "OptimiseResult", "evaluate_schedule", "TRACE_COUNT"]
+__all__ = ["optimise_schedule", "OptimiseResult", "TRACE_COUNT"]
 
 TRACE_COUNT = {"step": 0}  # traces of the optimiser's step (tests check no retracing)
 
@@ -56,52 +62,29 @@ def _objective_jit(params, p, template, kw):
     return schedule_objective(params, p, template, **kw)
 
 
-def evaluate_schedule(
-    p: DrillString,
-    schedule: Schedule,
-    *,
-    t1: float,
-    horizon: float | None = None,
-    window: float | None = None,
-    segments: int = 1,
-    stage_weights: Sequence[float] | None = None,
-    weights: ObjectiveWeights = ObjectiveWeights(),
-    rop_ref: float | None = None,
-    bounce_measure: str = "indicator",
-    save_dt: float = 0.02,
-    train: SolveSettings | None = None,
-    validate: SolveSettings | None = None,
-    return_trajectory: bool = False,
-) -> dict:
-    """The final evaluation of a schedule: the smooth objective (as `optimise_schedule`
-    computes it, with the `train` settings, default `SMOOTH`) and its replay on the exact
-    model over the whole run `[0, t1]` (`validate` settings, default `EXACT`).
+def _evaluate(p: DrillString, schedule: Schedule, objective: dict, train: SolveSettings,
+              validate: SolveSettings) -> dict:
+    """The final evaluation of a schedule: the smooth objective as the optimiser computes it
+    (`schedule_objective` with the keyword arguments `objective` and the `train` settings)
+    and its replay on the exact model over the whole run (`replay_strategy` with the
+    `validate` settings).
 
-    The objective's arguments (`horizon`, `window`, `segments`, `stage_weights`,
-    `weights`, `rop_ref`, `bounce_measure`, `save_dt`) are those of `schedule_objective`.
     Returns a dict: `objective` (J), `terms` (its terms, floats), `code`, `stages` (the
     list of `replay_strategy`), `final_stage` (its last entry), `score` (the weights
     applied to the exact final stage: bounce·off-rock fraction + stick_slip·stuck
-    fraction + whirl·wall-contact fraction − rop·mean ROP/ROP_ref) and, with
-    `return_trajectory=True`, `trajectory` (the exact replay's `Trajectory`).
-    """
-    kw = dict(t1=float(t1), horizon=horizon, window=window, segments=int(segments), stage_weights=stage_weights,
-              weights=weights, rop_ref=rop_ref, bounce_measure=bounce_measure, save_dt=save_dt,
-              settings=SMOOTH if train is None else train)
-    J, aux = _objective_jit(schedule_params(schedule), p, schedule, kw)
-    stages, traj = replay_strategy(p, schedule, t1=t1, settings=validate, return_trajectory=True)
-    ref = float(reference_rop(p, schedule)) if rop_ref is None else float(rop_ref)
-    out = {
+    fraction + whirl·wall-contact fraction − rop·mean ROP/ROP_ref) and `trajectory` (the
+    exact replay's `Trajectory`)."""
+    J, aux = _objective_jit(schedule_params(schedule), p, schedule, dict(objective, settings=train))
+    stages, traj = replay_strategy(p, schedule, t1=objective["t1"], settings=validate, return_trajectory=True)
+    return {
         "objective": float(J),
         "terms": {k: (np.asarray(v).tolist() if np.ndim(v) else float(v)) for k, v in aux.items() if k != "code"},
         "code": int(aux["code"]),
         "stages": stages,
         "final_stage": stages[-1],
-        "score": _exact_score(stages[-1], weights, ref),
+        "score": _exact_score(stages[-1], objective["weights"], float(objective["rop_ref"])),
+        "trajectory": traj,
     }
-    if return_trajectory:
-        out["trajectory"] = traj
-    return out
 
 
 @dataclasses.dataclass
@@ -116,10 +99,14 @@ class OptimiseResult:
       objective of the parameters after i updates; the last row is the final schedules');
       `grad_norm`: the unclipped gradient norm per step and start, (steps, n_starts);
       `terms`: each objective term's history, (steps + 1, n_starts).
-    - `evaluations`: `evaluate_schedule` of every final schedule; `final`: the best's.
-    - `evaluate_kwargs`: the keyword arguments of those `evaluate_schedule` calls (so
-      `jd.evaluate_schedule(p, jd.Schedule.load(path), **result.evaluate_kwargs)`
-      reproduces `final` for a saved `best`).
+    - `evaluations`: the final evaluation of every start's final schedule, a dict:
+      `objective` (J of the smooth objective with the `train` settings), `terms` (its
+      terms), `code`, `stages` (`replay_strategy` on the exact model, `validate`
+      settings), `final_stage` (the last stage's record), `score` (the objective's weights
+      applied to the exact final stage, which chooses the best); `final`: the best's. For a
+      saved `best`, `replay_strategy(p, best, t1=t1, settings=validate)` reproduces
+      `final["stages"]`, and `schedule_objective` with the arguments in `settings`
+      reproduces `final["objective"]`.
     - `settings`: the arguments used, as plain values; `wall_time`: seconds
       (optimisation, evaluations).
     """
@@ -134,7 +121,6 @@ class OptimiseResult:
     terms: dict
     evaluations: list
     final: dict
-    evaluate_kwargs: dict
     settings: dict
     wall_time: dict
 
@@ -187,30 +173,13 @@ def _check_count(name, v, minimum):
 
 
 def optimise_schedule(
-    p: DrillString,
-    schedule0: Schedule,
-    *,
-    t1: float,
-    steps: int = 30,
-    lr: float = 0.3,
-    horizon: float = 5.0,
-    window: float = 2.5,
-    segments: int = 8,
-    stage_weights: Sequence[float] | None = None,
-    n_starts: int = 4,
-    key=None,
-    weights: ObjectiveWeights = ObjectiveWeights(),
-    freeze: Sequence[str] = ("rpm[0]", "wob[0]"),
-    perturb: dict | None = None,
-    clip_norm: float = 1.0,
-    min_stage: float = 20.0,
-    final_stage: float | None = None,
-    rop_ref: float | None = None,
-    bounce_measure: str = "indicator",
-    save_dt: float = 0.02,
-    train: SolveSettings | None = None,
-    validate: SolveSettings | None = None,
-    progress: bool = False,
+    p: DrillString, schedule0: Schedule, *, t1: float, steps: int = 30, lr: float = 0.3, horizon: float = 5.0,
+    t_transient: float | None = None, segments: int = 8, stage_weights: Sequence[float] | None = None,
+    n_starts: int = 4, key=None, weights: ObjectiveWeights = ObjectiveWeights(),
+    freeze: Sequence[str] = ("rpm[0]", "wob[0]"), perturb: dict | None = None, clip_norm: float = 1.0,
+    min_stage: float = 20.0, final_stage: float | None = None, rop_ref: float | None = None,
+    bounce_measure: str = "indicator", save_dt: float = 0.02, train: SolveSettings | None = None,
+    validate: SolveSettings | None = None, progress: bool = False,
 ) -> OptimiseResult:
     """Optimise the levels and switch times of `schedule0` by gradient descent through the
     smooth-contact solver, from `n_starts` starts at once, and validate on the exact model.
@@ -219,38 +188,60 @@ def optimise_schedule(
     - `p`: the `DrillString`; `schedule0`: the first guess (its shape, ramps and limits are
       kept); `t1`: end of the run in s (after the last ramp).
     - `steps`, `lr`: Adam steps and learning rate, in the optimiser's units (10 rev/min,
-      10 kN, 10 s per unit, so the default `lr=0.3` moves a level by up to ~3 rev/min or
-      3 kN a step).
-    - `horizon`, `window`, `segments`, `stage_weights`: the objective's segments (see
-      `schedule_objective`): `segments` segments of `horizon` s (default 8 of 5 s),
-      measured over their last `window` s (default 2.5 s), tiling the end of each weighted
-      stage; default `stage_weights` 0 for the first stage (frozen), 0.5 for the
-      intermediate ones, 1 for the final stage. Each segment starts from an
-      undifferentiated warm-up state.
+      10 kN, 10 s per unit: the default `lr=0.3` moves a level by up to ~3 rev/min or 3 kN
+      a step).
+    - `horizon`, `t_transient`, `segments`, `stage_weights`: the objective's segments
+      (`schedule_objective`): `segments` segments of `horizon` s (default 8 of 5 s), each
+      measured after its first `t_transient` s (default min(100 s, horizon/2) = 2.5 s),
+      tiling the end of each weighted stage; default `stage_weights` 0 for the first stage
+      (frozen), 0.5 for the intermediate ones, 1 for the final stage.
     - `n_starts`: starts batched with `jax.vmap`: start 0 is `schedule0`, the others random
       perturbations of it (`perturb`: Gaussian standard deviations, default
-      `{"rpm": 10 rev/min, "wob": 10 kN, "t_switch": 5 s}`), projected onto the bounds.
-    - `key`: a `jax.random` key (default `PRNGKey(0)`).
+      `{"rpm": 10 rev/min, "wob": 10 kN, "t_switch": 5 s}`), projected onto the bounds;
+      `key`: a `jax.random` key (default `PRNGKey(0)`).
     - `weights`, `rop_ref` (m/s, default eq. 9 at `schedule0`'s first level),
-      `bounce_measure`, `save_dt`: the objective's (`schedule_objective`).
+      `bounce_measure`, `save_dt` (s): the objective's (`schedule_objective`).
     - `freeze`: entries kept at `schedule0`'s values, e.g. "rpm[0]", "wob[0]" (default: the
-      starting operating point, which is where the driller is), or a whole "t_switch".
+      starting operating point, where the driller is), or a whole "t_switch".
     - `clip_norm`: `optax.clip_by_global_norm` threshold on the gradient (optimiser units).
-    - `min_stage`, `final_stage`: switch times stay ordered with at least `min_stage` s
+    - `min_stage`, `final_stage` (s): switch times stay ordered with at least `min_stage` s
       between ramps, and the last ramp ends at least `final_stage` s before `t1` (default
       the final stage of `schedule0`).
-    - `train`: the `SolveSettings` of the differentiated objective (default `SMOOTH`:
-      Dopri5, rtol 1e-7, smooth contact of width 1e-4 m); `validate`: those of the exact
-      replays that choose the best start (default `EXACT`).
-    - `progress`: print one line per step.
+    - `train`: the `SolveSettings` of the differentiated objective (default `SMOOTH`;
+      `train.adjoint` chooses its adjoint); `validate`: those of the exact replays that
+      choose the best start (default `EXACT`). `progress`: print one line per step.
 
-    After every Adam step (with `clip_by_global_norm`) the parameters are projected: levels
-    clipped to `rpm_bounds`/`wob_bounds`, level differences clipped to the ramp-rate
-    limits, switch times kept ordered (see `projection.project`), frozen entries reset.
+    After every Adam step the parameters are projected (`projection.project`): levels
+    clipped to `rpm_bounds`/`wob_bounds`, level differences to the ramp-rate limits,
+    switch times kept ordered, frozen entries reset.
 
     Returns an `OptimiseResult` (best schedule and its exact replay, objective history per
     start, final evaluations on the exact model).
     """
+    train, validate, bounds = _check_arguments(schedule0, t1, steps, n_starts, lr, clip_norm, min_stage,
+                                               final_stage, train, validate)
+    objective = _objective_arguments(p, schedule0, bounds[0], horizon, t_transient, segments, stage_weights,
+                                     weights, rop_ref, bounce_measure, save_dt, train)
+    perturb = {"rpm": 10.0, "wob": 10e3, "t_switch": 5.0, **(perturb or {})}
+    frozen = frozen_masks(schedule0, freeze)
+    u_init = _starts(schedule0, n_starts, jax.random.PRNGKey(0) if key is None else key, perturb, frozen, bounds)
+    # rop_ref as an array: traced, so another drill string does not recompile the step.
+    step_args = (p, schedule0, dict(objective, rop_ref=jnp.asarray(objective["rop_ref"]), settings=train), frozen,
+                 bounds)
+    t_start = time.perf_counter()
+    u, history = _descend(u_init, lr, clip_norm, steps, step_args, progress)
+    t_opt = time.perf_counter() - t_start
+    record = dict(objective, weights=dataclasses.asdict(weights) if dataclasses.is_dataclass(weights) else weights,
+                  train=train.to_dict(), validate=validate.to_dict(), steps=steps, lr=lr, n_starts=n_starts,
+                  freeze=list(freeze), perturb=perturb, clip_norm=clip_norm, min_stage=min_stage,
+                  final_stage=bounds[2])
+    return _result(p, schedule0, u_init, u, history, objective, train, validate, record, t_opt)
+
+
+def _check_arguments(schedule0, t1, steps, n_starts, lr, clip_norm, min_stage, final_stage, train, validate):
+    """`optimise_schedule`'s checks on concrete values: `(train, validate, bounds)` with the
+    default settings filled in and `bounds` = (t1, min_stage, final_stage), in s, the
+    arguments of `projection.project`."""
     if not isinstance(schedule0, Schedule):
         raise TypeError(f"`schedule0` must be a jaxdrill.Schedule, got {type(schedule0).__name__}.")
     _check_count("steps", steps, 0)
@@ -273,26 +264,32 @@ def optimise_schedule(
         if need > t1 + 1e-9:
             raise ValueError(f"`min_stage`={min_stage:g} s per stage and `final_stage`={final_stage:g} s do not fit in "
                              f"t1={t1:g} s with {ends.size} ramps.")
-    key = jax.random.PRNGKey(0) if key is None else key
-    perturb = {"rpm": 10.0, "wob": 10e3, "t_switch": 5.0, **(perturb or {})}
-    frozen = frozen_masks(schedule0, freeze)
+    return train, validate, (t1, float(min_stage), float(final_stage))
+
+
+def _objective_arguments(p, schedule0, t1, horizon, t_transient, segments, stage_weights, weights, rop_ref,
+                         bounce_measure, save_dt, train) -> dict:
+    """The keyword arguments of `schedule_objective` (all but `settings`), written once:
+    the training objective, the evaluations and the record all use them. Checked once,
+    with concrete values (clear errors)."""
     k_changes = schedule0.t_switch.shape[0]
     if stage_weights is None:
         # The first stage's levels are frozen by default (where the driller is); the
         # intermediate stages count half, the final stage fully.
         stage_weights = (0.0,) + (0.5,) * (k_changes - 1) + (1.0,) if k_changes else (1.0,)
-    ref = float(reference_rop(p, schedule0)) if rop_ref is None else float(rop_ref)
-    # The objective's arguments, written once: the training objective, the evaluations
-    # and the record all use this dict.
-    objective = dict(t1=t1, horizon=float(horizon), window=float(window), segments=int(segments),
-                     stage_weights=tuple(float(v) for v in stage_weights), weights=weights, rop_ref=ref,
+    horizon = float(horizon)
+    objective = dict(t1=t1, horizon=horizon, t_transient=float(default_t_transient(horizon, t_transient)),
+                     segments=int(segments), stage_weights=tuple(float(v) for v in stage_weights), weights=weights,
+                     rop_ref=float(reference_rop(p, schedule0)) if rop_ref is None else float(rop_ref),
                      bounce_measure=bounce_measure, save_dt=float(save_dt))
-    # Check the objective's arguments once, with concrete values (clear errors).
     jax.eval_shape(lambda q: schedule_objective(q, p, schedule0, settings=train, **objective),
                    schedule_params(schedule0))
-    bounds = (t1, float(min_stage), float(final_stage))
+    return objective
 
-    # Starts: schedule0, then random perturbations, all projected.
+
+def _starts(schedule0, n_starts, key, perturb, frozen, bounds):
+    """The starts in the optimiser's units, stacked: `schedule0`, then random
+    perturbations of it (standard deviations `perturb`), all projected."""
     u0 = to_u(schedule_params(schedule0))
     keys = jax.random.split(key, 3)
     starts = []
@@ -303,15 +300,17 @@ def optimise_schedule(
             noise = {k: perturb[k] / SCALE[k] * jax.random.normal(jax.random.fold_in(keys[j], i), u0[k].shape)
                      for j, k in enumerate(PARAM_NAMES)}
         starts.append(project({k: u0[k] + noise[k] for k in u0}, schedule0, frozen, *bounds))
-    u_init = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *starts)
+    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *starts)
 
+
+def _descend(u_init, lr, clip_norm, steps, step_args, progress):
+    """`steps` batched Adam steps from `u_init`: `(u, history)`, the final parameters and
+    `history` = (objective per step, (steps + 1, n_starts); gradient norms, (steps,
+    n_starts); the terms' histories, each (steps + 1, n_starts))."""
     u = u_init
     state = jax.vmap(_optimiser(lr, clip_norm).init)(u)
     lr_a, clip_a = jnp.asarray(float(lr)), jnp.asarray(float(clip_norm))
-    # rop_ref as an array: traced, so another drill string does not recompile the step.
-    step_args = (p, schedule0, dict(objective, rop_ref=jnp.asarray(ref), settings=train), frozen, bounds)
     hist, gn, terms_hist = [], [], []
-    t_start = time.perf_counter()
     for i in range(steps):
         u, state, J, aux, gnorm = _step(u, state, lr_a, clip_a, *step_args)
         hist.append(np.asarray(J))
@@ -325,33 +324,31 @@ def optimise_schedule(
     _, _, J, aux, _ = _step(u, state, lr_a, clip_a, *step_args)
     hist.append(np.asarray(J))
     terms_hist.append({k: np.asarray(v) for k, v in aux.items()})
-    t_opt = time.perf_counter() - t_start
+    n_starts = hist[-1].shape[0]
+    terms = {k: np.stack([th[k] for th in terms_hist]) for k in terms_hist[0]}
+    return u, (np.stack(hist), np.stack(gn) if gn else np.zeros((0, n_starts)), terms)
 
-    # Final schedules (concrete: constructed through Schedule, so they are checked).
+
+def _result(p, schedule0, u_init, u, history, objective, train, validate, record, t_opt) -> OptimiseResult:
+    """The final schedules (concrete: constructed through `Schedule`, so they are checked),
+    their evaluations on the exact model, and the best of them, as an `OptimiseResult`."""
+    n_starts = history[0].shape[1]
     finals = [_concrete_schedule(schedule0, {k: np.asarray(from_u(u)[k][i]) for k in PARAM_NAMES})
               for i in range(n_starts)]
     inits = [_concrete_schedule(schedule0, {k: np.asarray(from_u(u_init)[k][i]) for k in PARAM_NAMES})
              for i in range(n_starts)]
-
     t_start = time.perf_counter()
-    ekw = dict(objective, train=train, validate=validate)
-    evals = [evaluate_schedule(p, s, return_trajectory=True, **ekw) for s in finals]
+    evals = [_evaluate(p, s, objective, train, validate) for s in finals]
     t_eval = time.perf_counter() - t_start
     scores = [e["score"] if e["final_stage"]["result"] == RESULTS.SUCCESS else np.inf for e in evals]
     best = int(np.argmin(scores))
     trajectory = evals[best]["trajectory"]
     for e in evals:  # keep one trajectory (the best's), not n_starts of them
         e.pop("trajectory")
-    terms = {k: np.stack([th[k] for th in terms_hist]) for k in terms_hist[0]}
-    settings = dict(objective, weights=dataclasses.asdict(weights) if dataclasses.is_dataclass(weights) else weights,
-                    train=train.to_dict(), validate=validate.to_dict(), steps=steps, lr=lr, n_starts=n_starts,
-                    freeze=list(freeze), perturb=perturb, clip_norm=clip_norm, min_stage=min_stage,
-                    final_stage=final_stage)
     return OptimiseResult(
         best=finals[best], best_index=best, trajectory=trajectory, schedules=finals, initial=inits,
-        history=np.stack(hist), grad_norm=np.stack(gn) if gn else np.zeros((0, n_starts)), terms=terms,
-        evaluations=evals, final=evals[best], evaluate_kwargs=ekw, settings=settings,
-        wall_time={"optimise": t_opt, "evaluate": t_eval},
+        history=history[0], grad_norm=history[1], terms=history[2], evaluations=evals, final=evals[best],
+        settings=record, wall_time={"optimise": t_opt, "evaluate": t_eval},
     )
 
 

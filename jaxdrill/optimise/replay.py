@@ -1,9 +1,9 @@
 """Replaying operating schedules on the exact model, stage by stage, and the paper's two
 hand-made mitigation strategies (section 5, Figs. 12 and 16).
 
-`replay_strategy` simulates a `Schedule` (exact contact by default) and classifies each
-stage (the interval between two ramps) over its last half: off-rock fraction, whirl,
-stick-slip, mean ROP. `stage_records` gives the same records for an already simulated run.
+`replay_strategy` simulates a `Schedule` (`jd.simulate`, exact contact by default) and
+classifies each stage (the interval between two ramps) after its transient (by default
+its last half, up to 100 s): off-rock fraction, whirl, stick-slip, mean ROP.
 """
 
 from __future__ import annotations
@@ -12,14 +12,15 @@ from typing import Sequence
 
 import numpy as np
 
-from ..analysis.regime import STICK_TOL, classify
+from ..analysis.regime import STICK_TOL, classify, default_t_transient
 from ..model.params import DrillString
 from ..model.schedule import Schedule
 from ..solve.results import Trajectory
 from ..solve.settings import SolveSettings
 from ..solve.integrate import simulate
+from ..solve.memory import check_save_memory
 
-__all__ = ["replay_strategy", "stage_records", "paper_strategy_rpm", "paper_strategy_rpm_wob", "PAPER_RPM_START",
+__all__ = ["replay_strategy", "paper_strategy_rpm", "paper_strategy_rpm_wob", "PAPER_RPM_START",
            "PAPER_RPM_LOW", "PAPER_RPM_FINAL", "PAPER_WOB", "PAPER_WOB_HIGH", "DEFAULT_STAGE", "DEFAULT_RAMP"]
 
 # The paper's values (section 4.3), SI units.
@@ -62,7 +63,6 @@ def paper_strategy_rpm_wob(*, rpm0: float = PAPER_RPM_START, wob0: float = PAPER
     (default 45 → 20 → 40 rpm, 66.72 → 88.96 kN). `stage`, `ramp`, `schedule_kwargs` as
     in `paper_strategy_rpm` (22.24 kN in 10 s is 2.2 kN/s, within `max_wob_rate`)."""
     return _strategy([rpm0, rpm_low, rpm_final], [wob0, wob_high, wob_high], stage, ramp, schedule_kwargs)
-
 
 
 def _end_index(t: np.ndarray, t_end: float) -> int:
@@ -111,38 +111,43 @@ def replay_strategy(
     *,
     t1: float,
     stages: Sequence[tuple[float, float]] | None = None,
-    settle: float | None = None,
+    t_transient: float | None = None,
     save_dt: float = 0.01,
     stick_tol: float = STICK_TOL,
     y0=None,
+    start: str | None = None,
     settings: SolveSettings | None = None,
     return_trajectory: bool = False,
     **shortcuts,
 ):
-    """Simulate `schedule` from the default initial state up to `t1` (s) and classify each
-    stage.
+    """Simulate `schedule` up to `t1` (s) with `jd.simulate` and classify each stage: the
+    one way to get per-stage records of a schedule.
 
     **Arguments**
     - `p`: the `DrillString` (its `rpm`, `wob` are replaced by the schedule's).
     - `schedule`: a `Schedule`; `t1` (s) must lie after its last ramp.
     - `stages`: the stages as `(t_start, t_end)` pairs in s; default the intervals between
-      ramps (stage k holds level k).
-    - `settle`: each stage is classified over `[t_start + settle, t_end]`; default `None`
-      classifies over the stage's last half (the axial mode decays in ~80 s, so a level
-      change needs time to show its regime).
+      ramps (stage k holds level k, `Schedule.stage_intervals(t1)`).
+    - `t_transient`: the discarded start (s) of each stage, relative to the stage's start:
+      stage k is classified over `[t_start + t_transient, t_end]` (at most its last sample);
+      default `jaxdrill.analysis.default_t_transient(t_end − t_start)` = min(100 s, half the
+      stage) (the axial mode decays in ~80 s, so a level change needs time to show its
+      regime).
     - `save_dt`: save spacing in s (time fractions are sample fractions).
     - `stick_tol`: φ̇ ≤ stick_tol·Ω counts as stuck.
-    - `y0`: the state at t = 0 (default docs/model.md section 5).
+    - `y0` or `start`: the state at t = 0, as in `jd.simulate` (default `p.start`,
+      docs/model.md section 5).
     - `settings`: the solve (default `EXACT`, the validation model), or its fields as
       keyword shortcuts (`contact="smooth"`, `rtol=`, ...), as in `jd.simulate`.
 
-    Returns a list of dicts, one per stage: `stage`, `t_start`, `t_end`, `window`, the
-    stage's mean `rpm` (rev/min) and `wob` (N), `max_wob` (N, up to the stage's end),
-    bit-bounce (`bit_bounce`, `off_rock_fraction`, `z_below_so`), whirl (`whirl`,
-    `backward_whirl`, `wall_contact_fraction`, `whirl_ratio`, `max_r` in m), stick-slip
-    (`stick_slip`, `stick_slip_severity` = (max φ̇ − min φ̇)/(2 mean φ̇), `stuck_fraction`),
-    drilling (`mean_rop`, eq. 9 in m/s; `mean_rop_on_rock`; `mse` in Pa) and the solver's
-    `result` code. With `return_trajectory=True`, returns `(stages, trajectory)`.
+    Returns a list of dicts, one per stage: `stage`, `t_start`, `t_end`, `window` (the
+    classified interval, s), the stage's mean `rpm` (rev/min) and `wob` (N), `max_wob` (N,
+    up to the stage's end), bit-bounce (`bit_bounce`, `off_rock_fraction`, `z_below_so`),
+    whirl (`whirl`, `backward_whirl`, `wall_contact_fraction`, `whirl_ratio`, `max_r` in m),
+    stick-slip (`stick_slip`, `stick_slip_severity` = (max φ̇ − min φ̇)/(2 mean φ̇),
+    `stuck_fraction`), drilling (`mean_rop`, eq. 9 in m/s; `mean_rop_on_rock`; `mse` in Pa)
+    and the solver's `result` code. With `return_trajectory=True`, returns `(stages,
+    trajectory)`.
     """
     if not isinstance(schedule, Schedule):
         raise TypeError(f"`schedule` must be a jaxdrill.Schedule, got {type(schedule).__name__}.")
@@ -157,20 +162,23 @@ def replay_strategy(
         for a, b in stages:
             if not (0 <= a < b <= t1):
                 raise ValueError(f"`stages` must be (t_start, t_end) pairs with 0 <= t_start < t_end <= t1, got ({a}, {b}).")
-    if settle is not None and settle < 0:
-        raise ValueError(f"`settle` must be >= 0 s or None, got {settle!r}.")
+    if t_transient is not None and not (t_transient >= 0):
+        raise ValueError(f"`t_transient` must be >= 0 s or None, got {t_transient!r}.")
+    if not (np.isfinite(save_dt) and save_dt > 0):
+        raise ValueError(f"`save_dt` must be a time > 0 s, got {save_dt!r}.")
     n = int(round(t1 / save_dt)) + 1
+    check_save_memory(n, 1, "replay_strategy", f"shorten `t1` ({t1:g} s) or pass a coarser `save_dt` ({save_dt:g} s)")
     ts = np.linspace(0.0, t1, n)
-    tr = simulate(p, t1=t1, ts=ts, y0=y0, schedule=schedule, settings=settings, **shortcuts)
-    out = stage_records(tr, p, stages, settle=settle, stick_tol=stick_tol)
+    tr = simulate(p, t1=t1, ts=ts, y0=y0, start=start, schedule=schedule, settings=settings, **shortcuts)
+    out = _stage_records(tr, p, stages, t_transient, stick_tol)
     return (out, tr) if return_trajectory else out
 
 
-def stage_records(tr: Trajectory, p: DrillString, stages, *, settle=None, stick_tol=STICK_TOL) -> list[dict]:
-    """`replay_strategy`'s per-stage records of an already simulated run `tr`; `stages`:
-    (t_start, t_end) pairs in s (e.g. `Schedule.stage_intervals(t1)`)."""
+def _stage_records(tr: Trajectory, p: DrillString, stages, t_transient, stick_tol) -> list[dict]:
+    """`replay_strategy`'s per-stage records of the simulated run `tr`; `stages`:
+    (t_start, t_end) pairs in s; `t_transient`: s from each stage's start, or None."""
     out = []
     for k, (a, b) in enumerate(stages):
-        w0 = 0.5 * (a + b) if settle is None else min(a + settle, b)
+        w0 = min(a + default_t_transient(b - a, t_transient), b)
         out.append(_stage_record(k, a, b, w0, tr, p, stick_tol))
     return out
