@@ -16,8 +16,8 @@ from .. import plots
 from ..solve.settings import SMOOTH
 from .common import (
     CLIError, add_mkdir_option, add_parameter_options, add_solver_options, checked_number, ensure_parent, jsonable,
-    output_path, parameters_from_args, positive_float, positive_int, preset_text, record_head, register, save_figure,
-    solve_settings, stage_table,
+    nonneg_float, output_path, parameters_from_args, positive_float, positive_int, preset_text, record_head, register,
+    save_figure, solve_settings, stage_table,
 )
 
 
@@ -54,8 +54,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="learning rate in units of 10 rev/min, 10 kN, 10 s (default 0.3)")
     o.add_argument("--horizon", type=positive_float("--horizon"), default=5.0,
                    help="differentiated seconds per segment (default 5; gradients blow up on longer ones)")
-    o.add_argument("--window", type=positive_float("--window"), default=2.5,
-                   help="measured seconds per segment (default 2.5)")
+    o.add_argument("--t-transient", type=nonneg_float("--t-transient"), default=None,
+                   help="seconds discarded at each segment's start; the rest is measured (default "
+                   "min(100, horizon/2) = 2.5 for the default horizon)")
     o.add_argument("--segments", type=positive_int("--segments"), default=8,
                    help="segments per stage (default 8)")
     o.add_argument("--starts", type=positive_int("--starts"), default=4, help="starts batched with vmap (default 4)")
@@ -103,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
         res = jd.optimise_schedule(
-            p, s0, t1=t1, steps=args.steps, lr=args.lr, horizon=args.horizon, window=args.window,
+            p, s0, t1=t1, steps=args.steps, lr=args.lr, horizon=args.horizon, t_transient=args.t_transient,
             segments=args.segments, n_starts=args.starts, key=jax.random.PRNGKey(args.seed),
             min_stage=min(20.0, 0.5 * args.stage),
             progress=not (args.quiet or args.json), train=solve_settings(args, SMOOTH),
@@ -130,22 +131,7 @@ def run(args: argparse.Namespace) -> int:
         "settings": res.settings,
         "wall_time_s": wall,
     }
-    files = []
-    if out_path is not None:
-        doc = dict(best.to_dict(), kind="jaxdrill.Schedule", jaxdrill_version=jd.__version__,
-                   objective=jsonable({k_: record[k_] for k_ in ("command", "preset", "changed", "t1", "objective",
-                                                                "score", "terms", "stages", "settings")}))
-        try:
-            out_path.write_text(json.dumps(jsonable(doc), indent=2, ensure_ascii=False), encoding="utf-8")
-        except OSError as e:
-            raise CLIError(f"--out {out_path}: cannot write: {e.strerror or e}") from None
-        files.append(out_path)
-    if plot_path is not None:
-        ensure_parent(plot_path, "--plot")
-        fig = plots.plot_schedule(p, best, traj, stages=stages,
-                               title=f"Optimised schedule, preset {args.preset}, exact contact")
-        save_figure(fig, plot_path, "--plot")
-        files.append(plot_path)
+    files = _write_outputs(args, p, best, traj, stages, record, out_path, plot_path)
     record["files"] = [str(f) for f in files]
     ok = all(st["result"] == 0 for st in stages)
     if args.json:
@@ -160,6 +146,29 @@ def run(args: argparse.Namespace) -> int:
         for f in files:
             print(f"wrote {f}")
     return 0 if ok else 1
+
+
+def _write_outputs(args, p, best, traj, stages, record, out_path, plot_path) -> list:
+    """`--out` (the best schedule, with the run's record under "objective", readable by
+    `jd.Schedule.load` and `simulate --schedule`) and `--plot` (its exact replay): the
+    files written."""
+    files = []
+    if out_path is not None:
+        doc = dict(best.to_dict(), kind="jaxdrill.Schedule", jaxdrill_version=jd.__version__,
+                   objective=jsonable({k_: record[k_] for k_ in ("command", "preset", "changed", "t1", "objective",
+                                                                "score", "terms", "stages", "settings")}))
+        try:
+            out_path.write_text(json.dumps(jsonable(doc), indent=2, ensure_ascii=False), encoding="utf-8")
+        except OSError as e:
+            raise CLIError(f"--out {out_path}: cannot write: {e.strerror or e}") from None
+        files.append(out_path)
+    if plot_path is not None:
+        ensure_parent(plot_path, "--plot")
+        fig = plots.plot_schedule(p, best, traj, stages=stages,
+                                  title=f"Optimised schedule, preset {args.preset}, exact contact")
+        save_figure(fig, plot_path, "--plot")
+        files.append(plot_path)
+    return files
 
 
 register(

@@ -14,7 +14,6 @@ import numpy as np
 import jaxdrill as jd
 
 from .. import plots
-from ..optimise.replay import stage_records
 from .common import (
     DEFAULT_T1, PROG, CLIError, add_mkdir_option, add_parameter_options, add_solver_options, add_start_option,
     figure_title, flags, jsonable, nonneg_float, number_list, output_path, parameters_from_args, positive_float,
@@ -30,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "the file, else the last ramp's end + 150 s)")
     parser.add_argument("--t-transient", type=nonneg_float("--t-transient"), default=None,
                         help="transient excluded from the classification, s (default min(100, t1/2); with "
-                        "--schedule, the final stage's last half)")
+                        "--schedule, the final stage's: min(100 s, half the stage) after its start)")
     parser.add_argument("--schedule", metavar="SCHEDULE.json", default=None,
                         help="replay a saved schedule (jd.Schedule.save, `jaxdrill optimise --out`) in place of "
                         "constant rpm/wob; also prints each stage's critical vibrations. Without --preset/--set, "
@@ -77,29 +76,53 @@ def _load_schedule_file(args: argparse.Namespace):
     return schedule, record if isinstance(record, dict) else {}
 
 
-def run(args: argparse.Namespace) -> int:
-    schedule, stage_list = None, None
-    if args.schedule:
-        schedule, saved = _load_schedule_file(args)
-        given = any(a == "--preset" or a.startswith("--preset=") or a == "--set" or a.startswith("--set=")
-                    for a in args.argv)
-        if not given and saved.get("preset") in jd.presets:
-            # Replay on the drill string the schedule was optimised for.
-            args.preset = saved["preset"]
-            args.set = [f"{k}={v}" for k, v in (saved.get("changed") or {}).items()]
-        ends = schedule.ramp_ends()
-        last = float(ends[-1]) if ends.size else 0.0
+def _use_schedule_file(args: argparse.Namespace):
+    """With `--schedule`: the loaded `Schedule`, after taking the preset and changes saved
+    by `jaxdrill optimise` (unless --preset/--set are given) and the saved `t1` (unless
+    --t1 is). Without it: None, and `--t1` defaults to `DEFAULT_T1`."""
+    if not args.schedule:
         if args.t1 is None:
-            args.t1 = float(saved.get("t1") or last + 150.0)
-        if args.t1 <= last:
-            raise CLIError(f"--t1 ({args.t1:g} s) must be after the schedule's last ramp (ends at {last:g} s)")
-        stage_list = schedule.stage_intervals(args.t1)
-        if args.t_transient is None:
-            args.t_transient = 0.5 * sum(stage_list[-1])
-    elif args.t1 is None:
-        args.t1 = DEFAULT_T1
+            args.t1 = DEFAULT_T1
+        return None
+    schedule, saved = _load_schedule_file(args)
+    given = any(a == "--preset" or a.startswith("--preset=") or a == "--set" or a.startswith("--set=")
+                for a in args.argv)
+    if not given and saved.get("preset") in jd.presets:
+        # Replay on the drill string the schedule was optimised for.
+        args.preset = saved["preset"]
+        args.set = [f"{k}={v}" for k, v in (saved.get("changed") or {}).items()]
+    ends = schedule.ramp_ends()
+    last = float(ends[-1]) if ends.size else 0.0
+    if args.t1 is None:
+        args.t1 = float(saved.get("t1") or last + 150.0)
+    if args.t1 <= last:
+        raise CLIError(f"--t1 ({args.t1:g} s) must be after the schedule's last ramp (ends at {last:g} s)")
+    return schedule
+
+
+def _solve(args: argparse.Namespace, p, schedule, settings, start_state):
+    """`(trajectory, stages)`: `jd.simulate`, or with a schedule `jd.replay_strategy` (the
+    same run, on the same save grid, and its per-stage records; stages None without)."""
+    try:
+        if schedule is None:
+            return jd.simulate(p, t1=args.t1, settings=settings, start=start_state), None
+        stages, traj = jd.replay_strategy(p, schedule, t1=args.t1, settings=settings, start=start_state,
+                                          return_trajectory=True)
+        return traj, stages
+    except ValueError as e:  # e.g. a save grid too large for memory
+        msg = " ".join(str(e).split()).replace("`t1`", "--t1")
+        # simulate's and replay_strategy's hints name options the command line does not have
+        for hint in (" or pass coarser save times `ts` (default every 0.01 s)",
+                     " or pass a coarser `save_dt` (0.01 s)"):
+            msg = msg.replace(hint, "")
+        raise CLIError(msg) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    schedule = _use_schedule_file(args)
     p, changes = parameters_from_args(args)
-    t_tr = transient(args.t1, args.t_transient)
+    # With a schedule and no --t-transient, the run is classified like its final stage.
+    t_tr = transient(args.t1, args.t_transient) if args.t_transient is not None or schedule is None else None
     plot_path = output_path(args.plot, "--plot", args.mkdir, figure=True) if args.plot else None
     if args.spectra and plot_path is None:
         raise CLIError("--spectra needs --plot OUT.png (the spectra are written to OUT_spectra.png)")
@@ -109,11 +132,8 @@ def run(args: argparse.Namespace) -> int:
     start_state = args.start or p.start
     p = p.replace(start=start_state)  # records and figure titles name the start that ran
     start = time.perf_counter()
-    try:
-        traj = jd.simulate(p, t1=args.t1, schedule=schedule, settings=settings, start=start_state)
-    except ValueError as e:  # e.g. a save grid too large for memory
-        msg = " ".join(str(e).split()).replace("`t1`", "--t1")
-        raise CLIError(msg.replace(" or pass coarser save times `ts` (default every 0.01 s)", "")) from None
+    traj, stages = _solve(args, p, schedule, settings, start_state)
+    t_tr = stages[-1]["window"][0] if t_tr is None else t_tr
     regime = jd.classify(traj, p, t_tr)
     regime_dict = regime.to_dict()  # blocks until the computation is done
     wall = time.perf_counter() - start
@@ -134,7 +154,19 @@ def run(args: argparse.Namespace) -> int:
     }
     if schedule is not None:
         record["schedule"] = dict(schedule.to_dict(), file=str(args.schedule))
-        record["stages"] = stage_records(traj, p, stage_list)
+        record["stages"] = stages
+    record["files"] = [str(f) for f in _write_outputs(args, changes, p, traj, regime, t_tr, record, save_path,
+                                                       plot_path)]
+    if args.json:
+        print(json.dumps(jsonable(record), indent=2, ensure_ascii=False))
+    else:
+        _print_summary(args, changes, p, schedule, settings, regime, record)
+    return 0 if traj.success else 1
+
+
+def _write_outputs(args, changes, p, traj, regime, t_tr, record, save_path, plot_path) -> list[Path]:
+    """`--save` (arrays and the record as metadata) and `--plot`/`--spectra` (figures):
+    the files written."""
     files = []
     if save_path is not None:
         try:
@@ -143,30 +175,28 @@ def run(args: argparse.Namespace) -> int:
             raise CLIError(f"--save {save_path}: {e.strerror or e}") from None
         files.append(save_path)
     if plot_path is not None:
-        files += write_figures(traj, p, regime, t_tr, plot_path, _sibling_path(plot_path, "time"),
-                               figure_title(args.preset, changes, p), "--plot")
+        title = figure_title(args.preset, changes, p)
+        files += write_figures(traj, p, regime, t_tr, plot_path, _sibling_path(plot_path, "time"), title, "--plot")
         if args.spectra:
-            files += _write_spectra(traj, p, t_tr, _sibling_path(plot_path, "spectra"),
-                                    figure_title(args.preset, changes, p))
-    record["files"] = [str(f) for f in files]
+            files += _write_spectra(traj, p, t_tr, _sibling_path(plot_path, "spectra"), title)
+    return files
 
-    if args.json:
-        print(json.dumps(jsonable(record), indent=2, ensure_ascii=False))
-    else:
-        print(f"jaxdrill {jd.__version__}: preset {preset_text(args.preset, changes, ', changed ')}")
-        print(f"  {run_title(p)}{' (rpm, W_ob from --schedule)' if schedule is not None else ''}, t1 = {args.t1:g} s, "
-              f"{start_state} start, window t >= {t_tr:g} s, {settings_text(settings)}")
-        print(f"  wall time {wall:.2f} s (including compilation), {record['num_steps']} solver steps, "
-              f"result: {traj.message}")
-        print(regime.summary())
-        if schedule is not None:
-            print(f"  schedule {args.schedule}: rpm {number_list(schedule.rpm, 2)}, wob (kN) "
-                  f"{number_list(np.asarray(schedule.wob) / 1e3, 2)}, t_switch (s) {number_list(schedule.t_switch, 1)}, "
-                  f"ramps (s) {number_list(schedule.ramp, 1)}")
-            print(stage_table(record["stages"]))
-        for f in files:
-            print(f"wrote {f}")
-    return 0 if traj.success else 1
+
+def _print_summary(args, changes, p, schedule, settings, regime, record) -> None:
+    """The text summary of `jaxdrill simulate` (without --json)."""
+    print(f"jaxdrill {jd.__version__}: preset {preset_text(args.preset, changes, ', changed ')}")
+    print(f"  {run_title(p)}{' (rpm, W_ob from --schedule)' if schedule is not None else ''}, t1 = {args.t1:g} s, "
+          f"{record['start']} start, window t >= {record['t_transient']:g} s, {settings_text(settings)}")
+    print(f"  wall time {record['wall_time_s']:.2f} s (including compilation), {record['num_steps']} solver steps, "
+          f"result: {record['message']}")
+    print(regime.summary())
+    if schedule is not None:
+        print(f"  schedule {args.schedule}: rpm {number_list(schedule.rpm, 2)}, wob (kN) "
+              f"{number_list(np.asarray(schedule.wob) / 1e3, 2)}, t_switch (s) {number_list(schedule.t_switch, 1)}, "
+              f"ramps (s) {number_list(schedule.ramp, 1)}")
+        print(stage_table(record["stages"]))
+    for f in record["files"]:
+        print(f"wrote {f}")
 
 
 register(
