@@ -20,10 +20,13 @@ starts; both sides batched alike.
     python benchmarks/gradient_cost.py [--horizon 50] [--repeats 3] [--checkpoints N] [--batches 4,16] [--norms]
         [--adjoint discrete|checkpoint|backsolve|forward] [--fd] [--no-side-by-side]
 
-The side-by-side part (on by default) times diffrax's checkpoint adjoint
-(`schedule_objective(adjoint="diffrax")`) and the discrete adjoint (`adjoint="discrete"`,
-the default) alternately with the forward objective in one process and compares their
-gradients.
+The adjoint is chosen by the objective's settings (`SolveSettings.adjoint`): "discrete"
+(jaxdrill's, what the default None gives the objective's segments), diffrax's
+`RecursiveCheckpointAdjoint(checkpoints=budget)` (one checkpoint per step of the budget,
+what `run_field` gives any other differentiated solve; `--checkpoints N` for fewer),
+`BacksolveAdjoint()` or `ForwardMode()`. The side-by-side part (on by default) times the
+checkpoint and the discrete adjoint alternately with the forward objective in one process
+and compares their gradients.
 """
 
 from __future__ import annotations
@@ -75,19 +78,21 @@ def check_gradient(g, prm, fwd, objective, reference, kw, adjoint):
     print(f"  vs central differences: max relative error {np.max(np.abs(ga - gf) / scale):.2e} "
           f"(per parameter {np.round(np.abs(ga - gf) / scale, 6).tolist()})")
     if adjoint != "checkpoint":
-        gr = jax.jit(jax.grad(lambda q: objective(q, dict(kw, settings=reference, adjoint="diffrax"))))(prm)
+        gr = jax.jit(jax.grad(lambda q: objective(q, dict(kw, settings=reference))))(prm)
         gc = _flat(gr)
         print(f"  vs the checkpoint adjoint's gradient: max relative error "
               f"{np.max(np.abs(ga - gc) / np.maximum(np.abs(gc), 1e-12)):.2e}")
 
 
-def side_by_side(objective, prm, kw, repeats):
-    """The checkpoint adjoint and `adjoint="discrete"` timed alternately with the forward
-    objective in one process (best of `repeats` rounds; a loaded machine slows all alike),
-    and the two gradients compared."""
-    fwd = jax.jit(lambda q: objective(q, dict(kw, adjoint="diffrax")))
-    grads = {a: jax.jit(jax.value_and_grad(lambda q, a=a: objective(q, dict(kw, adjoint=a))))
-             for a in ("diffrax", "discrete")}
+def side_by_side(objective, prm, kw, reference, repeats):
+    """The checkpoint adjoint (the settings `reference`) and the discrete adjoint
+    (`reference.replace(adjoint="discrete")`) timed alternately with the forward objective
+    in one process (best of `repeats` rounds; a loaded machine slows all alike), and the two
+    gradients compared."""
+    settings = {"checkpoint": reference, "discrete": reference.replace(adjoint="discrete")}
+    fwd = jax.jit(lambda q: objective(q, dict(kw, settings=reference)))
+    grads = {a: jax.jit(jax.value_and_grad(lambda q, st=st: objective(q, dict(kw, settings=st))))
+             for a, st in settings.items()}
     jax.block_until_ready(fwd(prm))
     for gr in grads.values():
         jax.block_until_ready(gr(prm))
@@ -97,13 +102,13 @@ def side_by_side(objective, prm, kw, repeats):
             t_f.append(best_of(lambda: fwd(prm), 1))
             t_g[a].append(best_of(lambda gr=gr: gr(prm), 1))
     res = {a: gr(prm) for a, gr in grads.items()}
-    gc, gd = _flat(res["diffrax"][1]), _flat(res["discrete"][1])
+    gc, gd = _flat(res["checkpoint"][1]), _flat(res["discrete"][1])
     print(f"side by side (best of {repeats}, alternating): forward {min(t_f):.4f} s")
-    for a, name in (("diffrax", "checkpoint adjoint"), ("discrete", "discrete adjoint  ")):
+    for a, name in (("checkpoint", "checkpoint adjoint"), ("discrete", "discrete adjoint  ")):
         print(f"  {name} gradient {min(t_g[a]):.4f} s, ratio {min(t_g[a]) / min(t_f):5.2f}")
     print(f"  discrete vs checkpoint gradient: max relative error "
           f"{np.max(np.abs(gd - gc) / np.maximum(np.abs(gc), 1e-12)):.2e}; "
-          f"J equal: {float(res['diffrax'][0]) == float(res['discrete'][0])}")
+          f"J equal: {float(res['checkpoint'][0]) == float(res['discrete'][0])}")
 
 
 def main(argv=None):
@@ -115,9 +120,9 @@ def main(argv=None):
     ap.add_argument("--checkpoints", type=int, default=None,
                     help="RecursiveCheckpointAdjoint checkpoints (default: the step budget, no recomputation)")
     ap.add_argument("--adjoint", choices=("discrete", "checkpoint", "backsolve", "forward"), default="discrete",
-                    help="how the gradient is computed: schedule_objective's default discrete adjoint "
-                    "(jaxdrill.solve.adjoint), reverse mode through diffrax's stored steps "
-                    "(RecursiveCheckpointAdjoint), the continuous adjoint solved backwards in time "
+                    help="how the gradient is computed (SolveSettings.adjoint): the discrete adjoint "
+                    "(jaxdrill.solve.adjoint, schedule_objective's default), reverse mode through diffrax's "
+                    "stored steps (RecursiveCheckpointAdjoint), the continuous adjoint solved backwards in time "
                     "(BacksolveAdjoint), or forward mode (ForwardMode + jax.jacfwd over the parameters)")
     ap.add_argument("--no-side-by-side", dest="side_by_side", action="store_false",
                     help="skip the side-by-side timing of the checkpoint and the discrete adjoint")
@@ -138,20 +143,20 @@ def main(argv=None):
     # A schedule with both ramps inside the horizon, so every parameter has a gradient.
     s = start_schedule([args.rpm, 50.0, 55.0], [args.wob, 70e3, 80e3], [0.2 * h, 0.5 * h], 0.1 * h)
     prm = jd.optimise.schedule_params(s)
-    # The objective's solve: its documented gradient settings (SMOOTH) with this run's width,
-    # solver and, if given, a recomputing checkpoint adjoint.
-    settings = jd.solve.SMOOTH.replace(delta=args.delta)
+    # The objective's solve: its documented gradient settings (SMOOTH) with this run's width
+    # and solver, and the adjoint asked for.
+    base = jd.solve.SMOOTH.replace(delta=args.delta)
     if args.solver:
-        settings = settings.replace(solver=args.solver)
-    if args.checkpoints is not None:
-        settings = settings.replace(adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=args.checkpoints))
-    reference = settings  # the checkpoint adjoint: the exact derivative of the discretised solve
-    if args.adjoint == "backsolve":
-        settings = settings.replace(adjoint=diffrax.BacksolveAdjoint())
-    elif args.adjoint == "forward":
-        settings = settings.replace(adjoint=diffrax.ForwardMode())
-    kw = dict(t1=h, horizon=h, window=0.5 * h, settings=settings,
-              adjoint="discrete" if args.adjoint == "discrete" else "diffrax")
+        base = base.replace(solver=args.solver)
+    # The reference, diffrax's checkpoint adjoint (the exact derivative of the discretised
+    # solve): one checkpoint per step of the segment's budget, as `run_field` chooses for
+    # differentiated solves, unless --checkpoints asks for fewer (recomputation).
+    checkpoints = args.checkpoints or base.steps_for(h, differentiated=True)
+    reference = base.replace(adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=checkpoints))
+    settings = {"discrete": base.replace(adjoint="discrete"), "checkpoint": reference,
+                "backsolve": base.replace(adjoint=diffrax.BacksolveAdjoint()),
+                "forward": base.replace(adjoint=diffrax.ForwardMode())}[args.adjoint]
+    kw = dict(t1=h, horizon=h, t_transient=0.5 * h, settings=settings)
 
     def objective(q, kw=kw):
         return jd.optimise.schedule_objective(q, p, s, **kw)[0]
@@ -190,7 +195,7 @@ def main(argv=None):
     if args.fd:
         check_gradient(g, prm, fwd, objective, reference, kw, args.adjoint)
     if args.side_by_side:
-        side_by_side(objective, prm, dict(kw, settings=reference), args.repeats)
+        side_by_side(objective, prm, kw, reference, args.repeats)
 
     # The optimiser's form: several starts batched with vmap (both sides batched alike).
     for b in args.batches:
@@ -213,7 +218,7 @@ def main(argv=None):
               f"run of {t1:g} s, objective over the last 20 s, delta {args.delta:g} m")
         print(f"  {'horizon s':>9s} {'J':>9s} {'|dJ/d rpm| (1/rpm)':>19s} {'|dJ/d wob| (1/kN)':>18s} {'grad s':>7s}")
         for hz in horizons:
-            kwn = dict(t1=t1, horizon=min(hz, t1), window=20.0, delta=args.delta)
+            kwn = dict(t1=t1, horizon=min(hz, t1), t_transient=min(hz, t1) - 20.0, delta=args.delta)
             gf = jax.jit(jax.value_and_grad(lambda q: jd.optimise.schedule_objective(q, p, s1, **kwn)[0]))
             jax.block_until_ready(gf(prm1))
             t0 = time.perf_counter()

@@ -181,7 +181,7 @@ def main(argv=None):
                                    wob_bounds=(0.0, WOB_LIMIT))
         # The optimiser must see the wall: its smooth whirl term at the starting schedule.
         _, aux = jd.optimise.schedule_objective(jd.optimise.schedule_params(s0), p, s0, t1=t1, horizon=5.0,
-                                                window=2.5, segments=8)
+                                                t_transient=2.5, segments=8)
         summary.setdefault("whirl_term_at_start", {})[start] = float(aux["whirl"])
         print(f"  smooth whirl term of the objective at the starting schedule: {float(aux['whirl']):.4g} "
               f"({'non-zero: the optimiser sees the wall' if float(aux['whirl']) > 0 else 'zero'})")
