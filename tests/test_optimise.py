@@ -381,5 +381,9 @@ def test_cli_optimise_then_simulate_schedule(tmp_path, capsys):
     assert rc == 0 and rep["preset"] == "mitigation" and rep["t1"] == 28.0
     assert rep["stages"][-1]["off_rock_fraction"] == rec["stages"][-1]["off_rock_fraction"]
     assert rep["stages"][-1]["mean_rop"] == rec["stages"][-1]["mean_rop"]
+    capsys.readouterr()
+    assert main(["simulate", "--schedule", str(out), "--t1", "1e9"]) == 2  # refused before any solve
+    err = capsys.readouterr().err
+    assert "GiB" in err and "shorten --t1" in err and "save_dt" not in err  # no such option here
     assert main(["optimise", "--max-changes", "4"]) == 2
     assert main(["simulate", "--schedule", str(tmp_path / "missing.json")]) == 2
