@@ -43,13 +43,17 @@ GRID_BOUNCE = {"rpm": np.array([30.0, 45.0, 60.0]), "wob": np.array([40e3, 60e3]
 N_PEAKS = 32
 # Bouncing points, t1 = 8 s (see the module docstring): metrics to REL relative (worst
 # measured 3.8e-6, stick-slip severity; the refill engine's own worst is 2.5e-6), min z to
-# MIN_Z_ABS (worst measured 5e-8 m, after two impacts), step counts to 6% (4% measured).
+# MIN_Z_ABS (worst measured 5e-8 m, after two impacts), step counts to STEPS_FRAC (4%
+# measured with AVX2's 4 lanes, 6.6% with AVX-512's 8 on 2026-12-21: the step sequence of a
+# bouncing run turns on error estimates near 1, which last-bit differences of the
+# transcendentals move, while the records above agree to REL).
 REL = 1e-5
 MIN_Z_ABS = 1e-7  # m
 # Peaks and troughs (samples of the window at its local extrema): the same counts, values
 # to EXTREMA_REL of the largest of them (worst measured 3.5e-5, troughs of z after the
 # impacts, and 3.0e-5 for its peaks; with smooth contact 3e-8 for both).
 EXTREMA_REL = 1e-4
+STEPS_FRAC = 0.10
 
 
 def _points(base, grid):
@@ -100,7 +104,7 @@ def _singles(base, grid, y0=None, settings=EXACT, t1=T1, tt=TT):
     return out
 
 
-def _assert_close(rec, i, tr, reg, rel=REL, steps_frac=0.06, what="", min_z_abs=MIN_Z_ABS, extrema_rel=EXTREMA_REL):
+def _assert_close(rec, i, tr, reg, rel=REL, steps_frac=STEPS_FRAC, what="", min_z_abs=MIN_Z_ABS, extrema_rel=EXTREMA_REL):
     """Point i of the records `rec` against one single run, at solver accuracy."""
     where = f"{what} point {i}"
     n_save = len(np.asarray(tr.t))
