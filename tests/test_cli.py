@@ -1,7 +1,9 @@
-"""The `jaxdrill` command line, run as `python -m jaxdrill` in subprocesses.
+"""The `jaxdrill` command line: `simulate` with every output option once as `python -m
+jaxdrill` in a subprocess (the real entry point), bad arguments once that way; everything
+else through `jaxdrill.cli.main` in this process (no interpreter start or JAX import per
+run, and the compiled solves are shared with the other tests).
 
-Runs are short (t1 = 5-20 s) so the whole file takes well under a minute; every subprocess
-pays the JAX import and one compilation (about 3 s each).
+Runs are short (t1 = 10-20 s).
 """
 
 import json
@@ -12,7 +14,7 @@ import pytest
 import jaxdrill as jd
 from jaxdrill.cli import main
 
-from _cli_util import is_png, run_cli
+from _cli_util import is_png, run_cli, run_main
 
 
 
@@ -100,7 +102,7 @@ def test_simulate_text_summary(capsys):
 
 def test_demo_quick(tmp_path):
     out = tmp_path / "demo"
-    proc = _run("demo", "--quick", "--out", str(out))
+    proc = run_main("demo", "--quick", "--out", out)
     assert proc.returncode == 0, proc.stderr
     for name in ("normal", "bounce_stickslip", "bounce_whirl"):
         assert _is_png(out / f"{name}_phase.png")
@@ -132,7 +134,7 @@ BAD_ARGS = [
 ]
 
 
-@pytest.mark.parametrize("args, word", BAD_ARGS[:3])
+@pytest.mark.parametrize("args, word", BAD_ARGS[:1])
 def test_bad_arguments_subprocess(args, word):
     proc = _run(*args)
     assert proc.returncode == 2

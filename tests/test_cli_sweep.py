@@ -1,10 +1,10 @@
-"""`jaxdrill sweep` and `jaxdrill plot-sweep`, run as `python -m jaxdrill` in subprocesses.
+"""`jaxdrill sweep` and `jaxdrill plot-sweep`: one sweep with every output option as
+`python -m jaxdrill` in a subprocess (the real entry point), and a bad grid once that way;
+everything else through `jaxdrill.cli.main` in this process (argument errors, a continue
+sweep, `--engine` (its help, native without a compiler, the fallback's warning and reason)
+and `jaxdrill info`).
 
-Grids are 2×2 (and 2 points) with t1 = 6 s: each subprocess pays the JAX import and one
-compilation (about 5-10 s on 2 cores). Argument errors are checked in-process through
-`main` (they stop before anything is compiled) and once in a subprocess; so are
-`--engine` (its help, native without a compiler, the fallback's warning and reason) and
-`jaxdrill info`.
+Grids are 2×2 (and 2 points) with t1 = 6 s.
 """
 
 import json
@@ -16,7 +16,7 @@ import jaxdrill as jd
 from jaxdrill.analysis import REGIME_NAMES
 from jaxdrill.cli import main
 
-from _cli_util import is_png, run_cli
+from _cli_util import is_png, run_cli, run_main
 
 GRID = ["--grid", "rpm=20,60", "--grid", "wob=20e3:80e3:2"]
 
@@ -109,7 +109,7 @@ def test_sweep_rerun_reuses_result_and_replots(map_run, capsys):
 
 
 def test_sweep_continue_text_summary(tmp_path):
-    proc = _run("sweep", "--preset", "bounce_whirl", "--grid", "rpm=20,40", "--mode", "continue",
+    proc = run_main("sweep", "--preset", "bounce_whirl", "--grid", "rpm=20,40", "--mode", "continue",
                 "--t1", "6", "--plot", str(tmp_path / "bif.png"))
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout

@@ -255,6 +255,7 @@ def test_nonfinite_lane_reported_others_unchanged():
     np.testing.assert_array_equal(rec.y_final[others], good.y_final[others])
 
 
+@pytest.mark.slow  # builds a second kernel (g++ -O3 of kernel.cc, 30-60 s on 2 cores)
 def test_lanes_choose_the_kernel_that_runs():
     # The kernel's lane count changes nothing in a point's record (lanes are independent:
     # the same bits in any lane), only the idle lanes: 3 points fill 3 of 8 lanes (AVX-512;
@@ -272,8 +273,12 @@ def test_lanes_choose_the_kernel_that_runs():
     steps = int(np.max(default.num_steps))
     assert wide.meta["lane_efficiency"] == pytest.approx(int(np.sum(default.num_steps)) / (16 * steps), rel=0.02)
     assert wide.meta["lane_efficiency"] < default.meta["lane_efficiency"]
+
+
+def test_native_lanes_outside_the_kernels_are_refused():
+    kw = dict(t1=1.0, t_transient=0.5, progress=False, engine="native")
     with pytest.raises(ValueError, match=r"`lanes` of the native engine must be 4, 8, 16 or 32"):
-        jd.sweep(P, grid, lanes=12, **kw)
+        jd.sweep(P, {"rpm": np.array([40.0, 55.0])}, lanes=12, **kw)
 
 
 def test_lane_efficiency_is_reported_and_high():

@@ -307,9 +307,22 @@ def test_result_shapes_and_regime_code(reset_ref):
 # Sharded == unsharded (4 forced CPU devices, in a subprocess)
 # --------------------------------------------------------------------------------------
 
+# The cases: a grid, its sweep options. The 4-device sweeps run in a subprocess (the device
+# count is fixed when JAX starts), their 1-device twins here (two of them are this module's
+# fixtures, the others compile once more): the records must agree to vmap rounding.
+_G8 = {"rpm": [60.0, 65.0, 70.0, 80.0], "wob": [50e3, 60e3]}
+_G6 = {k: v.tolist() for k, v in GRID.items()}
+SHARD_CASES = {
+    "refill8": (_G8, dict(chunk_size=8, engine="refill")),  # a multiple of 4 devices (2 points each)
+    "refill6": (_G6, dict(chunk_size=6, engine="refill")),  # padded to 8 on 4 devices
+    "native6": (_G6, dict(chunk_size=6)),  # the default (native on the CPU) engine, padded to 8
+    "vmap6": (_G6, dict(chunk_size=6, engine="vmap")),  # padded to 8
+    "cont6": (_G6, dict(mode="continue", axis="rpm")),  # 2 walks padded to 4 devices
+}
+
 _SHARD_SCRIPT = textwrap.dedent(
     """
-    import sys, pathlib
+    import json, sys, pathlib
     import numpy as np
     import jax
     import jaxdrill as jd
@@ -317,55 +330,36 @@ _SHARD_SCRIPT = textwrap.dedent(
     assert jax.local_device_count() == 4, jax.devices()
     out = pathlib.Path(sys.argv[1])
     P = jd.presets["bounce_whirl"].replace(start="steady")
-    kw = dict(t1={T1}, t_transient={TT}, progress=False)
-    # Grids without contact switching (see the test module's docstring): 2 lanes per
-    # device and 8 lanes on one device then agree to ~1e-12.
-    g6 = {{"rpm": [60.0, 70.0, 80.0], "wob": [50e3, 60e3]}}
-    cases = {{
-        # refill engine, 8 points: a multiple of 4 devices (2 points each)
-        "refill8": dict(grid={{"rpm": [60.0, 65.0, 70.0, 80.0], "wob": [50e3, 60e3]}}, chunk_size=8,
-                        engine="refill"),
-        # refill engine, 6 points: padded to 8 on 4 devices
-        "refill6": dict(grid=g6, chunk_size=6, engine="refill"),
-        # default (native on the CPU) engine, 6 points padded to 8
-        "native6": dict(grid=g6, chunk_size=6),
-        # vmap engine, 6 points padded to 8
-        "vmap6": dict(grid=g6, chunk_size=6, engine="vmap"),
-        # continuation along rpm, 2 lanes padded to 4 devices
-        "cont6": dict(grid=g6, mode="continue", axis="rpm"),
-    }}
-    for name, c in cases.items():
-        grid = {{k: np.asarray(v) for k, v in c.pop("grid").items()}}
-        many = jd.sweep(P, grid, **kw, **c)
-        one = jd.sweep(P, grid, devices=jax.devices()[:1], **kw, **c)
+    for name, (grid, c) in json.loads(sys.argv[2]).items():
+        grid = {{k: np.asarray(v) for k, v in grid.items()}}
+        many = jd.sweep(P, grid, t1={T1}, t_transient={TT}, progress=False, **c)
         assert many.meta["timing"]["devices"] == 4, many.meta["timing"]
-        assert one.meta["timing"]["devices"] == 1, one.meta["timing"]
         many.save(out / f"{{name}}_4dev.npz")
-        one.save(out / f"{{name}}_1dev.npz")
     print("ok")
     """
 ).format(T1=T1, TT=TT)
 
 
 def test_sharded_equals_unsharded(tmp_path, reset_refill, reset_vmap):
+    # Grids without contact switching (see the module's docstring): 2 lanes per device on 4
+    # devices and 8 lanes on one device then agree to ~1e-12.
     script = tmp_path / "shard.py"
     script.write_text(_SHARD_SCRIPT)
     env = dict(os.environ)
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
     env["JAX_PLATFORMS"] = "cpu"
-    proc = subprocess.run([sys.executable, str(script), str(tmp_path)], env=env, capture_output=True,
-                          text=True, timeout=600)
+    proc = subprocess.run([sys.executable, str(script), str(tmp_path), json.dumps(SHARD_CASES)], env=env,
+                          capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    for name in ("refill8", "refill6", "native6", "vmap6", "cont6"):
+    here = {"refill6": reset_refill, "vmap6": reset_vmap}
+    for name, (grid, c) in SHARD_CASES.items():
         many = jd.SweepResult.load(tmp_path / f"{name}_4dev.npz")
-        one = jd.SweepResult.load(tmp_path / f"{name}_1dev.npz")
+        one = here.get(name) or jd.sweep(P, {k: np.asarray(v) for k, v in grid.items()}, **KW, **c)
+        assert one.meta["timing"]["devices"] == 1 and many.meta["timing"]["devices"] == 4
         assert not np.any(one.failed), (name, one.summary())
         # Same lanes, split across devices: allow vmap rounding only.
         assert_results_equal(many, one, exact=False)
         assert many.meta["fingerprint"] == one.meta["fingerprint"]
-    # The 6-point sharded sweeps also equal the in-process single-device ones.
-    assert_results_equal(jd.SweepResult.load(tmp_path / "refill6_4dev.npz"), reset_refill, exact=False)
-    assert_results_equal(jd.SweepResult.load(tmp_path / "vmap6_4dev.npz"), reset_vmap, exact=False)
 
 
 # --------------------------------------------------------------------------------------
