@@ -27,7 +27,7 @@ from ..model.inputs import ConstantInput
 from ..model.params import PARAMETER_INFO, DrillString
 from ..solve.results import RESULT_MESSAGES, RESULTS
 from ..solve.settings import SMOOTH, SolveSettings, resolve_settings
-from ..solve.integrate import check_t1, check_y0, solve_arrays
+from ..solve.integrate import build_field, check_t1, check_y0, named_start, run_field, start_as_data
 from .measures import ObjectiveWeights, smooth_terms
 from .regime import default_t_transient
 
@@ -171,7 +171,8 @@ def sensitivities(
     # numbers (tolerances, delta) are traced: a new one does not recompile. The step
     # budget follows the horizon (`SolveSettings.steps_for`), so a new t1 does.
     max_steps = settings.steps_for(t1, differentiated=True)
-    jac, (measures, code) = _jacobian(theta, p, y0a, ts, jnp.asarray(t1), weights, settings, max_steps)
+    q, start = start_as_data(p)  # without y0: p's named start, as data (one compilation for every start)
+    jac, (measures, code) = _jacobian(theta, q, (start, y0a), ts, jnp.asarray(t1), weights, settings, max_steps)
     code = int(code)
     if code != RESULTS.SUCCESS:
         raise RuntimeError(f"sensitivities: the solve failed: {RESULT_MESSAGES.get(code, code)} (code {code}).")
@@ -186,12 +187,15 @@ def sensitivities(
     return Sensitivities(values, gradient, scaled, fields, p.to_dict(), record)
 
 
-def _measures(theta, p, y0, ts, t1, w, settings, max_steps):
+def _measures(theta, p, start, ts, t1, w, settings, max_steps):
     q = eqx.tree_at(lambda m: [getattr(m, f) for f in theta], p, [theta[f] for f in theta])
     inputs = ConstantInput.from_params(q)
     # t1 is traced here, so the step budget comes from the caller (concrete);
     # diffrax's default adjoint checkpoints it.
-    sol = solve_arrays(q, y0, ts, t1, inputs, settings.replace(max_steps=max_steps))
+    settings = settings.replace(max_steps=max_steps)
+    field = build_field(q, inputs, settings)
+    index, y0 = start  # the named start (it depends on the fields: differentiated too), or a given y0
+    sol = run_field(field, named_start(field, index) if y0 is None else y0, ts, t1, settings)
     ys, code = sol.ys, sol.code
     omega = jnp.broadcast_to(inputs(ts[0])[0], ts.shape)
     bounce, stick, whirl = smooth_terms(ys, omega, q, w)
@@ -199,9 +203,9 @@ def _measures(theta, p, y0, ts, t1, w, settings, max_steps):
 
 
 @eqx.filter_jit
-def _jacobian(theta, p, y0, ts, t1, w, settings, max_steps):
+def _jacobian(theta, p, start, ts, t1, w, settings, max_steps):
     def f(th):
-        m, code = _measures(th, p, y0, ts, t1, w, settings, max_steps)
+        m, code = _measures(th, p, start, ts, t1, w, settings, max_steps)
         return m, (m, code)
 
     return jax.jacrev(f, has_aux=True)(theta)

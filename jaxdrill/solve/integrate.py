@@ -28,9 +28,9 @@ from .memory import check_save_memory
 from .results import RESULTS, SimulationError, Trajectory
 from .settings import EXACT, SolveSettings, resolve_settings
 
-__all__ = ["simulate", "solve_arrays", "Solution", "build_field", "start_state", "solve_field", "run_field", "result_code",
-           "trajectory",
-           "check_t1", "check_y0", "TRACE_COUNT", "DEFAULT_SAVE_DT"]
+__all__ = ["simulate", "solve_arrays", "Solution", "build_field", "start_state", "start_as_data", "named_start",
+           "solve_field", "run_field", "result_code", "trajectory", "check_t1", "check_y0", "TRACE_COUNT",
+           "DEFAULT_SAVE_DT"]
 
 DEFAULT_SAVE_DT = 0.01  # s; default spacing of the save grid
 
@@ -164,19 +164,27 @@ def _solve(p, y0, use_default_y0, ts, t1, inputs, settings, start_index):
     # One compilation serves a given y0 and every named start: traced switches, not
     # `y0=None` or a start name, which would be static configurations of their own.
     field = build_field(p, inputs, settings)
-    named = jnp.stack([initial_state(field.p, field.inputs, field.coeffs, s) for s in START_STATES])
-    y0 = jnp.where(use_default_y0, named[start_index], y0)
+    y0 = jnp.where(use_default_y0, named_start(field, start_index), y0)
     sol = run_field(field, y0, ts, t1, settings)
     return trajectory(field, ts, sol.ys, sol.code, sol.stats)
 
 
-def _canonical(p: DrillString) -> DrillString:
-    """`p` with its `start` field set to the default: the start a run begins from is given
-    to `_solve` as traced data, so that the static field does not make a new compilation."""
-    if p.start == START_STATES[0]:
-        return p
-    treedef = jax.tree_util.tree_structure(DrillString(lateral_stiffness=p.lateral_stiffness))
-    return jax.tree_util.tree_unflatten(treedef, jax.tree_util.tree_leaves(p))  # values checked already
+def start_as_data(p: DrillString, start: str | None = None):
+    """`(p', index)`: `p` with its static `start` field set to the default, and the index in
+    `START_STATES` of `start` (default `p.start`) as a traced integer, for `named_start`.
+    A compiled solve then serves every named start: the static field would make each one a
+    compilation of its own."""
+    index = jnp.asarray(START_STATES.index(check_start(p.start if start is None else start)))
+    if p.start != START_STATES[0]:
+        treedef = jax.tree_util.tree_structure(DrillString(lateral_stiffness=p.lateral_stiffness))
+        p = jax.tree_util.tree_unflatten(treedef, jax.tree_util.tree_leaves(p))  # values checked already
+    return p, index
+
+
+def named_start(field: DrillStringField, index):
+    """The named start `START_STATES[index]` (traced `index`) of a built `field`: every
+    start is built and one is selected, so the choice is data, not graph."""
+    return jnp.stack([initial_state(field.p, field.inputs, field.coeffs, s) for s in START_STATES])[index]
 
 
 def check_t1(t1, name: str = "t1") -> float:
@@ -261,8 +269,9 @@ def simulate(
     if not isinstance(inputs, AbstractInput):
         raise TypeError(f"`schedule` must be a jaxdrill schedule, got {type(schedule).__name__}.")
 
-    traj = _solve(_canonical(p), jnp.zeros(9) if y0 is None else jnp.asarray(y0), jnp.asarray(y0 is None),
-                  jnp.asarray(ts), jnp.asarray(t1f), inputs, settings, jnp.asarray(START_STATES.index(start)))
+    p, start_index = start_as_data(p, start)
+    traj = _solve(p, jnp.zeros(9) if y0 is None else jnp.asarray(y0), jnp.asarray(y0 is None), jnp.asarray(ts),
+                  jnp.asarray(t1f), inputs, settings, start_index)
     if not traj.success:
         msg = f"simulate: {traj.message} (result code {np.asarray(traj.result).tolist()})."
         if throw:
