@@ -105,6 +105,22 @@ def test_columns_match_the_kernel_enum():
 # --------------------------------------------------------------------------------------
 
 
+def test_processes_building_at_once_run_the_compiler_once(fresh, tmp_path, monkeypatch):
+    # Test workers or a cluster's workers that start together: the first builds, the others
+    # wait on the key's lock and load its library (a slow stub compiler makes them overlap).
+    cxx, log = _stub(tmp_path, "slow")
+    cxx.write_text(cxx.read_text().replace('printf "stub library"', 'sleep 1; printf "stub library"'))
+    monkeypatch.setenv("CXX", str(cxx))
+    code = ("import sys; from jaxdrill.sweeps.native import build; "
+            "sys.stdout.write(str(build.library_path(8)))")
+    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True) for _ in range(3)]
+    paths = {p.communicate(timeout=120)[0] for p in procs}
+    assert all(p.returncode == 0 for p in procs)
+    assert len(paths) == 1 and pathlib.Path(paths.pop()).read_text() == "stub library"
+    assert len(_runs(log)) == 1, _runs(log)  # one compile for three processes
+    assert [p.name for p in fresh.iterdir()] == [f"{build.library_path(8).name}"]  # no lock or temporary left
+
+
 def test_build_cache_is_keyed_and_reused(fresh, tmp_path, monkeypatch):
     cxx, log = _stub(tmp_path, "1.0")
     monkeypatch.setenv("CXX", str(cxx))

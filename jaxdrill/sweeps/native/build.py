@@ -9,9 +9,10 @@ FFI targets suffixed with the lane count (`target_name`).
 
 The file name is a key: a hash of the sources, the flags (the lane count included), the
 compiler's version, jaxlib's version and headers and the CPU's flags line, so a
-`-march=native` binary is never reused on another CPU or against other XLA headers. The
-library is written to a temporary file and renamed into place, so two processes building
-at once both end up with a complete library. A failed compile leaves
+`-march=native` binary is never reused on another CPU or against other XLA headers. One
+process builds a key at a time (a lock file beside the library; the others wait and load
+its result), and the library is written to a temporary file and renamed into place, so a
+reader never sees half of one. A failed compile leaves
 `jaxdrill_native_<key>.failed` in its place, holding the compiler's messages: later
 processes read it instead of running the compiler again (a build can take up to 600 s to
 time out), until the sources, flags, compiler or CPU change (a new key) or the file is
@@ -21,6 +22,7 @@ deleted. `available()` says whether the kernel can be used here, and why not.
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import hashlib
 import numbers
 import os
@@ -210,20 +212,36 @@ def library_path(lanes: int, directory: os.PathLike | None = None) -> pathlib.Pa
     lib, failed = out_dir / f"{stem}.so", out_dir / f"{stem}.failed"
     if lib.exists():
         return lib
+    _remembered(failed)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # One build per key at a time: processes that start together (test workers, a cluster's
+    # workers) wait for the first one's library instead of each running the compiler.
+    lock_path = out_dir / f"{stem}.lock"
+    with open(lock_path, "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if lib.exists():
+            return lib
+        _remembered(failed)
+        fd, tmp = tempfile.mkstemp(prefix=stem + ".", suffix=".tmp.so", dir=out_dir)
+        os.close(fd)
+        cmd = [cxx, *_flags(lanes), "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp, *LIBS]
+        try:
+            _compile(cmd, tmp, lib, failed, f"compiling {SOURCE.name} ({lanes} lanes) with {cxx}")
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            # Done (a library or a .failed file): a process that waits on this lock finds
+            # it, and one that comes later finds it before it takes a lock.
+            lock_path.unlink(missing_ok=True)
+    return lib
+
+
+def _remembered(failed: pathlib.Path) -> None:
+    """Raise the `RuntimeError` of an earlier failed build of this key, if there was one."""
     if failed.exists():
         summary = failed.read_text().partition("\n")[0]
         raise RuntimeError(f"{summary} (remembered from an earlier build with the same compiler, flags and "
                            f"sources: delete {failed} to retry)")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=stem + ".", suffix=".tmp.so", dir=out_dir)
-    os.close(fd)
-    cmd = [cxx, *_flags(lanes), "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp, *LIBS]
-    try:
-        _compile(cmd, tmp, lib, failed, f"compiling {SOURCE.name} ({lanes} lanes) with {cxx}")
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return lib
 
 
 def _register(lanes: int) -> dict:
