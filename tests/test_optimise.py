@@ -41,27 +41,30 @@ _H = {"rpm": 2e-5, "wob": 2e-2, "t_switch": 2e-5}  # rev/min, N, s
 
 
 def _fd_check(objective, params, names_idx, rel=1e-3, steps=None):
+    """The gradient of `objective(q)[0]` against central differences at `params`, for the
+    entries `names_idx`; returns `(objective(params), gradient)`. One compiled function gives
+    the values (J and aux) for the differences and the caller, another the gradient."""
+    value = jax.jit(objective)
     grad = jax.jit(jax.grad(lambda q: objective(q)[0]))(params)
-    f = jax.jit(lambda q: objective(q)[0])
     for name, i in names_idx:
         h = (steps or _H)[name]
         qp = dict(params, **{name: params[name].at[i].add(h)})
         qm = dict(params, **{name: params[name].at[i].add(-h)})
-        fd = (float(f(qp)) - float(f(qm))) / (2 * h)
+        fd = (float(value(qp)[0]) - float(value(qm)[0])) / (2 * h)
         g = float(grad[name][i])
         assert np.isfinite(g) and g != 0.0, (name, i, g)
         assert g == pytest.approx(fd, rel=rel), (name, i, g, fd)
+    return value(params), grad
 
 
 def test_objective_gradient_matches_finite_differences_every_parameter():
     params = schedule_params(_S)
     kw = dict(t1=12.0, horizon=12.0, t_transient=6.0, **_TIGHT)
-    J, aux = jax.jit(lambda q: schedule_objective(q, P, _S, **kw))(params)
+    every = [(n, i) for n in ("rpm", "wob", "t_switch") for i in range(params[n].shape[0])]
+    (J, aux), _ = _fd_check(lambda q: schedule_objective(q, P, _S, **kw), params, every)
     assert int(aux["code"]) == 0
     assert 0.05 < float(aux["bounce"]) < 1.0  # the bit is off the rock part of the window
     assert float(aux["violation"]) == 0.0
-    every = [(n, i) for n in ("rpm", "wob", "t_switch") for i in range(params[n].shape[0])]
-    _fd_check(lambda q: schedule_objective(q, P, _S, **kw), params, every)
 
 
 def test_truncated_segments_gradient_matches_finite_differences():
@@ -73,9 +76,8 @@ def test_truncated_segments_gradient_matches_finite_differences():
     params = schedule_params(s)
     # segments [8, 16] and [6, 14]; both start from warm-up states (t > 0)
     kw = dict(t1=16.0, horizon=8.0, t_transient=6.0, segments=2, **_TIGHT)
-    _fd_check(lambda q: schedule_objective(q, P, s, **kw), params, [("rpm", 1), ("wob", 1)])
+    _, g = _fd_check(lambda q: schedule_objective(q, P, s, **kw), params, [("rpm", 1), ("wob", 1)])
     # ... while the first level acts before the segments start: its gradient is truncated
-    g = jax.jit(jax.grad(lambda q: schedule_objective(q, P, s, **kw)[0]))(params)
     assert np.isfinite(float(g["rpm"][0]))
 
 
@@ -90,14 +92,13 @@ def test_whirl_term_in_wall_contact_and_its_gradient():
     w = ObjectiveWeights(bounce=0.0, stick_slip=0.0, whirl=1.0, rop=0.0)
     kw = dict(t1=1.0, horizon=1.0, t_transient=0.5, weights=w, y0=y0, **_TIGHT)
     params = schedule_params(s)
-    J, aux = jax.jit(lambda q: schedule_objective(q, p, s, **kw))(params)
-    assert int(aux["code"]) == 0
-    assert float(aux["whirl"]) > 0.01 and float(J) == pytest.approx(float(aux["whirl"]))
     # This objective is smooth on the scale of 1e-3 rpm (no loss of bit contact), so larger
     # steps keep the solver's error out of the differences (measured: FD at h = 1e-3 rpm
     # agrees with the gradient to 2e-8).
-    _fd_check(lambda q: schedule_objective(q, p, s, **kw), params, [("rpm", 0), ("rpm", 1), ("wob", 1)],
-              steps={"rpm": 1e-3, "wob": 1.0})
+    (J, aux), _ = _fd_check(lambda q: schedule_objective(q, p, s, **kw), params,
+                            [("rpm", 0), ("rpm", 1), ("wob", 1)], steps={"rpm": 1e-3, "wob": 1.0})
+    assert int(aux["code"]) == 0
+    assert float(aux["whirl"]) > 0.01 and float(J) == pytest.approx(float(aux["whirl"]))
 
 
 # The default adjoint of the segments (`SolveSettings.adjoint` None: jaxdrill.solve.adjoint,

@@ -1,5 +1,6 @@
 """DrillString, presets, derived coefficients (docs/model.md section 4; issue 2 items 2-3)."""
 
+import functools
 import math
 import warnings
 
@@ -321,18 +322,30 @@ def test_rop_positive_does_not_warn():
 _TS = jnp.linspace(0.0, 0.2, 5)
 
 
-def _lane(field, value, max_steps=4096):
-    p = jd.presets["normal"].replace(**{field: value})
-    inputs = ConstantInput.from_params(p)
-    sol = solve_arrays(p, None, _TS, 0.2, inputs, jd.SolveSettings(max_steps=max_steps))
-    return sol.ys, sol.code, sol.stats["num_steps"]
+@functools.partial(jax.jit, static_argnums=1)
+def _solve_lanes(pb, max_steps):
+    def one(p):
+        sol = solve_arrays(p, None, _TS, 0.2, ConstantInput.from_params(p), jd.SolveSettings(max_steps=max_steps))
+        return sol.ys, sol.code, sol.stats["num_steps"]
+
+    return jax.vmap(one)(pb)
+
+
+def _lanes(field, values, max_steps=4096):
+    """Lanes of the preset `normal` with `field` set to each of `values`, solved under `vmap`
+    with every field traced (so one compiled program serves every field and value)."""
+    base = jd.presets["normal"]
+    leaves = {n: np.full(len(values), float(getattr(base, n))) for n in PARAMETER_INFO}
+    leaves[field] = np.asarray(values, dtype=float)
+    pb = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(base), [jnp.asarray(leaves[n]) for n in PARAMETER_INFO])
+    return _solve_lanes(pb, max_steps)
 
 
 @pytest.fixture(scope="module")
 def good_lane():
-    ys, code, _ = jax.jit(lambda v: _lane("rpm", v))(jnp.asarray(30.0))
-    assert int(code) == SUCCESS
-    return np.asarray(ys)
+    ys, code, _ = _lanes("rpm", [30.0, 30.0])  # two lanes, as every case below: the same program
+    assert int(code[0]) == SUCCESS
+    return np.asarray(ys[0])
 
 
 @pytest.mark.parametrize(
@@ -341,7 +354,7 @@ def good_lane():
      ("mu_d", [0.4, 0.3])],
 )
 def test_invalid_lane_under_vmap_gives_code_4(field, values, good_lane):
-    ys, code, _ = jax.jit(jax.vmap(lambda v: _lane(field, v)))(jnp.asarray(values))
+    ys, code, _ = _lanes(field, values)
     code = np.asarray(code)
     bad = np.array([not _build_ok(field, v) for v in values])
     np.testing.assert_array_equal(code, np.where(bad, INVALID_PARAMS, SUCCESS))
@@ -366,9 +379,7 @@ def test_non_finite_lane_under_vmap_is_not_solved(field, value):
     NaN" (`_safe_params`). Its states should therefore be finite, and the lane should not
     spin the solver up to `max_steps` (under vmap the whole batch waits for that lane)."""
     max_steps = 4096
-    ys, code, nsteps = jax.jit(jax.vmap(lambda v: _lane(field, v, max_steps)))(
-        jnp.asarray([value, float(DEFAULTS[field])])
-    )
+    ys, code, nsteps = _lanes(field, [value, float(DEFAULTS[field])], max_steps)
     np.testing.assert_array_equal(np.asarray(code), [INVALID_PARAMS, SUCCESS])
     assert np.all(np.isfinite(np.asarray(ys[1])))
     assert int(nsteps[0]) < max_steps, "the invalid lane ran to max_steps"
