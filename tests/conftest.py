@@ -7,21 +7,26 @@ configuration per stiffness form: Dopri8, rtol 1e-12, atol 1e-14, an explicit y0
 """
 
 import os
-import pathlib
 import sys
 
 # One compilation cache for the whole run, shared by every process it starts (pytest-xdist
-# workers, CLI subprocesses, notebook kernels, Dask workers), so a function compiled once is
-# read back elsewhere instead of compiled again: set in the environment before JAX (and
-# equinox) are imported, so subprocesses inherit it. It lives under .pytest_cache/ (ignored
-# by git) and is kept between runs; `JAX_COMPILATION_CACHE_DIR` chooses another folder.
+# workers, CLI subprocesses, notebook kernels, Dask workers), so a program compiled once is
+# read back elsewhere instead of compiled again, and kept for the next run on this machine
+# (compilation is most of this suite's cost: measured 15 min for the default run with an
+# empty cache, 5.4 min with a full one, 2 cores). It lies beside the native kernel's cache
+# (`jaxdrill.sweeps.native.build.cache_dir()`: $JAXDRILL_CACHE, else
+# $XDG_CACHE_HOME/jaxdrill, else ~/.cache/jaxdrill), capped at 2 GiB (JAX drops the least
+# recently used entries); `JAX_COMPILATION_CACHE_DIR` chooses another folder. Set in the
+# environment before JAX (and equinox) are imported, so that subprocesses inherit it.
 # JAX writes no cache entry for a computation with host callbacks, which is what equinox's
 # runtime checks (`eqx.error_if`, used inside diffrax) compile to unless EQX_ON_ERROR=nan,
 # under which a failed check gives NaN instead of raising: jaxdrill itself raises no such
 # errors (its solves run with throw=False and report result codes), so the tests' outcomes
 # do not depend on it.
-_ROOT = pathlib.Path(__file__).resolve().parents[1]
-os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(_ROOT / ".pytest_cache" / "jax-compilation-cache"))
+_CACHE = os.environ.get("JAXDRILL_CACHE") or os.path.join(
+    os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "jaxdrill")
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(_CACHE, "xla-tests"))
+os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2 * 2**30))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 os.environ.setdefault("EQX_ON_ERROR", "nan")
 

@@ -59,7 +59,11 @@ def test_first_block_runs_as_written_in_a_fresh_shell(tmp_path):
     activated venv, no jaxdrill on PATH), as a new user would; 85-100 s with a warm pip cache (2 cores)."""
     install = bash_blocks(README.read_text())[0]
     clone = _fresh_copy(tmp_path / "clone")
-    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH", "PYTHONHOME")}
+    # A new user's shell: no activated venv, and none of the test run's own settings
+    # (tests/conftest.py's compilation cache and EQX_ON_ERROR).
+    harness = ("VIRTUAL_ENV", "PYTHONPATH", "PYTHONHOME", "JAX_COMPILATION_CACHE_DIR",
+               "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "EQX_ON_ERROR")
+    env = {k: v for k, v in os.environ.items() if k not in harness and not k.startswith("PYTEST_")}
     venv_bin = str(pathlib.Path(sys.prefix) / "bin")
     env["PATH"] = os.pathsep.join(d for d in env.get("PATH", "").split(os.pathsep) if d != venv_bin)
     t0 = time.perf_counter()
