@@ -6,6 +6,7 @@ configuration per stiffness form: Dopri8, rtol 1e-12, atol 1e-14, an explicit y0
 `N_SAVE` save times. Tests in several files reuse the same compiled solve that way.
 """
 
+import importlib.util
 import os
 import sys
 
@@ -26,7 +27,8 @@ import sys
 _CACHE = os.environ.get("JAXDRILL_CACHE") or os.path.join(
     os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "jaxdrill")
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(_CACHE, "xla-tests"))
-os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2 * 2**30))
+if importlib.util.find_spec("filelock"):  # JAX's size cap needs it (else no entry is read or written)
+    os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2 * 2**30))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 os.environ.setdefault("EQX_ON_ERROR", "nan")
 

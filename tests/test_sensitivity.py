@@ -15,8 +15,10 @@ from jaxdrill.solve import SMOOTH
 _FIELDS = ("wob", "rpm", "tau", "l_dp")
 _TIGHT = dict(solver="dopri8", rtol=1e-11, atol=1e-13)
 # t_transient = 1 s of a 3 s run: the measured part (2 s) differs from the discarded one,
-# so a window length taken for the transient (or back) shows in the reference test.
-_KW = dict(t1=3.0, t_transient=1.0, save_dt=0.01, **_TIGHT)
+# so a window length taken for the transient (or back) shows in the reference test. The
+# step budget is the one a 3 s run gets by default (400 per second + 2000), given here so
+# that the 4 s run below (the same 201 saves) shares the compiled function.
+_KW = dict(t1=3.0, t_transient=1.0, save_dt=0.01, max_steps=3200, **_TIGHT)
 
 
 @pytest.fixture(scope="module")
@@ -73,11 +75,11 @@ def test_measures_are_means_after_the_transient(point, sens):
 
 
 def test_default_transient_is_the_package_rule(point):
-    # min(100 s, t1/2): 1.5 s of a 3 s run; given explicitly, the same numbers.
-    kw = {k: v for k, v in _KW.items() if k != "t_transient"}
-    s = jd.sensitivities(point, fields=_FIELDS, **kw)
-    assert s.settings["t_transient"] == jd.analysis.default_t_transient(3.0) == 1.5
-    given = jd.sensitivities(point, fields=_FIELDS, t_transient=1.5, **kw)
+    # min(100 s, t1/2): 2 s of a 4 s run; given explicitly, the same numbers.
+    kw = {k: v for k, v in _KW.items() if k not in ("t1", "t_transient")}
+    s = jd.sensitivities(point, fields=_FIELDS, t1=4.0, **kw)
+    assert s.settings["t_transient"] == jd.analysis.default_t_transient(4.0) == 2.0
+    given = jd.sensitivities(point, fields=_FIELDS, t1=4.0, t_transient=2.0, **kw)
     assert given.values == s.values and given.gradient == s.gradient
 
 
