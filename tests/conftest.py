@@ -123,3 +123,26 @@ def runs():
     """Session cache of the tight 5 s runs of `CASES`: `runs.jaxdrill(name)` (a
     Trajectory) and `runs.reference(name)` (the scipy DOP853 solution dict)."""
     return _RunCache()
+
+
+# Scheduling for pytest-xdist (`--dist loadgroup --no-loadscope-reorder`, pyproject.toml):
+# a test file is one unit of work on one worker (its module fixtures are computed once),
+# except the notebooks, one unit each. Units go to whichever worker is free, in the order
+# below: the longest first (measured with an empty compilation cache, 2 cores, 2026-12-21),
+# the many short files last, so that the two workers finish together. The order changes no
+# outcome, only how long the run takes.
+_LONGEST_FIRST = ("test_sweep.py", "test_optimise.py", "test_engines.py", "test_adjoint.py", "test_native_engine.py",
+                  "test_notebooks.py", "test_sensitivity.py", "test_cluster.py", "test_cli_sweep.py",
+                  "test_simulate.py", "test_basin.py", "test_smooth.py", "test_cli.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    def rank(item):
+        name = item.path.name
+        return _LONGEST_FIRST.index(name) if name in _LONGEST_FIRST else len(_LONGEST_FIRST)
+
+    items.sort(key=rank)  # stable: the order within a file is kept
+    for item in items:
+        if not item.get_closest_marker("xdist_group"):
+            unit = item.nodeid if item.path.name == "test_notebooks.py" else item.nodeid.split("::")[0]
+            item.add_marker(pytest.mark.xdist_group(unit))
