@@ -152,9 +152,9 @@ def _resources(req: _Request, settings: SolveSettings, ex: Execution) -> _Resour
     return _Resources(engine, devices, platform, ndev, n_workers, int(chunk_size), lanes)
 
 
-def _metadata(req: _Request, settings: SolveSettings, ex: Execution, res: _Resources, order_idx) -> dict:
-    """The result's metadata, with the identity (fingerprint) of the whole sweep, the same
-    in each of its parts (`SweepResult.merge` checks it)."""
+def _metadata(req: _Request, settings: SolveSettings, ex: Execution, res: _Resources, whole: list) -> dict:
+    """The result's metadata, with the identity (fingerprint) of the whole sweep (its chunk
+    plan `whole`), the same in each of its parts (`SweepResult.merge` checks it)."""
     c = req.cfg
     # The lanes that ran: the refill engine's, or the native kernel's (None: one native
     # vector of this machine); the vmap engine has none.
@@ -165,7 +165,6 @@ def _metadata(req: _Request, settings: SolveSettings, ex: Execution, res: _Resou
                   t_transient=c.t_transient, start="y0" if req.y0_all is not None else req.p.start,
                   y0_sha=None if req.y0_all is None else fingerprint(req.y0_all.tolist()),
                   save_dt=c.save_dt, stick_tol=c.stick_tol, n_peaks=c.n_peaks, **settings.to_dict())
-    whole = plan_chunks(req.grid, req.mode, req.axis, req.reverse, res.chunk_size, order_idx)
     meta = dict(params=req.p.to_dict(), grid={k: v.tolist() for k, v in req.grid.items()}, config=config,
                 mode=req.mode, axis=req.axis, reverse=req.reverse, order=ex.order, version=__version__,
                 record_format=FORMAT_VERSION)
@@ -242,8 +241,10 @@ def sweep(p: DrillString, grid: dict, *, t1: float = 200.0, t_transient: float |
     if req.mode == "reset" and ex.order == "pilot" and req.n_points > res.chunk_size:
         order_idx = pilot_order(req.p, req.grid, req.cfg, settings, np.arange(req.n_points),
                                 tuple(jax.local_devices()) if res.devices is None else res.devices, req.y0_all)
-    meta = _metadata(req, settings, ex, res, order_idx)
-    plan = plan_chunks(req.grid, req.mode, req.axis, req.reverse, res.chunk_size, order_idx, ex.part)
+    whole = plan_chunks(req.grid, req.mode, req.axis, req.reverse, res.chunk_size, order_idx)
+    meta = _metadata(req, settings, ex, res, whole)
+    plan = whole if ex.part is None else plan_chunks(req.grid, req.mode, req.axis, req.reverse, res.chunk_size,
+                                                     order_idx, ex.part)
     store = None
     if ex.out is not None:
         # A part's chunk files are numbered in its own plan: its store is named by that plan.
