@@ -39,7 +39,6 @@ __all__ = ["ChunkConfig", "TRACE_COUNT", "chunk_fn", "run_chunk", "pilot_order"]
 
 TRACE_COUNT = {"chunk": 0}  # traces of chunk functions (tests check no retracing)
 _COMPILED: dict = {}
-MODES = ("reset", "refill", "native", "continue")
 
 
 class ChunkConfig(eqx.Module):

@@ -25,7 +25,7 @@ from ..solve.settings import SolveSettings
 from .native.engine import NativeUnavailable, check_native
 from .refill import check_refill_solver
 
-__all__ = ["ENGINES", "EngineChoice", "choose_engine"]
+__all__ = ["ENGINES", "EngineChoice", "check_engine", "choose_engine"]
 
 ENGINES = ("native", "refill", "vmap")
 _WARNED: set = set()  # the reasons this process has warned about already
@@ -37,6 +37,12 @@ class EngineChoice(NamedTuple):
 
     kind: str
     reason: str | None = None
+
+
+def check_engine(engine) -> None:
+    """`engine` is one of `ENGINES` or None (automatic); else `ValueError` naming it."""
+    if engine is not None and engine not in ENGINES:
+        raise ValueError(f"`engine` must be 'native', 'refill', 'vmap' or None (automatic), got {engine!r}.")
 
 
 def _reset_only(engine: str, mode: str) -> None:
@@ -60,8 +66,7 @@ def choose_engine(engine: str | None, mode: str, settings: SolveSettings, platfo
     lanes (None: each engine's default): `engine` itself if it can run it (else
     `ValueError` naming why not), or with `engine=None` the first of native, refill, vmap
     that applies (a `RuntimeWarning` where the native kernel cannot run here)."""
-    if engine is not None and engine not in ENGINES:
-        raise ValueError(f"`engine` must be 'native', 'refill', 'vmap' or None (automatic), got {engine!r}.")
+    check_engine(engine)
     if engine == "native":
         _reset_only(engine, mode)
         check_native(settings, platform, lanes)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .engines import ENGINES
+from .engines import check_engine
 from .native.build import check_lanes
 from .parts import check_part
 
@@ -39,8 +39,9 @@ class Execution:
       default about half a device's share of a chunk, 8 to 64) or the native kernel's SIMD
       lanes (4, 8, 16 or 32 doubles, a multiple of the CPU's vector width; default one
       native vector, 4 with AVX2, 8 with AVX-512). The native kernel is compiled once per
-      lane count (30-60 s, then cached); with `engine=None` a lane count it has no kernel
-      for leaves it out (`res.meta["config"]["engine_reason"]` says so).
+      lane count, then cached (3-8 s for 4 or 8 lanes, 35 s for 16, 80 s for 32, on 2
+      cores); with `engine=None` a lane count it has no kernel for leaves it out
+      (`res.meta["config"]["engine_reason"]` says so).
     - `chunk_size`: points per compiled call (default on the CPU 1024 for the native and
       refill engines, 128 for vmap and continue mode, 64x that on an accelerator; with a
       `client`, ceil(points / (4 x workers)) at most that).
@@ -75,8 +76,7 @@ class Execution:
     max_chunks: int | None = None
 
     def __post_init__(self):
-        if self.engine is not None and self.engine not in ENGINES:
-            raise ValueError(f"`engine` must be 'native', 'refill', 'vmap' or None (automatic), got {self.engine!r}.")
+        check_engine(self.engine)
         _count("lanes", self.lanes, 1)
         if self.engine == "native":
             check_lanes(self.lanes)

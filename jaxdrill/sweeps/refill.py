@@ -93,17 +93,26 @@ class _Method(NamedTuple):
     c_nodes: np.ndarray
     b_sol: np.ndarray
     b_err: np.ndarray
-    ctrl: Any  # the PIDController (safety, factormin, factormax)
-    rtol: Any
-    atol: Any
+    ctrl: Any  # the PIDController (rtol, atol, icoeff, safety, factormin, factormax)
     order: int
-    exponent: float
     cfg: RefillConfig
     ts: Any  # (n_save,) save times of the window, s
     t1: Any
     n: int  # points
     lanes: int
     k_sum: int  # lanes summarised per refill round
+
+    @property
+    def rtol(self):
+        return self.ctrl.rtol
+
+    @property
+    def atol(self):
+        return self.ctrl.atol
+
+    @property
+    def exponent(self) -> float:  # of the I-controller's factor
+        return self.ctrl.icoeff / self.order
 
     @property
     def n_stages(self) -> int:
@@ -123,9 +132,8 @@ def _method(settings: SolveSettings, cfg: RefillConfig, n: int) -> _Method:
     return _Method(
         tab=tab, interp_cls=type(solver).interpolation_cls, a_rows=[np.asarray(a, dtype=np.float64) for a in tab.a_lower],
         c_nodes=np.asarray(tab.c, dtype=np.float64), b_sol=np.asarray(tab.b_sol, dtype=np.float64),
-        b_err=np.asarray(tab.b_error, dtype=np.float64), ctrl=ctrl, rtol=ctrl.rtol, atol=ctrl.atol, order=order,
-        exponent=ctrl.icoeff / order, cfg=cfg, ts=cfg.ts, t1=jnp.asarray(cfg.t1, jnp.float64), n=n, lanes=lanes,
-        k_sum=max(1, lanes // 4))
+        b_err=np.asarray(tab.b_error, dtype=np.float64), ctrl=ctrl, order=order, cfg=cfg, ts=cfg.ts,
+        t1=jnp.asarray(cfg.t1, jnp.float64), n=n, lanes=lanes, k_sum=max(1, lanes // 4))
 
 
 # States are kept as (9, lanes) ("structure of arrays"): the vector field then works on

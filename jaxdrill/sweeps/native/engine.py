@@ -121,8 +121,7 @@ def check_native(settings: SolveSettings, platform: str, lanes: int | None = Non
     c = settings.controller()
     if c.pcoeff != 0 or c.dcoeff != 0:
         raise ValueError("engine='native' implements the I-controller (pcoeff = dcoeff = 0) only.")
-    build.check_lanes(lanes)
-    ok, why = build.available(lanes)  # may build it (30-60 s, once); ValueError for a lane count
+    ok, why = build.available(lanes)  # may build it (once); ValueError for a lane count it has no kernel for
     if not ok:
         raise NativeUnavailable(f"engine='native' is not available here: {why}")
 
