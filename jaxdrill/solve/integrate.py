@@ -175,10 +175,7 @@ def start_as_data(p: DrillString, start: str | None = None):
     A compiled solve then serves every named start: the static field would make each one a
     compilation of its own."""
     index = jnp.asarray(START_STATES.index(check_start(p.start if start is None else start)))
-    if p.start != START_STATES[0]:
-        treedef = jax.tree_util.tree_structure(DrillString(lateral_stiffness=p.lateral_stiffness))
-        p = jax.tree_util.tree_unflatten(treedef, jax.tree_util.tree_leaves(p))  # values checked already
-    return p, index
+    return (p if p.start == START_STATES[0] else p.replace(start=START_STATES[0])), index
 
 
 def named_start(field: DrillStringField, index):
