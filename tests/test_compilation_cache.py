@@ -38,6 +38,13 @@ def test_a_compiled_program_is_written_and_read_back(every_compile_cached):
     assert len(new) == 1, f"no cache entry written in {folder}"
     jax.clear_caches()  # the in-memory executables: the next call must come from the file
     hits = []
-    jax.monitoring.register_event_listener(lambda ev, **kw: hits.append(ev))
-    jax.jit(_salted)(x).block_until_ready()
+
+    def listen(event, **kwargs):
+        hits.append(event)
+
+    jax.monitoring.register_event_listener(listen)
+    try:
+        jax.jit(_salted)(x).block_until_ready()
+    finally:
+        jax.monitoring.unregister_event_listener(listen)
     assert "/jax/compilation_cache/cache_hits" in hits
