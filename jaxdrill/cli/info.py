@@ -125,4 +125,5 @@ register("info", help="print the versions, the JAX devices and the native sweep 
          run=run_info,
          description="Print the versions of jaxdrill and its dependencies, the JAX devices, $XLA_FLAGS and "
          "whether the native sweep kernel runs here (else why not: no compiler, not Linux, a failed build), "
-         "with its compiler and cache directory. Builds the kernel if it is not cached yet (30-60 s, once).")
+         "with its compiler and cache directory. Builds the kernel if it is not cached yet (once: seconds for "
+         "one native vector).")

@@ -278,7 +278,8 @@ def load(lanes: int | None = None):
 def available(lanes: int | None = None) -> tuple[bool, str]:
     """`(True, description)` where the native kernel of `lanes` lanes (None: one native
     vector) is built and registered, else `(False, reason)`. Builds it at the first call
-    (30-60 s); later calls are free. `ValueError` for a lane count it cannot run."""
+    (3-8 s for 4 or 8 lanes, 35-80 s for 16 or 32, measured on 2 cores); later calls are
+    free. `ValueError` for a lane count it cannot run."""
     try:
         load(lanes)
     except RuntimeError as e:
