@@ -26,12 +26,14 @@ _jax.config.update("jax_enable_x64", True)
 
 from .analysis.regime import Regime as Regime
 from .analysis.regime import classify as classify
+from .analysis.regime import PenetrationWarning as PenetrationWarning
 from .analysis.sensitivity import sensitivities as sensitivities
 from .analysis.spectrum import natural_frequencies as natural_frequencies
 from .analysis.spectrum import spectrum as spectrum
 from .model.coefficients import derive as derive
 from .model.params import PARAMETER_INFO as PARAMETER_INFO
 from .model.params import DrillString as DrillString
+from .model.ranges import PlausibilityWarning as PlausibilityWarning
 from .model.perturbation import Perturbation as Perturbation
 from .model.presets import presets as presets
 from .model.schedule import Schedule as Schedule

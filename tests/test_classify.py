@@ -70,6 +70,11 @@ def _np_classify(tr, q, t_tr, tol=0.05):
         "mean_torque": T,
         # Teale: W/A + 2 pi N T / (A ROP), N = mean bit speed in rev/s.
         "mse": q["wob"] / AREA + 2 * np.pi * (mean_phid / (2 * np.pi)) * T / (AREA * d["rop"]),
+        # The penalty contacts' depths: how far the collars enter the wall and the bit the rock.
+        "max_wall_penetration": max(r[w].max() - d["c_w"], 0.0),
+        "wall_penetration_fraction": max(r[w].max() - d["c_w"], 0.0) / d["c_w"],
+        "max_rock_penetration": p_b[w].max(),
+        "implausible": 0.0,  # every case lies inside the plausible ranges
     }
     flags = {
         "bit_bounce": bool(np.any(p_b[w] <= 0)),

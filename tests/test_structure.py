@@ -1,7 +1,7 @@
 """The package's shape, read from its source with `ast` (nothing is imported or run):
 
 - imports only point down the layers, model → solve → analysis → sweeps / optimise → plots
-  → the package root → cli, with leaf modules (`version`, `files`) that import nothing of
+  → the package root → cli, with leaf modules (`version`, `files`, `warn`) that import nothing of
   jaxdrill; every import counts, also one inside a function;
 - no import circles between modules;
 - no function longer than `MAX_FUNCTION_LINES` lines (its docstring included).
@@ -20,7 +20,7 @@ MAX_FUNCTION_LINES = 80
 # Layer of each top-level part of the package: an import may go to the same or a lower
 # number only, and never sideways between the two parts of layer 3.
 LAYERS = {
-    "version": 0, "files": 0,
+    "version": 0, "files": 0, "warn": 0,
     "model": 1, "solve": 2, "analysis": 3, "sweeps": 4, "optimise": 4, "plots": 5,
     "": 6,  # the package root (jaxdrill/__init__.py): it re-exports the public API
     "cli": 7, "__main__": 8,

@@ -847,3 +847,22 @@ def test_default_lanes_half_a_device_share_within_8_to_64():
     assert default_lanes(1024, 2) == 64
     assert default_lanes(6, 1) == 8 and default_lanes(1, 4) == 8
     assert default_lanes(100, 1) == 32
+
+
+def test_implausible_points_are_warned_once_and_flagged_in_the_record(chunked2_ref):
+    """A grid value outside its plausible range (issue 20): one `PlausibilityWarning` for
+    the sweep, and the record's `implausible` bitmask names the field at that point only
+    (the chunk configuration of `chunked2_ref`: nothing new to compile)."""
+    import warnings
+
+    from jaxdrill.model import implausible_fields
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = jd.sweep(P, {"rpm": np.array([60.0, 350.0]), "wob": np.array([50e3])}, **KW2)
+    plaus = [w for w in caught if issubclass(w.category, jd.PlausibilityWarning)]
+    assert len(plaus) == 1 and "rpm = 350 rev/min" in str(plaus[0].message), [str(w.message) for w in caught]
+    bits = res.metrics["implausible"][:, 0]
+    assert implausible_fields(bits[0]) == [] and implausible_fields(bits[1]) == ["rpm"]
+    assert "outside the plausible range (rpm): 1 points" in res.summary()
+    assert np.all(np.asarray(chunked2_ref.metrics["implausible"]) == 0)

@@ -138,11 +138,13 @@ def test_params_command(capsys):
     assert set(rec) == set(jd.PARAMETER_INFO)
     assert rec["wob"]["unit"] == "N" and rec["wob"]["default"] == 44763.0
     assert "klbf" in rec["wob"]["suffixes"] and "ft" in rec["l_dp"]["suffixes"]
-    assert rec["d_well"]["valid"] == "> 0, > d_co_out"
+    assert rec["d_well"]["valid"] == "> 0, > d_co_out, > d_dp_out"
+    assert rec["rpm"]["plausible"] == [1.0, 300.0] and "rpm" in rec["rpm"]["source"]
     assert main(["params"]) == 0
     out = capsys.readouterr().out
     row = next(line for line in out.splitlines() if line.startswith("| wob "))
-    assert "| N " in row and "44763" in row and "weight on bit" in row
+    assert "| N " in row and "44763" in row and "weight on bit" in row and "0 .. 400000" in row
+    assert any(line.split()[:1] == ["k_c"] and "paper 2.5e7" in line for line in out.splitlines())
 
 
 def test_presets_command(capsys):

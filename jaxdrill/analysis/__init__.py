@@ -9,6 +9,8 @@ from .regime import PEAK_VARIABLES as PEAK_VARIABLES
 from .regime import REGIME_NAMES as REGIME_NAMES
 from .regime import SEVERITY_CONVENTION as SEVERITY_CONVENTION
 from .regime import STICK_TOL as STICK_TOL
+from .regime import WALL_PENETRATION_LIMIT as WALL_PENETRATION_LIMIT
+from .regime import PenetrationWarning as PenetrationWarning
 from .regime import Regime as Regime
 from .regime import classify as classify
 from .regime import classify_window as classify_window

@@ -22,12 +22,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.coefficients import derive
-from ..model.params import DrillString
+from ..warn import warn
+from ..model.params import DrillString, implausible_fields
 from ..solve.results import RESULT_MESSAGES, RESULTS, Trajectory
 from ..solve.integrate import trajectory
 
 __all__ = ["default_t_transient", "classify", "classify_window", "point_record", "Regime", "FLAG_NAMES", "METRIC_INFO",
-           "PEAK_VARIABLES", "REGIME_NAMES", "SEVERITY_CONVENTION", "STICK_TOL", "DEFAULT_N_PEAKS"]
+           "PEAK_VARIABLES", "REGIME_NAMES", "SEVERITY_CONVENTION", "STICK_TOL", "DEFAULT_N_PEAKS",
+           "WALL_PENETRATION_LIMIT", "PenetrationWarning", "warn_wall_penetration"]
 
 SUCCESS = RESULTS.SUCCESS
 FLAG_NAMES = ("bit_bounce", "stick_slip", "whirl", "backward_whirl")
@@ -76,12 +78,26 @@ METRIC_INFO = {
     "mean_phi_dot": ("rad/s", "mean bit speed"),
     "wall_contact_fraction": ("-", "fraction of the window with r > c_w"),
     "max_r": ("m", "maximum radial displacement"),
+    "max_wall_penetration": ("m", "largest penetration of the collars into the wall, max(r − c_w, 0): the wall "
+                                  "is a penalty spring k_c (docs/model.md section 2)"),
+    "wall_penetration_fraction": ("-", "max_wall_penetration / c_w, the clearance; above "
+                                       "WALL_PENETRATION_LIMIT the penalty wall no longer acts as a wall"),
+    "max_rock_penetration": ("m", "largest penetration of the bit into the rock, max p_b (static: W_ob/(k_a + k_c))"),
     "whirl_ratio": ("-", "mean θ̇ / mean Ω while in wall contact (0 without contact)"),
     "mean_rop": ("m/s", "mean ROP of eq. 9 over the window"),
     "mean_rop_on_rock": ("m/s", "mean ROP counting only time on the rock"),
     "mean_torque": ("N m", "mean bit torque T_ob"),
     "mse": ("Pa", "mechanical specific energy (Teale), W/A + 2πN T/(A ROP); inf if ROP = 0"),
+    "implausible": ("-", "fields of the point outside their plausible range, a bitmask over PARAMETER_INFO's "
+                         "order (0: none; `jaxdrill.model.implausible_fields` names them)"),
 }
+# The wall is a penalty spring: past this fraction of the clearance c_w the collars are
+# deep inside it (tens of mm at the default k_c) and the wall forces mean little.
+WALL_PENETRATION_LIMIT = 0.1
+
+
+class PenetrationWarning(UserWarning):
+    """The collars went deeper into the (penalty) wall than `WALL_PENETRATION_LIMIT` × c_w."""
 
 
 class Regime(eqx.Module):
@@ -136,7 +152,11 @@ class Regime(eqx.Module):
             f" whirl ratio {m['whirl_ratio']:+.3f}",
             f"  drilling     ROP {3600 * m['mean_rop']:.2f} m/h (on rock {3600 * m['mean_rop_on_rock']:.2f} m/h),"
             f" torque {m['mean_torque']:.0f} N m, MSE {m['mse'] / 1e6:.1f} MPa",
+            _penetration_line(m),
         ]
+        if m["implausible"]:
+            from_fields = ", ".join(implausible_fields(m["implausible"]))
+            lines.append(f"  caution      outside the plausible range of real strings: {from_fields} (`jaxdrill params`)")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
@@ -184,6 +204,30 @@ class Regime(eqx.Module):
 
 
 _DICT_FIELDS = ("metrics", "peaks", "peak_counts", "troughs", "trough_counts")
+
+
+def _penetration_line(m: dict) -> str:
+    frac = m["wall_penetration_fraction"]
+    line = (f"  penalties    collars up to {1e3 * m['max_wall_penetration']:.2f} mm into the wall ({100 * frac:.1f}% of "
+            f"the clearance), bit up to {1e3 * m['max_rock_penetration']:.2f} mm into the rock")
+    if frac > WALL_PENETRATION_LIMIT:
+        line += f" [over {100 * WALL_PENETRATION_LIMIT:.0f}%: the penalty wall is soft here, docs/model.md section 2]"
+    return line
+
+
+def warn_wall_penetration(fraction, what: str = "the run") -> None:
+    """One `PenetrationWarning` where any of `fraction` (the metric `wall_penetration_fraction`,
+    any shape, NaN for failed points) exceeds `WALL_PENETRATION_LIMIT`; `what` names the runs."""
+    f = np.asarray(fraction, dtype=np.float64)
+    over = np.nan_to_num(f, nan=0.0) > WALL_PENETRATION_LIMIT
+    if not np.any(over):
+        return
+    count = "" if f.ndim == 0 else f" at {int(np.sum(over))} of {f.size} points"
+    warn(
+        f"In {what} the collars go up to {100 * np.nanmax(f):.1f}% of the clearance into the wall{count} (limit "
+        f"{100 * WALL_PENETRATION_LIMIT:.0f}%): the wall is a penalty spring (k_c), and this deep inside it the "
+        "wall forces are not a rigid wall's (docs/model.md section 2); metric `max_wall_penetration`.",
+        PenetrationWarning)
 def _masked_mean(v, w):
     n = jnp.sum(w, axis=-1)
     return jnp.sum(jnp.where(w, v, 0.0), axis=-1) / jnp.maximum(n, 1)
@@ -238,6 +282,7 @@ def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK
     severity = (pmax - pmin) / (2.0 * jnp.where(pmean != 0, pmean, 1.0))
 
     r = tr.r
+    r_max = jnp.max(jnp.where(w, r, -big))
     contact = (r > c_w) & w
     contact_frac = _masked_mean(contact.astype(float), w)
     any_contact = jnp.any(contact)
@@ -263,12 +308,16 @@ def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK
         "max_phi_dot": pmax,
         "mean_phi_dot": pmean,
         "wall_contact_fraction": contact_frac,
-        "max_r": jnp.max(jnp.where(w, r, -big)),
+        "max_r": r_max,
+        "max_wall_penetration": jnp.maximum(r_max - c_w, 0.0),
+        "wall_penetration_fraction": jnp.maximum(r_max - c_w, 0.0) / c_w,
+        "max_rock_penetration": jnp.max(jnp.where(w, tr.p_b, -big)),
         "whirl_ratio": whirl_ratio,
         "mean_rop": rop,
         "mean_rop_on_rock": rop_on,
         "mean_torque": torque,
         "mse": mse,
+        "implausible": p.implausible(),
     }
     series = {"z": tr.z, "z_dot": tr.z_dot, "phi_dot": phid, "r": r, "r_dot": tr.r_dot}
     peaks, counts, troughs, t_counts = {}, {}, {}, {}
@@ -346,7 +395,9 @@ def classify(
     if traced:  # inside the user's jit/vmap: inline
         return classify_window(traj, p, t_transient, stick_tol, int(n_peaks))
     # Concrete call: one compiled function (op-by-op dispatch would take seconds).
-    return _classify_jit(traj, p, jnp.asarray(t_transient, jnp.float64), float(stick_tol), int(n_peaks))
+    reg = _classify_jit(traj, p, jnp.asarray(t_transient, jnp.float64), float(stick_tol), int(n_peaks))
+    warn_wall_penetration(reg.metrics["wall_penetration_fraction"])
+    return reg
 
 
 _classify_jit = eqx.filter_jit(classify_window)

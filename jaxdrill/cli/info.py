@@ -29,9 +29,11 @@ def _json_arg(parser: argparse.ArgumentParser) -> None:
 
 
 def parameter_records() -> dict:
-    """field -> unit, default, valid range, rule, dimension, accepted suffixes, description."""
-    return {name: {"unit": i.unit, "default": i.default, "valid": i.valid, "rule": i.rule,
-                   "dimension": i.dimension, "suffixes": format_units(name), "description": i.description}
+    """field -> unit, default, valid range, plausible range and its source, rule, dimension,
+    accepted suffixes, description."""
+    return {name: {"unit": i.unit, "default": i.default, "valid": i.valid, "plausible": list(i.plausible),
+                   "source": i.source, "rule": i.rule, "dimension": i.dimension, "suffixes": format_units(name),
+                   "description": i.description}
             for name, i in PARAMETER_INFO.items()}
 
 
@@ -40,9 +42,14 @@ def run_params(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(records, indent=2, ensure_ascii=False))
         return 0
-    head = ("field", "unit", "default", "valid", "suffixes (--set, --grid)", "description")
-    rows = [[n, r["unit"], f"{r['default']:g}", r["valid"], r["suffixes"], r["description"]] for n, r in records.items()]
+    head = ("field", "unit", "default", "valid (else an error)", "plausible (else a warning)",
+            "suffixes (--set, --grid)", "description")
+    rows = [[n, r["unit"], f"{r['default']:g}", r["valid"], "{:g} .. {:g}".format(*r["plausible"]), r["suffixes"],
+             r["description"]] for n, r in records.items()]
     print(markdown_table(head, rows))
+    print("\nWhere the plausible ranges come from (jaxdrill.model.ranges):")
+    for n, r in records.items():
+        print(f"  {n:9s} {r['source']}")
     print("\nAlso `lateral_stiffness`: 'paper' (eq. 19 as printed, default) or 'consistent'; `start`: the start "
           "state, 'steady' (default), 'wall' or 'rest' (docs/model.md section 5). A bare number is in "
           "the field's unit; e.g. --set wob=66.72kN, --set wob=15klbf, --set l_dp=5000ft, --set d_well=15in, "

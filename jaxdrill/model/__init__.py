@@ -12,6 +12,10 @@ from .params import PARAMETER_INFO as PARAMETER_INFO
 from .params import START_STATES as START_STATES
 from .params import DrillString as DrillString
 from .params import ParameterInfo as ParameterInfo
+from .params import implausible_fields as implausible_fields
+from .params import static_lateral_stiffness as static_lateral_stiffness
+from .ranges import PLAUSIBLE as PLAUSIBLE
+from .ranges import PlausibilityWarning as PlausibilityWarning
 from .perturbation import Perturbation as Perturbation
 from .perturbation import perturb_states as perturb_states
 from .params import rpm_to_rad_s as rpm_to_rad_s

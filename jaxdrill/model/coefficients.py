@@ -10,6 +10,7 @@ import jax.numpy as jnp
 
 from .contact import cutting
 from .params import DrillString
+from .stiffness import axial_stiffness, second_moment
 
 __all__ = ["Coefficients", "derive"]
 
@@ -54,9 +55,9 @@ def derive(p: DrillString) -> Coefficients:
         p.rho * pi * (p.d_co_out**4 - p.d_co_in**4) * p.l_bha / 32
         + p.rho * pi * (p.d_dp_out**4 - p.d_dp_in**4) * p.l_dp / 96
     )
-    k_a = p.E * pi * area_dp / (4 * p.l_dp)
+    k_a = axial_stiffness(p.E, p.d_dp_out, p.d_dp_in, p.l_dp)
     k_t = p.G * pi * (p.d_dp_out**4 - p.d_dp_in**4) / (32 * p.l_dp)
-    I = pi * (p.d_co_out**4 - p.d_co_in**4) / 64
+    I = second_moment(p.d_co_out, p.d_co_in)
     c_h = 2 * p.rho_fl * p.c_d * p.d_co_out * p.l_bha / (3 * pi)
     c_t = pi * p.mu_fl * p.l_bha * p.d_co_out**3 / (2 * (p.d_well - p.d_co_out))
     omega = p.omega

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
+from types import SimpleNamespace
 from typing import Any
 
 import equinox as eqx
@@ -18,9 +18,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..warn import warn
 from .contact import rate_of_penetration
+from .ranges import PLAUSIBLE, PlausibilityWarning
+from .stiffness import axial_stiffness, lateral_stiffness, second_moment, static_bit_load
 
-__all__ = ["DrillString", "rpm_to_rad_s", "PARAMETER_INFO", "ParameterInfo", "START_STATES", "STATIC_FIELDS"]
+__all__ = ["DrillString", "rpm_to_rad_s", "PARAMETER_INFO", "ParameterInfo", "START_STATES", "STATIC_FIELDS",
+           "PlausibilityWarning", "implausible_fields", "static_lateral_stiffness", "warn_implausible"]
 
 _TWO_PI_OVER_60 = 2.0 * math.pi / 60.0
 
@@ -61,8 +65,10 @@ def _num(default):
 class ParameterInfo:
     """What one `DrillString` field is: `unit` (the model's unit: SI, `rpm` in rev/min),
     `rule` (the check: "pos", "nonneg", "any", "ge1"), `description`, `name`, `default`
-    (the paper's value, Tables 1-2), `valid` (the valid range, in words) and `dimension`
-    (the kind of quantity, for unit suffixes)."""
+    (the paper's value, Tables 1-2), `valid` (the valid range, in words: outside it a
+    `ValueError`), `dimension` (the kind of quantity, for unit suffixes), `plausible`
+    (low, high): where real strings lie, outside it a `PlausibilityWarning`, and `source`,
+    where that range comes from (`jaxdrill.model.ranges`)."""
 
     unit: str
     rule: str
@@ -71,11 +77,15 @@ class ParameterInfo:
     default: float
     valid: str
     dimension: str
+    plausible: tuple[float, float]
+    source: str
 
 
 _RULE_TEXT = {"pos": "> 0", "nonneg": ">= 0", "any": "finite", "ge1": ">= 1"}
 _RELATIONS = {"d_co_in": "< d_co_out", "d_co_out": "> d_co_in, < d_well", "d_dp_in": "< d_dp_out",
-              "d_dp_out": "> d_dp_in", "d_well": "> d_co_out", "mu_d": "<= mu_e", "mu_e": ">= mu_d"}
+              "d_dp_out": "> d_dp_in, < d_well", "d_well": "> d_co_out, > d_dp_out", "mu_d": "<= mu_e",
+              "mu_e": ">= mu_d", "e_o": "< c_w = (d_well - d_co_out)/2",
+              "wob": "k_r of eq. 19 > 0 at the static bit load"}
 
 # name: (unit, rule, description, default, dimension)
 _INFO = {
@@ -112,7 +122,7 @@ _INFO = {
 PARAMETER_INFO: dict[str, ParameterInfo] = {
     name: ParameterInfo(unit=unit, rule=rule, description=desc, name=name, default=default,
                         valid=", ".join(x for x in (_RULE_TEXT[rule], _RELATIONS.get(name)) if x),
-                        dimension=dim)
+                        dimension=dim, plausible=PLAUSIBLE[name][:2], source=PLAUSIBLE[name][2])
     for name, (unit, rule, desc, default, dim) in _INFO.items()
 }
 
@@ -189,7 +199,7 @@ class DrillString(eqx.Module):
             if isinstance(v, jax.core.Tracer):
                 return  # traced: checked by `is_valid` inside the computation instead
             values[name] = np.asarray(v)
-        _check_concrete(values)
+        _check_concrete(values, self.lateral_stiffness)
 
     # -- convenience -----------------------------------------------------------------
 
@@ -222,7 +232,8 @@ class DrillString(eqx.Module):
 
     def is_valid(self):
         """Boolean JAX scalar (or array, for batched fields): every check of
-        `__check_init__` holds. Used by `simulate` where values are traced."""
+        `__check_init__` holds (also the buckling check of the "paper" form of eq. 19).
+        Used by `simulate` and `sweep` where values are traced."""
         ok = jnp.asarray(True)
         for name, info in PARAMETER_INFO.items():
             rule = info.rule
@@ -235,15 +246,54 @@ class DrillString(eqx.Module):
             elif rule == "ge1":
                 ok = ok & (v >= 1)
         ok = ok & (self.d_co_in < self.d_co_out) & (self.d_dp_in < self.d_dp_out)
-        ok = ok & (self.d_co_out < self.d_well) & (self.mu_d <= self.mu_e)
+        ok = ok & (self.d_co_out < self.d_well) & (self.d_dp_out < self.d_well) & (self.mu_d <= self.mu_e)
+        ok = ok & (self.e_o < (self.d_well - self.d_co_out) / 2)
+        if self.lateral_stiffness == "paper":
+            ok = ok & (static_lateral_stiffness(self) > 0)
         return ok
 
+    def implausible(self):
+        """Which fields lie outside their plausible range (`PARAMETER_INFO[name].plausible`):
+        a bitmask over `PARAMETER_INFO`'s order as float64 (0: every field plausible;
+        `implausible_fields` names the bits). Traceable; one value per point when batched."""
+        mask = jnp.zeros(())
+        for bit, (name, info) in enumerate(PARAMETER_INFO.items()):
+            v = getattr(self, name)
+            lo, hi = info.plausible
+            mask = mask + jnp.where((v < lo) | (v > hi), float(2**bit), 0.0)
+        return mask
 
-def _check_concrete(values: dict[str, np.ndarray]) -> None:
+
+def implausible_fields(mask) -> list[str]:
+    """The field names of one `DrillString.implausible()` bitmask (or of the record's metric
+    `implausible` at one point), in `PARAMETER_INFO`'s order."""
+    m = float(np.asarray(mask))
+    if not np.isfinite(m):
+        return []
+    bits = int(m)
+    return [name for bit, name in enumerate(PARAMETER_INFO) if bits >> bit & 1]
+
+
+def static_lateral_stiffness(p):
+    """k_r of eq. 19 (N/m) at the static bit load (bit force k_c z_s and torque T_s of
+    `stiffness.static_bit_load` at the operating point): where it is <= 0 the BHA buckles
+    under its own bit load and the one-mode lateral model stops meaning anything. `p`: a
+    `DrillString` or any object with its fields (numbers or arrays); traceable."""
+    k_a = axial_stiffness(p.E, p.d_dp_out, p.d_dp_in, p.l_dp)
+    z_s, T_s = static_bit_load(p, k_a, p.d_well / 2, rpm_to_rad_s(p.rpm), p.wob)
+    EI = p.E * second_moment(p.d_co_out, p.d_co_in)
+    return lateral_stiffness(p.lateral_stiffness, EI, p.l_bha, T_s, p.k_c * z_s)
+
+
+def _shown(v):
+    return v.item() if v.ndim == 0 else v
+
+
+def _check_concrete(values: dict[str, np.ndarray], form: str) -> None:
     for name, info in PARAMETER_INFO.items():
         unit, rule, desc = info.unit, info.rule, info.description
         v = values[name]
-        shown = v.item() if v.ndim == 0 else v
+        shown = _shown(v)
         if not np.all(np.isfinite(v)):
             raise ValueError(f"DrillString field `{name}` ({desc}) must be finite, got {shown}.")
         if rule == "pos" and not np.all(v > 0):
@@ -256,22 +306,66 @@ def _check_concrete(values: dict[str, np.ndarray]) -> None:
     def pair(a, b, op, text):
         va, vb = values[a], values[b]
         if not np.all(op(va, vb)):
-            sa = va.item() if va.ndim == 0 else va
-            sb = vb.item() if vb.ndim == 0 else vb
-            raise ValueError(f"DrillString needs `{a}` {text} `{b}`, got {a}={sa}, {b}={sb}.")
+            raise ValueError(f"DrillString needs `{a}` {text} `{b}`, got {a}={_shown(va)}, {b}={_shown(vb)}.")
 
     pair("d_co_in", "d_co_out", np.less, "<")
     pair("d_dp_in", "d_dp_out", np.less, "<")
     pair("d_co_out", "d_well", np.less, "<")
+    pair("d_dp_out", "d_well", np.less, "<")
     pair("mu_d", "mu_e", np.less_equal, "<=")
+    _check_relations(values, form)
+    _warn_implausible(values)
 
+
+def _check_relations(values: dict[str, np.ndarray], form: str) -> None:
+    """The relations that need more than two fields: the eccentricity inside the clearance,
+    the BHA not buckled at its static load, a cutting ROP (eq. 9)."""
+    c_w = (values["d_well"] - values["d_co_out"]) / 2
+    if not np.all(values["e_o"] < c_w):
+        raise ValueError(
+            f"DrillString needs the collar eccentricity `e_o` smaller than the radial clearance "
+            f"c_w = (d_well - d_co_out)/2 = {_shown(np.asarray(1e3 * c_w))} mm, got e_o = "
+            f"{_shown(np.asarray(1e3 * values['e_o']))} mm: the mass centre's orbit would not fit in the well.")
+    k_r = np.asarray(static_lateral_stiffness(SimpleNamespace(**values, lateral_stiffness=form)))
+    if np.any(k_r <= 0):
+        at = {k: _shown(values[k]) for k in ("wob", "l_bha", "d_co_out")}
+        text = (f"k_r of eq. 19 ({form!r} form) is {np.min(k_r):.4g} N/m <= 0 at the static bit load "
+                f"(wob={at['wob']} N, l_bha={at['l_bha']} m, d_co_out={at['d_co_out']} m): the BHA buckles")
+        if form == "paper":
+            raise ValueError(f"DrillString: {text}, where the one-mode lateral model means nothing; lower `wob`, "
+                             "or take a shorter or stiffer BHA (`l_bha`, `d_co_out`).")
+        # The consistent form buckles at the paper's own defaults (docs/model.md section 3
+        # item 6) and the model's check values run it there: a warning, not an error.
+        warn(f"DrillString: {text}; only the wall holds the collars (docs/model.md section 3 item 6).",
+             PlausibilityWarning)
     rop = np.asarray(rate_of_penetration(values["c1"], values["c2"], values["wob"],
                                          rpm_to_rad_s(values["rpm"]), clip=False))
     if np.any(rop <= 0):
-        warnings.warn(
-            f"Rate of penetration (eq. 9) is <= 0 (ROP = {np.min(rop):.3g} m/s at "
-            f"wob={values['wob'] if values['wob'].ndim else values['wob'].item()} N): the "
-            "cutting term of the bit torque is set to 0 and ROP is reported as 0.",
-            RuntimeWarning,
-            stacklevel=4,
-        )
+        warn(f"Rate of penetration (eq. 9) is <= 0 (ROP = {np.min(rop):.3g} m/s at wob={_shown(values['wob'])} N): "
+             "the cutting term of the bit torque is set to 0 and ROP is reported as 0.", RuntimeWarning)
+
+
+def _warn_implausible(values: dict[str, np.ndarray], context: str = "") -> None:
+    """One `PlausibilityWarning` naming every field outside its plausible range."""
+    parts = []
+    for name, info in PARAMETER_INFO.items():
+        v = values[name]
+        lo, hi = info.plausible
+        out = (v < lo) | (v > hi)
+        if np.any(out):
+            worst = np.max(v[out]) if np.any(v > hi) else np.min(v[out])
+            count = "" if v.ndim == 0 else f" ({int(np.sum(out))} of {v.size} values)"
+            parts.append(f"{name} = {float(worst):g} {info.unit} is outside [{lo:g}, {hi:g}]{count}: {info.source}")
+    if parts:
+        warn("DrillString outside the plausible range of real strings: " + "; ".join(parts)
+             + ". The model computes it, but the answer may describe no real rig" + context
+             + " (`jaxdrill params` lists the ranges).", PlausibilityWarning)
+
+
+def warn_implausible(p: DrillString, axes: dict | None = None, context: str = "") -> None:
+    """One `PlausibilityWarning` for `p` with the 1-D value arrays `axes` (field -> values,
+    e.g. a sweep's grid) in place of its fields, naming every field with a value outside
+    its plausible range; `context` is added to the message."""
+    values = {n: np.asarray(getattr(p, n)) for n in PARAMETER_INFO}
+    values.update({n: np.asarray(v, np.float64) for n, v in (axes or {}).items() if n in PARAMETER_INFO})
+    _warn_implausible(values, context)

@@ -18,6 +18,7 @@ from .coefficients import Coefficients, derive
 from .contact import cutting, friction, penetration_force, safe_norm
 from .inputs import AbstractInput, ConstantInput
 from .params import START_STATES, DrillString
+from .stiffness import lateral_stiffness, static_bit_load
 
 __all__ = ["Forces", "DrillStringField", "initial_state", "check_start", "STATE_NAMES"]
 
@@ -93,12 +94,7 @@ class DrillStringField(eqx.Module):
         F_ct = friction(v_rel, p.eps, p.tau, p.mu_e, p.mu_d) * F_cr
 
         # Lateral stiffness of the compressed, twisted BHA (eq. 19; section 3 item 6).
-        L = p.l_bha
-        pi = jnp.pi
-        if p.lateral_stiffness == "paper":
-            k_r = p.E * c.I * pi**4 / (2 * L**2) - T_ob * pi**3 / (2 * L**3) - F_ob * pi**2 / (2 * L)
-        else:
-            k_r = p.E * c.I * pi**4 / (2 * L**3) - T_ob * pi**3 / (2 * L**2) - F_ob * pi**2 / (2 * L)
+        k_r = lateral_stiffness(p.lateral_stiffness, p.E * c.I, p.l_bha, T_ob, F_ob)
         return Forces(F_ob, T_ob, F_cr, F_ct, k_r, p_b, r, V, r_theta_dot, sin_d, cos_d, omega, wob, rop)
 
     def __call__(self, t, y, args=None):
@@ -168,12 +164,10 @@ def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: C
     if inputs is None:
         inputs = ConstantInput.from_params(p)
     omega, wob = inputs(jnp.asarray(0.0))
-    z_s = wob / (c.k_a + p.k_c)
+    z_s, T0 = static_bit_load(p, c.k_a, c.r_w, omega, wob)
     if start == "rest":
         zero = jnp.zeros_like(z_s)
         return jnp.stack([zero, zero, zero, zero, z_s, zero, zero, zero, zero])
-    _, _, cut = cutting(p, omega, wob)
-    T0 = p.k_c * z_s * ((2.0 / 3.0) * c.r_w * friction(omega, p.eps, p.tau, p.mu_e, p.mu_d) + cut)
     phi0 = -T0 / c.k_t
     # Undamped linear forced response of the axial mode in contact, clipped (resonance).
     A = p.k_c * p.s_o / (c.k_a + p.k_c - c.m_a * (p.n_b * omega) ** 2)

@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
-from ..analysis.regime import DEFAULT_N_PEAKS, STICK_TOL, default_t_transient
+from ..analysis.regime import DEFAULT_N_PEAKS, STICK_TOL, default_t_transient, warn_wall_penetration
 from ..model.params import DrillString
 from ..model.vector_field import check_start
 from ..solve.integrate import check_t1
@@ -200,6 +200,7 @@ def _finish(req: _Request, res: _Resources, ex: Execution, meta: dict, asm, stor
     out = SweepResult.from_flat(req.grid, asm.buffers, meta)
     if store is not None:
         store.finish(out)
+    warn_wall_penetration(out.metrics["wall_penetration_fraction"], "this sweep")
     return out
 
 

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..model.params import PARAMETER_INFO, DrillString
+from ..model.params import PARAMETER_INFO, DrillString, PlausibilityWarning, warn_implausible
 from ..files import json_default
 
 __all__ = ["INDEX_AXES", "check_grid", "check_point_starts", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "default_chunk_size",
@@ -47,9 +47,11 @@ def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", RuntimeWarning)  # ROP <= 0: reported by the record
+                    warnings.simplefilter("ignore", PlausibilityWarning)  # once for the grid, below
                     p.replace(**{name: float(x)})
             except ValueError as e:
                 raise ValueError(f"`grid[{name!r}]` contains an invalid value: {e}") from None
+    warn_implausible(p, out, context="; the sweep flags those points in its record (metric `implausible`)")
     return out
 
 

@@ -16,7 +16,8 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from ..analysis.regime import FLAG_NAMES, REGIME_NAMES, Regime
+from ..analysis.regime import FLAG_NAMES, REGIME_NAMES, WALL_PENETRATION_LIMIT, Regime
+from ..model.params import implausible_fields
 from ..files import atomic_savez, load_npz
 from ..solve.export import write_netcdf
 from ..solve.results import RESULT_MESSAGES, RESULTS
@@ -25,7 +26,23 @@ from .parts import check_parts
 
 __all__ = ["SweepResult", "FORMAT_VERSION"]
 
-FORMAT_VERSION = 3  # of the record's arrays in a file (3: troughs beside the peaks); only this one is read
+FORMAT_VERSION = 4  # of the record's arrays in a file (3: troughs; 4: penetrations, `implausible`); only this one is read
+
+
+def _caution_lines(m: dict) -> list[str]:
+    """The penalty contacts' depths and the implausible points, for `SweepResult.summary`."""
+    frac = np.asarray(m["wall_penetration_fraction"])
+    lines = []
+    if np.any(np.isfinite(frac)):
+        over = int(np.sum(np.nan_to_num(frac) > WALL_PENETRATION_LIMIT))
+        lines.append(f"  collars into the wall up to {1e3 * np.nanmax(m['max_wall_penetration']):.2f} mm "
+                     f"({100 * np.nanmax(frac):.1f}% of the clearance; over {100 * WALL_PENETRATION_LIMIT:.0f}% "
+                     f"at {over} points), bit into the rock up to {1e3 * np.nanmax(m['max_rock_penetration']):.2f} mm")
+    bad = np.nan_to_num(np.asarray(m["implausible"])) > 0
+    if np.any(bad):
+        names = sorted({n for v in np.unique(np.asarray(m["implausible"])[bad]) for n in implausible_fields(v)})
+        lines.append(f"  outside the plausible range ({', '.join(names)}): {int(np.sum(bad))} points")
+    return lines
 
 
 class SweepResult(eqx.Module):
@@ -188,6 +205,7 @@ class SweepResult(eqx.Module):
             for code in np.unique(self.result[self.failed]):
                 lines.append(f"  failed with code {int(code)}: {RESULT_MESSAGES.get(int(code), '?')}"
                              f" ({int(np.sum(self.result == code))} points)")
+        lines += _caution_lines(self.metrics)
         t = self.meta.get("timing", {})
         if t:
             lines.append(
