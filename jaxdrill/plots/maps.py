@@ -54,6 +54,9 @@ _METRIC_DISPLAY = {
     "mean_phi_dot": (1.0, "rad/s", "mean bit speed", "viridis"),
     "wall_contact_fraction": (100.0, "%", "time in wall contact", "Purples"),
     "max_r": (1e3, "mm", "maximum radial displacement r", "viridis"),
+    "max_wall_penetration": (1e3, "mm", "collars into the (penalty) wall, max(r − c_w)", "Purples"),
+    "wall_penetration_fraction": (100.0, "% of c_w", "collars into the wall (over 10 %: a soft wall)", "Purples"),
+    "max_rock_penetration": (1e3, "mm", "bit into the rock, max p_b", "viridis"),
     "whirl_ratio": (1.0, "–", "whirl ratio mean θ̇/Ω in contact", "RdBu_r"),
     "mean_rop": (3600.0, "m/h", "mean ROP", "viridis"),
     "mean_rop_on_rock": (3600.0, "m/h", "mean ROP on the rock", "viridis"),
@@ -308,7 +311,8 @@ def _metric_panel(fig, ax, result: SweepResult, g: _Grid2D, name: str, failed, l
 
 def severity_maps(
     result: SweepResult,
-    metrics=("off_rock_fraction", "stick_slip_severity", "whirl_ratio", "mean_rop", "mse"),
+    metrics=("off_rock_fraction", "stick_slip_severity", "whirl_ratio", "wall_penetration_fraction", "mean_rop",
+             "mse"),
     *,
     x: str | None = None,
     y: str | None = None,
