@@ -68,11 +68,14 @@ def known(codes, *, backward=None, coords=None, mode="reset", reverse=False, n_p
     rng = np.random.default_rng(seed)
     metric_names = ("off_rock_fraction", "min_z", "z_below_so", "stuck_fraction", "stick_slip_severity",
                     "min_phi_dot", "max_phi_dot", "mean_phi_dot", "wall_contact_fraction", "max_r",
-                    "whirl_ratio", "mean_rop", "mean_rop_on_rock", "mean_torque", "mse")
+                    "whirl_ratio", "mean_rop", "mean_rop_on_rock", "mean_torque", "mse", "max_wall_penetration",
+                    "wall_penetration_fraction", "max_rock_penetration", "implausible")
     metrics = {k: np.where(ok, rng.uniform(0.1, 0.9, shape), np.nan) for k in metric_names}
     metrics["mean_rop"] = np.where(ok, rng.uniform(1e-4, 5e-3, shape), np.nan)
     metrics["mse"] = np.where(ok, rng.uniform(50e6, 300e6, shape), np.nan)
     metrics["wall_contact_fraction"] = np.where(flags["whirl"], 0.3, np.where(ok, 0.0, np.nan))
+    metrics["wall_penetration_fraction"] = np.where(flags["whirl"], 0.15, np.where(ok, 0.0, np.nan))
+    metrics["implausible"] = np.where(ok, 0.0, np.nan)
     metrics["whirl_ratio"] = np.where(flags["whirl"], np.where(flags["backward_whirl"], -0.8, 0.9),
                                       np.where(ok, 0.0, np.nan))
     peaks, troughs = {}, {}
@@ -188,15 +191,17 @@ def test_severity_maps_known():
     res.metrics["mse"][0, 0] = np.inf  # ROP = 0 at a successful point
     fig = plots.severity_maps(res)
     main = _main_axes(fig)
-    assert len(main) == 5 and len(fig.axes) == 10  # five maps, five colour bars
+    assert len(main) == 6 and len(fig.axes) == 12  # six maps, six colour bars
     bars = [ax.get_ylabel() for ax in fig.axes if hasattr(ax, "_colorbar")]
-    assert bars == ["off rock (%)", "severity (%)", "θ̇/Ω (–)", "ROP (m/h)", "MSE (MPa)"]
+    assert bars == ["off rock (%)", "severity (%)", "θ̇/Ω (–)", "into wall (% of c_w)", "ROP (m/h)", "MSE (MPa)"]
     for ax in main:
         assert UNIT.search(ax.get_xlabel()) and UNIT.search(ax.get_ylabel())
     titles = [ax.get_title(loc="left") for ax in main]
-    assert titles[0] == "(a) time off the rock" and titles[3] == "(d) mean ROP"
+    assert titles[0] == "(a) time off the rock" and titles[4] == "(e) mean ROP"
     # Display units: ROP in m/h, fractions in %.
-    rop = np.ma.filled(main[3].collections[0].get_array(), np.nan)
+    pen = np.ma.filled(main[3].collections[0].get_array(), np.nan)
+    np.testing.assert_allclose(np.nanmax(pen), 15.0)  # 0.15 of the clearance at the whirling points
+    rop = np.ma.filled(main[4].collections[0].get_array(), np.nan)
     np.testing.assert_allclose(np.nanmax(rop), 3600 * np.nanmax(res.metrics["mean_rop"]))
     off = np.ma.filled(main[0].collections[0].get_array(), np.nan)
     np.testing.assert_allclose(np.nanmax(off), 100 * np.nanmax(res.metrics["off_rock_fraction"]))
@@ -208,7 +213,7 @@ def test_severity_maps_known():
     # Failed point hatched in every panel; the infinite MSE noted.
     for ax in main:
         assert sum(isinstance(c, PatchCollection) for c in ax.collections) == 1
-    notes = [t.get_text() for t in main[4].texts]
+    notes = [t.get_text() for t in main[5].texts]
     assert any("ROP = 0" in n for n in notes)
 
 

@@ -361,4 +361,6 @@ def _short_metric(name: str) -> str:
         "stick_slip_severity": "severity", "whirl_ratio": "θ̇/Ω", "mean_rop": "ROP", "mean_rop_on_rock": "ROP",
         "mse": "MSE", "min_z": "min z", "max_r": "max r", "mean_torque": "T_ob", "min_phi_dot": "min φ̇",
         "max_phi_dot": "max φ̇", "mean_phi_dot": "mean φ̇", "z_below_so": "z < −s_o",
+        "max_wall_penetration": "into wall", "wall_penetration_fraction": "into wall",
+        "max_rock_penetration": "into rock",
     }.get(name, name)
