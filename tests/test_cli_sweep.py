@@ -55,7 +55,8 @@ def test_sweep_json(map_run):
     assert 0 < out["lane_efficiency"] <= 1
     assert out["parameters"]["l_dp"] == 5000.0
     assert out["files"] == [str(d / n) for n in ("map.npz", "map.png", "map_severity.png")]
-    assert "sweep" not in proc.stderr  # --quiet: no progress bar
+    # --quiet: no progress bar (the warnings, here of the penalty wall, still come)
+    assert "sweep" not in "".join(x for x in proc.stderr.splitlines(True) if not x.startswith("jaxdrill: warning:"))
 
 
 def test_sweep_out_loads(map_run):
@@ -120,7 +121,7 @@ def test_sweep_continue_text_summary(tmp_path):
     assert f"wrote {tmp_path / 'bif.png'}" in out
     assert _is_png(tmp_path / "bif.png")
     # Not a terminal: the header, then plain progress lines over points (no bar redraws).
-    lines = proc.stderr.splitlines()
+    lines = [x for x in proc.stderr.splitlines() if not x.startswith("jaxdrill: warning:")]
     assert lines[0].startswith("jaxdrill sweep: rpm[2] = 2 points, continue mode"), proc.stderr
     assert "0/2" in lines[1] and "2/2" in lines[-1] and "\r" not in proc.stderr
 

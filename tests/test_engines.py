@@ -12,6 +12,7 @@ import jaxdrill.sweeps.chunk as chunk_mod
 from jaxdrill.analysis import FLAG_NAMES, Regime
 from jaxdrill.solve import EXACT, SMOOTH, RESULTS
 from jaxdrill.solve.integrate import TRACE_COUNT
+from jaxdrill.sweeps.result import FORMAT_VERSION
 
 P = jd.presets["bounce_whirl"].replace(start="steady")  # bouncing points, on-centre start
 # No contact switching within the run (rpm 60-80 at 50-60 kN: the bit stays on the rock),
@@ -196,19 +197,19 @@ def test_select_save_load_round_trip(grid_result, tmp_path):
 
 
 def test_load_refuses_records_of_another_format(grid_result, tmp_path):
-    # Only the current record format is read: a file of format 1 (prefixed names) or 2
-    # (no troughs) is refused by name, never read as if it were whole.
+    # Only the current record format is read: a file of format 1 (prefixed names), 2 (no
+    # troughs) or 3 (no penetrations) is refused by name, never read as if it were whole.
     from jaxdrill.files import atomic_savez
 
     res = grid_result
     arrays = {k: v for k, v in res.record.to_flat().items() if not k.startswith("trough")}
     arrays.update({f"coord__{d}": np.asarray(v) for d, v in res.coords.items()})
-    for version in (1, 2):
+    for version in (1, 2, 3):
         atomic_savez(tmp_path / "old.npz", arrays, dict(res.meta, dims=list(res.dims), format_version=version))
-        with pytest.raises(ValueError, match=f"format {version}; this jaxdrill reads format 3 only"):
+        with pytest.raises(ValueError, match=f"format {version}; this jaxdrill reads format {FORMAT_VERSION} only"):
             jd.SweepResult.load(tmp_path / "old.npz")
     # the current format without its troughs is an incomplete file, not a record with NaN troughs
-    atomic_savez(tmp_path / "cut.npz", arrays, dict(res.meta, dims=list(res.dims), format_version=3))
+    atomic_savez(tmp_path / "cut.npz", arrays, dict(res.meta, dims=list(res.dims), format_version=FORMAT_VERSION))
     with pytest.raises(ValueError, match=r"not a complete jaxdrill sweep file \(missing 'troughs"):
         jd.SweepResult.load(tmp_path / "cut.npz")
     res.save(tmp_path / "now.npz")

@@ -710,22 +710,23 @@ def test_tiny_max_steps_fails_every_point(engine):
 
 
 def test_invalid_combination_is_reported_not_raised():
-    # Each grid value is valid on its own (against the base point), but one combination
-    # has the collars wider than the well (d_co_out >= d_well): that point is reported
-    # INVALID_PARAMS (code 4), not raised, and the others stand.
-    grid = {"d_well": np.array([0.3810, 0.30, 0.25]), "d_co_out": np.array([0.2286, 0.28])}
+    # Each grid value is valid on its own (against the base point), but two combinations
+    # are not: the collars wider than the well (d_co_out >= d_well) and the eccentricity
+    # e_o = 12.7 mm outside the clearance (d_well - d_co_out)/2 = 12.5 mm. Those points are
+    # reported INVALID_PARAMS (code 4), not raised, and the others stand.
+    grid = {"d_well": np.array([0.3810, 0.30, 0.27]), "d_co_out": np.array([0.2286, 0.275])}
     res = jd.sweep(P, grid, chunk_size=6, **KW)
     bad = np.zeros((3, 2), bool)
-    bad[2, 1] = True
-    assert res.result[2, 1] == 4, res.result
+    bad[1, 1] = bad[2, 1] = True
+    assert np.all(res.result[bad] == 4), res.result
     assert np.all(res.result[~bad] == 0), res.result
-    assert res.regime_code()[2, 1] == -1
-    assert all(np.isnan(v[2, 1]) for v in res.metrics.values())
-    # The invalid point is frozen, not integrated with substitute values: few steps.
-    assert res.num_steps[2, 1] < 0.5 * res.num_steps[~bad].min(), res.num_steps
-    tr, reg = single(P.replace(d_well=0.30, d_co_out=0.28))
+    assert np.all(res.regime_code()[bad] == -1)
+    assert all(np.all(np.isnan(v[bad])) for v in res.metrics.values())
+    # The invalid points are frozen, not integrated with substitute values: few steps.
+    assert res.num_steps[bad].max() < 0.5 * res.num_steps[~bad].min(), res.num_steps
+    tr, reg = single(P.replace(d_well=0.30, d_co_out=0.2286))
     # It bounces, and the default engine is the refill one: solver-accuracy comparison.
-    assert_point_close(res, (1, 1), tr, reg, rtol=1e-4, steps_frac=0.25, what="valid neighbour of an invalid point")
+    assert_point_close(res, (1, 0), tr, reg, rtol=1e-4, steps_frac=0.25, what="valid neighbour of an invalid point")
 
 
 # --------------------------------------------------------------------------------------

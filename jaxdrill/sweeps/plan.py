@@ -43,16 +43,30 @@ def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
         if v.ndim != 1 or v.size == 0:
             raise ValueError(f"`grid[{name!r}]` must be a non-empty 1-D array, got shape {v.shape}.")
         out[name] = v
-        for x in np.unique(v):
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", RuntimeWarning)  # ROP <= 0: reported by the record
-                    warnings.simplefilter("ignore", PlausibilityWarning)  # once for the grid, below
-                    p.replace(**{name: float(x)})
-            except ValueError as e:
-                raise ValueError(f"`grid[{name!r}]` contains an invalid value: {e}") from None
+        _check_axis(p, name, np.unique(v))
     warn_implausible(p, out, context="; the sweep flags those points in its record (metric `implausible`)")
     return out
+
+
+def _check_axis(p: DrillString, name: str, values: np.ndarray) -> None:
+    """Every value of one axis against the base point: all at once (one batched
+    `DrillString`: a 4000-value axis in milliseconds), value by value only to name the
+    first invalid one."""
+    def check(x):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # ROP <= 0: reported by the record
+            warnings.simplefilter("ignore", PlausibilityWarning)  # once for the whole grid (check_grid)
+            p.replace(**{name: x})
+
+    try:
+        check(values)
+    except ValueError:
+        for x in values:
+            try:
+                check(float(x))
+            except ValueError as e:
+                raise ValueError(f"`grid[{name!r}]` contains an invalid value: {e}") from None
+        raise
 
 
 def check_point_starts(y0, shape, mode):
