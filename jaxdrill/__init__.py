@@ -43,6 +43,7 @@ from .solve.settings import SolveSettings as SolveSettings
 from .solve.integrate import simulate as simulate
 from .sweeps.result import SweepResult as SweepResult
 from .sweeps.driver import sweep as sweep
+from .sweeps.driver import sweep_estimate as sweep_estimate
 from .sweeps.basin import basin_stability as basin_stability
 from .sweeps.basin import whirl_threshold as whirl_threshold
 

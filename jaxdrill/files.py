@@ -13,8 +13,10 @@ import errno
 import json
 import os
 import pathlib
+import struct
 import threading
 import uuid
+import zipfile
 
 import numpy as np
 
@@ -37,22 +39,33 @@ def _unique() -> str:
     return f"{os.getpid()}.{threading.get_ident()}.{uuid.uuid4().hex[:8]}"
 
 
-def atomic_savez(path: pathlib.Path, arrays: dict, meta: dict) -> None:
-    """`np.savez` of `arrays` plus the JSON `meta` (key `__meta__`), through a temporary
-    file and a rename: a reader sees the old file or the new one, never half of one. A
-    failure raises `OSError` naming `path` and the cause (no temporary file is left); a
-    missing folder is not created (`FileNotFoundError` naming it)."""
+def atomic_savez(path: pathlib.Path, arrays: dict, meta: dict, files: dict | None = None) -> None:
+    """An `.npz` of `arrays` plus the JSON `meta` (key `__meta__`), as `np.savez` writes it
+    (uncompressed members), through a temporary file and a rename: a reader sees the old
+    file or the new one, never half of one. `files`: name -> path of an `.npy` file, copied
+    in as that member without being read into memory. A failure raises `OSError` naming
+    `path` and the cause (no temporary file is left); a missing folder is not created
+    (`FileNotFoundError` naming it)."""
     path = pathlib.Path(path)
     check_folder(path)
     tmp = path.with_name(f".{path.name}.tmp{_unique()}")
+    members = dict(arrays, __meta__=np.array(json.dumps(meta, default=json_default)))
     try:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, __meta__=np.array(json.dumps(meta, default=json_default)), **arrays)
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+            for name, a in members.items():
+                with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+                    np.lib.format.write_array(fh, np.asanyarray(a), allow_pickle=False)
+            for name, src in (files or {}).items():
+                zf.write(src, arcname=f"{name}.npy")
         os.replace(tmp, path)  # atomic on POSIX
     except OSError as e:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise OSError(e.errno, f"cannot write {path}: {e.strerror or e}") from None
+    except BaseException:  # an array that cannot be written (objects), an interrupt: no file left
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
 
 
 def check_folder(path: pathlib.Path) -> None:
@@ -84,10 +97,37 @@ def check_writable(path: pathlib.Path) -> None:
 _ZIP_MAGIC = b"PK\x03\x04"
 
 
-def load_npz(path, what: str = "jaxdrill sweep file"):
-    """(arrays, meta) of a file written by `atomic_savez`. A missing file raises
-    `FileNotFoundError`, any other unreadable one `ValueError`, each naming the path and
-    saying what is wrong (a `jaxdrill simulate --save` trajectory is named as such)."""
+def _mapped_members(path, zf: zipfile.ZipFile) -> dict:
+    """The members of the open `.npz` `zf` at `path`, each uncompressed one as a read-only
+    `np.memmap` into the file (its data is read from disk when it is used), the others
+    read into memory."""
+    out = {}
+    with open(path, "rb") as fh:
+        for info in zf.infolist():
+            name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            fh.seek(info.header_offset + 26)  # the local header: its name and extra lengths
+            n_name, n_extra = struct.unpack("<HH", fh.read(4))
+            fh.seek(info.header_offset + 30 + n_name + n_extra)
+            version = np.lib.format.read_magic(fh) if info.compress_type == zipfile.ZIP_STORED else None
+            if name == "__meta__" or version not in ((1, 0), (2, 0)):
+                with zf.open(info) as member:
+                    out[name] = np.lib.format.read_array(member, allow_pickle=False)
+                continue
+            read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            shape, fortran, dtype = read_header(fh)
+            if dtype.hasobject:
+                raise ValueError(f"member {name} holds Python objects")
+            order = "F" if fortran else "C"
+            out[name] = (np.memmap(path, dtype=dtype, mode="r", offset=fh.tell(), shape=shape, order=order)
+                         if int(np.prod(shape)) else np.zeros(shape, dtype, order=order))
+    return out
+
+
+def load_npz(path, what: str = "jaxdrill sweep file", mmap: bool = False):
+    """(arrays, meta) of a file written by `atomic_savez`. With `mmap`, the arrays are
+    read-only memory maps into the file (nothing is read until used). A missing file
+    raises `FileNotFoundError`, any other unreadable one `ValueError`, each naming the path
+    and saying what is wrong (a `jaxdrill simulate --save` trajectory is named as such)."""
     path = pathlib.Path(path)
     if not path.exists():
         raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
@@ -99,8 +139,12 @@ def load_npz(path, what: str = "jaxdrill sweep file"):
         raise ValueError(f"{path} is not a {what}: not an .npz archive"
                          f"{' (empty file)' if not head else ''}.")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+        if mmap:
+            with zipfile.ZipFile(path) as zf:
+                arrays = _mapped_members(path, zf)
+        else:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
     except Exception as e:  # truncated, corrupt member, object arrays, ...
         raise ValueError(f"{path} is not a readable {what}: a damaged or foreign .npz ({type(e).__name__}).") from None
     if "__meta__" not in arrays:

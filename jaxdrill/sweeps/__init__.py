@@ -8,6 +8,8 @@ from .result import SweepResult as SweepResult
 from .execution import Execution as Execution
 from .driver import SweepInterrupted as SweepInterrupted
 from .driver import sweep as sweep
+from .driver import sweep_estimate as sweep_estimate
+from .estimate import SweepEstimate as SweepEstimate
 from .basin import BasinResult as BasinResult
 from .basin import WhirlThreshold as WhirlThreshold
 from .basin import basin_stability as basin_stability

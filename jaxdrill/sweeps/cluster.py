@@ -124,12 +124,12 @@ def _tasks(plan: list[dict], store, asm: Assembly, bar, y0_all) -> list[list]:
     return tasks
 
 
-def run_cluster(client, job: SweepJob, plan: list[dict], y0_all, store, bar, max_chunks: int | None) -> Assembly:
-    """Run `plan` on the cluster of `client`: chunks finished in `store` are read here, the
-    others sent as tasks; results gathered as they complete. Stops after `max_chunks` new
-    chunks (the remaining tasks are cancelled)."""
+def run_cluster(client, job: SweepJob, plan: list[dict], asm: Assembly, y0_all, store, bar,
+                max_chunks: int | None) -> Assembly:
+    """Run `plan` on the cluster of `client` into `asm`: chunks finished in `store` are read
+    here, the others sent as tasks; results gathered as they complete. Stops after
+    `max_chunks` new chunks (the remaining tasks are cancelled)."""
     distributed = _distributed()
-    asm = Assembly(job.n_points)
     tasks = _tasks(plan, store, asm, bar, y0_all)
     if not tasks or max_chunks == 0:
         return asm

@@ -18,6 +18,7 @@ Two ways to start each point (the paper's "reset" and "previous"):
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import pathlib
 import time
 from typing import Any, NamedTuple
@@ -29,21 +30,23 @@ from ..analysis.regime import DEFAULT_N_PEAKS, STICK_TOL, default_t_transient
 from ..model.params import DrillString
 from ..model.vector_field import check_start
 from ..solve.integrate import check_t1
-from ..solve.memory import check_save_memory
+from ..solve.memory import check_save_memory, memory_limit, size_text
 from ..solve.settings import EXACT, SolveSettings, resolve_settings
 from ..version import __version__
 from .chunk import ChunkConfig, pilot_order
 from .cluster import cluster_devices, default_cluster_chunk, run_cluster
 from .engines import EngineChoice, choose_engine
-from .execute import SweepJob, run_local
+from .estimate import RateClock, SweepEstimate, pilot_rate, record_nbytes, working_nbytes
+from .execute import Assembly, SweepJob, run_local
 from .execution import EXECUTION_FIELDS, Execution, resolve_execution
 from .native import build as native_build
+from .native.engine import default_group
 from .plan import check_grid, check_point_starts, default_chunk_size, default_lanes, fingerprint, plan_chunks
 from .progress import Progress
 from .result import FORMAT_VERSION, SweepResult
 from .store import ChunkStore
 
-__all__ = ["sweep", "SweepInterrupted", "split_options"]
+__all__ = ["sweep", "sweep_estimate", "SweepInterrupted", "split_options"]
 
 _SETTINGS_FIELDS = tuple(f.name for f in dataclasses.fields(SolveSettings))
 
@@ -55,11 +58,14 @@ class SweepInterrupted(RuntimeError):
 def split_options(settings, execution, options: dict) -> tuple[SolveSettings, Execution]:
     """The `SolveSettings` (default `EXACT`) and the `Execution` of a sweep, with the
     keyword `options` applied to whichever of the two has a field of that name."""
+    if "schedule" in options:
+        raise ValueError("`schedule`: a sweep runs every point with constant inputs (rpm, wob: grid axes or fields "
+                         "of `p`); a time-varying Schedule goes to jd.simulate(p, schedule=...), "
+                         "jd.replay_strategy or jd.optimise_schedule.")
     unknown = sorted(set(options) - set(_SETTINGS_FIELDS) - set(EXECUTION_FIELDS))
     if unknown:
         raise ValueError(f"Unknown sweep option(s) {unknown}: a keyword of `sweep` is a field of SolveSettings "
-                         f"{list(_SETTINGS_FIELDS)} or of Execution {list(EXECUTION_FIELDS)} (a schedule is "
-                         "simulated with jd.simulate(..., schedule=...)).")
+                         f"{list(_SETTINGS_FIELDS)} or of Execution {list(EXECUTION_FIELDS)}.")
     solve = {k: v for k, v in options.items() if k in _SETTINGS_FIELDS}
     run = {k: v for k, v in options.items() if k in EXECUTION_FIELDS and v is not None}
     return resolve_settings(settings, EXACT, solve), resolve_execution(execution, run)
@@ -121,6 +127,7 @@ class _Resources(NamedTuple):
     n_workers: int | None
     chunk_size: int
     lanes: int | None  # refill lanes per device, or native SIMD lanes (None: the kernel's default)
+    window_bytes: float  # dense windows of a chunk per device (bytes)
 
 
 def _resources(req: _Request, settings: SolveSettings, ex: Execution) -> _Resources:
@@ -142,14 +149,31 @@ def _resources(req: _Request, settings: SolveSettings, ex: Execution) -> _Resour
     lanes = ex.lanes
     if kind == "refill" and lanes is None:
         lanes = default_lanes(min(req.n_points, int(chunk_size)), ndev, platform)
-    # Dense windows in memory at once, per device: the refill engine's lanes, or a chunk's points.
+    # Dense windows in memory at once, per device: the refill engine's lanes, the native
+    # kernel's group, or a chunk's points.
     in_flight = int(lanes) if kind == "refill" else -(-min(req.n_points, int(chunk_size)) // ndev)
+    if kind == "native":
+        in_flight = default_group(req.cfg.n_save, in_flight)
     t1, tt = req.cfg.t1, req.cfg.t_transient
-    check_save_memory(req.cfg.n_save, in_flight, "sweep",
-                      f"shorten the window t1 - t_transient ({t1:g} - {tt:g} s), raise `save_dt` "
-                      f"({req.cfg.save_dt:g} s) or lower `{'lanes' if kind == 'refill' else 'chunk_size'}`",
-                      None if devices is None else devices[0])
-    return _Resources(engine, devices, platform, ndev, n_workers, int(chunk_size), lanes)
+    window_bytes = check_save_memory(
+        req.cfg.n_save, in_flight, "sweep",
+        f"shorten the window t1 - t_transient ({t1:g} - {tt:g} s), raise `save_dt` ({req.cfg.save_dt:g} s) "
+        f"or lower `{'lanes' if kind == 'refill' else 'chunk_size'}`", None if devices is None else devices[0])
+    return _Resources(engine, devices, platform, ndev, n_workers, int(chunk_size), lanes, window_bytes)
+
+
+def _estimate(req: _Request, settings: SolveSettings, ex: Execution, res: _Resources) -> SweepEstimate:
+    """The memory estimate of a sweep (no rate yet; `estimate` module)."""
+    per_point = record_nbytes(req.p, req.cfg, settings)
+    # The devices of a local CPU sweep share this host's memory; accelerators and Dask
+    # workers hold their windows elsewhere.
+    window_sets = res.ndev if (res.platform == "cpu" and ex.client is None) else 0
+    working = working_nbytes(res.window_bytes, window_sets, min(req.n_points, res.chunk_size), per_point,
+                             req.n_points)
+    limit, limit_text = memory_limit()
+    return SweepEstimate(dims=tuple(req.grid), shape=req.shape, points_to_compute=req.n_points,
+                         n_peaks=req.cfg.n_peaks, bytes_per_point=per_point, working_bytes=working,
+                         limit_bytes=limit, limit_text=limit_text, out=None if ex.out is None else str(ex.out))
 
 
 def _metadata(req: _Request, settings: SolveSettings, ex: Execution, res: _Resources, whole: list) -> dict:
@@ -176,17 +200,19 @@ def _metadata(req: _Request, settings: SolveSettings, ex: Execution, res: _Resou
     return meta
 
 
-def _header(req: _Request, res: _Resources, ex: Execution, n_chunks: int) -> str:
+def _header(req: _Request, res: _Resources, ex: Execution, n_chunks: int, est: SweepEstimate) -> str:
     axes_text = " x ".join(f"{k}[{len(v)}]" for k, v in req.grid.items())
     where = f", on {res.n_workers} Dask workers" if ex.client is not None else ""
     part = f", part {ex.part[0]}/{ex.part[1]}" if ex.part is not None else ""
+    records = "in memory" if ex.out is None else f"to {ex.out}"
     return (f"jaxdrill sweep: {axes_text} = {req.n_points} points, {req.mode} mode, engine {res.engine.kind}, "
             f"t1 = {req.cfg.t1:g} s, window t >= {req.cfg.t_transient:g} s, {n_chunks} chunks of <= "
-            f"{res.chunk_size} points{where}{part}")
+            f"{res.chunk_size} points{where}{part}, records {size_text(est.record_bytes)} {records}")
 
 
 def _finish(req: _Request, res: _Resources, ex: Execution, meta: dict, asm, store, t_start: float) -> SweepResult:
-    """Lane efficiency and timing into `meta`, the `SweepResult`, written to `out`."""
+    """Lane efficiency, timing and the estimate into `meta`; the `SweepResult`, in memory,
+    or with `out` written from the record files and opened lazily."""
     wall = time.perf_counter() - t_start
     needed = sum(a for a, _ in asm.lane_stats)
     executed = sum(b for _, b in asm.lane_stats)
@@ -197,10 +223,11 @@ def _finish(req: _Request, res: _Resources, ex: Execution, meta: dict, asm, stor
                           sims_per_s=computed / wall if computed else float("nan"), devices=res.ndev)
     if ex.client is not None:
         meta["timing"].update(workers=res.n_workers, devices_per_worker=res.ndev)
-    out = SweepResult.from_flat(req.grid, asm.buffers, meta)
-    if store is not None:
-        store.finish(out)
-    return out
+    meta["estimate"] = asm.clock.estimate.to_dict()
+    if store is None:
+        return SweepResult.from_flat(req.grid, asm.records.arrays, meta)
+    asm.records.fill_missing(asm.filled)
+    return store.finish(meta, lambda path, m: SweepResult.write_files(path, req.grid, asm.records.paths, m))
 
 
 def sweep(p: DrillString, grid: dict, *, t1: float = 200.0, t_transient: float | None = None, mode: str = "reset",
@@ -230,6 +257,15 @@ def sweep(p: DrillString, grid: dict, *, t1: float = 200.0, t_transient: float |
     (see `Execution`). `res.meta["config"]` records the engine that ran and, where an
     automatic choice passed over a faster one, why (`engine_reason`).
 
+    **Memory** (`jaxdrill.sweeps.estimate`): before anything is computed, the records of
+    all points are estimated from the record's structure; without `out` they are held in
+    memory, and a sweep whose records would not fit (50 % of the memory available now, or
+    `JAXDRILL_MEMORY_LIMIT`) is refused with `ValueError`. With `out` they stream to disk
+    and the result returned is opened lazily (memory-mapped, `SweepResult.load`).
+    `jd.sweep_estimate` gives the memory and a measured time without running the sweep;
+    `res.meta["estimate"]` holds them, with the rate measured after the first chunk (a
+    sweep expected to take over 10 min warns once with its estimate).
+
     Failed points keep their result code and NaN metrics; the other points stand. Returns
     a `SweepResult`.
     """
@@ -237,6 +273,34 @@ def sweep(p: DrillString, grid: dict, *, t1: float = 200.0, t_transient: float |
     settings, ex = split_options(settings, execution, options)
     req = _request(p, grid, t1, t_transient, mode, axis, reverse, start, y0, save_dt, stick_tol, n_peaks)
     res = _resources(req, settings, ex)
+    est = _estimate(req, settings, ex, res)
+    est.check()  # before anything is computed (the pilot of order="pilot" included)
+    plan, meta, store = _plan(req, settings, ex, res)
+    if store is not None and store.has_final():  # the finished sweep is on disk: nothing to compute
+        done = SweepResult.load(store.out)
+        done.meta["reused"] = True
+        return done
+    job = SweepJob(p=req.p, grid=req.grid, cfg=req.cfg, settings=settings, kind=_chunk_kind(req, res),
+                   lanes=res.lanes, n_points=req.n_points)
+    n_todo = sum(c["idx"].size for c in plan)
+    est = dataclasses.replace(est, points_to_compute=n_todo)
+    asm = Assembly(req.shape, None if store is None else store.out, RateClock(est))
+    try:
+        with Progress(n_todo, "sweep", enabled=ex.progress, header=_header(req, res, ex, len(plan), est)) as bar:
+            if ex.client is None:
+                run_local(job, plan, asm, req.y0_all, store, bar, res.devices, ex.max_chunks)
+            else:
+                run_cluster(ex.client, job, plan, asm, req.y0_all, store, bar, ex.max_chunks)
+        if int(np.sum(asm.filled)) < n_todo:
+            raise SweepInterrupted(f"sweep stopped after {asm.new_chunks} new chunks (max_chunks); rerun to resume.")
+        return _finish(req, res, ex, meta, asm, store, t_start)
+    finally:
+        asm.remove()  # the record files of `out` (their records are in <out> now, or in its chunk files)
+
+
+def _plan(req: _Request, settings: SolveSettings, ex: Execution, res: _Resources):
+    """(the chunks this process computes, the metadata, the `ChunkStore` of `out` or None):
+    the pilot of order="pilot", the whole sweep's plan (its fingerprint) and a part's."""
     order_idx = None
     if req.mode == "reset" and ex.order == "pilot" and req.n_points > res.chunk_size:
         order_idx = pilot_order(req.p, req.grid, req.cfg, settings, np.arange(req.n_points),
@@ -251,21 +315,46 @@ def sweep(p: DrillString, grid: dict, *, t1: float = 200.0, t_transient: float |
         fp = meta["fingerprint"]
         store_fp = fp if ex.part is None else fingerprint([fp, list(ex.part), [c["key"] for c in plan]])
         store = ChunkStore(pathlib.Path(ex.out), store_fp, ex.overwrite)
-        if store.has_final():  # the finished sweep is on disk: nothing to compute
-            done = SweepResult.load(store.out)
-            done.meta["reused"] = True
-            return done
-    job = SweepJob(p=req.p, grid=req.grid, cfg=req.cfg, settings=settings, kind=_chunk_kind(req, res),
-                   lanes=res.lanes, n_points=req.n_points)
-    n_todo = sum(c["idx"].size for c in plan)
-    with Progress(n_todo, "sweep", enabled=ex.progress, header=_header(req, res, ex, len(plan))) as bar:
-        if ex.client is None:
-            asm = run_local(job, plan, req.y0_all, store, bar, res.devices, ex.max_chunks)
-        else:
-            asm = run_cluster(ex.client, job, plan, req.y0_all, store, bar, ex.max_chunks)
-    if int(np.sum(asm.filled)) < n_todo:
-        raise SweepInterrupted(f"sweep stopped after {asm.new_chunks} new chunks (max_chunks); rerun to resume.")
-    return _finish(req, res, ex, meta, asm, store, t_start)
+    return plan, meta, store
+
+
+def sweep_estimate(p: DrillString, grid: dict, *, pilot_points: int = 128, **keywords) -> SweepEstimate:
+    """The memory and time `sweep(p, grid, **keywords)` would take (the same keywords),
+    without running the sweep. Returns a `jaxdrill.sweeps.SweepEstimate`: `record_bytes`
+    (all points' records, from the record's structure), `memory_bytes` (what the sweep
+    would hold: the records without `out`, plus one chunk's working memory) against
+    `limit_bytes`, and with `pilot_points` > 0 a `rate` (points/s) and `seconds`.
+
+    The rate is measured here on a pilot of `pilot_points` points drawn at random (seed 0)
+    from the grid, run twice with the sweep's engine and settings: the first run compiles
+    (`compile_s`: its extra time), the second is timed. Points differ in cost, and a
+    pilot's lanes are fewer than a full chunk's, so it is an estimate (typically within a
+    factor of two on the CPU); `pilot_points=0` computes nothing (memory only). With
+    `client=`, the pilot runs on this process's devices, not the cluster's.
+    `sweep` makes the same memory estimate at its start (refusing, without `out`, records
+    that would not fit), and measures its rate after its first chunk (`res.meta["estimate"]`).
+    """
+    if isinstance(pilot_points, bool) or not isinstance(pilot_points, (int, np.integer)) or pilot_points < 0:
+        raise ValueError(f"`pilot_points` must be an integer >= 0, got {pilot_points!r}.")
+    a = inspect.signature(sweep).bind(p, grid, **keywords)
+    a.apply_defaults()
+    a = dict(a.arguments)
+    settings, ex = split_options(a["settings"], a["execution"], a["options"])
+    req = _request(*(a[k] for k in ("p", "grid", "t1", "t_transient", "mode", "axis", "reverse", "start", "y0",
+                                     "save_dt", "stick_tol", "n_peaks")))
+    res = _resources(req, settings, ex)
+    est = _estimate(req, settings, ex, res)
+    if ex.part is not None:
+        plan = plan_chunks(req.grid, req.mode, req.axis, req.reverse, res.chunk_size, None, ex.part)
+        est = dataclasses.replace(est, points_to_compute=sum(c["idx"].size for c in plan))
+    if pilot_points:
+        kind = _chunk_kind(req, res)
+        job = SweepJob(p=req.p, grid=req.grid, cfg=req.cfg, settings=settings,
+                       kind="reset" if kind == "continue" else kind, lanes=res.lanes, n_points=req.n_points)
+        devices = tuple(jax.local_devices()) if res.devices is None else res.devices
+        rate, compile_s, how = pilot_rate(job, req.n_points, req.y0_all, devices, pilot_points)
+        est = dataclasses.replace(est, rate=rate, rate_text=how, compile_s=compile_s)
+    return est
 
 
 def _chunk_kind(req: _Request, res: _Resources) -> str:

@@ -14,7 +14,7 @@ import jax
 import numpy as np
 
 from . import chunk as chunk_code
-from .result import empty_flat
+from .records import FileRecords, MemoryRecords
 
 __all__ = ["SweepJob", "Assembly", "run_local", "LANE_STEPS"]
 
@@ -59,13 +59,16 @@ class SweepJob(NamedTuple):
 
 
 class Assembly:
-    """Finished chunks gathered into flat per-point buffers (C order over the grid), with
-    the counts a `SweepResult`'s metadata reports."""
+    """Finished chunks gathered into flat per-point buffers (C order over the grid of
+    `shape`): in memory, or with `out` (a path) in `records.FileRecords` beside it; with
+    the counts a `SweepResult`'s metadata reports. `clock` (an `estimate.RateClock`, or
+    None) is told of each computed chunk."""
 
-    def __init__(self, n_points: int):
-        self.n_points = n_points
-        self.buffers: dict[str, np.ndarray] | None = None
-        self.filled = np.zeros(n_points, bool)
+    def __init__(self, shape: tuple, out=None, clock=None):
+        self.shape, self.out, self.clock = tuple(shape), out, clock
+        self.n_points = int(np.prod(self.shape))
+        self.records = None  # MemoryRecords or FileRecords, made from the first chunk's arrays
+        self.filled = np.zeros(self.n_points, bool)
         self.lane_stats: list[tuple[float, float]] = []
         self.computed_points = 0
         self.new_chunks = 0
@@ -75,11 +78,11 @@ class Assembly:
         its number of points."""
         flat = dict(flat)
         executed = flat.pop(LANE_STEPS, None)
-        if self.buffers is None:
-            self.buffers = empty_flat(flat, self.n_points)
+        if self.records is None:
+            self.records = (MemoryRecords(flat, self.n_points) if self.out is None
+                            else FileRecords(flat, self.shape, self.out))
         rows = np.asarray(chunk["idx"]).ravel()
-        for k, v in flat.items():
-            self.buffers[k][rows] = v
+        self.records.write(rows, flat)
         self.filled[rows] = True
         steps = flat["num_steps"]
         # vmap: every lane steps as long as the slowest; refill and native: as counted.
@@ -88,21 +91,28 @@ class Assembly:
         if computed:
             self.computed_points += int(rows.size)
             self.new_chunks += 1
+            if self.clock is not None:
+                self.clock.tick(int(rows.size))
         return int(rows.size)
 
     def start(self, chunk: dict, y0_all):
         """A chunk's start states: a walk's previous final states (continue mode, from the
         chunks already added), the points' own `y0_all` rows, or None (named starts)."""
         if chunk["prev"] is not None:
-            return self.buffers["y_final"][np.asarray(chunk["prev"])]
+            return self.records.take("y_final", np.asarray(chunk["prev"]))
         return None if y0_all is None else y0_all[chunk["idx"]]
 
+    def remove(self) -> None:
+        """Delete the record files (with `out`; after the result is written, or on failure)."""
+        if isinstance(self.records, FileRecords):
+            self.records.remove()
 
-def run_local(job: SweepJob, plan: list[dict], y0_all, store, bar, devices, max_chunks: int | None) -> Assembly:
-    """The chunks of `plan` in order on this process's `devices`, each read from `store`
-    where finished there, else computed (and saved); stops before the (max_chunks+1)-th
-    new chunk."""
-    asm = Assembly(job.n_points)
+
+def run_local(job: SweepJob, plan: list[dict], asm: Assembly, y0_all, store, bar, devices,
+              max_chunks: int | None) -> Assembly:
+    """The chunks of `plan` in order on this process's `devices` into `asm`, each read from
+    `store` where finished there, else computed (and saved); stops before the
+    (max_chunks+1)-th new chunk."""
     for ci, chunk in enumerate(plan):
         flat = store.load_chunk(ci) if store is not None else None
         computed = flat is None

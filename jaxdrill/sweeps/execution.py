@@ -58,7 +58,10 @@ class Execution:
     **Files and progress**
     - `out`: path of the `.npz` result; finished chunks go to `<out>.parts/` as they finish,
       so a rerun of the same sweep resumes; `overwrite=True` replaces a file of another
-      sweep (refused otherwise).
+      sweep (refused otherwise). The records stream to disk (memory holds one chunk's) and
+      the result returned is opened memory-mapped (`SweepResult.load`); while the file is
+      written the disk holds the records about three times (chunk files, the assembled
+      arrays, the result), once after. Without `out` every point's record is held in memory.
     - `progress`: None (default: a header line, then a bar or plain lines on stderr) or
       False (nothing). `max_chunks`: stop after that many new chunks (`SweepInterrupted`).
     """

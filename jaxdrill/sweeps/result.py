@@ -10,7 +10,6 @@ record; saving and loading go through the record's one codec (`Regime.to_flat`).
 from __future__ import annotations
 
 import pathlib
-from typing import Any
 
 import equinox as eqx
 import jax
@@ -22,6 +21,7 @@ from ..solve.export import write_netcdf
 from ..solve.results import RESULT_MESSAGES, RESULTS
 from .export import sweep_dataset
 from .parts import check_parts
+from .records import stored_dtype
 
 __all__ = ["SweepResult", "FORMAT_VERSION"]
 
@@ -201,12 +201,16 @@ class SweepResult(eqx.Module):
 
     def save(self, path) -> pathlib.Path:
         """Write to `path` (.npz with a JSON metadata entry), atomically."""
-        path = pathlib.Path(path)
-        arrays = self.record.to_flat()
-        arrays.update({f"coord__{d}": np.asarray(v) for d, v in self.coords.items()})
-        meta = dict(self.meta, dims=list(self.dims), format_version=FORMAT_VERSION)
-        atomic_savez(path, arrays, meta)
-        return path
+        return _write(path, self.dims, self.axes, self.meta, self.record.to_flat())
+
+    @classmethod
+    def write_files(cls, path, grid: dict, files: dict, meta: dict) -> "SweepResult":
+        """Write the result of `grid` whose record arrays are the `.npy` files `files` (the
+        codec's names -> paths, each of the grid's shape; `records.FileRecords`) to `path`,
+        as `save` writes one, without reading them into memory; returns it opened lazily
+        (`load`)."""
+        _write(path, tuple(grid), tuple(grid.values()), meta, {}, files)
+        return cls.load(path)
 
     def to_xarray(self):
         """This result as an `xarray.Dataset`: one dimension and coordinate per grid axis
@@ -228,11 +232,14 @@ class SweepResult(eqx.Module):
         return write_netcdf(self.to_xarray(), path, **kwargs)
 
     @classmethod
-    def load(cls, path) -> "SweepResult":
-        """Read a file written by `save`. A missing file raises `FileNotFoundError`; any
-        other file that is not a sweep result of this format `ValueError` saying what it
-        is."""
-        arrays, meta = load_npz(path)
+    def load(cls, path, mmap: bool = True) -> "SweepResult":
+        """Read a file written by `save`. With `mmap` (default) the record arrays are
+        read-only memory maps into the file: opening it reads only its metadata (and the
+        flags), whatever the grid's size, and a point's values are read from disk when
+        used; `mmap=False` reads every array into memory. A missing file raises
+        `FileNotFoundError`; any other file that is not a sweep result of this format
+        `ValueError` saying what it is."""
+        arrays, meta = load_npz(path, mmap=mmap)
         version = meta.get("format_version")
         if version != FORMAT_VERSION:
             raise ValueError(f"{path} holds sweep records of format {version}; this jaxdrill reads format "
@@ -253,16 +260,15 @@ class SweepResult(eqx.Module):
         record = Regime.from_flat(flat)
         record = jax.tree_util.tree_map(lambda a: np.asarray(a).reshape(shape + np.shape(a)[1:]), record)
         record = eqx.tree_at(lambda r: (r.result, r.num_steps), record,
-                             (record.result.astype(np.int64), record.num_steps.astype(np.int64)))
+                             tuple(a.astype(stored_dtype(k, a.dtype), copy=False)
+                                   for k, a in (("result", record.result), ("num_steps", record.num_steps))))
         return cls(dims=tuple(grid), axes=tuple(np.asarray(v) for v in grid.values()), record=record, meta=meta)
 
 
-def empty_flat(template: dict[str, Any], n: int) -> dict[str, np.ndarray]:
-    """Flat per-point buffers for `n` points shaped like one chunk's `template` arrays:
-    flags False, codes -1 (not computed), everything else NaN."""
-    out = {}
-    for k, v in template.items():
-        v = np.asarray(v)
-        fill = False if v.dtype == bool else (-1 if np.issubdtype(v.dtype, np.integer) else np.nan)
-        out[k] = np.full((n,) + v.shape[1:], fill, dtype=v.dtype)
-    return out
+def _write(path, dims: tuple, axes: tuple, meta: dict, arrays: dict, files: dict | None = None) -> pathlib.Path:
+    """The one writer of a sweep file: the record `arrays` (and `.npy` `files`), the axes
+    as `coord__<dim>` and the metadata with the dims and the format version."""
+    path = pathlib.Path(path)
+    arrays = dict(arrays, **{f"coord__{d}": np.asarray(v) for d, v in zip(dims, axes)})
+    atomic_savez(path, arrays, dict(meta, dims=list(dims), format_version=FORMAT_VERSION), files)
+    return path

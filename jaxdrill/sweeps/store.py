@@ -24,7 +24,7 @@ class ChunkStore:
         check_writable(out)  # before any point is computed
         if out.exists():
             try:
-                _, meta = load_npz(out)
+                _, meta = load_npz(out, mmap=True)  # the metadata; no array is read
                 their = meta.get("store_fingerprint", meta.get("fingerprint"))
             except ValueError as e:
                 if not overwrite:
@@ -82,7 +82,7 @@ class ChunkStore:
         """Whether `<out>` holds the finished result of this sweep."""
         if not self.out.exists():
             return False
-        _, meta = load_npz(self.out)
+        _, meta = load_npz(self.out, mmap=True)
         return meta.get("store_fingerprint", meta.get("fingerprint")) == self.fp
 
     def _path(self, ci):
@@ -126,11 +126,12 @@ class ChunkStore:
                 if attempt or self.dir.exists():
                     raise
 
-    def finish(self, res) -> None:
-        """Write the finished `SweepResult` to `<out>` and remove the chunk folder."""
-        res.meta["resumed_chunks"] = self.loaded
-        res.meta["store_fingerprint"] = self.fp
-        res.save(self.out)
+    def finish(self, meta: dict, write):
+        """Add the resumed chunks and the store's fingerprint to `meta`, write the finished
+        result with `write(<out>, meta)`, remove the chunk folder; returns what `write` did."""
+        meta["resumed_chunks"] = self.loaded
+        meta["store_fingerprint"] = self.fp
+        done = write(self.out, meta)
         if self.dir.exists():
             # Tolerant of another writer of the same sweep cleaning up (or still writing) at
             # the same time: what it leaves is a folder of valid chunks of this sweep.
@@ -142,3 +143,4 @@ class ChunkStore:
                 pass
             except OSError:  # not empty: another writer added a chunk; the folder stays valid
                 self._ensure_dir()
+        return done
