@@ -16,6 +16,7 @@ import pytest
 
 import jaxdrill as jd
 import jaxdrill.sweeps.chunk as chunk_mod
+from jaxdrill.cli import main
 from jaxdrill.analysis import FLAG_NAMES
 from jaxdrill.analysis.regime import PEAK_VARIABLES
 from jaxdrill.solve.memory import MEMORY_FRACTION, MEMORY_LIMIT_ENV, memory_limit, parse_bytes, size_text
@@ -82,6 +83,15 @@ def test_too_large_for_memory_is_refused_before_computing(monkeypatch, no_comput
         assert part in msg, (part, msg)
 
 
+def test_command_line_refusal_names_its_options(monkeypatch, no_compute, capsys):
+    monkeypatch.setenv(MEMORY_LIMIT_ENV, "300kB")  # the records (570 kB) do not fit, one chunk does
+    rpm = ",".join(f"{v:g}" for v in np.linspace(40.0, 80.0, 200))
+    assert main(["sweep", "--grid", f"rpm={rpm}", "--t1", "2", "--chunk-size", "2"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jaxdrill: error: sweep: the records of rpm[200] = 200 points") and err.count("\n") == 1
+    assert "pass --out MAP.npz" in err and "out=" not in err and "n_peaks" not in err.split("allowed")[1]
+
+
 def test_with_out_the_same_limit_streams_to_disk(monkeypatch, tmp_path, saved):
     in_memory = jd.sweep_estimate(P, GRID, pilot_points=0, **KW)
     streamed = jd.sweep_estimate(P, GRID, pilot_points=0, out=tmp_path / "x.npz", **KW)
@@ -92,7 +102,9 @@ def test_with_out_the_same_limit_streams_to_disk(monkeypatch, tmp_path, saved):
         jd.sweep(P, GRID, **KW)
     res = jd.sweep(P, GRID, out=tmp_path / "small.npz", **KW)
     _same_records(res, saved[1])
-    assert res.meta["estimate"]["limit_bytes"] == limit
+    est = res.meta["estimate"]
+    assert est["limit_bytes"] == limit and est["out"] == str(tmp_path / "small.npz")
+    assert est["rate"] > 0 and "after the first" in est["rate_text"]  # 2 chunks: the second timed
     assert _mapped(res.metrics["mse"]) and not res.metrics["mse"].flags.writeable
     assert sorted(p.name for p in tmp_path.iterdir()) == ["small.npz"]  # no record files or chunks left
 

@@ -127,7 +127,8 @@ def _sweep_error(e: Exception) -> CLIError:
     for a, b in (("Pass overwrite=True", "Pass --overwrite"), ("pass overwrite=True", "pass --overwrite"),
                  ("unless `overwrite=True`", "unless --overwrite"), ("`save_dt`", "--save-dt"),
                  ("`chunk_size`", "--chunk-size"), ("`lanes`", "--lanes"), ("`t1`", "--t1"),
-                 ("`part`=", "--part "), ("`part`", "--part")):
+                 ("`part`=", "--part "), ("`part`", "--part"), ("pass out='map.npz'", "pass --out MAP.npz"),
+                 (" or a smaller `n_peaks`", "")):
         msg = msg.replace(a, b)
     return CLIError(msg)
 

@@ -98,7 +98,8 @@ def check_save_memory(n_save: int, lanes: int, what: str, options: str, device=N
     if need > limit:
         raise ValueError(
             f"{what}: the save grid of {int(n_save):,} save times x {int(lanes)} "
-            f"{'lane' if lanes == 1 else 'lanes'} needs about {need / GIB:,.1f} GiB, more than the "
+            f"{'lane' if lanes == 1 else 'lanes'} needs about "
+            f"{f'{need / GIB:,.1f} GiB' if need >= GIB else size_text(need)}, more than the "
             f"{size_text(limit)} allowed ({limit_text}); {options}."
         )
     return need

@@ -169,7 +169,7 @@ def _estimate(req: _Request, settings: SolveSettings, ex: Execution, res: _Resou
     # workers hold their windows elsewhere.
     window_sets = res.ndev if (res.platform == "cpu" and ex.client is None) else 0
     working = working_nbytes(res.window_bytes, window_sets, min(req.n_points, res.chunk_size), per_point,
-                             req.n_points)
+                             req.n_points) + (0 if req.y0_all is None else req.y0_all.nbytes)  # per-point starts
     limit, limit_text = memory_limit()
     return SweepEstimate(dims=tuple(req.grid), shape=req.shape, points_to_compute=req.n_points,
                          n_peaks=req.cfg.n_peaks, bytes_per_point=per_point, working_bytes=working,
@@ -327,10 +327,12 @@ def sweep_estimate(p: DrillString, grid: dict, *, pilot_points: int = 128, **key
 
     The rate is measured here on a pilot of `pilot_points` points drawn at random (seed 0)
     from the grid, run twice with the sweep's engine and settings: the first run compiles
-    (`compile_s`: its extra time), the second is timed. Points differ in cost, and a
-    pilot's lanes are fewer than a full chunk's, so it is an estimate (typically within a
-    factor of two on the CPU); `pilot_points=0` computes nothing (memory only). With
-    `client=`, the pilot runs on this process's devices, not the cluster's.
+    (`compile_s`: its extra time), the second is timed. Points differ in cost, and a small
+    pilot fills a lane engine's lanes less well than a full chunk, so it is an estimate:
+    for a 2000x2000 rpm x wob grid of 200 s runs on 2 CPU cores, pilots of 32, 128 and
+    1024 points measured 62, 112-146 and 139 points/s. `pilot_points=0` computes nothing
+    (memory only). With `client=`, the pilot runs on this process's devices, not the
+    cluster's.
     `sweep` makes the same memory estimate at its start (refusing, without `out`, records
     that would not fit), and measures its rate after its first chunk (`res.meta["estimate"]`).
     """

@@ -21,7 +21,6 @@ from ..solve.export import write_netcdf
 from ..solve.results import RESULT_MESSAGES, RESULTS
 from .export import sweep_dataset
 from .parts import check_parts
-from .records import stored_dtype
 
 __all__ = ["SweepResult", "FORMAT_VERSION"]
 
@@ -260,8 +259,7 @@ class SweepResult(eqx.Module):
         record = Regime.from_flat(flat)
         record = jax.tree_util.tree_map(lambda a: np.asarray(a).reshape(shape + np.shape(a)[1:]), record)
         record = eqx.tree_at(lambda r: (r.result, r.num_steps), record,
-                             tuple(a.astype(stored_dtype(k, a.dtype), copy=False)
-                                   for k, a in (("result", record.result), ("num_steps", record.num_steps))))
+                             (record.result.astype(np.int64, copy=False), record.num_steps.astype(np.int64, copy=False)))
         return cls(dims=tuple(grid), axes=tuple(np.asarray(v) for v in grid.values()), record=record, meta=meta)
 
 
