@@ -18,7 +18,7 @@ import uuid
 
 import numpy as np
 
-__all__ = ["atomic_savez", "check_folder", "check_writable", "json_default", "load_npz"]
+__all__ = ["atomic_savez", "check_folder", "check_writable", "json_default", "load_npz", "read_npz"]
 
 
 def json_default(o):
@@ -84,10 +84,19 @@ def check_writable(path: pathlib.Path) -> None:
 _ZIP_MAGIC = b"PK\x03\x04"
 
 
-def load_npz(path, what: str = "jaxdrill sweep file"):
-    """(arrays, meta) of a file written by `atomic_savez`. A missing file raises
-    `FileNotFoundError`, any other unreadable one `ValueError`, each naming the path and
-    saying what is wrong (a `jaxdrill simulate --save` trajectory is named as such)."""
+def _short(e: Exception, width: int = 80) -> str:
+    """The first line of an exception's message (its type where it has none), at most
+    `width` characters: the cause in a one-line error."""
+    text = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def read_npz(path, what: str) -> dict:
+    """Every array of the `.npz` file `path` (no pickles), read whole. A missing file raises
+    `FileNotFoundError`, a directory `IsADirectoryError`; a file that is not an `.npz`
+    archive, or a truncated or corrupt one (`zipfile.BadZipFile`, a bad CRC or array
+    header, ...), one-line `ValueError`s naming the path as not a readable `what` and the
+    cause. The one reader under `load_npz` and `Trajectory.load`."""
     path = pathlib.Path(path)
     if not path.exists():
         raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
@@ -100,9 +109,17 @@ def load_npz(path, what: str = "jaxdrill sweep file"):
                          f"{' (empty file)' if not head else ''}.")
     try:
         with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except Exception as e:  # truncated, corrupt member, object arrays, ...
-        raise ValueError(f"{path} is not a readable {what}: a damaged or foreign .npz ({type(e).__name__}).") from None
+            return {k: z[k] for k in z.files}
+    except Exception as e:  # zipfile.BadZipFile (truncated), bad CRC, bad header, object arrays, ...
+        raise ValueError(f"{path} is not a readable {what}: not a complete .npz archive "
+                         f"(truncated or corrupt: {_short(e)}).") from None
+
+
+def load_npz(path, what: str = "jaxdrill sweep file"):
+    """(arrays, meta) of a file written by `atomic_savez`. A missing file raises
+    `FileNotFoundError`, any other unreadable one `ValueError` (`read_npz`), each naming the
+    path and saying what is wrong (a `jaxdrill simulate --save` trajectory is named as such)."""
+    arrays = read_npz(path, what)
     if "__meta__" not in arrays:
         if "metadata" in arrays and "ys" not in arrays and "t" in arrays:
             raise ValueError(f"{path} is a trajectory file (`jaxdrill simulate --save`, `Trajectory.save`), "

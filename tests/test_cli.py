@@ -95,6 +95,7 @@ def test_simulate_text_summary(capsys):
                  "--t-transient", "2"]) == 0
     out = capsys.readouterr().out
     assert "preset bounce_whirl, changed wob=50000" in out
+    assert out.count("wall start") == 1, out  # the header names the start once
     assert "wall time" in out
     assert "critical vibrations:" in out
     assert "bit-bounce" in out and "stick-slip" in out and "whirl" in out

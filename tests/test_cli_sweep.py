@@ -48,6 +48,7 @@ def test_sweep_json(map_run):
     assert out["dims"] == ["rpm", "wob"] and out["shape"] == [2, 2]
     assert out["coords"] == {"rpm": [20.0, 60.0], "wob": [20e3, 80e3]}
     assert out["mode"] == "reset" and out["t1"] == 6.0 and out["t_transient"] == 3.0
+    assert out["start"] == "wall"  # bounce_whirl's own start
     assert set(out["regime_counts"]) == set(REGIME_NAMES.values())
     assert sum(out["regime_counts"].values()) == 4
     assert out["failed_points"] == 0 and out["result_codes"] == {"0": 4}
@@ -87,6 +88,7 @@ def test_sweep_rerun_reuses_result_and_replots(map_run, capsys):
     assert main(["sweep", "--preset", "bounce_whirl", *GRID, "--t1", "6", "--out", str(d / "map.npz"), "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "nothing computed" in out
+    assert "sweep of preset bounce_whirl, every point from the wall start" in out and out.count("wall start") == 1
     assert "sweep over rpm[2] x wob[2] = 4 points (reset mode, t1=6.0 s, window t >= 3.0 s)" in out
     assert (d / "map.npz").stat().st_mtime_ns == before
 
@@ -108,12 +110,23 @@ def test_sweep_rerun_reuses_result_and_replots(map_run, capsys):
     assert len(err) == 1 and "unknown metric 'nosuch'" in err[0], err
 
 
+def test_sweep_start_option(capsys):
+    """`--start` as in `simulate`: every point from that start, named once in the header."""
+    assert main(["sweep", "--preset", "bounce_whirl", *GRID, "--t1", "6", "--start", "steady", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[0].endswith("sweep of preset bounce_whirl, every point from the steady start"), out
+    assert out.count(" start") == 1, out
+
+
 def test_sweep_continue_text_summary(tmp_path):
     proc = run_main("sweep", "--preset", "bounce_whirl", "--grid", "rpm=20,40", "--mode", "continue",
                 "--t1", "6", "--plot", str(tmp_path / "bif.png"))
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     assert out.startswith("jaxdrill ") and "sweep of preset bounce_whirl" in out
+    # The start is named once: the first point's, then each from the previous final state.
+    assert "first point from the wall start, each next from the previous point's final state" in out
+    assert out.count("wall start") == 1, out
     assert "walking rpm" in out
     assert "sweep over rpm[2] = 2 points (continue mode, t1=6.0 s, window t >= 3.0 s)" in out
     assert "points computed in" in out and "lane efficiency" in out
@@ -216,7 +229,10 @@ def test_sweep_help_names_every_engine_and_what_auto_does(capsys):
     assert main(["sweep", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "--engine {auto,native,refill,vmap}" in text
-    assert "auto (default): the first of native, refill, vmap that can run the sweep" in text
+    assert "auto (default): the native kernel where it can run the sweep" in text and ", else refill, else vmap" in text
+    # No other option or the description calls another engine the default.
+    assert "by default on the native kernel where it runs here, else on the pure-" in text
+    assert "refill (default" not in text and "default refill" not in text and "vmapped" not in text
 
 
 def test_sweep_engine_native_without_a_compiler_is_one_error_line(no_compiler, capsys):

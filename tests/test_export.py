@@ -83,12 +83,18 @@ def test_sweep_to_dataframe():
     assert df.loc[(40.0, 60e3), "mse"] == _sweep_result().metrics["mse"][1, 1]
 
 
+def _trajectory(n=7):
+    t = np.linspace(0.0, 0.06, n)
+    ys = np.arange(n * 9, dtype=float).reshape(n, 9) / 3.0
+    forces = {k: np.cos(t * (i + 1)) for i, k in enumerate(("F_ob", "T_ob", "F_cr", "F_ct", "p_b", "omega", "wob", "rop"))}
+    return Trajectory(t=t, ys=ys, result=np.asarray(0), stats={"num_steps": np.asarray(12)}, contact="smooth", **forces)
+
+
 def test_trajectory_round_trip(tmp_path):
     n = 7
     t = np.linspace(0.0, 0.06, n)
     ys = np.arange(n * 9, dtype=float).reshape(n, 9) / 3.0
-    forces = {k: np.cos(t * (i + 1)) for i, k in enumerate(("F_ob", "T_ob", "F_cr", "F_ct", "p_b", "omega", "wob", "rop"))}
-    tr = Trajectory(t=t, ys=ys, result=np.asarray(0), stats={"num_steps": np.asarray(12)}, contact="smooth", **forces)
+    tr = _trajectory(n)
     path = tr.to_netcdf(tmp_path / "run.nc", p=jd.presets["normal"], meta={"preset": "normal", "t1": 0.06})
     with xr.open_dataset(path) as ds:
         ds.load()
@@ -96,7 +102,7 @@ def test_trajectory_round_trip(tmp_path):
     assert ds["time"].attrs["units"] == "s" and ds["z"].dims == ("time",)
     np.testing.assert_array_equal(ds["z"].values, ys[:, 4])
     np.testing.assert_array_equal(ds["phi_dot"].values, ys[:, 7])
-    np.testing.assert_array_equal(ds["T_ob"].values, forces["T_ob"])
+    np.testing.assert_array_equal(ds["T_ob"].values, np.asarray(tr.T_ob))
     np.testing.assert_allclose(ds["r"].values, np.hypot(ys[:, 0], ys[:, 1]))
     assert ds["T_ob"].attrs["units"] == "N m" and ds["phi_dot"].attrs["units"] == "rad/s"
     assert ds.attrs["result"] == 0 and ds.attrs["contact"] == "smooth" and ds.attrs["stats_num_steps"] == 12
@@ -106,7 +112,7 @@ def test_trajectory_round_trip(tmp_path):
     # section 4's table for the defaults).
     np.testing.assert_allclose(ds["surface_torque"].values, 1769.6991 * (ys[:, 8] - ys[:, 6]), rtol=1e-6)
     np.testing.assert_allclose(ds["top_force"].values, 815040.07 * ys[:, 4], rtol=1e-6)
-    np.testing.assert_allclose(ds["surface_wob"].values, forces["wob"] - 815040.07 * ys[:, 4], rtol=1e-6)
+    np.testing.assert_allclose(ds["surface_wob"].values, np.asarray(tr.wob) - 815040.07 * ys[:, 4], rtol=1e-6)
     assert ds["surface_torque"].attrs["units"] == "N m" and ds["top_force"].attrs["units"] == "N"
     assert "surface_torque" not in tr.to_xarray()  # they need the DrillString
 
@@ -123,3 +129,34 @@ def test_missing_xarray_says_how_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "xarray", None)  # `import xarray` now raises ImportError
     with pytest.raises(ImportError, match=r"pip install 'jaxdrill\[xarray\]'"):
         _sweep_result().to_xarray()
+
+
+def test_netcdf_into_a_missing_folder_is_one_line(tmp_path):
+    """Checked before xarray and h5py are reached (their error runs to 60 lines): one line
+    naming the folder; nothing is created."""
+    target = tmp_path / "missing" / "map.nc"
+    for write in (lambda: _sweep_result().to_netcdf(target),
+                  lambda: _trajectory().to_netcdf(target, p=jd.presets["normal"])):
+        with pytest.raises(FileNotFoundError) as e:
+            write()
+        msg = str(e.value)
+        assert "\n" not in msg and f"folder {target.parent} does not exist" in msg, msg
+        assert not target.parent.exists()
+
+
+def test_netcdf_without_an_engine_says_how_to_install(monkeypatch, tmp_path):
+    for name in ("h5netcdf", "h5py", "netCDF4"):
+        monkeypatch.setitem(sys.modules, name, None)
+    with pytest.raises(ImportError, match=r"h5netcdf and h5py \(or netCDF4\), none installed: pip install"):
+        _sweep_result().to_netcdf(tmp_path / "map.nc")
+
+
+def test_netcdf_write_failure_is_one_line(tmp_path, monkeypatch):
+    def fail(self, path, **kwargs):
+        raise OSError(5, "Unable to synchronously create file (unable to lock file)\nmany more lines")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", fail)
+    with pytest.raises(OSError) as e:
+        _sweep_result().to_netcdf(tmp_path / "map.nc")
+    assert str(e.value).endswith(f"cannot write {tmp_path / 'map.nc'}: Unable to synchronously create file "
+                                 "(unable to lock file)"), str(e.value)

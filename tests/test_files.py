@@ -71,6 +71,40 @@ def test_sweep_file_loaded_as_trajectory_says_what_it_is(tmp_path):
         Trajectory.load(path)
 
 
+def _truncated(path):
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])  # a torn copy or an interrupted download
+    return path
+
+
+def test_truncated_files_are_one_line_errors(tmp_path):
+    """A truncated file of either kind is a one-line `ValueError` naming the path (not
+    zipfile's `BadZipFile`), whichever reader opens it."""
+    run = _truncated(_trajectory().save(tmp_path / "run.npz", meta={"preset": "normal"}))
+    sweep = tmp_path / "map.npz"
+    atomic_savez(sweep, {"result": np.zeros(2, int)}, {"dims": ["rpm"]})
+    _truncated(sweep)
+    for load, path, what in ((Trajectory.load, run, "jaxdrill trajectory file"),
+                             (Trajectory.load, sweep, "jaxdrill trajectory file"),
+                             (jd.SweepResult.load, run, "jaxdrill sweep file"),
+                             (jd.SweepResult.load, sweep, "jaxdrill sweep file")):
+        with pytest.raises(ValueError) as e:
+            load(path)
+        msg = str(e.value)
+        assert msg == f"{path} is not a readable {what}: not a complete .npz archive " \
+                      "(truncated or corrupt: File is not a zip file).", msg
+
+
+def test_cli_reads_a_truncated_sweep_file_as_one_line(tmp_path, capsys):
+    sweep = tmp_path / "map.npz"
+    atomic_savez(sweep, {"result": np.zeros(2, int)}, {"dims": ["rpm"]})
+    _truncated(sweep)
+    assert main(["plot-sweep", str(sweep), "--plot", str(tmp_path / "x.png")]) == 2
+    _one_error_line(capsys, "map.npz", "truncated or corrupt")
+    assert main(["merge", str(sweep), str(sweep), "--out", str(tmp_path / "m.npz")]) == 2
+    _one_error_line(capsys, "map.npz", "truncated or corrupt")
+
+
 def test_trajectory_save_load_round_trip(tmp_path):
     tr = _trajectory()
     path = tr.save(tmp_path / "run.npz", meta={"preset": "normal", "t1": 1.0})

@@ -283,7 +283,8 @@ def test_bifurcation_known():
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert labels[:2] == ["peaks", "troughs"]
     assert "troughs (rings)" in fig.legends[0].get_title().get_text()
-    assert {"z = −s_o (bit-bounce)", "bit-bounce", "stick-slip", "backward whirl", "failed point"} <= set(labels)
+    assert {"z = −s_o (paper's bit-bounce flag)", "bit-bounce (bit off rock)", "stick-slip", "backward whirl",
+            "failed point"} <= set(labels)
     assert "forward whirl" not in labels
     # The legend's proxies tell the two apart: filled dot, ring.
     h_pk, h_tr = fig.legends[0].legend_handles[:2]
@@ -403,7 +404,7 @@ def test_bouncing_points_reach_the_bit_bounce_line(real_up):
     assert bounce.sum() >= 2 and paper.sum() >= 1  # the sweep bounces (else the test proves nothing)
     fig = plots.bifurcation(res, "z")
     ax = fig.axes[0]
-    assert _level(ax, "z = −s_o (bit-bounce)") == pytest.approx(-s_o_mm, rel=1e-12)
+    assert _level(ax, "z = −s_o (paper's bit-bounce flag)") == pytest.approx(-s_o_mm, rel=1e-12)
     (rings,) = _rings(ax)
     _assert_drawn(rings, res, "troughs")
     x, y = np.asarray(rings.get_xdata(), float), np.asarray(rings.get_ydata(), float)
@@ -521,3 +522,40 @@ def test_sweep_result_select():
         res.select(l_dp=0)
     with pytest.raises(ValueError, match="out of range"):
         res.select(wob=3)
+
+
+# --------------------------------------------------------------------- start in titles
+
+
+def _flat(text: str) -> str:
+    return " ".join(text.split())
+
+
+def test_titles_name_the_start_once(real_map, real_up):
+    """Every default sweep title says where its points start, once (the model is
+    multistable: from the wall start a map has no safe cell)."""
+    head = _flat(plots.regime_map(real_map).axes[0].get_title())
+    assert head.startswith("Regime map, reset from the wall start: l_dp = 5000 m"), head
+    sev = _flat(plots.severity_maps(real_map).get_suptitle())
+    assert sev.startswith("Severity maps, reset from the wall start:"), sev
+    bif = _flat(plots.bifurcation_panels(real_up).get_suptitle())
+    assert bif.startswith("Bifurcation diagrams, previous (up-sweep) from the wall start:"), bif
+    for text in (head, sev, bif):
+        assert text.count("start") == 1, text
+    steady = jd.sweep(jd.presets["bounce_whirl"].replace(start="steady"), {"rpm": [10.0, 45.0, 80.0]}, t1=T1,
+                      t_transient=T_TR, mode="continue", progress=False)
+    assert "previous (up-sweep) from the steady start:" in _flat(plots.bifurcation_panels(steady).get_suptitle())
+    given = known(KNOWN_CODES)
+    given.meta["config"].update(start="y0", y0_sha="abc")
+    assert "reset from given start states (y0):" in _flat(plots.regime_map(given).axes[0].get_title())
+
+
+def test_bit_bounce_marks_say_which_criterion():
+    """The ▼ marker is the classifier's flag (bit off the rock), the dashed level the
+    paper's (z < −s_o): the legend names each."""
+    fig = plots.bifurcation(known([0, 1, 5, 0]), "z")
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "bit-bounce (bit off rock)" in labels and "z = −s_o (paper's bit-bounce flag)" in labels
+    assert "bit-bounce" not in labels
+    leg = plots.regime_map(known(KNOWN_CODES)).axes[0].get_legend()
+    assert _flat(leg.get_title().get_text()) == "critical vibrations (bit-bounce: bit off rock)"

@@ -185,8 +185,9 @@ def _write_outputs(args, changes, p, traj, regime, t_tr, record, save_path, plot
 def _print_summary(args, changes, p, schedule, settings, regime, record) -> None:
     """The text summary of `jaxdrill simulate` (without --json)."""
     print(f"jaxdrill {jd.__version__}: preset {preset_text(args.preset, changes, ', changed ')}")
+    # run_title names the start (p.start is the start that ran): once, not again here
     print(f"  {run_title(p)}{' (rpm, W_ob from --schedule)' if schedule is not None else ''}, t1 = {args.t1:g} s, "
-          f"{record['start']} start, window t >= {record['t_transient']:g} s, {settings_text(settings)}")
+          f"window t >= {record['t_transient']:g} s, {settings_text(settings)}")
     print(f"  wall time {record['wall_time_s']:.2f} s (including compilation), {record['num_steps']} solver steps, "
           f"result: {record['message']}")
     print(regime.summary())

@@ -20,7 +20,7 @@ from ..model import PARAMETER_INFO
 from ..analysis import REGIME_NAMES
 from ..sweeps.parts import parse_part
 from .common import (
-    DEFAULT_T1, PROG, CLIError, add_mkdir_option, add_parameter_options, add_solver_options, jsonable,
+    DEFAULT_T1, PROG, CLIError, add_mkdir_option, add_parameter_options, add_solver_options, add_start_option, jsonable,
     nonneg_float, output_path, parameters_from_args, positive_float, positive_int, preset_text, quantity,
     register, field_assignment, record_head, settings_text, solve_settings, sweep_figures, transient,
 )
@@ -60,6 +60,7 @@ def _parse_grid(items: list[str]) -> dict[str, np.ndarray]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_parameter_options(parser)
+    add_start_option(parser)
     g = parser.add_argument_group("grid")
     g.add_argument("--grid", action="append", default=[], metavar="FIELD=START:STOP:N",
                    help="swept field: N values from START to STOP, or FIELD=v1,v2,... (SI, rpm in rev/min, or "
@@ -72,8 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--save-dt", type=positive_float("--save-dt"), default=0.01,
                    help="spacing of the classification window's save grid in s (default 0.01)")
     g.add_argument("--mode", choices=("reset", "continue"), default="reset",
-                   help="reset: every point from the default initial state; continue: walk --axis, each "
-                   "point from the previous point's final state (default reset)")
+                   help="reset: every point from the start state (--start, default the preset's own); continue: "
+                   "walk --axis, the first point from that start and each next one from the previous point's "
+                   "final state (default reset)")
     g.add_argument("--axis", metavar="FIELD", default=None,
                    help="the field walked in continue mode (default the only one of a 1-D grid)")
     g.add_argument("--reverse", action="store_true", help="walk --axis backwards (e.g. a down-sweep)")
@@ -81,15 +83,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="points per compiled call (default on the CPU 1024 for the native and refill engines, "
                    "128 for vmap and continue mode)")
     g.add_argument("--engine", choices=("auto", "native", "refill", "vmap"), default="auto",
-                   help="native: the compiled CPU kernel (Tsit5, a C++ compiler, CPU devices); refill: pure-JAX "
-                   "lanes that take the next point when theirs finishes (any explicit Runge-Kutta solver, any "
-                   "device); vmap: vmap of diffrax solves (any solver, continue mode); auto (default): the first "
-                   "of native, refill, vmap that can run the sweep, with a warning where the native kernel "
-                   "cannot run here (`jaxdrill info` says why)")
+                   help="auto (default): the native kernel where it can run the sweep (reset mode, Tsit5, CPU "
+                   "devices, a C++ compiler), else refill, else vmap (continue mode: vmap), with a warning where "
+                   "the native kernel cannot run here (`jaxdrill info` says why; the report names the engine "
+                   "that ran); native: the compiled CPU kernel; refill: pure-JAX lanes that take the next point "
+                   "when theirs finishes (any explicit Runge-Kutta solver, any device); vmap: vmap of diffrax "
+                   "solves (any solver, continue mode)")
     g.add_argument("--lanes", type=positive_int("--lanes"), default=None,
-                   help="lanes per device: the refill engine's (default about half a device's points, 8-64) or "
-                   "the native kernel's SIMD lanes (4, 8, 16 or 32, a multiple of the CPU's vector width; "
-                   "default one native vector)")
+                   help="lanes per device: the native kernel's SIMD lanes (4, 8, 16 or 32, a multiple of the "
+                   "CPU's vector width; default one native vector) or the refill engine's (default about half a "
+                   "device's points, 8-64)")
     g.add_argument("--order", choices=("given", "pilot"), default="given",
                    help="pilot: group points of similar step counts into chunks (default given)")
     add_solver_options(parser)
@@ -170,6 +173,8 @@ class _Request(NamedTuple):
 def _request(args: argparse.Namespace) -> _Request:
     """The command line's sweep, checked; `CLIError` naming the option otherwise."""
     p, changes = parameters_from_args(args)
+    if args.start is not None:
+        p = p.replace(start=args.start)
     grid = _parse_grid(args.grid)
     both = sorted(set(grid) & set(changes))
     if both:
@@ -237,6 +242,7 @@ def _json_report(args: argparse.Namespace, req: _Request, res, files: list, reus
         "shape": list(res.shape),
         "coords": {k: np.asarray(v).tolist() for k, v in res.coords.items()},
         "mode": args.mode,
+        "start": req.p.start,
         "axis": req.axis,
         "reverse": args.reverse,
         "order": args.order,
@@ -264,8 +270,16 @@ def _json_report(args: argparse.Namespace, req: _Request, res, files: list, reus
     print(json.dumps(jsonable(record), indent=2, ensure_ascii=False))
 
 
+def _start_text(args: argparse.Namespace, req: _Request) -> str:
+    """The header's one mention of where the points start."""
+    if args.mode == "continue":
+        return f"first point from the {req.p.start} start, each next from the previous point's final state"
+    return f"every point from the {req.p.start} start"
+
+
 def _text_report(args: argparse.Namespace, req: _Request, res, files: list, reused: bool) -> None:
-    print(f"jaxdrill {jd.__version__}: sweep of preset {preset_text(args.preset, req.changes, ', changed ')}")
+    print(f"jaxdrill {jd.__version__}: sweep of preset {preset_text(args.preset, req.changes, ', changed ')}, "
+          f"{_start_text(args, req)}")
     walk = f", walking {req.axis}{' backwards' if args.reverse else ''}" if args.mode == "continue" else ""
     print(f"  {settings_text(req.settings)}, engine {res.meta['config'].get('engine')}, "
           f"chunks of {args.chunk_size or 'default size'}, order {args.order}{walk}")
@@ -304,7 +318,9 @@ register(
     help="simulate a grid of operating points; regime counts, saved result, maps or bifurcation diagrams",
     add_arguments=add_arguments,
     run=run,
-    description="Simulate every point of the Cartesian product of the --grid values in vmapped, "
-    "compiled chunks, classify each point's critical vibrations after the transient and print the "
-    "regime counts. Exit code 1 if some point's solve failed (its code is in the result).",
+    description="Simulate every point of the Cartesian product of the --grid values in compiled chunks "
+    "(by default on the native kernel where it runs here, else on the pure-JAX refill engine: --engine), "
+    "each from the start state (--start, default the preset's own), classify each point's critical "
+    "vibrations after the transient and print the regime counts. Exit code 1 if some point's solve failed "
+    "(its code is in the result).",
 )

@@ -71,8 +71,10 @@ Every figure of a result is a function here that takes the result and returns th
 no `plot` method.
 
 Bifurcation diagrams draw both envelopes by default, the peaks (local maxima, dots) and
-the troughs (local minima, rings) of each point: the troughs are where bit-bounce
-(z < −s_o) and stick (φ̇ = 0) show.
+the troughs (local minima, rings) of each point: the troughs are where the paper's
+bit-bounce flag (z < −s_o) and stick (φ̇ = 0) show. The bit-bounce marker and the maps'
+bit-bounce classes are the classifier's flag, the bit off the rock (p_b ≤ 0) somewhere in
+the window, which a bit can meet with z above −s_o.
 
 Modules, each one figure family read top to bottom: `trajectory` (phase portraits, time
 histories), `spectrum` (amplitude spectra with the natural frequencies), `bifurcation` (with

@@ -2,9 +2,11 @@
 (troughs) of a state variable after the transient against the swept parameter, with the
 critical vibrations of every point marked along the axis, one row each.
 
-Both envelopes are drawn by default: the critical levels (z = −s_o for bit-bounce, φ̇ = 0
-for stick) are reached by the troughs, so a point marked bouncing or sticking shows it in
-its panel. `extrema="max"` gives the paper's maxima-only form.
+Both envelopes are drawn by default: the critical levels (z = −s_o, the paper's bit-bounce
+flag; φ̇ = 0 for stick) are reached by the troughs, so a point marked sticking, or bouncing
+by the paper's flag, shows it in its panel. The bit-bounce marker is the classifier's flag,
+the bit off the rock (p_b ≤ 0) somewhere in the window: its troughs lie below +s_o, not
+necessarily below −s_o. `extrema="max"` gives the paper's maxima-only form.
 
 The data flow: check the results (1-D, one common swept field) and the layout (side by
 side or an up- and a down-sweep overlaid), draw the extrema and the variable's critical
@@ -143,7 +145,7 @@ def _reference_lines(ax, res: SweepResult, variable: str, xscale: float, peak_ma
         s_o = _along(res, "s_o")
         _level(ax, x, np.zeros(len(x)), REFERENCE, ":", None)
         if s_o is not None:
-            _level(ax, x, -1e3 * s_o, CRITICAL, "--", "z = −s_o (bit-bounce)")
+            _level(ax, x, -1e3 * s_o, CRITICAL, "--", "z = −s_o (paper's bit-bounce flag)")
     elif variable == "phi_dot":
         _level(ax, x, np.zeros(len(x)), CRITICAL, "--", "φ̇ = 0 (stick)")
         rpm = _along(res, "rpm")
@@ -310,8 +312,10 @@ def bifurcation(
     paper does.
 
     The critical vibrations of each point are marked along the horizontal axis, one row
-    each: bit-bounce (▼), stick-slip (■), whirl (○ forward, ● backward) and failed points
-    (×, only if any). The critical level of the variable is drawn: z = −s_o, φ̇ = 0 and
+    each: bit-bounce (▼, the bit off the rock somewhere in the window: metric
+    `off_rock_fraction` > 0), stick-slip (■), whirl (○ forward, ● backward) and failed
+    points (×, only if any). The critical level of the variable is drawn: z = −s_o (the
+    paper's bit-bounce flag, metric `z_below_so`), φ̇ = 0 and
     φ̇ = Ω, the wall r = c_w (or a note when it is off scale).
 
     **Arguments**

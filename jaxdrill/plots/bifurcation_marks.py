@@ -18,14 +18,18 @@ from .style import CRITICAL, FONT, SHADE
 
 # Critical vibrations marked along the axis of a bifurcation diagram: one row each.
 # flag -> (legend label, marker, colour). Whirl: open circle forward, filled backward.
+# The bit-bounce mark is the classifier's flag: the bit leaves the rock (p_b <= 0) in the
+# window, which can happen with z above -s_o (z < s_o sin(n_b phi) suffices); the paper's
+# flag min z < -s_o is the level line of the z panel (metric `z_below_so`).
+BOUNCE_LABEL = "bit-bounce (bit off rock)"
 MARKS = {
-    "bit_bounce": ("bit-bounce", "v", SHADE["off_rock"][0]),
+    "bit_bounce": (BOUNCE_LABEL, "v", SHADE["off_rock"][0]),
     "stick_slip": ("stick-slip", "s", CRITICAL),
     "whirl": ("whirl", "o", SHADE["wall"][0]),
 }
 _FAILED = "#9e9e9e"
 _ROW = 0.045  # height of one marker row, axes fraction
-_MARK_LABELS = {"bit-bounce", "stick-slip", "forward whirl", "backward whirl", "failed point"}
+_MARK_LABELS = {BOUNCE_LABEL, "stick-slip", "forward whirl", "backward whirl", "failed point"}
 
 
 def marker_rows(res_list) -> int:
@@ -89,7 +93,7 @@ def draw_marks(ax, res: SweepResult, xscale: float, rows) -> set:
 def mark_handles(drawn: set) -> list:
     out = []
     for name, marker, face, edge in (
-        ("bit-bounce", "v", MARKS["bit_bounce"][2], MARKS["bit_bounce"][2]),
+        (BOUNCE_LABEL, "v", MARKS["bit_bounce"][2], MARKS["bit_bounce"][2]),
         ("stick-slip", "s", CRITICAL, CRITICAL),
         ("forward whirl", "o", "white", MARKS["whirl"][2]),
         ("backward whirl", "o", MARKS["whirl"][2], MARKS["whirl"][2]),

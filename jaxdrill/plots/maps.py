@@ -213,7 +213,7 @@ def regime_map(
     if mark_backward and "backward_whirl" in result.flags:
         handles += _backward_dots(ax, g, g.image(result.flags["backward_whirl"]) & (codes >= 0))
     g.axes(ax)
-    ax.legend(handles=handles, title="critical vibrations", title_fontsize=FONT, fontsize=FONT - 0.5,
+    ax.legend(handles=handles, title="critical vibrations\n(bit-bounce: bit off rock)", title_fontsize=FONT, fontsize=FONT - 0.5,
               loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, framealpha=0.95)
     head = title if title is not None else sweep_title(result, "Regime map")
     ax.set_title(wrap_title(head, title_width(fig, FONT + 1) * 2 // 3), fontsize=FONT + 1)

@@ -212,10 +212,24 @@ def _run_text(res: SweepResult) -> str:
     return f"t1 = {t1:g} s, window t ≥ {tt:g} s"
 
 
+def start_text(res: SweepResult) -> str:
+    """Where the sweep's points start, named once for its title: "the wall start" (a named
+    start of docs/model.md section 5; in continue mode the first point's), "given start
+    states" (`y0=`), or "" where the metadata does not say (a file of an older version)."""
+    cfg = res.meta.get("config", {})
+    if cfg.get("y0_sha") or cfg.get("start") == "y0":
+        return "given start states (y0)"
+    start = cfg.get("start") or res.meta.get("params", {}).get("start")
+    return f"the {start} start" if isinstance(start, str) and start else ""
+
+
 def sweep_title(res: SweepResult, what: str, with_mode: bool = True) -> str:
-    """The default title of a sweep's figure: `what`, the sweep mode (with `with_mode`), the
-    operating point held fixed and the run length and classification window (s)."""
+    """The default title of a sweep's figure: `what`, the sweep mode (with `with_mode`) and
+    its start, named once ("reset from the wall start", "previous (up-sweep) from the steady
+    start"), the operating point held fixed and the run length and classification window (s)."""
     bits = [b for b in (_fixed_text(res), _run_text(res)) if b]
+    start = start_text(res)
     mode = sweep_label(res) if with_mode else ""
-    head = what + (f", {mode}" if mode else "")
+    how = " ".join(b for b in (mode, f"from {start}" if start else "") if b)
+    head = what + (f", {how}" if how else "")
     return head + (": " + "; ".join(bits) if bits else "")

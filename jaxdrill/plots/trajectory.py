@@ -231,7 +231,7 @@ def _axial_phase(ax, a, s_o):
     ax.axvspan(-s_o, s_o, color="#f3e5d0", alpha=0.7, lw=0, zorder=0.5,
                label=f"rock surface |z| ≤ s_o = {s_o:g} mm")
     _vline(ax, 0.0, REFERENCE, ":", "z = 0")
-    _vline(ax, -s_o, CRITICAL, "--", "z = −s_o (bit-bounce)")
+    _vline(ax, -s_o, CRITICAL, "--", "z = −s_o (paper's bit-bounce flag)")
     ax.plot(1e3 * a["z"], 1e3 * a["z_dot"], **_CURVE_KW)
     ax.set_xlabel("bit displacement z (mm)", fontsize=FONT)
     ax.set_ylabel("axial velocity ż (mm/s)", fontsize=FONT)

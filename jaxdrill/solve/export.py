@@ -21,10 +21,11 @@ from __future__ import annotations
 import errno
 import json
 import math
+import pathlib
 
 import numpy as np
 
-from ..files import json_default
+from ..files import check_folder, json_default
 
 __all__ = [
     "SURFACE_UNITS",
@@ -120,23 +121,37 @@ def trajectory_dataset(traj, params=None, meta: dict | None = None):
 
 
 def write_netcdf(ds, path, **kwargs):
-    """`ds.to_netcdf(path)` with the h5netcdf engine where it is installed; errors name the
-    path. Returns the path."""
-    import pathlib
-
+    """`ds.to_netcdf(path)` with the h5netcdf engine where it is installed (else netCDF4).
+    Checked first, each a one-line error naming the path: no netCDF engine installed
+    (`ImportError` saying what to install), `path` a directory (`IsADirectoryError`), its
+    folder missing (`FileNotFoundError` naming the folder; it is never created); a failed
+    write raises `OSError` naming the path and the first line of the cause. Returns the path."""
     path = pathlib.Path(path)
     if "engine" not in kwargs:
-        try:
-            import h5netcdf  # noqa: F401
-            import h5py  # noqa: F401  (h5netcdf's HDF5 backend)
-
-            kwargs["engine"] = "h5netcdf"
-        except ImportError:
-            try:
-                import netCDF4  # noqa: F401
-            except ImportError:
-                raise ImportError(f"writing netCDF needs h5netcdf and h5py (or netCDF4): {INSTALL_HINT}") from None
+        kwargs["engine"] = _netcdf_engine()
     if path.is_dir():
         raise IsADirectoryError(errno.EISDIR, "is a directory; name a .nc file", str(path))
-    ds.to_netcdf(path, **kwargs)
+    check_folder(path)
+    try:
+        ds.to_netcdf(path, **kwargs)
+    except OSError as e:  # h5py's and netCDF4's messages run to many lines
+        cause = (e.strerror or str(e) or type(e).__name__).strip().splitlines()[0]
+        raise OSError(e.errno, f"cannot write {path}: {cause}") from None
     return path
+
+
+def _netcdf_engine() -> str:
+    """"h5netcdf" where h5netcdf and h5py import, else "netcdf4"; `ImportError` saying what
+    to install where neither does."""
+    try:
+        import h5netcdf  # noqa: F401
+        import h5py  # noqa: F401  (h5netcdf's HDF5 backend)
+
+        return "h5netcdf"
+    except ImportError:
+        pass
+    try:
+        import netCDF4  # noqa: F401
+    except ImportError:
+        raise ImportError(f"writing netCDF needs h5netcdf and h5py (or netCDF4), none installed: {INSTALL_HINT}") from None
+    return "netcdf4"

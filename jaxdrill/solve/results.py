@@ -6,7 +6,6 @@ import dataclasses
 import enum
 import errno
 import json
-import os
 import pathlib
 from typing import Any
 
@@ -14,7 +13,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ..files import json_default
+from ..files import json_default, read_npz
 from ..model.coefficients import derive
 from ..model.params import DrillString
 from .export import trajectory_dataset, write_netcdf
@@ -217,15 +216,10 @@ class Trajectory(eqx.Module):
     @classmethod
     def load(cls, path) -> Trajectory:
         """Read a file written by `save` (or `jaxdrill simulate --save`). A missing file
-        raises `FileNotFoundError`, a file of another kind `ValueError` saying what it is."""
+        raises `FileNotFoundError`; a truncated or corrupt file, or one of another kind,
+        `ValueError` naming the path and saying what it is."""
         path = pathlib.Path(path)
-        if not path.exists():
-            raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError) as e:
-            raise ValueError(f"{path} is not a jaxdrill trajectory file: not a readable .npz ({type(e).__name__}).") from None
+        arrays = read_npz(path, "jaxdrill trajectory file")  # missing, not an .npz, truncated: one line
         if "__meta__" in arrays:
             raise ValueError(f"{path} is a sweep file (`jaxdrill sweep --out`, `SweepResult.save`), not a trajectory; "
                              "read it with `jaxdrill.SweepResult.load`.")
