@@ -111,6 +111,9 @@ def test_demo_quick(tmp_path):
         assert name in proc.stdout
     md = (out / "summary.md").read_text()
     assert "| preset" in md and "MSE" in md and "bounce_whirl" in md
+    # bounce_stickslip has not settled at the demo's horizon: its caption says so
+    assert "Note: bounce_stickslip: from rest this is a transient, not a settled regime" in md
+    assert "note: bounce_stickslip: from rest this is a transient" in proc.stdout
     summary = json.loads((out / "summary.json").read_text())
     assert summary["t1"] == 20.0
     assert [r["preset"] for r in summary["presets"]] == ["normal", "bounce_stickslip", "bounce_whirl"]

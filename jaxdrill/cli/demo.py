@@ -17,6 +17,21 @@ from .common import (
 
 DEMO_PRESETS = ("normal", "bounce_stickslip", "bounce_whirl")
 
+# What a preset's response does after the demo's horizon, where it has not settled by then
+# (measured 2026-12-21 with the package defaults, `jd.simulate(p, t1=5000)`, peak-to-peak z
+# and the range of the bit speed in successive 50 s and 100 s windows). normal and
+# bounce_whirl have settled by 300 s (their 100 s windows then repeat to 0.1 %).
+DEMO_NOTES = {
+    "bounce_stickslip": (
+        "bounce_stickslip: from rest this is a transient, not a settled regime. The bouncing "
+        "grows through the default 200 s (peak-to-peak z 38, 81, 95 mm in the windows 100-150, "
+        "150-200, 200-250 s); the bit last sticks near 310 s; the bit-bounce then goes on "
+        "irregularly and stops at a time that depends on the solver's tolerance (2420 s at rtol "
+        "1e-8, 790 s at 1e-10), after which the string drills normally (no critical vibration "
+        "over 2900-3000 s)."
+    ),
+}
+
 _TABLE_COLUMNS = ("preset", "start", "rpm", "wob (kN)", "l_dp (m)", "flags", "off-rock %", "stuck %",
                   "max r (mm)", "ROP (m/h)", "MSE (MPa)")
 
@@ -68,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
         rows.append(row)
         records.append({
             "preset": name, "start": p.start, "parameters": p.to_dict(), "flags": flags(regime), "metrics": metrics,
-            "result": int(traj.result), "message": traj.message,
+            "result": int(traj.result), "message": traj.message, "note": DEMO_NOTES.get(name),
             "files": [f.name for f in files], "wall_time_s": time.perf_counter() - t0,
         })
         print(f"  {name}: {_flag_names(regime)} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr)
@@ -90,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
         f"(wall clearance c_w = {1e3 * float(jd.derive(jd.presets['normal']).c_w):.1f} mm); "
         "ROP: eq. 9 averaged over the window; MSE: Teale's mechanical specific energy.",
         "",
+        *[f"Note: {DEMO_NOTES[name]}\n" for name in DEMO_PRESETS if name in DEMO_NOTES],
         "Figures (phase portraits / time histories): "
         + ", ".join(" / ".join(f"`{f}`" for f in r["files"]) for r in records if r["files"]) + ".",
         "",
@@ -106,6 +122,9 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"--out {out}: cannot write: {e.strerror or e}") from None
 
     print(table)
+    for name in DEMO_PRESETS:
+        if name in DEMO_NOTES:
+            print(f"\nnote: {DEMO_NOTES[name]}")
     n_fig = sum(len(r["files"]) for r in records)
     print(f"\nwrote {n_fig} figures, summary.md and summary.json to {out}/ "
           f"({time.perf_counter() - start:.1f} s)")

@@ -137,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(jsonable(record), indent=2, ensure_ascii=False))
     else:
-        print(f"jaxdrill {jd.__version__}: optimise from preset {preset_text(args.preset, changes, ', changed ')}")
+        print(f"jaxdrill {jd.__version__}: optimise from preset {preset_text(args.preset, changes, ', changed ')}, "
+              f"every run from the {p.start} start")
         print(f"  {k} changes, stages of {args.stage:g} s, ramps of {args.ramp:g} s, t1 = {t1:g} s; rpm in "
               f"{rpm_bounds[0]:g}..{rpm_bounds[1]:g}, W_ob <= {args.wob_max / 1e3:g} kN; wall time {wall:.1f} s")
         print(res.summary())

@@ -100,7 +100,8 @@ def plot_schedule(p: DrillString, schedule: Schedule, traj: Trajectory, *, stage
     dotted lines and each stage's off-rock percentage written in its span.
 
     `traj`: the replayed run (`replay_strategy(..., return_trajectory=True)`); `stages`:
-    its stage records (labels). Returns a `matplotlib.figure.Figure`.
+    its stage records (labels). The title's second line names `p.l_dp` and `p.start` (the
+    start of a replay without `start=` or `y0=`). Returns a `matplotlib.figure.Figure`.
     """
     d = _finite_arrays(traj)
     fig = Figure(figsize=(9.0, 10.0), layout="constrained")
@@ -109,6 +110,6 @@ def plot_schedule(p: DrillString, schedule: Schedule, traj: Trajectory, *, stage
     _response_panels(*axs[1:], d, 1e3 * float(p.s_o), 1e3 * scalar(derive(p).c_w))
     _stage_marks(axs, schedule, stages)
     head = title or "Schedule and responses"
-    fig.suptitle(f"{head}\nl_dp = {float(p.l_dp):g} m; shaded: off rock (z panel), stuck (φ̇ panel); "
+    fig.suptitle(f"{head}\nl_dp = {float(p.l_dp):g} m, {p.start} start; shaded: off rock (z panel), stuck (φ̇ panel); "
                  "grey band on top: classification windows", fontsize=FONT)
     return fig
