@@ -140,9 +140,11 @@ def test_python_blocks_run_in_order_in_one_fresh_folder(tmp_path):
     """Every ```python block of the README, top to bottom, in one process and one empty
     folder: no example stops on another's file, and every file they name is written. A
     block marked `# not run by tests: <why>` is left out (only the `jax.distributed` one,
-    which needs one process per host). Measured 2026-12-21 on 2 cores: about 3.5 minutes
-    (sensitivities 29 s, the 32×32 map and the two rpm walks 44 s, the local Dask cluster
-    16 s, basin stability and whirl thresholds 69 s)."""
+    which needs one process per host). Measured 2026-12-21 on 2 cores with the tests'
+    compilation cache filled: 170 s (the first run 14 s, sensitivities 13 s, settings 2 s,
+    the 32×32 map and the two rpm walks 54 s, the local Dask cluster 12 s, basin stability
+    and whirl thresholds 74 s); 349 s the first time, with two other test runs on the
+    machine."""
     blocks = python_blocks(README.read_text())
     skipped = [b for b in blocks if b.startswith(NOT_RUN)]
     assert len(skipped) == 1 and "jax.distributed.initialize()" in skipped[0], skipped
