@@ -213,14 +213,8 @@ def _run_text(res: SweepResult) -> str:
 
 
 def start_text(res: SweepResult) -> str:
-    """Where the sweep's points start, named once for its title: "the wall start" (a named
-    start of docs/model.md section 5; in continue mode the first point's), "given start
-    states" (`y0=`), or "" where the metadata does not say (a file of an older version)."""
-    cfg = res.meta.get("config", {})
-    if cfg.get("y0_sha") or cfg.get("start") == "y0":
-        return "given start states (y0)"
-    start = cfg.get("start") or res.meta.get("params", {}).get("start")
-    return f"the {start} start" if isinstance(start, str) and start else ""
+    """Where the sweep's points start, named once for its title (`SweepResult.start_text`)."""
+    return res.start_text()
 
 
 def sweep_title(res: SweepResult, what: str, with_mode: bool = True) -> str:

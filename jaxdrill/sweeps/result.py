@@ -185,12 +185,23 @@ class SweepResult(eqx.Module):
         out["result"] = int(self.result[index])
         return out
 
+    def start_text(self) -> str:
+        """Where the points start, named once: "the wall start" (a named start of
+        docs/model.md section 5; in continue mode the first point's), "given start states
+        (y0)" (`y0=`), or "" where the metadata does not say."""
+        cfg = self.meta.get("config", {})
+        if cfg.get("y0_sha") or cfg.get("start") == "y0":
+            return "given start states (y0)"
+        start = cfg.get("start") or self.meta.get("params", {}).get("start")
+        return f"the {start} start" if isinstance(start, str) and start else ""
+
     def summary(self) -> str:
         n = int(np.prod(self.shape))
         codes = self.regime_code()
         lines = [
             f"sweep over {' x '.join(f'{d}[{len(v)}]' for d, v in self.coords.items())} = {n} points"
-            f" ({self.meta.get('mode', 'reset')} mode, t1={self.meta['config']['t1']} s,"
+            f" ({self.meta.get('mode', 'reset')} mode{' from ' + self.start_text() if self.start_text() else ''},"
+            f" t1={self.meta['config']['t1']} s,"
             f" window t >= {self.meta['config']['t_transient']} s)"
         ]
         for k in sorted(REGIME_NAMES):
