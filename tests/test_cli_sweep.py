@@ -90,7 +90,7 @@ def test_sweep_rerun_reuses_result_and_replots(map_run, capsys):
     out = capsys.readouterr().out
     assert "nothing computed" in out
     assert "sweep of preset bounce_whirl, every point from the wall start" in out and out.count("wall start") == 1
-    assert "sweep over rpm[2] x wob[2] = 4 points (reset mode from the wall start, t1=6.0 s, window t >= 3.0 s)" in out
+    assert "sweep over rpm[2] x wob[2] = 4 points (reset mode, t1=6.0 s, window t >= 3.0 s)" in out
     assert (d / "map.npz").stat().st_mtime_ns == before
 
     assert main(["plot-sweep", str(d / "map.npz"), "--plot", str(d / "again.png")]) == 0
@@ -129,7 +129,7 @@ def test_sweep_continue_text_summary(tmp_path):
     assert "first point from the wall start, each next from the previous point's final state" in out
     assert out.count("wall start") == 1, out
     assert "walking rpm" in out
-    assert "sweep over rpm[2] = 2 points (continue mode from the wall start, t1=6.0 s, window t >= 3.0 s)" in out
+    assert "sweep over rpm[2] = 2 points (continue mode, t1=6.0 s, window t >= 3.0 s)" in out
     assert "points computed in" in out and "lane efficiency" in out
     assert f"wrote {tmp_path / 'bif.png'}" in out
     assert _is_png(tmp_path / "bif.png")

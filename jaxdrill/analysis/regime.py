@@ -268,7 +268,6 @@ def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK
     w = tr.t >= t_transient
     c_w = (derive(p) if coeffs is None else coeffs).c_w
     area = jnp.pi * p.d_well**2 / 4
-
     on_rock = tr.p_b > 0
     off_frac = _masked_mean((~on_rock).astype(float), w)
     big = jnp.inf
@@ -280,9 +279,9 @@ def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK
     pmin = jnp.min(jnp.where(w, phid, big))
     pmean = _masked_mean(phid, w)
     severity = (pmax - pmin) / (2.0 * jnp.where(pmean != 0, pmean, 1.0))
-
     r = tr.r
     r_max = jnp.max(jnp.where(w, r, -big))
+    wall_pen = jnp.maximum(r_max - c_w, 0.0)  # the wall is a penalty spring: how deep the collars go
     contact = (r > c_w) & w
     contact_frac = _masked_mean(contact.astype(float), w)
     any_contact = jnp.any(contact)
@@ -309,8 +308,8 @@ def classify_window(tr: Trajectory, p: DrillString, t_transient, stick_tol=STICK
         "mean_phi_dot": pmean,
         "wall_contact_fraction": contact_frac,
         "max_r": r_max,
-        "max_wall_penetration": jnp.maximum(r_max - c_w, 0.0),
-        "wall_penetration_fraction": jnp.maximum(r_max - c_w, 0.0) / c_w,
+        "max_wall_penetration": wall_pen,
+        "wall_penetration_fraction": wall_pen / c_w,
         "max_rock_penetration": jnp.max(jnp.where(w, tr.p_b, -big)),
         "whirl_ratio": whirl_ratio,
         "mean_rop": rop,

@@ -200,8 +200,7 @@ class SweepResult(eqx.Module):
         codes = self.regime_code()
         lines = [
             f"sweep over {' x '.join(f'{d}[{len(v)}]' for d, v in self.coords.items())} = {n} points"
-            f" ({self.meta.get('mode', 'reset')} mode{' from ' + self.start_text() if self.start_text() else ''},"
-            f" t1={self.meta['config']['t1']} s,"
+            f" ({self.meta.get('mode', 'reset')} mode, t1={self.meta['config']['t1']} s,"
             f" window t >= {self.meta['config']['t_transient']} s)"
         ]
         for k in sorted(REGIME_NAMES):
