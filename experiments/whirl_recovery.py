@@ -1,0 +1,185 @@
+"""Getting out of backward whirl: the field's procedures (stop or slow the rotation, pick up
+off bottom, restart with a ramp) tried on the model from the wall start.
+
+Every run starts on the wall (`start="wall"`: backward whirl from t = 0), whirls for
+`T_WHIRL` s at its operating point, then follows one procedure, a `jd.Schedule`: ramp down
+over 10 s to `low` rpm (0 = the table stopped), with the weight on bit kept or lifted to 0
+(`lift`: the bit unloaded; the model has no hook, so "off bottom" is W_ob = 0 with the bit
+resting on the lobes), hold for `hold` s, ramp back over `ramp` s to the operating point,
+then drill `AFTER` s more. Recovered: no wall contact (r ≤ c_w) over the last 100 s.
+Measured per run: the wall contact in the hold and at the end, the lateral swing (largest r
+in each 100 s of the hold) and the drilled depth lost against drilling on at the operating
+point's quiet ROP (eq. 9).
+
+    python experiments/whirl_recovery.py                 # the 5000 m string at 40 rpm, 44.76 kN, and a 3x3 map
+    python experiments/whirl_recovery.py --size smoke    # a smoke test (short holds, one point)
+
+Writes `whirl_recovery_<size>.json` and `.md`, `whirl_recovery_time.png` (one recovery in
+time) and `whirl_recovery_map.png` (shortest recovering hold over rpm x WOB) to `--out`
+(default `experiments/out/`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import time
+import warnings
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+import jaxdrill as jd  # noqa: E402
+
+HERE = pathlib.Path(__file__).resolve().parent
+T_WHIRL, AFTER, DOWN = 100.0, 300.0, 10.0  # s: whirl first, drill after the restart, ramp-down time
+SIZES = {
+    "smoke": dict(holds=(20.0, 60.0), ramps=(10.0,), procedures=("stop+lift",), map_n=0, map_holds=()),
+    "default": dict(holds=(100.0, 200.0, 300.0, 500.0, 800.0), ramps=(10.0, 60.0),
+                    procedures=("stop+lift", "stop", "5 rpm+lift", "10 rpm"), map_n=3,
+                    map_holds=(100.0, 300.0, 500.0, 800.0, 1200.0)),
+}
+PROCEDURES = {"stop+lift": (0.0, True), "stop": (0.0, False), "5 rpm+lift": (5.0, True), "10 rpm": (10.0, False)}
+
+
+def run(p: jd.DrillString, procedure: str, hold: float, ramp: float) -> tuple[dict, jd.Trajectory]:
+    """One procedure from the wall start at `p`'s operating point: its measures and run."""
+    low, lift = PROCEDURES[procedure]
+    rpm, wob = float(p.rpm), float(p.wob)
+    sched = jd.Schedule(rpm=[rpm, low, rpm], wob=[wob, 0.0 if lift else wob, wob],
+                        t_switch=[T_WHIRL, T_WHIRL + DOWN + hold], ramp=[DOWN, ramp], rpm_bounds=(0.0, 200.0),
+                        wob_bounds=(0.0, 400e3), max_rpm_rate=1e3, max_wob_rate=1e6)
+    t_back = T_WHIRL + DOWN + hold + ramp  # the operating point again
+    t1 = t_back + AFTER
+    ts = np.linspace(0.0, t1, int(round(t1 * 4)) + 1)  # every 0.25 s
+    tr = jd.simulate(p.replace(start="wall"), schedule=sched, t1=t1, ts=ts, max_steps=8_000_000)
+    t, r = np.asarray(tr.t), np.asarray(tr.r)
+    c_w = float(jd.derive(p).c_w)
+    in_hold = (t >= T_WHIRL + DOWN) & (t < T_WHIRL + DOWN + hold)
+    swings = [float(r[(t >= a) & (t < a + 100.0)].max()) for a in np.arange(T_WHIRL + DOWN, T_WHIRL + DOWN + hold, 100.0)]
+    rop0 = float(jd.derive(p).rop)  # quiet drilling's ROP at the operating point (eq. 9), m/s
+    proc = (t >= T_WHIRL) & (t <= t_back)
+    on_rock = np.asarray(tr.p_b) > 0  # eq. 9 drills only while the bit is on the rock
+    drilled = float(np.trapezoid((np.asarray(tr.rop) * on_rock)[proc], t[proc]))
+    rec = dict(procedure=procedure, hold_s=hold, ramp_s=ramp, rpm=rpm, wob=wob, success=bool(tr.success),
+               whirl_before=float(np.mean(r[(t >= T_WHIRL - 50) & (t < T_WHIRL)] > c_w)),
+               contact_in_hold=float(np.mean(r[in_hold] > c_w)) if in_hold.any() else float("nan"),
+               contact_last_100s=float(np.mean(r[t >= t1 - 100.0] > c_w)),
+               swing_mm=[round(1e3 * s, 1) for s in swings],
+               depth_lost_m=rop0 * (t_back - T_WHIRL) - drilled, duration_s=t_back - T_WHIRL)
+    rec["recovered"] = rec["success"] and rec["contact_last_100s"] == 0.0
+    return rec, tr
+
+
+def decay_time(swing_mm: list[float]) -> float:
+    """τ (s) of the hyperbolic decay A(t) = A0 / (1 + t/τ) that quadratic drag gives a free
+    swing, fitted to the largest r of successive 100 s windows (least squares on A0/A − 1)."""
+    a = np.asarray(swing_mm, float)
+    if a.size < 3:
+        return float("nan")
+    t = 100.0 * np.arange(a.size)
+    y = a[0] / a - 1.0
+    return float(np.sum(t * t) / np.sum(t * y)) if np.sum(t * y) > 0 else float("inf")
+
+
+def scan(p, cfg) -> list[dict]:
+    out = []
+    for procedure in cfg["procedures"]:
+        for ramp in cfg["ramps"]:
+            for hold in cfg["holds"]:
+                t0 = time.perf_counter()
+                rec, _ = run(p, procedure, hold, ramp)
+                out.append(rec)
+                print(f"  {procedure:11s} hold {hold:5.0f} s ramp {ramp:3.0f} s: recovered {rec['recovered']!s:5s} "
+                      f"(contact in hold {100 * rec['contact_in_hold']:4.1f}%, last 100 s "
+                      f"{100 * rec['contact_last_100s']:5.1f}%, depth lost {rec['depth_lost_m']:.3f} m) "
+                      f"[{time.perf_counter() - t0:.0f} s]", flush=True)
+    return out
+
+
+def recovery_map(p, cfg) -> dict:
+    """Over an rpm x WOB grid: the shortest hold of `cfg["map_holds"]` (stop + lift, 60 s
+    ramp back) after which the whirl does not return (inf: none of them)."""
+    n = cfg["map_n"]
+    rpms, wobs = np.linspace(20.0, 80.0, n), np.linspace(30e3, 90e3, n)
+    best = np.full((n, n), np.inf)
+    for i, rpm in enumerate(rpms):
+        for j, wob in enumerate(wobs):
+            for hold in cfg["map_holds"]:
+                rec, _ = run(p.replace(rpm=float(rpm), wob=float(wob)), "stop+lift", hold, 60.0)
+                if rec["recovered"]:
+                    best[i, j] = hold
+                    break
+            print(f"  map {rpm:4.0f} rpm {wob / 1e3:5.1f} kN: shortest recovering hold {best[i, j]:g} s", flush=True)
+    return {"rpm": rpms.tolist(), "wob": wobs.tolist(), "shortest_hold_s": best.tolist()}
+
+
+def figures(p, cfg, out: pathlib.Path, maps: dict | None) -> None:
+    hold = cfg["holds"][-1]
+    rec, tr = run(p, "stop+lift", hold, cfg["ramps"][-1])
+    t, r = np.asarray(tr.t), np.asarray(tr.r)
+    fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    ax[0].plot(t, 1e3 * r, lw=0.5)
+    ax[0].axhline(1e3 * float(jd.derive(p).c_w), color="k", ls="--", lw=0.8, label="wall r = c_w")
+    ax[0].set_ylabel("r (mm)")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[1].plot(t, np.asarray(tr.omega) * 60 / (2 * np.pi), label="table (rpm)")
+    ax[1].plot(t, np.asarray(tr.wob) / 1e3, label="W_ob (kN)")
+    ax[1].set_xlabel("t (s)")
+    ax[1].legend(loc="upper right", fontsize=8)
+    for a in ax:
+        a.axvspan(T_WHIRL, T_WHIRL + DOWN + hold + cfg["ramps"][-1], color="0.9", zorder=0)
+    fig.suptitle(f"Out of backward whirl from the wall start: {p.rpm:g} rpm, {float(p.wob) / 1e3:.2f} kN, "
+                 f"{float(p.l_dp):g} m; stop + lift {hold:g} s, recovered: {rec['recovered']}", fontsize=9)
+    fig.savefig(out / "whirl_recovery_time.png", dpi=120)
+    if maps:
+        fig, ax = plt.subplots(figsize=(5, 4))
+        b = np.asarray(maps["shortest_hold_s"], float)
+        im = ax.pcolormesh(maps["wob"], maps["rpm"], np.where(np.isfinite(b), b, np.nan), shading="nearest")
+        fig.colorbar(im, ax=ax, label="shortest recovering hold (s)")
+        for i, rpm in enumerate(maps["rpm"]):
+            for j, wob in enumerate(maps["wob"]):
+                ax.text(wob, rpm, "none" if not np.isfinite(b[i, j]) else f"{b[i, j]:g}", ha="center", fontsize=7)
+        ax.set_xlabel("W_ob (N)")
+        ax.set_ylabel("rpm")
+        ax.set_title("stop + lift, 60 s ramp back, from the wall start", fontsize=9)
+        fig.savefig(out / "whirl_recovery_map.png", dpi=120)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", choices=sorted(SIZES), default="default")
+    ap.add_argument("--out", type=pathlib.Path, default=HERE / "out")
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    cfg = SIZES[args.size]
+    warnings.simplefilter("ignore", jd.PenetrationWarning)  # whirl on the wall is the subject here
+    p = jd.presets["bounce_whirl"]  # 5000 m, 40 rpm, 44.76 kN; wall start
+    t0 = time.perf_counter()
+    records = scan(p, cfg)
+    long = max((r for r in records if r["procedure"] == "stop+lift"), key=lambda r: r["hold_s"])
+    maps = recovery_map(p, cfg) if cfg["map_n"] else None
+    figures(p, cfg, args.out, maps)
+    c = jd.derive(p)
+    summary = dict(size=args.size, start="wall", t_whirl_s=T_WHIRL, after_s=AFTER, runs=records, map=maps,
+                   decay_time_s=decay_time(long["swing_mm"]), m_l_kg=float(c.m_l), c_h_kg_per_m=float(c.c_h),
+                   wall_s=time.perf_counter() - t0)
+    (args.out / f"whirl_recovery_{args.size}.json").write_text(json.dumps(summary, indent=1))
+    lines = ["| procedure | hold (s) | ramp back (s) | wall contact in hold | at the end | recovered | depth lost (m) |",
+             "|---|---|---|---|---|---|---|"]
+    for r in records:
+        lines.append(f"| {r['procedure']} | {r['hold_s']:g} | {r['ramp_s']:g} | {100 * r['contact_in_hold']:.1f}% | "
+                     f"{100 * r['contact_last_100s']:.1f}% | {'yes' if r['recovered'] else 'no'} | "
+                     f"{r['depth_lost_m']:.3f} |")
+    (args.out / f"whirl_recovery_{args.size}.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print(f"lateral swing decay time (A0/(1 + t/τ) fit, stop + lift {long['hold_s']:g} s): "
+          f"τ = {summary['decay_time_s']:.0f} s; wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
