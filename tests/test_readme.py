@@ -93,7 +93,7 @@ def _fresh_copy(dst: pathlib.Path) -> pathlib.Path:
 @pytest.mark.slow
 def test_first_block_runs_as_written_in_a_fresh_shell(tmp_path):
     """Runs the install + demo block in a fresh clone with a clean environment (no
-    activated venv, no jaxdrill on PATH), as a new user would; 85-100 s with a warm pip cache (2 cores)."""
+    activated venv, no jaxdrill on PATH), as a new user would; 1.5-2 min with a warm pip cache (2 cores)."""
     install = bash_blocks(README.read_text())[0]
     clone = _fresh_copy(tmp_path / "clone")
     # A new user's shell: no activated venv, and none of the test run's own settings
