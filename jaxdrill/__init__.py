@@ -30,6 +30,8 @@ from .analysis.regime import PenetrationWarning as PenetrationWarning
 from .analysis.sensitivity import sensitivities as sensitivities
 from .analysis.spectrum import natural_frequencies as natural_frequencies
 from .analysis.spectrum import spectrum as spectrum
+from .analysis.axial import AxialResponse as AxialResponse
+from .analysis.axial import axial_response as axial_response
 from .model.coefficients import derive as derive
 from .model.params import PARAMETER_INFO as PARAMETER_INFO
 from .model.params import DrillString as DrillString

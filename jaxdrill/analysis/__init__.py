@@ -1,6 +1,6 @@
 """Analysis of runs: critical vibrations (`classify`, the per-point `Regime` record),
 smooth differentiable measures of them, parameter sensitivities, amplitude spectra and the
-model's natural frequencies."""
+model's natural frequencies, and the axial mode's linear bit-bounce boundary."""
 
 from .regime import DEFAULT_N_PEAKS as DEFAULT_N_PEAKS
 from .regime import FLAG_NAMES as FLAG_NAMES
@@ -25,3 +25,5 @@ from .spectrum import NaturalFrequencies as NaturalFrequencies
 from .spectrum import Spectrum as Spectrum
 from .spectrum import natural_frequencies as natural_frequencies
 from .spectrum import spectrum as spectrum
+from .axial import AxialResponse as AxialResponse
+from .axial import axial_response as axial_response
