@@ -16,7 +16,11 @@ start of `--starts`: "own" (each preset's own start: `bounce_whirl` on the wall,
 `bounce_stickslip` from rest, the rest steady), and "steady", "wall", "rest" for every run.
 A claim that no start reproduces gets a "mechanism" where a measurement explains it: which
 starts produce its regime at all (from the same sweeps) and, for whirl, the smallest lateral
-kick that tips the 5000 m string into whirl across 10-80 rpm (`jd.whirl_threshold`).
+kick that tips the 5000 m string into whirl across 10-80 rpm (`jd.whirl_threshold`); for the
+six bit-bounce claims (4, 7, 10, 12, 17, 19), the measurement of `experiments/mechanisms.py`
+(the linear bit-bounce boundary and plausible-range scans of s_o and c_a), read from its
+`mechanisms_<size>.json` in `--out` when it has run. The score counts claims "reproduced or
+explained" and names those still open.
 
 Writes `claims_<size>_eps<ε>_tau<τ>.json` and `.md` (the table) to `--out` (default
 `experiments/out/`); sweeps are saved under `--out/claims_sweeps/` and reused by reruns.
@@ -388,6 +392,17 @@ def mechanisms(fractions: dict, kicks: dict) -> dict:
     return out
 
 
+def measured_mechanisms(out: pathlib.Path, size: str) -> tuple[dict, str | None]:
+    """claim key -> (explained, text) from `experiments/mechanisms.py`'s JSON in `out` (the
+    same size if there, else its default size), with the file's name; ({}, None) if absent."""
+    for s in dict.fromkeys((size, "default")):
+        path = pathlib.Path(out) / f"mechanisms_{s}.json"
+        if path.exists():
+            m = json.loads(path.read_text())["claims"]
+            return {k: (bool(v["explained"]), f"{v['text']} [mechanisms.py, size {s}]") for k, v in m.items()}, path.name
+    return {}, None
+
+
 def start_table(scored: dict, mech: dict) -> tuple[str, dict]:
     """Markdown table: one column per start (reproduced yes/no and jaxdrill's value), and a
     mechanism for the claims no start reproduces. Returns (text, counts)."""
@@ -395,6 +410,7 @@ def start_table(scored: dict, mech: dict) -> tuple[str, dict]:
     head = "| # | paper | claim | " + " | ".join(starts) + " | mechanism (claims no start reproduces) |"
     lines = [head, "|" + "---|" * (4 + len(starts))]
     n_any = n_expl = 0
+    still_open = []
     for n, c in enumerate(CLAIMS, 1):
         cells = []
         hit = False
@@ -409,14 +425,17 @@ def start_table(scored: dict, mech: dict) -> tuple[str, dict]:
             n_expl += ok
         elif not hit:
             m = "not explained"
+        if not hit and not m.startswith("explained"):
+            still_open.append(n)
         n_any += hit
         lines.append(f"| {n} | {c.paper} | {c.text} | " + " | ".join(cells) + f" | {m} |")
     counts = {s: sum(bool(scored[s][k]["pass"][0, 0]) for k in CLAIM_KEYS) for s in starts}
     lines.append("")
     lines.append("Scores: " + ", ".join(f"{s} {counts[s]} of {len(CLAIMS)}" for s in starts)
                  + f"; reproduced under some start: {n_any}; explained by a measured mechanism: {n_expl}; "
-                 f"reproduced or explained: {n_any + n_expl} of {len(CLAIMS)}.")
-    return "\n".join(lines), dict(per_start=counts, any_start=n_any, explained=n_expl)
+                 f"reproduced or explained: {n_any + n_expl} of {len(CLAIMS)}; open: "
+                 + (", ".join(f"claim {n}" for n in still_open) or "none") + ".")
+    return "\n".join(lines), dict(per_start=counts, any_start=n_any, explained=n_expl, open=still_open)
 
 
 def main(argv=None):
@@ -445,6 +464,8 @@ def main(argv=None):
         sections.append(f"### Start: {s}\n\n" + table(scored[s]))
     kicks = whirl_kicks(args.size, args.stiffness) if {"steady", "wall", "rest"} <= set(starts) else None
     mech = mechanisms(fractions, kicks) if kicks is not None else {}
+    measured, source = measured_mechanisms(args.out, args.size)  # the six bit-bounce claims (mechanisms.py)
+    mech.update(measured)
     summary, counts = start_table(scored, mech)
     md = "\n\n".join([summary] + sections)
     print(md)
@@ -457,7 +478,7 @@ def main(argv=None):
          "starts": {s: {"claims": {k: {"pass": bool(v["pass"][0, 0]), "value": v["value"][0][0]}
                                    for k, v in scored[s].items()},
                         "score": int(totals(scored[s])[0, 0]), "regime_fractions": fractions[s]} for s in starts},
-         "whirl_kicks": kicks, "mechanisms": {k: {"explained": ok, "text": t} for k, (ok, t) in mech.items()},
+         "whirl_kicks": kicks, "mechanisms_file": source, "mechanisms": {k: {"explained": ok, "text": t} for k, (ok, t) in mech.items()},
          "counts": counts, "of": len(CLAIMS)}, indent=1))
     print(f"wrote {stem}.md/.json in {time.perf_counter() - t0:.0f} s")
 
