@@ -47,7 +47,10 @@ SIZES = {
                   stage=30.0, s_o=(1e-3, 0.5e-3), c_a=(4e3, 4e4), k_c=(2.5e7, 1e8), n_b=(3.0, 4.0)),
     "default": dict(map_rpm=(24, 24), map_len=(40, 12), n_len=40, n_cont=25, rpm_step=1.0, t1=200.0,
                     t_transient=100.0, stage=150.0, s_o=(1e-3, 0.9e-3, 0.75e-3, 0.5e-3, 0.25e-3),
-                    c_a=(4e3, 1e4, 2e4, 4e4, 1e5), k_c=(2.5e7, 1e7, 5e7, 1e8, 1e9), n_b=(3.0, 4.0, 5.0, 6.0)),
+                    c_a=(4e3, 1e4, 2e4, 4e4, 1e5), k_c=(2.5e7, 1e7, 5e7, 1e8, 1e9), n_b=(3.0, 4.0, 5.0, 6.0),
+                    # finer scans for the onset (claim 4: reset sweeps are cheap)
+                    onset_s_o=(1e-3, 0.95e-3, 0.9e-3, 0.85e-3, 0.8e-3, 0.75e-3, 0.5e-3, 0.25e-3),
+                    onset_k_c=(2.5e7, 2e7, 1.75e7, 1.5e7, 1.25e7, 1e7, 5e7, 1e8, 1e9)),
 }
 # the parameters scanned for each claim (the first value of each scan is the default); the
 # continuation sweeps (slow: one run after another) scan every other value
@@ -60,7 +63,8 @@ def _check_plausible():
     for cfg in SIZES.values():
         for f in UNITS:
             lo, hi = jd.PARAMETER_INFO[f].plausible
-            assert all(lo <= v <= hi for v in cfg[f]), f"{f} scan outside its plausible range"
+            for key in (f, f"onset_{f}"):
+                assert all(lo <= v <= hi for v in cfg.get(key, ())), f"{key} scan outside the plausible range of {f}"
 
 
 _check_plausible()
@@ -125,10 +129,14 @@ def maps(cfg: dict, out: pathlib.Path) -> dict:
         plots.regime_map(res, x=xname, y="wob", ax=ax, title=f"{name}: reset, steady start")
         xf = np.linspace(grid[xname].min(), grid[xname].max(), 400)
         wc = np.asarray(linear(p, **{xname: xf}).w_critical).ravel()
-        ax.plot(xf, wc / 1e3, "k-", lw=2, label="W_c (linear)")
-        ax.plot(xf, a["kappa"] * wc / 1e3, "k--", lw=1.2, label=f"{a['kappa']:.2f} W_c (best κ)")
+        lines = ax.plot(xf, wc / 1e3, "k-", lw=2, label="W_c (linear)")
+        lines += ax.plot(xf, a["kappa"] * wc / 1e3, "k--", lw=1.2, label=f"{a['kappa']:.2f} W_c (best κ)")
         ax.set_ylim(grid["wob"].min() / 1e3, grid["wob"].max() / 1e3)
-        ax.legend(loc="upper right", fontsize=8)
+        old = ax.get_legend()  # regime_map's legend of the categories, redrawn inside the axes
+        if old is not None:
+            ax.add_artist(ax.legend(old.legend_handles, [t.get_text() for t in old.get_texts()], loc="upper right",
+                                    fontsize=8, title=old.get_title().get_text(), title_fontsize=8))
+        ax.legend(handles=lines, loc="lower right", fontsize=8)
         print(f"  map {name}: {res.result.size} points, agree {100 * a['agree']:.0f}%, κ {a['kappa']:.2f} "
               f"({100 * a['agree_kappa']:.0f}%) in {a['seconds']:.0f} s", flush=True)
     fig.savefig(out, dpi=110)
@@ -138,12 +146,9 @@ def maps(cfg: dict, out: pathlib.Path) -> dict:
 # ------------------------------------------------------------------------------ (b) claims
 
 
-def _value(values, ok):
-    """The first scanned value other than the default (`values[0]`) that passes, or None."""
-    for v, o in zip(values[1:], ok[1:]):
-        if o:
-            return float(v)
-    return None
+def _value(values, ok) -> list:
+    """The scanned values other than the default (`values[0]`) that pass."""
+    return [float(v) for v, o in zip(values[1:], ok[1:]) if o]
 
 
 def _few(cfg, field):
@@ -162,7 +167,7 @@ def onset_claim(cfg: dict) -> dict:
         out["start_onsets"][start] = C._onset(L, np.asarray(r.flags["bit_bounce"]))
     out["linear_onset"] = C._onset(L, np.asarray(linear(p, l_dp=L).bounces))
     for field in SCANS["onset"]:
-        vals = np.asarray(cfg[field], float)
+        vals = np.asarray(cfg.get(f"onset_{field}", cfg[field]), float)
         r = jd.sweep(p, {field: vals, "l_dp": L}, start="steady", **kw)
         sim = [C._onset(L, np.asarray(r.flags["bit_bounce"])[i]) for i in range(vals.size)]
         lin = [C._onset(L, np.asarray(linear(p.replace(**{field: v}), l_dp=L).bounces)) for v in vals]
@@ -306,7 +311,7 @@ def _scans(d: dict, fields, what: str, key: str, fmt: str, unit: str, linear_key
 
 
 def _entry(text: str, found) -> dict:
-    par = "; ".join(f"{f} = {v:g} {UNITS[f]}" for f, v in found if v is not None) or None
+    par = "; ".join(f"{f} = {_list(v)} {UNITS[f]}" for f, v in found if v) or None
     tail = (f"; the paper's result appears at {par} (within the plausible range; an explanation, not a default)"
             if par else "; no scanned value within the plausible range gives the paper's result")
     return {"explained": par is not None, "parameter": par, "text": text + tail}
@@ -319,11 +324,11 @@ def _mitigation_text(g: dict, stage: int) -> str:
             f"(W_c up to {r['w_c_max'] / 1e3:.0f} kN)") if r["band"] else \
         f"the ramp {r['ramp'][0]:g} → {r['ramp'][1]:g} rpm stays outside the resonance band"
     const = "; ".join(f"constant inputs from {st}, c_a ∈ {{{_list(g[f'constant_{st}_c_a']['values'])}}}: off the rock "
-                      + _list([100 * x for x in g[f"constant_{st}_c_a"]["off_rock"]], "{:.0f}") + " %"
+                      + _list([100 * x for x in g[f"constant_{st}_c_a"]["off_rock"]], "{:.1f}") + " %"
                       for st in ("steady", "rest"))
     rep = "; ".join(f"replays from {st}, {f} ∈ {{{_list(g[f'replay_{st}_{f}']['values'])}}}: stage {stage + 1} off the "
                     "rock " + _list([100 * rr[stage]["off_rock_fraction"] for rr in g[f"replay_{st}_{f}"]["stages"]],
-                                    "{:.0f}") + " %" for st in ("steady", "rest") for f in SCANS["mitigation"])
+                                    "{:.1f}") + " %" for st in ("steady", "rest") for f in SCANS["mitigation"])
     return (f"W_c = {g['w_critical'] / 1e3:.1f} kN at {g['point']['wob'] / 1e3:.2f} kN, {g['point']['rpm']:g} rpm "
             f"(margin {g['margin']:+.2f}; linear boundary at s_o = {1e3 * g['s_o_boundary']:.3f} mm; quiet state "
             f"exists for c_a in {_range(g['c_a_quiet_range'])} N s/m of the plausible range); {band}; {const}; {rep}")
@@ -384,22 +389,28 @@ def main(argv=None):
     ap.add_argument("--size", choices=list(SIZES), default="default")
     ap.add_argument("--out", type=pathlib.Path, default=HERE / "out")
     ap.add_argument("--devices", type=int, default=None, help="CPU devices (read by _common before JAX starts)")
+    ap.add_argument("--reuse", action="store_true",
+                    help="reuse the measurements of an earlier mechanisms_<size>.json in --out; redo only the texts")
     args = ap.parse_args(argv)
     cfg = SIZES[args.size]
     args.out.mkdir(parents=True, exist_ok=True)
     stem = args.out / f"mechanisms_{args.size}"
     t0 = time.perf_counter()
     m = {"size": args.size, "config": cfg, "version": jd.__version__}
+    if args.reuse and stem.with_suffix(".json").exists():
+        m = json.loads(stem.with_suffix(".json").read_text())
     steps = (("maps", lambda: maps(cfg, stem.with_suffix(".png"))), ("onset", lambda: onset_claim(cfg)),
              ("continue", lambda: continue_claims(cfg)), ("upsweep", lambda: upsweep_claim(cfg)),
              ("mitigation", lambda: mitigation_claims(cfg)))
     for name, step in steps:
+        if name in m:
+            continue
         t = time.perf_counter()
         m[name] = step()
         print(f"{name}: {time.perf_counter() - t:.0f} s", flush=True)
     ex = explanations(m)
     m["claims"] = ex
-    m["seconds"] = time.perf_counter() - t0
+    m["seconds"] = m.get("seconds", 0.0) + time.perf_counter() - t0
     md = table(m, ex)
     print(md)
     stem.with_suffix(".json").write_text(json.dumps(m, indent=1, default=float))
