@@ -50,7 +50,8 @@ SIZES = {
                     c_a=(4e3, 1e4, 2e4, 4e4, 1e5), k_c=(2.5e7, 1e7, 5e7, 1e8, 1e9), n_b=(3.0, 4.0, 5.0, 6.0),
                     # finer scans for the onset (claim 4: reset sweeps are cheap)
                     onset_s_o=(1e-3, 0.95e-3, 0.9e-3, 0.85e-3, 0.8e-3, 0.75e-3, 0.5e-3, 0.25e-3),
-                    onset_k_c=(2.5e7, 2e7, 1.75e7, 1.5e7, 1.25e7, 1e7, 5e7, 1e8, 1e9)),
+                    onset_k_c=(2.5e7, 2e7, 1.75e7, 1.5e7, 1.25e7, 1e7, 5e7, 1e8, 1e9),
+                    continue_k_c=(2.5e7, 5e7, 1e9, 1e10)),  # up to the top of k_c's range (claims 7, 10)
 }
 # the parameters scanned for each claim (the first value of each scan is the default); the
 # continuation sweeps (slow: one run after another) scan every other value
@@ -63,7 +64,7 @@ def _check_plausible():
     for cfg in SIZES.values():
         for f in UNITS:
             lo, hi = jd.PARAMETER_INFO[f].plausible
-            for key in (f, f"onset_{f}"):
+            for key in (f, f"onset_{f}", f"continue_{f}"):
                 assert all(lo <= v <= hi for v in cfg.get(key, ())), f"{key} scan outside the plausible range of {f}"
 
 
@@ -192,7 +193,7 @@ def continue_claims(cfg: dict) -> dict:
     ranges = {"fig6_extends": (0, lambda L: L <= 7000.0), "fig8_free": (1, lambda L: (L >= 1000.0) & (L <= 9000.0))}
     out = {k: {} for k in ranges}
     for field in SCANS["continue"]:
-        vals = _few(cfg, field)
+        vals = np.asarray(cfg.get(f"continue_{field}", _few(cfg, field)), float)
         L, crit, _ = _cont_lengths(cfg, field, vals)
         for key, (w, sel) in ranges.items():
             m = sel(L)
@@ -398,7 +399,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     m = {"size": args.size, "config": cfg, "version": jd.__version__}
     if args.reuse and stem.with_suffix(".json").exists():
-        m = json.loads(stem.with_suffix(".json").read_text())
+        m = {**json.loads(stem.with_suffix(".json").read_text()), "config": cfg}
     steps = (("maps", lambda: maps(cfg, stem.with_suffix(".png"))), ("onset", lambda: onset_claim(cfg)),
              ("continue", lambda: continue_claims(cfg)), ("upsweep", lambda: upsweep_claim(cfg)),
              ("mitigation", lambda: mitigation_claims(cfg)))
