@@ -291,6 +291,23 @@ def mitigation_claims(cfg: dict) -> dict:
     return out
 
 
+def lateral_claims(cfg: dict) -> dict:
+    """The other reading of the lateral stiffness (docs/model.md section 3 item 6,
+    `lateral_stiffness="consistent"`), which leaves W_c unchanged (it holds no axial term):
+    the claim-4 onset (reset) and the two mitigation replays, from the steady start."""
+    L = np.linspace(100.0, 10_000.0, cfg["n_len"])
+    p = jd.presets["normal"].replace(wob=C.WOB_LOW, lateral_stiffness="consistent", start="steady")
+    r = jd.sweep(p, {"l_dp": L}, t1=cfg["t1"], t_transient=cfg["t_transient"], progress=False)
+    out = {"onset": C._onset(L, np.asarray(r.flags["bit_bounce"]))}
+    q = jd.presets["mitigation"].replace(lateral_stiffness="consistent", start="steady")
+    stage = cfg["stage"]
+    for key, strategy, k in (("fig14_low", jd.optimise.paper_strategy_rpm, 1),
+                             ("fig17_wob", jd.optimise.paper_strategy_rpm_wob, 2)):
+        recs = jd.replay_strategy(q, strategy(stage=stage), t1=3 * stage + 20.0)
+        out[key] = [_stage(x) for x in recs]
+    return out
+
+
 # ------------------------------------------------------------------------------ texts
 
 
@@ -344,7 +361,8 @@ def explanations(m: dict) -> dict:
     out["fig5_onset"] = _entry(
         f"linear onset (first W_ob < W_c) {a['linear_onset']:.0f} m; simulated onset (reset) steady "
         f"{a['start_onsets']['steady']:.0f} m, rest {a['start_onsets']['rest']:.0f} m; steady-start scans: "
-        + _scans(a, SCANS["onset"], "onset", "onset", "{:.0f}", " m", "linear_onset"),
+        + _scans(a, SCANS["onset"], "onset", "onset", "{:.0f}", " m", "linear_onset")
+        + f"; lateral_stiffness='consistent' (W_c unchanged): onset {m['lateral']['onset']:.0f} m",
         [(f, a[f]["explaining"]) for f in SCANS["onset"]])
     for key, lim in (("fig6_extends", "≤ 7000 m"), ("fig8_free", "1000-9000 m")):
         c = {f: {**v, "free": [100 * x for x in v["free"]], "quiet_exists": [100 * x for x in v["quiet_exists"]]}
@@ -365,7 +383,10 @@ def explanations(m: dict) -> dict:
         [(f, u[f]["explaining"]) for f in SCANS["upsweep"]])
     for key, stage in (("fig14_low", 1), ("fig17_wob", 2)):
         g = m["mitigation"][key]
-        out[key] = _entry(_mitigation_text(g, stage) + "; explaining values from the steady-start replays",
+        lat = m["lateral"][key]
+        out[key] = _entry(_mitigation_text(g, stage) + f"; lateral_stiffness='consistent', replay from steady: stage "
+                          f"{stage + 1} off the rock {100 * lat[stage]['off_rock_fraction']:.1f} %, whirl "
+                          f"{'yes' if lat[stage]['whirl'] else 'no'}; explaining values from the steady-start replays",
                           [(f, g[f"replay_steady_{f}"]["explaining"]) for f in SCANS["mitigation"]])
     return out
 
@@ -402,7 +423,7 @@ def main(argv=None):
         m = {**json.loads(stem.with_suffix(".json").read_text()), "config": cfg}
     steps = (("maps", lambda: maps(cfg, stem.with_suffix(".png"))), ("onset", lambda: onset_claim(cfg)),
              ("continue", lambda: continue_claims(cfg)), ("upsweep", lambda: upsweep_claim(cfg)),
-             ("mitigation", lambda: mitigation_claims(cfg)))
+             ("mitigation", lambda: mitigation_claims(cfg)), ("lateral", lambda: lateral_claims(cfg)))
     for name, step in steps:
         if name in m:
             continue
