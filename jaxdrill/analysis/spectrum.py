@@ -21,9 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.coefficients import derive
-from ..model.inputs import ConstantInput
-from ..model.params import DrillString
-from ..model.vector_field import DrillStringField
+from ..model.params import DrillString, static_lateral_stiffness
 from ..solve.results import Trajectory
 from .regime import default_t_transient
 
@@ -155,14 +153,9 @@ def natural_frequencies(p: DrillString) -> NaturalFrequencies:
         raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
     c = derive(p)
     two_pi = 2.0 * jnp.pi
-    # The static drilling state: the bit on the rock at the balance z_s of section 5, turning
-    # with the table; the vector field's own eq. 5, 6 and 19 then give F_ob, T_ob and k_r.
-    field = DrillStringField(p=p, coeffs=c, inputs=ConstantInput.from_params(p), delta=1e-4, contact="exact")
-    z_s = p.wob / (c.k_a + p.k_c)
-    zero = jnp.zeros_like(z_s)
-    omega = jnp.broadcast_to(c.omega, z_s.shape)
-    y = jnp.stack([zero, zero, zero, zero, z_s, zero, zero, omega, zero])
-    k_r = field.forces(jnp.asarray(0.0), y).k_r
+    # eq. 19 at the static drilling state (the bit on the rock at the balance z_s of section
+    # 5, turning with the table): the model's one formula, also behind the buckling check.
+    k_r = static_lateral_stiffness(p)
     lateral = jnp.where(k_r > 0, jnp.sqrt(jnp.where(k_r > 0, k_r, 1.0) / c.m_l), jnp.nan) / two_pi
     return NaturalFrequencies(
         axial_free=jnp.sqrt(c.k_a / c.m_a) / two_pi,
