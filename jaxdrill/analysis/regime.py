@@ -228,6 +228,8 @@ def warn_wall_penetration(fraction, what: str = "the run") -> None:
         f"{100 * WALL_PENETRATION_LIMIT:.0f}%): the wall is a penalty spring (k_c), and this deep inside it the "
         "wall forces are not a rigid wall's (docs/model.md section 2); metric `max_wall_penetration`.",
         PenetrationWarning)
+
+
 def _masked_mean(v, w):
     n = jnp.sum(w, axis=-1)
     return jnp.sum(jnp.where(w, v, 0.0), axis=-1) / jnp.maximum(n, 1)

@@ -212,17 +212,12 @@ def _run_text(res: SweepResult) -> str:
     return f"t1 = {t1:g} s, window t ≥ {tt:g} s"
 
 
-def start_text(res: SweepResult) -> str:
-    """Where the sweep's points start, named once for its title (`SweepResult.start_text`)."""
-    return res.start_text()
-
-
 def sweep_title(res: SweepResult, what: str, with_mode: bool = True) -> str:
     """The default title of a sweep's figure: `what`, the sweep mode (with `with_mode`) and
     its start, named once ("reset from the wall start", "previous (up-sweep) from the steady
     start"), the operating point held fixed and the run length and classification window (s)."""
     bits = [b for b in (_fixed_text(res), _run_text(res)) if b]
-    start = start_text(res)
+    start = res.start_text()
     mode = sweep_label(res) if with_mode else ""
     how = " ".join(b for b in (mode, f"from {start}" if start else "") if b)
     head = what + (f", {how}" if how else "")
