@@ -30,3 +30,14 @@ def test_smoke_size_end_to_end(tmp_path):
         assert r["success"] and r["whirl_before"] == 1.0  # the wall start whirls before the procedure
         assert r["depth_lost_m"] > 0 and r["duration_s"] == pytest.approx(r["hold_s"] + W.DOWN + r["ramp_s"])
     assert (tmp_path / "whirl_recovery_time.png").stat().st_size > 5_000
+
+
+def test_swing_period_of_a_planar_swing_with_ripples():
+    """r = |(x, y)| of a swing along a tilted line, period 2π/ω, plus a fast axial-like ripple
+    in r that `swing_period` must ignore: π/ω."""
+    omega = 0.36
+    t = np.arange(0.0, 400.0, 0.25)
+    s = 0.07 * np.cos(omega * t) + 0.002 * np.sin(7.0 * t)
+    xy = np.stack([s * np.cos(0.4), s * np.sin(0.4)], axis=1)
+    assert W.swing_period(t, xy, 10.0, 390.0) == pytest.approx(np.pi / omega, rel=2e-3)
+    assert np.isnan(W.swing_period(t, xy, 10.0, 12.0))  # no full period in the window
