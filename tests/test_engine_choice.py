@@ -17,6 +17,7 @@ import re
 import stat
 import subprocess
 import sys
+from types import SimpleNamespace
 import warnings
 
 import diffrax
@@ -24,7 +25,8 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
-from jaxdrill.solve import EXACT, RESULTS
+from jaxdrill import DrillString
+from jaxdrill.solve import EXACT, RESULTS, SolveSettings
 from jaxdrill.sweeps import Execution, engines
 from jaxdrill.sweeps.engines import choose_engine
 from jaxdrill.sweeps.native import build, engine
@@ -88,11 +90,10 @@ def fresh(monkeypatch, tmp_path):
 SOURCE = pathlib.Path(engine.__file__).with_name("kernel.cc").read_text()
 
 
-def test_columns_match_the_kernel_enum():
-    body = re.search(r"enum Col \{(.*?)\};", SOURCE, re.DOTALL).group(1)
-    names = [n.strip() for n in body.replace("\n", " ").split(",") if n.strip()]
-    assert names[-1] == "N_COLS"
-    assert [n.lower() for n in names[:-1]] == [c.lower() for c in engine.COLUMNS]
+def test_kernel_constants_match_the_python_side():
+    # No model physics in the hand-written kernel: its sizes come from the generated header.
+    assert "enum Col" not in SOURCE and "#include JD_MODEL" in SOURCE
+    assert "constexpr int NS = JD_N_STATE;" in SOURCE and "constexpr int N_COLS = JD_N_IN;" in SOURCE
     assert int(re.search(r"constexpr int N_TAB = ([0-9 +]+);", SOURCE).group(1).replace(" ", "").count("+")) == 3
     assert engine.tableau().size == 56
     codes = dict(re.findall(r"([A-Z_]+) = ([0-9]+)", re.search(r"enum Code \{(.*?)\};", SOURCE, re.DOTALL).group(1)))
@@ -118,7 +119,9 @@ def test_processes_building_at_once_run_the_compiler_once(fresh, tmp_path, monke
     assert all(p.returncode == 0 for p in procs)
     assert len(paths) == 1 and pathlib.Path(paths.pop()).read_text() == "stub library"
     assert len(_runs(log)) == 1, _runs(log)  # one compile for three processes
-    assert [p.name for p in fresh.iterdir()] == [f"{build.library_path(8).name}"]  # no lock or temporary left
+    lib = build.library_path(8)
+    # no lock or temporary left: the library and the generated model's C++ beside it
+    assert sorted(p.name for p in fresh.iterdir()) == sorted([lib.name, lib.with_suffix(".model.h").name])
 
 
 def test_build_cache_is_keyed_and_reused(fresh, tmp_path, monkeypatch):
@@ -130,7 +133,8 @@ def test_build_cache_is_keyed_and_reused(fresh, tmp_path, monkeypatch):
     mtime = lib.stat().st_mtime_ns
     assert build.library_path(8) == lib and len(_runs(log)) == 1  # cached: the compiler is not run
     assert lib.stat().st_mtime_ns == mtime
-    assert [p.name for p in fresh.iterdir()] == [lib.name]  # no temporary file left behind
+    # no temporary file left behind: the library and the generated model's C++ beside it
+    assert sorted(p.name for p in fresh.iterdir()) == sorted([lib.name, lib.with_suffix(".model.h").name])
     # Each lane count is its own library, compiled with its own -DJD_LANES.
     lib16 = build.library_path(16)
     assert lib16 != lib and len(_runs(log)) == 2 and "-DJD_LANES=16" in _runs(log)[1].split()
@@ -144,6 +148,12 @@ def test_build_cache_is_keyed_and_reused(fresh, tmp_path, monkeypatch):
     changed.write_text(build.SOURCE.read_text() + "\n// changed\n")
     monkeypatch.setattr(build, "SOURCE", changed)
     assert build.library_path(8) not in (lib, lib16) and len(_runs(log)) == 3
+    # ... and so is another generated model (another field): its own library.
+    other = engine.generated_model(DrillString(lateral_stiffness="consistent"), SolveSettings(contact="smooth"))
+    assert other.key != build.default_model().key
+    lib_other = build.library_path(8, other)
+    assert lib_other not in (lib, lib16) and len(_runs(log)) == 4
+    assert f'-DJD_MODEL="{lib_other.with_suffix(".model.h")}"' in _runs(log)[3].split()
 
 
 def test_failed_build_is_remembered_until_the_key_changes(fresh, tmp_path, monkeypatch):
@@ -207,7 +217,8 @@ def test_lanes_resolve_to_the_compilers_vector_width(fresh, tmp_path, monkeypatc
     cxx, _ = _stub(tmp_path, "2.0", avx512=False)
     monkeypatch.setenv("CXX", str(cxx))
     assert build.kernel_lanes() == 4 and build.kernel_lanes(4) == 4
-    assert build.target_name("jaxdrill_tsit5_exact", 16) != build.target_name("jaxdrill_tsit5_exact", 8)
+    m = SimpleNamespace(key="0123abcd")
+    assert build.target_name("jaxdrill_tsit5", 16, m) != build.target_name("jaxdrill_tsit5", 8, m)
 
 
 # --------------------------------------------------------------------------------------

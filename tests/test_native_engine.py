@@ -265,7 +265,8 @@ def test_lanes_choose_the_kernel_that_runs():
     default = jd.sweep(P, grid, **kw)
     wide = jd.sweep(P, grid, lanes=16, **kw)
     assert default.meta["config"]["lanes"] == build.kernel_lanes() and wide.meta["config"]["lanes"] == 16
-    assert build.target_name("jaxdrill_tsit5_exact", 16) != build.target_name("jaxdrill_tsit5_exact", 8)
+    m = build.default_model()
+    assert build.target_name("jaxdrill_tsit5", 16, m) != build.target_name("jaxdrill_tsit5", 8, m)
     for k in ("mean_phi_dot", "max_r", "min_z"):
         np.testing.assert_array_equal(wide.metrics[k], default.metrics[k], err_msg=k)
     np.testing.assert_array_equal(wide.num_steps, default.num_steps)

@@ -27,6 +27,7 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
 from ..analysis.regime import point_record
+from ..model.code import fingerprint
 from ..model.params import DrillString
 from ..model.vector_field import initial_state
 from ..solve.integrate import build_field, run_field, start_state
@@ -136,8 +137,9 @@ _BODIES = {"reset": _reset_body, "refill": _refill_body, "native": _native_body,
 def chunk_fn(cfg: ChunkConfig, static, mode: str, devices: tuple, lanes: int | None = None):
     """The compiled function of one chunk, cached per configuration, mode, device set and
     (refill, native) lane count. `static` is the static part of the `SolveSettings` (its
-    numbers are arguments)."""
-    key = (cfg, static, mode, devices, lanes if mode in ("refill", "native") else None)
+    numbers are arguments), and per version of the model's code (`model.code.fingerprint`:
+    an edited vector field is compiled afresh, not served from the cache)."""
+    key = (cfg, static, mode, devices, lanes if mode in ("refill", "native") else None, fingerprint())
     if key in _COMPILED:
         return _COMPILED[key]
     mesh = Mesh(np.asarray(devices), ("batch",))

@@ -1,13 +1,16 @@
 """Lazy build of the native sweep kernel (`kernel.cc`) and its registration with XLA.
 
-At first use the kernel (with its header `vmath.h`) is compiled with the system's `g++`, or
+The kernel's model is C++ generated from the JAX vector field (`codegen.py`, a `Generated`);
+each model gets its own library, its generated source part of the library's key and its
+FFI targets suffixed with the lane count and the model's key (`target_name`). At first use
+of a model the kernel (with its header `vmath.h` and the generated header) is compiled with the system's `g++`, or
 `$CXX` (`-O3 -march=native -std=c++17 -shared -fPIC`, no `-ffast-math`: IEEE float64
 arithmetic as in the JAX engines), into a cache directory (`$JAXDRILL_CACHE`, else
 `$XDG_CACHE_HOME/jaxdrill`, else `~/.cache/jaxdrill`). One library per lane count
 (`-DJD_LANES`: 4, 8, 16 or 32 doubles; default one native vector), loaded on demand, its
-FFI targets suffixed with the lane count (`target_name`).
+FFI targets suffixed as above.
 
-The file name is a key: a hash of the sources, the flags (the lane count included), the
+The file name is a key: a hash of the sources (the generated model's included), the flags (the lane count included), the
 compiler's version, jaxlib's version and headers and the CPU's flags line, so a
 `-march=native` binary is never reused on another CPU or against other XLA headers. One
 process builds a key at a time (a lock file beside the library; the others wait and load
@@ -32,8 +35,8 @@ import subprocess
 import sys
 import tempfile
 
-__all__ = ["FLAGS", "LANE_COUNTS", "TARGETS", "available", "cache_dir", "check_lanes", "compiler", "kernel_lanes",
-           "library_path", "load", "status", "target_name"]
+__all__ = ["FLAGS", "LANE_COUNTS", "TARGETS", "available", "cache_dir", "check_lanes", "compiler", "default_model",
+           "kernel_lanes", "library_path", "load", "status", "target_name"]
 
 SOURCE = pathlib.Path(__file__).with_name("kernel.cc")
 HEADERS = (pathlib.Path(__file__).with_name("vmath.h"),)  # included by kernel.cc (part of the key)
@@ -45,14 +48,14 @@ LIBS = ("-lmvec", "-lm")
 LANE_COUNTS = (4, 8, 16, 32)
 # FFI target name (before its lane suffix, `target_name`) -> exported handler symbol of kernel.cc.
 TARGETS = {
-    "jaxdrill_tsit5_exact": "JaxdrillTsit5Exact",
-    "jaxdrill_tsit5_smooth": "JaxdrillTsit5Smooth",
+    "jaxdrill_tsit5": "JaxdrillTsit5",
+    "jaxdrill_rhs": "JaxdrillRhs",
     "jaxdrill_vmath": "JaxdrillVmath",
 }
 BUILD_TIMEOUT_S = 600
 
-# Per process: "width" -> the CPU's native vector width in doubles; a lane count -> its
-# loaded kernel (dict of lib, path, info) or the reason it cannot be loaded (str).
+# Per process: "width" -> the CPU's native vector width in doubles; (lane count, model key)
+# -> its loaded kernel (dict of lib, path, info) or the reason it cannot be loaded (str).
 _STATE: dict = {}
 
 
@@ -65,9 +68,22 @@ def cache_dir() -> pathlib.Path:
     return pathlib.Path(base) / "jaxdrill"
 
 
-def target_name(name: str, lanes: int) -> str:
-    """The FFI target `name` (a key of `TARGETS`) of the library built for `lanes` lanes."""
-    return f"{name}_w{lanes}"
+def target_name(name: str, lanes: int, model) -> str:
+    """The FFI target `name` (a key of `TARGETS`) of the library built for `lanes` lanes and
+    the generated `model` (`codegen.Generated`)."""
+    return f"{name}_w{lanes}_{model.key}"
+
+
+def default_model():
+    """The generated model of the paper's field with exact contact (`DrillString()`'s
+    defaults): what `available()` builds to say whether the kernel can run here."""
+    if "default_model" not in _STATE:
+        from ...model.params import DrillString
+        from ...solve.settings import SolveSettings
+        from .engine import generated_model
+
+        _STATE["default_model"] = generated_model(DrillString(), SolveSettings())
+    return _STATE["default_model"]
 
 
 def check_lanes(lanes) -> None:
@@ -154,7 +170,7 @@ def _flags(lanes: int) -> tuple[str, ...]:
     return (*FLAGS, f"-DJD_LANES={int(lanes)}")
 
 
-def _key(cxx: str, lanes: int) -> str:
+def _key(cxx: str, lanes: int, model) -> str:
     import jax
     import jaxlib
 
@@ -163,7 +179,7 @@ def _key(cxx: str, lanes: int) -> str:
     except (OSError, subprocess.SubprocessError):
         version = "?"
     h = hashlib.sha256()
-    sources = (SOURCE.read_bytes(), *(hd.read_bytes() for hd in HEADERS))
+    sources = (SOURCE.read_bytes(), *(hd.read_bytes() for hd in HEADERS), model.source.encode())
     for part in (*sources, " ".join(_flags(lanes) + LIBS).encode(), version.encode(),
                  jaxlib.__version__.encode(), jax.ffi.include_dir().encode(), _cpu_flags().encode(),
                  sys.platform.encode()):
@@ -197,9 +213,9 @@ def _compile(cmd: list[str], tmp: str, lib: pathlib.Path, failed: pathlib.Path, 
     raise RuntimeError(f"{summary} (the compiler's messages are in {failed})")
 
 
-def library_path(lanes: int, directory: os.PathLike | None = None) -> pathlib.Path:
-    """The compiled kernel of `lanes` lanes (4, 8, 16, 32) for this source, compiler,
-    jaxlib and CPU, built into `directory` (default `cache_dir()`) if it is not there yet.
+def library_path(lanes: int, model=None, directory: os.PathLike | None = None) -> pathlib.Path:
+    """The compiled kernel of `lanes` lanes (4, 8, 16, 32) for the generated `model`
+    (default `default_model()`), this source, compiler, jaxlib and CPU, built into `directory` (default `cache_dir()`) if it is not there yet.
     Raises `RuntimeError` when it cannot be built (no compiler, compile error), also where
     an earlier build of the same key failed (its `.failed` file, read, not rerun)."""
     import jax
@@ -207,8 +223,9 @@ def library_path(lanes: int, directory: os.PathLike | None = None) -> pathlib.Pa
     if lanes not in LANE_COUNTS:
         raise ValueError(f"`lanes` must be one of {LANE_COUNTS}, got {lanes!r}.")
     cxx = compiler()
+    model = default_model() if model is None else model
     out_dir = pathlib.Path(directory) if directory is not None else cache_dir()
-    stem = f"jaxdrill_native_{_key(cxx, lanes)}"
+    stem = f"jaxdrill_native_{_key(cxx, lanes, model)}"
     lib, failed = out_dir / f"{stem}.so", out_dir / f"{stem}.failed"
     if lib.exists():
         return lib
@@ -224,7 +241,10 @@ def library_path(lanes: int, directory: os.PathLike | None = None) -> pathlib.Pa
         _remembered(failed)
         fd, tmp = tempfile.mkstemp(prefix=stem + ".", suffix=".tmp.so", dir=out_dir)
         os.close(fd)
-        cmd = [cxx, *_flags(lanes), "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp, *LIBS]
+        header = out_dir / f"{stem}.model.h"  # kept beside the library: the C++ a user can read
+        _write_atomic(header, f'#define JD_MODEL_KEY "{model.key}"\n{model.source}')
+        cmd = [cxx, *_flags(lanes), f'-DJD_MODEL="{header}"', "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp,
+               *LIBS]
         try:
             _compile(cmd, tmp, lib, failed, f"compiling {SOURCE.name} ({lanes} lanes) with {cxx}")
         finally:
@@ -244,35 +264,41 @@ def _remembered(failed: pathlib.Path) -> None:
                            f"sources: delete {failed} to retry)")
 
 
-def _register(lanes: int) -> dict:
-    """Build (if needed) and load the library of `lanes` lanes, register its FFI targets."""
+def _register(lanes: int, model) -> dict:
+    """Build (if needed) and load the library of `lanes` lanes and `model`, register its FFI
+    targets."""
     import jax
 
-    path = library_path(lanes)
+    path = library_path(lanes, model)
     lib = ctypes.CDLL(str(path))  # RTLD_LOCAL: each lane count's symbols stay in its own library
     lib.jaxdrill_native_info.restype = ctypes.c_char_p
     info = lib.jaxdrill_native_info().decode()
-    if f"lanes={lanes} " not in info + " ":
-        raise RuntimeError(f"the kernel {path} reports {info!r}, not {lanes} lanes: delete it to rebuild")
+    if f"lanes={lanes} " not in info + " " or f"model={model.key}" not in info:
+        raise RuntimeError(f"the kernel {path} reports {info!r}, not {lanes} lanes and model {model.key}: delete it "
+                           "to rebuild")
     for name, sym in TARGETS.items():
-        jax.ffi.register_ffi_target(target_name(name, lanes), jax.ffi.pycapsule(getattr(lib, sym)), platform="cpu")
+        jax.ffi.register_ffi_target(target_name(name, lanes, model), jax.ffi.pycapsule(getattr(lib, sym)),
+                                    platform="cpu")
     return {"lib": lib, "path": path, "info": info}
 
 
-def load(lanes: int | None = None):
+def load(lanes: int | None = None, model=None):
     """Build (if needed), load and register the kernel of `lanes` lanes (None: one native
-    vector) once per process; returns the `ctypes.CDLL`. Raises `RuntimeError` where that
-    is not possible here (the reason is kept for the process), `ValueError` for a lane
-    count the kernel cannot run (`kernel_lanes`)."""
+    vector) for the generated `model` (default `default_model()`) once per process; returns
+    the `ctypes.CDLL`. Raises `RuntimeError` where that is not possible here (the reason is
+    kept for the process), `ValueError` for a lane count the kernel cannot run
+    (`kernel_lanes`)."""
     n = kernel_lanes(lanes)
-    if n not in _STATE:
+    model = default_model() if model is None else model
+    key = (n, model.key)
+    if key not in _STATE:
         try:
-            _STATE[n] = _register(n)
+            _STATE[key] = _register(n, model)
         except (RuntimeError, OSError, AttributeError) as e:  # remembered, reported by available()
-            _STATE[n] = str(e) if isinstance(e, RuntimeError) else f"loading the native kernel failed: {e}"
-    if isinstance(_STATE[n], str):
-        raise RuntimeError(_STATE[n])
-    return _STATE[n]["lib"]
+            _STATE[key] = str(e) if isinstance(e, RuntimeError) else f"loading the native kernel failed: {e}"
+    if isinstance(_STATE[key], str):
+        raise RuntimeError(_STATE[key])
+    return _STATE[key]["lib"]
 
 
 def available(lanes: int | None = None) -> tuple[bool, str]:
@@ -284,7 +310,7 @@ def available(lanes: int | None = None) -> tuple[bool, str]:
         load(lanes)
     except RuntimeError as e:
         return False, str(e)
-    kernel = _STATE[kernel_lanes(lanes)]
+    kernel = _STATE[(kernel_lanes(lanes), default_model().key)]
     return True, f"native kernel {kernel['info']} ({kernel['path']})"
 
 
@@ -302,5 +328,6 @@ def status(lanes: int | None = None) -> dict:
            "compiler": cxx, "cache": str(cache_dir())}
     if ok:
         n = kernel_lanes(lanes)
-        out.update(lanes=n, kernel=_STATE[n]["info"], library=str(_STATE[n]["path"]))
+        k = _STATE[(n, default_model().key)]
+        out.update(lanes=n, kernel=k["info"], library=str(k["path"]))
     return out

@@ -3,18 +3,24 @@
 classifier (`analysis.regime.point_record`) then turns each saved window into its record,
 exactly as for the other engines.
 
+The kernel's model is generated from the JAX vector field (`generated_model`, `codegen.py`):
+the field of one lane (`DrillStringField`, the same object the refill engine integrates) is
+traced to a jaxpr and written out as C++, so a change of the field reaches the native
+engine at its next build, with no C++ edit. The input columns of a lane are the field's
+flattened leaves (`field_columns`), in `jax.tree_util` order.
+
 Data flow of one chunk on one device: `build_field` under `vmap` (sanitised parameters,
-derived coefficients) -> `field_columns`, the (N, K) float64 coefficient table below ->
-groups of `group` points under `lax.map`, each group: one FFI call (windows (G, n_save, 9),
+derived coefficients) -> `field_columns`, the (N, K) float64 table of leaves -> groups of
+`group` points under `lax.map`, each group: one FFI call (windows (G, n_save, n_state),
 final states, result codes, step counts, lane-steps executed) then `point_record` under
 `vmap`. Memory holds one group's windows, not the chunk's.
 
-Solver (docs/model.md section 2 with exact or smooth contact, section 7 for the settings):
-diffrax's Tsit5, its tableau read here from `diffrax.Tsit5.tableau` and passed to the
-kernel, its RMS error norm, its PID defaults as an I-controller, its initial step and its
-rule for landing on t1, and Tsit5's dense output at the save times, as
-`benchmarks/numba_engine.py`. Step sequences follow diffrax's; results agree with
-`simulate` to solver tolerance (the transcendentals are libmvec's, not XLA's).
+Solver (docs/model.md section 7 for the settings): diffrax's Tsit5, its tableau read here
+from `diffrax.Tsit5.tableau` and passed to the kernel, its RMS error norm, its PID
+controller's safety, factor limits and exponent read from `diffrax.PIDController`, its
+initial step and its rule for landing on t1, and Tsit5's dense output at the save times.
+Step sequences follow diffrax's; results agree with `simulate` to solver tolerance (the
+transcendentals are vmath.h's and libmvec's, not XLA's).
 """
 
 from __future__ import annotations
@@ -26,69 +32,69 @@ import jax.numpy as jnp
 import numpy as np
 
 from ...analysis.regime import point_record
-from ...model.contact import cutting
+from ...model.params import DrillString
 from ...model.vector_field import DrillStringField
+from ...solve.integrate import build_field
 from ...solve.results import RESULTS
 from ...solve.settings import SolveSettings
-from . import build
+from . import build, codegen
 
-__all__ = ["COLUMNS", "NativeUnavailable", "check_native", "default_group", "field_columns", "native_solve", "tableau",
-           "vmath"]
+__all__ = ["NativeUnavailable", "check_native", "default_group", "field_columns", "generated_model", "native_rhs",
+           "native_solve", "tableau", "vmath"]
 
-# The kernel's per-point coefficient columns, in order (kernel.cc's `enum Col` must match;
-# tests/test_native_engine.py checks it). SI units; eq. numbers of the paper.
-COLUMNS = (
-    "eps",       # ε of eq. 7/12, s/rad (bit) or s/m (wall)
-    "tau",       # τ of eq. 7/12, same units
-    "dmu",       # μ_e − μ_d
-    "mu_d",      # μ_d
-    "k_c",       # N/m, contact stiffness (eq. 5, 10)
-    "s_o",       # m, rock undulation amplitude (eq. 5)
-    "n_b",       # number of bit blades (eq. 5)
-    "e_o",       # m, eccentricity
-    "c_a",       # N s/m, axial damping (eq. 3)
-    "wob",       # N, weight on bit (constant)
-    "inv_ml",    # 1/kg, inverse lateral mass (eq. 15)
-    "inv_ma",    # 1/kg, inverse axial mass (eq. 14)
-    "inv_j",     # 1/(kg m²), inverse torsional inertia (eq. 16)
-    "k_a",       # N/m (eq. 17)
-    "k_t",       # N m/rad (eq. 18)
-    "c_h",       # kg/m, drag (eq. 21)
-    "c_t",       # N m s, torsional damping (eq. 22)
-    "omega",     # rad/s, table speed (constant)
-    "cut",       # m, cutting arm ζ sqrt(D_w δ_c/2) at Ω, W_ob (eq. 6, 8, 9)
-    "r_co",      # m, collar radius
-    "c_w",       # m, radial clearance
-    "arm",       # m, friction lever ⅔ r_w (eq. 6)
-    "a0",        # N/m, eq. 19: k_r = a0 − at T_ob − af F_ob ("paper" or "consistent" form)
-    "at",        # 1/m² ("paper": π³/(2L³); "consistent": π³/(2L²))
-    "af",        # 1/m (π²/(2L))
-    "active",    # 1.0, or 0.0 for a lane with invalid parameters (not integrated)
-)
-_GROUP_BYTES = 256 * 2**20  # windows of one group (G · n_save · 9 · 8 bytes) kept below this
-_TARGET = {"exact": "jaxdrill_tsit5_exact", "smooth": "jaxdrill_tsit5_smooth"}
+_GROUP_BYTES = 256 * 2**20  # windows of one group (G · n_save · n_state · 8 bytes) kept below this
+_MODELS: dict = {}  # the one-lane field's jaxpr (text) and leaf layout -> codegen.Generated, per process
 
 
-def field_columns(field: DrillStringField):
-    """The kernel's coefficient row (len(COLUMNS),) of one built field (under `vmap`: one
-    row per lane). Traceable; the inputs must be constant (a sweep's)."""
-    p, c = field.p, field.coeffs
-    omega, wob = field.inputs.omega, field.inputs.wob
-    _, _, cut = cutting(p, omega, wob)
-    L, pi = p.l_bha, jnp.pi
-    EI = p.E * c.I
-    if p.lateral_stiffness == "paper":
-        a0, aT = EI * pi**4 / (2 * L**2), pi**3 / (2 * L**3)
-    else:
-        a0, aT = EI * pi**4 / (2 * L**3), pi**3 / (2 * L**2)
-    aF = pi**2 / (2 * L)
-    active = jnp.asarray(True) if field.active is None else field.active
-    cols = {"eps": p.eps, "tau": p.tau, "dmu": p.mu_e - p.mu_d, "mu_d": p.mu_d, "k_c": p.k_c, "s_o": p.s_o,
-            "n_b": p.n_b, "e_o": p.e_o, "c_a": p.c_a, "wob": wob, "inv_ml": 1.0 / c.m_l, "inv_ma": 1.0 / c.m_a,
-            "inv_j": 1.0 / c.J, "k_a": c.k_a, "k_t": c.k_t, "c_h": c.c_h, "c_t": c.c_t, "omega": omega, "cut": cut,
-            "r_co": c.r_co, "c_w": c.c_w, "arm": (2.0 / 3.0) * c.r_w, "a0": a0, "at": aT, "af": aF,
-            "active": active.astype(jnp.float64)}
-    return jnp.stack([jnp.asarray(cols[k], jnp.float64) for k in COLUMNS])
+def _lane_fn(treedef):
+    def rhs(leaves, t, y):  # one lane's dy/dt, exactly the field the refill engine integrates
+        return jax.tree_util.tree_unflatten(treedef, leaves)(t, y, None)
+    return rhs
+
+
+def _active_leaf(field: DrillStringField) -> int | None:
+    paths = [path for path, _ in jax.tree_util.tree_flatten_with_path(field)[0]]
+    hits = [i for i, path in enumerate(paths) if len(path) == 1 and getattr(path[0], "name", None) == "active"]
+    return hits[0] if hits else None
+
+
+def lane_model(fields: DrillStringField, n_state: int = 9, batched: bool = True) -> codegen.Generated:
+    """The generated C++ model of `fields` (leaves with a leading batch axis where
+    `batched`). Keyed by the one-lane field's jaxpr, so an edit of the JAX model in a
+    running process (a new law, an extra term) gives a new model, hence a new library."""
+    leaves, treedef = jax.tree_util.tree_flatten(fields)
+    avals = [jax.ShapeDtypeStruct(np.shape(x)[1:] if batched else np.shape(x), x.dtype) for x in leaves]
+    fn = _lane_fn(treedef)
+    jaxpr = jax.make_jaxpr(fn)(avals, jax.ShapeDtypeStruct((), jnp.float64),
+                               jax.ShapeDtypeStruct((n_state,), jnp.float64))
+    key = (str(jaxpr), tuple(str(np.asarray(c).tolist()) for c in jaxpr.consts), n_state, _active_leaf(fields))
+    if key not in _MODELS:
+        _MODELS[key] = codegen.generate(fn, avals, n_state, active=key[3])
+    return _MODELS[key]
+
+
+def generated_model(p: DrillString, settings: SolveSettings) -> codegen.Generated:
+    """The generated model of `p`'s field under `settings` (contact law, stiffness form)."""
+    return lane_model(build_field(p, None, settings), batched=False)
+
+
+def field_columns(fields: DrillStringField):
+    """The kernel's input table (N, n_in) of the batched `fields` (leading axis N): every
+    leaf flattened per point and cast to float64, in `jax.tree_util` order (the generated
+    model's columns). Traceable."""
+    leaves = jax.tree_util.tree_leaves(fields)
+    n = leaves[0].shape[0]
+    return jnp.concatenate([jnp.reshape(x, (n, -1)).astype(jnp.float64) for x in leaves], axis=1)
+
+
+def solver_scalars(settings: SolveSettings, t1):
+    """(rtol, atol, t1, safety, factormin, factormax, exponent) of the kernel, the controller
+    constants read from `settings.controller()` (diffrax's PIDController) and Tsit5's error
+    order."""
+    c = settings.controller()
+    order = diffrax.Tsit5().error_order(diffrax.ODETerm(lambda t, y, args: y))
+    vals = (settings.rtol, settings.atol, t1, c.safety, c.factormin, c.factormax, c.icoeff / order)
+    return jnp.stack([jnp.asarray(v, jnp.float64) for v in vals])
 
 
 def tableau() -> np.ndarray:
@@ -126,19 +132,19 @@ def check_native(settings: SolveSettings, platform: str, lanes: int | None = Non
         raise NativeUnavailable(f"engine='native' is not available here: {why}")
 
 
-def default_group(n_save: int, n_points: int) -> int:
+def default_group(n_save: int, n_points: int, n_state: int = 9) -> int:
     """Points per kernel call: the windows of a group stay below 256 MiB, at most 512
     points, at least 16, never more than the points there are."""
-    g = max(16, min(512, _GROUP_BYTES // (n_save * 9 * 8)))
+    g = max(16, min(512, _GROUP_BYTES // (n_save * n_state * 8)))
     return int(max(1, min(g, n_points)))
 
 
-def _kernel_call(cols, y0, ts, scalars, contact: str, max_steps: int, lanes: int):
-    g, n_save = cols.shape[0], ts.shape[0]
-    out_types = (jax.ShapeDtypeStruct((g, n_save, 9), jnp.float64), jax.ShapeDtypeStruct((g, 9), jnp.float64),
+def _kernel_call(cols, y0, ts, scalars, model: codegen.Generated, max_steps: int, lanes: int):
+    g, n_save, ns = cols.shape[0], ts.shape[0], model.n_state
+    out_types = (jax.ShapeDtypeStruct((g, n_save, ns), jnp.float64), jax.ShapeDtypeStruct((g, ns), jnp.float64),
                  jax.ShapeDtypeStruct((g,), jnp.int32), jax.ShapeDtypeStruct((g,), jnp.int32),
                  jax.ShapeDtypeStruct((1,), jnp.int64))
-    fn = jax.ffi.ffi_call(build.target_name(_TARGET[contact], lanes), out_types, vmap_method="sequential")
+    fn = jax.ffi.ffi_call(build.target_name("jaxdrill_tsit5", lanes, model), out_types, vmap_method="sequential")
     return fn(cols, y0, ts, scalars, jnp.asarray(tableau()), max_steps=np.int64(max_steps))
 
 
@@ -146,32 +152,37 @@ def native_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, 
                  n_save: int, stick_tol: float, n_peaks: int, max_steps: int, group: int | None = None,
                  lanes: int | None = None):
     """Solve and classify every point of the batched `fields_all` (leaves with leading axis
-    N, from `build_field` under `vmap`) from `y0_all` (N, 9) to `t1` (s), saving the window
-    `linspace(t_transient, t1, n_save)`, with the kernel of `lanes` SIMD lanes (4, 8, 16,
-    32; None: one native vector, `build.kernel_lanes`).
+    N, from `build_field` under `vmap`) from `y0_all` (N, n_state) to `t1` (s), saving the
+    window `linspace(t_transient, t1, n_save)`, with the kernel of `lanes` SIMD lanes (4, 8,
+    16, 32; None: one native vector, `build.kernel_lanes`) for the model generated from
+    `fields_all` (built at first use).
 
     Returns `(records, executed)`: the per-point `Regime` records (leading axis N) and the
     lane-steps the kernel executed (int64). Traceable (jit, shard_map); `settings.rtol`,
     `atol` and `delta` are traced (no retrace on new values)."""
     lanes = build.kernel_lanes(lanes)
-    build.load(lanes)
-    n = y0_all.shape[0]
+    n, ns = y0_all.shape
+    model = lane_model(fields_all, ns)
+    build.load(lanes, model)
     ts = jnp.linspace(t_transient, t1, n_save)
-    cols = jax.vmap(field_columns)(fields_all)
-    g = default_group(n_save, n) if group is None else int(min(group, n))
+    cols = field_columns(fields_all)
+    g = default_group(n_save, n, ns) if group is None else int(min(group, n))
     n_groups = -(-n // g)
     g = -(-n // n_groups)  # balanced groups: at most n_groups - 1 padding rows
     pad = n_groups * g - n
-    if pad:  # padding rows are inactive: the kernel writes them at once
-        cols = jnp.concatenate([cols, jnp.broadcast_to(cols[-1:], (pad, cols.shape[1])).at[:, -1].set(0.0)])
-        y0_all = jnp.concatenate([y0_all, jnp.broadcast_to(y0_all[-1:], (pad, 9))])
+    if pad:  # padding rows are inactive (where the model has an `active` flag): the kernel writes them at once
+        pad_rows = jnp.broadcast_to(cols[-1:], (pad, cols.shape[1]))
+        if model.active >= 0:
+            pad_rows = pad_rows.at[:, model.active].set(0.0)
+        cols = jnp.concatenate([cols, pad_rows])
+        y0_all = jnp.concatenate([y0_all, jnp.broadcast_to(y0_all[-1:], (pad, ns))])
         fields_all = jax.tree_util.tree_map(
             lambda a: jnp.concatenate([a, jnp.broadcast_to(a[-1:], (pad,) + a.shape[1:])]), fields_all)
-    scalars = jnp.stack([jnp.asarray(v, jnp.float64) for v in (settings.rtol, settings.atol, settings.delta, t1)])
+    scalars = solver_scalars(settings, t1)
 
     def one_group(args):
         fld, cl, yy = args
-        ys, y_final, code, nst, executed = _kernel_call(cl, yy, ts, scalars, settings.contact, max_steps, lanes)
+        ys, y_final, code, nst, executed = _kernel_call(cl, yy, ts, scalars, model, max_steps, lanes)
         # As the refill engine: a success whose window is not finite is NONFINITE, an
         # invalid lane INVALID_PARAMS (the kernel says so too), then the one classifier.
         code = jnp.where(jnp.all(jnp.isfinite(ys), axis=(1, 2)) | (code != RESULTS.SUCCESS), code,
@@ -188,6 +199,19 @@ def native_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, 
     return rec, jnp.sum(executed)
 
 
+def native_rhs(fields, t, y, lanes: int | None = None):
+    """The generated right-hand side of the batched `fields` at times `t` (N,) and states
+    `y` (N, n_state), through the kernel's FFI entry point (for the pointwise test against
+    the JAX field)."""
+    lanes = build.kernel_lanes(lanes)
+    y = jnp.asarray(y, jnp.float64)
+    model = lane_model(fields, y.shape[1])
+    build.load(lanes, model)
+    out = jax.ShapeDtypeStruct(y.shape, jnp.float64)
+    fn = jax.ffi.ffi_call(build.target_name("jaxdrill_rhs", lanes, model), out)
+    return fn(field_columns(fields), y, jnp.asarray(t, jnp.float64))
+
+
 def vmath(x, lanes: int | None = None):
     """The kernel's transcendentals at the float64 array `x` (flattened): a dict of
     sin, cos, atan, exp, log1p, sqrt (for the accuracy tests)."""
@@ -195,5 +219,5 @@ def vmath(x, lanes: int | None = None):
     build.load(lanes)
     x = jnp.asarray(x, jnp.float64).ravel()
     out_type = jax.ShapeDtypeStruct((6, x.shape[0]), jnp.float64)
-    out = jax.ffi.ffi_call(build.target_name("jaxdrill_vmath", lanes), out_type)(x)
+    out = jax.ffi.ffi_call(build.target_name("jaxdrill_vmath", lanes, build.default_model()), out_type)(x)
     return dict(zip(("sin", "cos", "atan", "exp", "log1p", "sqrt"), np.asarray(out)))

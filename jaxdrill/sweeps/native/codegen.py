@@ -1,0 +1,488 @@
+"""C++ for the native kernel, generated from the JAX model: the vector field of one lane is
+traced to a jaxpr and written out as straight-line code over the kernel's SIMD lane type
+(`vmath.h`'s `vd`, `vl`), so the model exists once, in JAX.
+
+`generate(fn, leaves, n_state)` traces `fn(leaves, t, y) -> dy/dt` (`leaves`: the flat
+per-lane inputs, a list of arrays; `t` a scalar; `y` of shape (n_state,)) and returns a
+`Generated` with the C++ source of two functions the kernel calls:
+
+- `jd_pre(const vd* c, vd* k)`: the lane constants, every value of the field that depends
+  on the inputs `c` only (derived coefficients, the cutting arm at a constant speed and
+  weight, ...): computed once when a lane takes a point, not at every evaluation (the
+  hand-written kernel's precomputed columns, found here by the dependency analysis);
+- `jd_rhs(vd t, const vd* y, const vd* c, const vd* k, vd* out)`: dy/dt.
+
+Every array value is scalarised (a list of C++ names, one per element, row-major); nested
+`jit`, `custom_jvp_call` and `custom_vjp_call` are inlined. The primitives in `PRIMITIVES`
+are supported and any other is refused by name (`UnsupportedPrimitive`), never guessed.
+Integers are carried as doubles (exact below 2^53); integer division, remainders and
+float-to-integer conversion are refused. Transcendentals are vmath.h's (sin, cos, atan:
+own; exp, log1p: libmvec or own), so results equal XLA's to rounding, not bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import re
+from typing import Callable, Sequence
+
+import jax
+import jax.extend.core as jax_core
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["Generated", "PRIMITIVES", "UnsupportedPrimitive", "generate"]
+
+
+class UnsupportedPrimitive(ValueError):
+    """The traced model uses a primitive the native code generator does not translate."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Generated:
+    """The generated model code: `source` (C++, the two functions above and the constants
+    `JD_N_STATE`, `JD_N_IN`, `JD_N_PRE`, `JD_ACTIVE`), `n_state`, `n_in` (input columns:
+    the leaves' elements), `n_pre` (lane constants), `active` (the column of the lane's
+    `active` flag, -1: none), `key` (a hash of `source`), `primitives` (the
+    primitives the model uses, with their counts)."""
+
+    source: str
+    n_state: int
+    n_in: int
+    n_pre: int
+    active: int
+    key: str
+    primitives: dict
+
+
+_UNARY = {"neg": "(-{0})", "sqrt": "vsqrt({0})", "rsqrt": "(1.0 / vsqrt({0}))", "abs": "vabs({0})",
+          "sin": "vsin_own({0})", "cos": "vcos_own({0})", "atan": "vatan_own({0})", "exp": "vexp({0})",
+          "log1p": "vlog1p({0})", "square": "({0} * {0})", "copy": "{0}", "copy_p": "{0}"}
+_BINARY = {"add": "({0} + {1})", "sub": "({0} - {1})", "mul": "({0} * {1})", "div": "({0} / {1})",
+           "max": "vmax({0}, {1})", "min": "vmin({0}, {1})"}
+_COMPARE = {"gt": ">", "ge": ">=", "lt": "<", "le": "<=", "eq": "==", "ne": "!="}
+_LOGIC = {"and": "&", "or": "|"}
+_SHAPE = ("broadcast_in_dim", "squeeze", "reshape", "slice", "concatenate", "stack", "expand_dims",
+          "convert_element_type", "select_n", "integer_pow", "clamp", "reduce_sum", "reduce_max", "reduce_min",
+          "not", "iota", "cumsum")
+_CALLS = ("jit", "pjit", "custom_jvp_call", "custom_vjp_call", "custom_vjp_call_jaxpr", "closed_call")
+PRIMITIVES = tuple(sorted({*_UNARY, *_BINARY, *_COMPARE, *_LOGIC, *_SHAPE, *_CALLS}))
+
+
+def _literal(x) -> str:
+    v = float(x)
+    if np.isnan(v):
+        return "bc(std::numeric_limits<double>::quiet_NaN())"
+    if np.isinf(v):
+        return f"bc({'-' if v < 0 else ''}std::numeric_limits<double>::infinity())"
+    return f"bc({v!r})"
+
+
+class _Writer:
+    """Emits `const vd tN = ...;` lines; tracks which names are lane constants."""
+
+    def __init__(self):
+        self.lines: list[tuple[bool, str]] = []  # (lane constant, C++ statement)
+        self.const: set[str] = set()  # names that depend on the inputs c only
+        self.boolean: set[str] = set()
+        self.count = 0
+        self.memo: dict[tuple, str] = {}  # (expression, boolean) -> name: common subexpressions once
+        self.zeroable: set[str] = set()  # exact positive parts max(x, 0) and their products: often 0
+        self.guards: dict[str, tuple[str, str]] = {}  # product -> (its zeroable factor, the other)
+
+    def new(self, expr: str, args: Sequence[str], boolean: bool = False) -> str:
+        if (expr, boolean) in self.memo:
+            return self.memo[(expr, boolean)]
+        name = f"t{self.count}"
+        self.count += 1
+        is_const = all(a in self.const for a in args)
+        self.lines.append((is_const, f"const {'vl' if boolean else 'vd'} {name} = {expr};"))
+        if is_const:
+            self.const.add(name)
+        if boolean:
+            self.boolean.add(name)
+        self.memo[(expr, boolean)] = name
+        return name
+
+    def is_zero(self, name: str) -> bool:
+        return self.memo.get(("bc(0.0)", False)) == name
+
+    def lit(self, value, boolean: bool = False) -> str:
+        if boolean:
+            return self.new("vl{} - 1" if bool(value) else "vl{}", (), boolean=True)
+        return self.new(_literal(value), ())
+
+
+def _as_bool(w: _Writer, name: str) -> str:
+    return name if name in w.boolean else w.new(f"({name} != 0.0)", (name,), boolean=True)
+
+
+def _as_float(w: _Writer, name: str) -> str:
+    return w.new(f"sel({name}, bc(1.0), bc(0.0))", (name,)) if name in w.boolean else name
+
+
+def _read(w: _Writer, env: dict, atom) -> np.ndarray:
+    """The element names of a jaxpr atom (a variable or a literal)."""
+    if isinstance(atom, jax_core.Literal):
+        val = np.asarray(atom.val)
+        is_bool = val.dtype == np.bool_
+        return np.vectorize(lambda v: w.lit(v, is_bool), otypes=[object])(val) if val.ndim else \
+            np.asarray(w.lit(val.item(), is_bool), dtype=object)
+    return env[atom]
+
+
+def _elementwise(w, names, fmt, boolean=False, to_bool=False):
+    parts = np.broadcast_arrays(*names)
+    out = np.empty(parts[0].shape, dtype=object)
+    for idx in np.ndindex(out.shape):
+        args = [p[idx] for p in parts]
+        args = [_as_bool(w, a) for a in args] if to_bool else [_as_float(w, a) for a in args]
+        out[idx] = w.new(fmt.format(*args), args, boolean=boolean)
+    return out
+
+
+def _integer_pow(w, x, y):
+    def one(a):
+        if y == 0:
+            return w.lit(1.0)
+        acc = a
+        for _ in range(abs(y) - 1):
+            acc = w.new(f"({acc} * {a})", (acc, a))
+        return acc if y > 0 else w.new(f"(1.0 / {acc})", (acc,))
+    return np.vectorize(one, otypes=[object])(x)
+
+
+def _convert(w, x, aval_in, new_dtype):
+    new = np.dtype(new_dtype)
+    old = np.dtype(aval_in.dtype)
+    if new == np.bool_:
+        return np.vectorize(lambda a: _as_bool(w, a), otypes=[object])(x)
+    if np.issubdtype(new, np.integer) and not (np.issubdtype(old, np.integer) or old == np.bool_):
+        raise UnsupportedPrimitive("convert_element_type from a float to an integer (truncation) is not supported "
+                                   "by the native code generator.")
+    return np.vectorize(lambda a: _as_float(w, a), otypes=[object])(x)
+
+
+def _reduce(w, x, axes, fmt):
+    out = np.moveaxis(x, axes, tuple(range(x.ndim - len(axes), x.ndim)))
+    flat = out.reshape(out.shape[: x.ndim - len(axes)] + (-1,))
+    res = np.empty(flat.shape[:-1], dtype=object)
+    for idx in np.ndindex(res.shape):
+        acc = flat[idx][0]
+        for b in flat[idx][1:]:
+            acc = w.new(fmt.format(acc, b), (acc, b))
+        res[idx] = acc
+    return res
+
+
+def _shape_op(w, prim, ins, avals, params):
+    x = ins[0] if ins else None
+    if prim == "broadcast_in_dim":
+        shape, dims = params["shape"], params["broadcast_dimensions"]
+        expanded = x.reshape([x.shape[dims.index(i)] if i in dims else 1 for i in range(len(shape))])
+        return np.broadcast_to(expanded, shape).copy()
+    if prim == "squeeze":
+        return np.squeeze(x, axis=tuple(params["dimensions"])) if x.ndim else x
+    if prim == "reshape":
+        return x.reshape(params["new_sizes"])
+    if prim == "expand_dims":
+        return np.expand_dims(x, params["dimensions"])
+    if prim == "slice":
+        strides = params["strides"] or (1,) * x.ndim
+        return x[tuple(slice(a, b, s) for a, b, s in zip(params["start_indices"], params["limit_indices"], strides))]
+    if prim == "concatenate":
+        return np.concatenate(ins, axis=params["dimension"])
+    if prim == "stack":
+        return np.stack(ins, axis=params["axis"])
+    if prim == "convert_element_type":
+        return _convert(w, x, avals[0], params["new_dtype"])
+    if prim == "integer_pow":
+        return _integer_pow(w, x, int(params["y"]))
+    if prim == "select_n":
+        if np.dtype(avals[0].dtype) != np.bool_ or len(ins) != 3:
+            raise UnsupportedPrimitive("select_n with an integer selector (more than two cases) is not supported by "
+                                       "the native code generator.")
+        return _select(w, ins[0], ins[2], ins[1])
+    if prim == "clamp":
+        return _elementwise(w, [ins[1], ins[0], ins[2]], "vmin(vmax({0}, {1}), {2})")
+    if prim == "not":
+        return np.vectorize(lambda a: w.new(f"(~{_as_bool(w, a)})", (a,), boolean=True), otypes=[object])(x)
+    if prim in ("reduce_sum", "reduce_max", "reduce_min"):
+        fmt = {"reduce_sum": "({0} + {1})", "reduce_max": "vmax({0}, {1})", "reduce_min": "vmin({0}, {1})"}[prim]
+        return _reduce(w, x, tuple(params["axes"]), fmt)
+    if prim == "cumsum":
+        axis = params["axis"]
+        out = np.moveaxis(x.copy(), axis, 0)
+        rng = range(out.shape[0] - 2, -1, -1) if params.get("reverse") else range(1, out.shape[0])
+        for i in rng:
+            j = i + 1 if params.get("reverse") else i - 1
+            for idx in np.ndindex(out.shape[1:]):
+                out[(i,) + idx] = w.new(f"({out[(j,) + idx]} + {out[(i,) + idx]})", (out[(j,) + idx], out[(i,) + idx]))
+        return np.moveaxis(out, 0, axis)
+    if prim == "iota":
+        shape, dim = params["shape"], params["dimension"]
+        idx = np.indices(shape)[dim]
+        return np.vectorize(lambda v: w.lit(float(v)), otypes=[object])(idx)
+    raise AssertionError(prim)
+
+
+def _mark_zeroable(w, prim, ins, out):
+    """Exact contact's positive parts max(x, 0) are exactly 0 off the rock and off the wall,
+    and so is any product with one. A product of a zeroable factor with a costly one (a
+    friction law) becomes a guard candidate: the kernel skips the costly factor where the
+    zeroable one is 0 in every lane (`_guard_blocks`; the hand-written kernel's trick)."""
+    if prim not in ("max", "mul"):
+        return
+    parts = np.broadcast_arrays(*ins, out)
+    for idx in np.ndindex(parts[-1].shape):
+        a, b, o = (q[idx] for q in parts)
+        if prim == "max":
+            if w.is_zero(a) or w.is_zero(b):
+                w.zeroable.add(o)
+        elif (a in w.zeroable) != (b in w.zeroable):
+            w.zeroable.add(o)
+            w.guards[o] = (a, b) if a in w.zeroable else (b, a)
+        elif a in w.zeroable:
+            w.zeroable.add(o)
+
+
+def _select(w, pred, on_true, on_false):
+    """`pred ? on_true : on_false` element by element (booleans stay booleans)."""
+    parts = np.broadcast_arrays(pred, on_true, on_false)
+    out = np.empty(parts[0].shape, dtype=object)
+    for idx in np.ndindex(out.shape):
+        m, a, b = (p[idx] for p in parts)
+        m = _as_bool(w, m)
+        if a in w.boolean and b in w.boolean:
+            out[idx] = w.new(f"(({m} & {a}) | (~{m} & {b}))", (m, a, b), boolean=True)
+        else:
+            a, b = _as_float(w, a), _as_float(w, b)
+            out[idx] = w.new(f"sel({m}, {a}, {b})", (m, a, b))
+    return out
+
+
+def _inner(eqn):
+    """The closed jaxpr of a call-like equation (jit, custom_jvp_call, ...)."""
+    for key in ("jaxpr", "call_jaxpr", "fun_jaxpr"):
+        if key in eqn.params:
+            return eqn.params[key]
+    raise UnsupportedPrimitive(f"the call primitive {eqn.primitive.name!r} has no inner jaxpr the generator knows.")
+
+
+def _emit(w: _Writer, jaxpr, consts, args, counts: dict) -> list:
+    env = {}
+    for v, c in zip(jaxpr.constvars, consts):
+        c = np.asarray(c)
+        env[v] = np.vectorize(lambda e: w.lit(e, c.dtype == np.bool_), otypes=[object])(c) if c.ndim else \
+            np.asarray(w.lit(c.item(), c.dtype == np.bool_), dtype=object)
+    for v, a in zip(jaxpr.invars, args):
+        env[v] = a
+    for eqn in jaxpr.eqns:
+        prim = eqn.primitive.name
+        counts[prim] = counts.get(prim, 0) + 1
+        ins = [_read(w, env, a) for a in eqn.invars]
+        avals = [a.aval for a in eqn.invars]
+        if prim in _CALLS:
+            inner = _inner(eqn)
+            outs = _emit(w, inner.jaxpr, inner.consts, ins[len(ins) - len(inner.jaxpr.invars):], counts)
+        elif prim in _UNARY:
+            outs = [_elementwise(w, ins, _UNARY[prim])]
+        elif prim in _BINARY:
+            if prim == "div" and np.issubdtype(np.dtype(avals[0].dtype), np.integer):
+                raise UnsupportedPrimitive("integer division is not supported by the native code generator.")
+            outs = [_elementwise(w, ins, _BINARY[prim])]
+            _mark_zeroable(w, prim, ins, outs[0])
+        elif prim in _COMPARE:
+            outs = [_elementwise(w, ins, "({0} " + _COMPARE[prim] + " {1})", boolean=True)]
+        elif prim in _LOGIC:
+            if np.dtype(avals[0].dtype) != np.bool_:
+                raise UnsupportedPrimitive(f"bitwise {prim!r} on integers is not supported by the native code generator.")
+            outs = [_elementwise(w, ins, "({0} " + _LOGIC[prim] + " {1})", boolean=True, to_bool=True)]
+        elif prim in _SHAPE:
+            outs = [_shape_op(w, prim, ins, avals, eqn.params)]
+        else:
+            raise UnsupportedPrimitive(
+                f"the model uses the primitive {prim!r}, which the native code generator does not translate "
+                f"(supported: {', '.join(PRIMITIVES)}); use engine='refill' for this model.")
+        for v, o in zip(eqn.outvars, outs):
+            env[v] = np.asarray(o, dtype=object)
+    return [_read(w, env, a) for a in jaxpr.outvars]
+
+
+def generate(fn: Callable, leaves: Sequence, n_state: int, active: int | None = None) -> Generated:
+    """Trace `fn(leaves, t, y)` (one lane: `leaves` arrays or `jax.ShapeDtypeStruct`s, `t`
+    scalar, `y` (n_state,)) and write its C++ (module docstring). `active`: the index of
+    the leaf holding the lane's boolean `active` flag (the kernel parks a lane whose flag is
+    False without integrating it), or None. Raises `UnsupportedPrimitive` naming a
+    primitive it cannot translate."""
+    avals = [jax.ShapeDtypeStruct(np.shape(x), x.dtype) for x in leaves]
+    closed = jax.make_jaxpr(fn)(avals, jax.ShapeDtypeStruct((), jnp.float64),
+                                jax.ShapeDtypeStruct((n_state,), jnp.float64))
+    w = _Writer()
+    args, col, active_col = [], 0, -1
+    for i, a in enumerate(avals):
+        if i == active:
+            if a.shape != ():
+                raise ValueError(f"the `active` leaf must be a scalar, got shape {a.shape}.")
+            active_col = col
+        size = int(np.prod(a.shape, dtype=int))
+        names = []
+        for _ in range(size):
+            is_bool = np.dtype(a.dtype) == np.bool_
+            names.append(w.new(f"(c[{col}] != 0.0)" if is_bool else f"c[{col}]", (), boolean=is_bool))
+            col += 1
+        args.append(np.asarray(names, dtype=object).reshape(a.shape))
+    n_in = col
+    t_name = "t"
+    y_names = np.asarray([f"y[{i}]" for i in range(n_state)], dtype=object)
+    counts: dict = {}
+    outs = _emit(w, closed.jaxpr, closed.consts, [*args, np.asarray(t_name, dtype=object), y_names], counts)
+    (dy,) = outs
+    if dy.shape != (n_state,):
+        raise ValueError(f"the traced field returns shape {dy.shape}, expected ({n_state},).")
+    dy = [_as_float(w, d) for d in dy]
+    return _write(w, dy, n_state, n_in, counts, active_col)
+
+
+_TOKEN = re.compile(r"\bt\d+\b")
+_DIV = re.compile(r"^const vd (t\d+) = \((\S+) / (t\d+)\);$")
+_COSTLY = ("vatan_own", "vexp", "vlog1p", "vsqrt", "vsin_own", "vcos_own", " / ")
+
+
+def _statements(w: _Writer) -> tuple[list, dict, dict]:
+    """(order, name -> [lane constant, line], name -> the names it reads)."""
+    order, stmt = [], {}
+    for is_const, line in w.lines:
+        name = line.split(" ", 3)[2]
+        stmt[name] = [is_const, line]
+        order.append(name)
+    deps = {n: set(_TOKEN.findall(stmt[n][1].split("=", 1)[1])) for n in order}
+    return order, stmt, deps
+
+
+def _reciprocals(order, stmt, deps) -> None:
+    """x / d becomes x * (1/d) where d is a lane constant (the reciprocal is then computed
+    once per point) or divides more than once (r of the kinematics): one division instead of
+    several; within an ulp of XLA's quotient."""
+    divs: dict[str, list] = {}
+    for n in order:
+        m = _DIV.match(stmt[n][1])
+        if m:
+            divs.setdefault(m.group(3), []).append((n, m.group(2)))
+    for d, uses in divs.items():
+        if not (stmt[d][0] or len(uses) > 1):
+            continue
+        r = f"r{d[1:]}"
+        stmt[r] = [stmt[d][0], f"const vd {r} = (1.0 / {d});"]
+        deps[r] = {d}
+        order.insert(order.index(d) + 1, r)
+        for n, x in uses:
+            stmt[n][1] = f"const vd {n} = ({x} * {r});"
+            deps[n] = ({x} & set(stmt)) | {r}
+
+
+def _guard_blocks(w, rhs_names, deps, outputs) -> dict:
+    """product -> the statements only its costly factor needs (computed inside the guard)."""
+    users: dict[str, set] = {}
+    for n in rhs_names:
+        for d in deps[n]:
+            users.setdefault(d, set()).add(n)
+    for d in outputs:
+        users.setdefault(d, set()).add("out")
+    rhs, blocks, taken = set(rhs_names), {}, set()
+    for prod, (z, other) in w.guards.items():
+        if prod not in rhs or other not in rhs or users.get(other) != {prod}:
+            continue
+        cone, grew = {other}, True
+        while grew:
+            grew = False
+            for n in list(cone):
+                for d in deps[n]:
+                    if d in rhs and d not in cone and d not in taken and users.get(d, set()) <= cone:
+                        cone.add(d)
+                        grew = True
+        if cone & taken:
+            continue
+        blocks[prod] = cone
+        taken |= cone
+    return blocks
+
+
+def _body(w, stmt, rhs_names, blocks) -> list:
+    """jd_rhs's statements in order, each guarded product as `if (any(z != 0)) { ... }`."""
+    inside = set().union(*blocks.values()) if blocks else set()
+    body = []
+    for n in rhs_names:
+        if n in inside:
+            continue
+        if n in blocks and any(_COSTLY_IN(stmt[c][1]) for c in blocks[n]):
+            z = w.guards[n][0]
+            body.append(f"vd {n} = vd{{}};  // {z} is 0 in every lane: the other factor is not needed")
+            body.append(f"if (any({z} != 0.0)) {{")
+            body += ["  " + stmt[c][1] for c in rhs_names if c in blocks[n]]
+            body.append("  " + stmt[n][1].replace(f"const vd {n} =", f"{n} =", 1))
+            body.append("}")
+        elif n in blocks:
+            body += [stmt[c][1] for c in rhs_names if c in blocks[n]] + [stmt[n][1]]
+        else:
+            body.append(stmt[n][1])
+    return body
+
+
+def _COSTLY_IN(line: str) -> bool:
+    return any(op in line.split("=", 1)[1] for op in _COSTLY)
+
+
+def _write(w: _Writer, dy: list, n_state: int, n_in: int, counts: dict, active_col: int) -> Generated:
+    """Split the statements into the lane constants the per-evaluation code needs (`k[]`)
+    and the rest; dead statements are dropped."""
+    order, stmt, deps = _statements(w)
+    _reciprocals(order, stmt, deps)
+    live, todo = set(), [d for d in dy if d in stmt]
+    while todo:
+        n = todo.pop()
+        if n not in live:
+            live.add(n)
+            todo.extend(deps[n])
+    rhs_names = [n for n in order if n in live and not stmt[n][0]]
+    needed_const = sorted({d for n in rhs_names for d in deps[n] if stmt[d][0]} |
+                          {d for d in dy if d in stmt and stmt[d][0]}, key=order.index)
+    # Literals and input columns are re-read in jd_rhs (the compiler folds the literals);
+    # only computed lane constants go through k[].
+    direct = {n for n in needed_const if not deps[n]}
+    stored = [n for n in needed_const if n not in direct]
+    slot = {n: i for i, n in enumerate(stored)}
+    pre_lines = [stmt[n][1] for n in order if n in live and stmt[n][0]]
+    pre_lines += [f"k[{slot[n]}] = {_vd(n, w)};" for n in stored]
+    body = [stmt[n][1] for n in needed_const if n in direct]
+    body += [f"const {'vl' if n in w.boolean else 'vd'} {n} = {_from_k(n, slot[n], w)};" for n in stored]
+    body += _body(w, stmt, rhs_names, _guard_blocks(w, rhs_names, deps, [d for d in dy if d in stmt]))
+    body += [f"out[{i}] = {d};" for i, d in enumerate(dy)]
+    n_pre = max(len(stored), 1)
+    lines = [
+        "// Generated by jaxdrill.sweeps.native.codegen from the JAX vector field: do not edit.",
+        f"constexpr int JD_N_STATE = {n_state};",
+        f"constexpr int JD_N_IN = {n_in};",
+        f"constexpr int JD_N_PRE = {n_pre};",
+        f"constexpr int JD_ACTIVE = {active_col};",
+        "JD_INLINE void jd_pre(const vd* c, vd* k) {",
+        *("  " + ln for ln in pre_lines),
+        "}",
+        "JD_INLINE void jd_rhs(vd t, const vd* y, const vd* c, const vd* k, vd* out) {",
+        "  (void)t; (void)y; (void)c; (void)k;",
+        *("  " + ln for ln in body),
+        "}",
+        "",
+    ]
+    source = "\n".join(lines)
+    return Generated(source=source, n_state=n_state, n_in=n_in, n_pre=n_pre, active=active_col,
+                     key=hashlib.sha256(source.encode()).hexdigest()[:16], primitives=dict(sorted(counts.items())))
+
+
+def _vd(name, w):  # a lane constant stored in k[] (booleans as 0/1 doubles)
+    return f"sel({name}, bc(1.0), bc(0.0))" if name in w.boolean else name
+
+
+def _from_k(name, i, w):
+    return f"(k[{i}] != 0.0)" if name in w.boolean else f"k[{i}]"
