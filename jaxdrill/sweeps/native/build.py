@@ -74,6 +74,16 @@ def target_name(name: str, lanes: int, model) -> str:
     return f"{name}_w{lanes}_{model.key}"
 
 
+def model_header(model) -> str:
+    """The generated header the kernel includes (`-DJD_MODEL`): the model's key, Tsit5's
+    dense-output weights (generated from diffrax's interpolation) and the model's code."""
+    if "dense" not in _STATE:
+        from .codegen import dense_output
+
+        _STATE["dense"] = dense_output().source
+    return f'#define JD_MODEL_KEY "{model.key}"\n{_STATE["dense"]}\n{model.source}'
+
+
 def default_model():
     """The generated model of the paper's field with exact contact (`DrillString()`'s
     defaults): what `available()` builds to say whether the kernel can run here."""
@@ -179,7 +189,7 @@ def _key(cxx: str, lanes: int, model) -> str:
     except (OSError, subprocess.SubprocessError):
         version = "?"
     h = hashlib.sha256()
-    sources = (SOURCE.read_bytes(), *(hd.read_bytes() for hd in HEADERS), model.source.encode())
+    sources = (SOURCE.read_bytes(), *(hd.read_bytes() for hd in HEADERS), model_header(model).encode())
     for part in (*sources, " ".join(_flags(lanes) + LIBS).encode(), version.encode(),
                  jaxlib.__version__.encode(), jax.ffi.include_dir().encode(), _cpu_flags().encode(),
                  sys.platform.encode()):
@@ -242,7 +252,7 @@ def library_path(lanes: int, model=None, directory: os.PathLike | None = None) -
         fd, tmp = tempfile.mkstemp(prefix=stem + ".", suffix=".tmp.so", dir=out_dir)
         os.close(fd)
         header = out_dir / f"{stem}.model.h"  # kept beside the library: the C++ a user can read
-        _write_atomic(header, f'#define JD_MODEL_KEY "{model.key}"\n{model.source}')
+        _write_atomic(header, model_header(model))
         cmd = [cxx, *_flags(lanes), f'-DJD_MODEL="{header}"', "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp,
                *LIBS]
         try:

@@ -65,7 +65,7 @@ _COMPARE = {"gt": ">", "ge": ">=", "lt": "<", "le": "<=", "eq": "==", "ne": "!="
 _LOGIC = {"and": "&", "or": "|"}
 _SHAPE = ("broadcast_in_dim", "squeeze", "reshape", "slice", "concatenate", "stack", "expand_dims",
           "convert_element_type", "select_n", "integer_pow", "clamp", "reduce_sum", "reduce_max", "reduce_min",
-          "not", "iota", "cumsum")
+          "not", "iota", "cumsum", "dot_general")
 _CALLS = ("jit", "pjit", "custom_jvp_call", "custom_vjp_call", "custom_vjp_call_jaxpr", "closed_call")
 PRIMITIVES = tuple(sorted({*_UNARY, *_BINARY, *_COMPARE, *_LOGIC, *_SHAPE, *_CALLS}))
 
@@ -220,6 +220,8 @@ def _shape_op(w, prim, ins, avals, params):
             for idx in np.ndindex(out.shape[1:]):
                 out[(i,) + idx] = w.new(f"({out[(j,) + idx]} + {out[(i,) + idx]})", (out[(j,) + idx], out[(i,) + idx]))
         return np.moveaxis(out, 0, axis)
+    if prim == "dot_general":
+        return _dot_general(w, ins[0], ins[1], params["dimension_numbers"])
     if prim == "iota":
         shape, dim = params["shape"], params["dimension"]
         idx = np.indices(shape)[dim]
@@ -245,6 +247,28 @@ def _mark_zeroable(w, prim, ins, out):
             w.guards[o] = (a, b) if a in w.zeroable else (b, a)
         elif a in w.zeroable:
             w.zeroable.add(o)
+
+
+def _dot_general(w, a, b, dimension_numbers):
+    """Contractions without batch dimensions (what diffrax's dense output uses): sums of
+    products in the order of the contracted index."""
+    (ca, cb), (ba, bb) = dimension_numbers
+    if ba or bb:
+        raise UnsupportedPrimitive("dot_general with batch dimensions is not supported by the native code generator.")
+    fa = [i for i in range(a.ndim) if i not in ca]
+    fb = [i for i in range(b.ndim) if i not in cb]
+    a2 = np.transpose(a, fa + list(ca)).reshape([a.shape[i] for i in fa] + [-1])
+    b2 = np.transpose(b, list(cb) + fb).reshape([-1] + [b.shape[i] for i in fb])
+    out = np.empty(a2.shape[:-1] + b2.shape[1:], dtype=object)
+    for ia in np.ndindex(a2.shape[:-1]):
+        for ib in np.ndindex(b2.shape[1:]):
+            acc = None
+            for k in range(a2.shape[-1]):
+                x, y = _as_float(w, a2[ia + (k,)]), _as_float(w, b2[(k,) + ib])
+                term = w.new(f"({x} * {y})", (x, y))
+                acc = term if acc is None else w.new(f"({acc} + {term})", (acc, term))
+            out[ia + ib] = acc if acc is not None else w.lit(0.0)
+    return out
 
 
 def _select(w, pred, on_true, on_false):
@@ -310,12 +334,14 @@ def _emit(w: _Writer, jaxpr, consts, args, counts: dict) -> list:
     return [_read(w, env, a) for a in jaxpr.outvars]
 
 
-def generate(fn: Callable, leaves: Sequence, n_state: int, active: int | None = None) -> Generated:
+def generate(fn: Callable, leaves: Sequence, n_state: int, active: int | None = None,
+             prefix: str = "jd") -> Generated:
     """Trace `fn(leaves, t, y)` (one lane: `leaves` arrays or `jax.ShapeDtypeStruct`s, `t`
     scalar, `y` (n_state,)) and write its C++ (module docstring). `active`: the index of
     the leaf holding the lane's boolean `active` flag (the kernel parks a lane whose flag is
-    False without integrating it), or None. Raises `UnsupportedPrimitive` naming a
-    primitive it cannot translate."""
+    False without integrating it), or None. `prefix`: of the C++ names (`jd_pre`, `jd_rhs`,
+    `JD_N_STATE`, ...). Raises `UnsupportedPrimitive` naming a primitive it cannot
+    translate."""
     avals = [jax.ShapeDtypeStruct(np.shape(x), x.dtype) for x in leaves]
     closed = jax.make_jaxpr(fn)(avals, jax.ShapeDtypeStruct((), jnp.float64),
                                 jax.ShapeDtypeStruct((n_state,), jnp.float64))
@@ -342,7 +368,7 @@ def generate(fn: Callable, leaves: Sequence, n_state: int, active: int | None = 
     if dy.shape != (n_state,):
         raise ValueError(f"the traced field returns shape {dy.shape}, expected ({n_state},).")
     dy = [_as_float(w, d) for d in dy]
-    return _write(w, dy, n_state, n_in, counts, active_col)
+    return _write(w, dy, n_state, n_in, counts, active_col, prefix)
 
 
 _TOKEN = re.compile(r"\bt\d+\b")
@@ -434,7 +460,8 @@ def _COSTLY_IN(line: str) -> bool:
     return any(op in line.split("=", 1)[1] for op in _COSTLY)
 
 
-def _write(w: _Writer, dy: list, n_state: int, n_in: int, counts: dict, active_col: int) -> Generated:
+def _write(w: _Writer, dy: list, n_state: int, n_in: int, counts: dict, active_col: int,
+           prefix: str) -> Generated:
     """Split the statements into the lane constants the per-evaluation code needs (`k[]`)
     and the rest; dead statements are dropped."""
     order, stmt, deps = _statements(w)
@@ -460,16 +487,18 @@ def _write(w: _Writer, dy: list, n_state: int, n_in: int, counts: dict, active_c
     body += _body(w, stmt, rhs_names, _guard_blocks(w, rhs_names, deps, [d for d in dy if d in stmt]))
     body += [f"out[{i}] = {d};" for i, d in enumerate(dy)]
     n_pre = max(len(stored), 1)
+    big = prefix.upper()
     lines = [
-        "// Generated by jaxdrill.sweeps.native.codegen from the JAX vector field: do not edit.",
-        f"constexpr int JD_N_STATE = {n_state};",
-        f"constexpr int JD_N_IN = {n_in};",
-        f"constexpr int JD_N_PRE = {n_pre};",
-        f"constexpr int JD_ACTIVE = {active_col};",
-        "JD_INLINE void jd_pre(const vd* c, vd* k) {",
+        "// Generated by jaxdrill.sweeps.native.codegen from JAX: do not edit.",
+        f"constexpr int {big}_N_STATE = {n_state};",
+        f"constexpr int {big}_N_IN = {n_in};",
+        f"constexpr int {big}_N_PRE = {n_pre};",
+        f"constexpr int {big}_ACTIVE = {active_col};",
+        f"JD_INLINE void {prefix}_pre(const vd* c, vd* k) {{",
+        "  (void)c; (void)k;",
         *("  " + ln for ln in pre_lines),
         "}",
-        "JD_INLINE void jd_rhs(vd t, const vd* y, const vd* c, const vd* k, vd* out) {",
+        f"JD_INLINE void {prefix}_rhs(vd t, const vd* y, const vd* c, const vd* k, vd* out) {{",
         "  (void)t; (void)y; (void)c; (void)k;",
         *("  " + ln for ln in body),
         "}",
@@ -486,3 +515,21 @@ def _vd(name, w):  # a lane constant stored in k[] (booleans as 0/1 doubles)
 
 def _from_k(name, i, w):
     return f"(k[{i}] != 0.0)" if name in w.boolean else f"k[{i}]"
+
+
+def dense_output() -> Generated:
+    """Tsit5's dense-output weights b_1(s) ... b_7(s) (y(t0 + s h) = y0 + h Σ b_j(s) f_j),
+    generated from diffrax's own interpolation (`diffrax.Tsit5.interpolation_cls`, evaluated
+    with k = the unit vectors): the C++ function `jd_dense_rhs(s, ...)` writes the seven
+    weights, the same arithmetic as diffrax's. `jd_dense_pre` is empty."""
+    import diffrax
+
+    interp = diffrax.Tsit5.interpolation_cls
+    eye = np.eye(7)
+
+    def weights(leaves, s, y):
+        del leaves, y
+        return jnp.stack([interp(t0=0.0, t1=1.0, y0=jnp.zeros(()), y1=jnp.zeros(()), k=jnp.asarray(eye[j]))
+                          .evaluate(s) for j in range(7)])
+
+    return generate(weights, [], 7, prefix="jd_dense")

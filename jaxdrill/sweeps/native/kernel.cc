@@ -4,14 +4,15 @@
 // Python side is jaxdrill/sweeps/native/engine.py, which also documents the coefficient
 // columns (COLUMNS there; the enum below must match it, a test checks both).
 //
-// Model: generated from the JAX vector field (codegen.py) into the header named by JD_MODEL:
+// Model: generated from the JAX vector field (codegen.py) into the header named by JD_MODEL
+// (with Tsit5's dense-output weights, generated from diffrax's interpolation):
 // `jd_pre` (the lane constants, once per point) and `jd_rhs` (dy/dt), the state size
 // JD_N_STATE, the input columns JD_N_IN (the flattened leaves of one lane's field) and the
 // column JD_ACTIVE of the lane's `active` flag (-1: none). No physics is written here.
 // Solver: diffrax's Tsit5 (tableau passed in from diffrax.Tsit5.tableau), its RMS error
 // norm, its PID controller as an I-controller (safety, factormin, factormax and exponent
 // passed in from diffrax.PIDController), its Hairer-Norsett-Wanner initial step and its
-// rule for landing on t1, Tsit5's own dense output at the save times. No -ffast-math:
+// rule for landing on t1, Tsit5's dense output at the save times. No -ffast-math:
 // IEEE float64 throughout.
 //
 // Vector types and math are in vmath.h: sin, cos, atan of the model are its own inline vector
@@ -41,17 +42,12 @@ enum Code { SUCCESS = 0, MAX_STEPS = 1, NONFINITE = 2, SOLVER_FAILED = 3, INVALI
 constexpr int N_TAB = 36 + 7 + 7 + 6;  // a (6x6, row s-1 = stage s), b_sol, b_error, c
 constexpr int N_SCALARS = 7;            // rtol, atol, t1, safety, factormin, factormax, exponent
 
-// Tsit5's 5th-order interpolation weights b_1..b_7 at s in [0, 1] (the polynomials of
-// diffrax's Tsit5 interpolation): y(t0 + s h) = y0 + h sum_j b_j(s) f_j.
+// Tsit5's dense-output weights b_1..b_7 at s in [0, 1]: y(t0 + s h) = y0 + h sum_j b_j(s) f_j,
+// generated from diffrax's own interpolation (codegen.dense_output) into the JD_MODEL header.
 JD_INLINE void dense_weights(vd s, vd* w) {
-  const vd s2 = s * s;
-  w[0] = -1.0530884977290216 * s * (s - 1.3299890189751412) * (s2 - 1.4364028541716351 * s + 0.7139816917074209);
-  w[1] = 0.1017 * s2 * (s2 - 2.1966568338249754 * s + 1.2949852507374631);
-  w[2] = 2.490627285651252793 * s2 * (s2 - 2.38535645472061657 * s + 1.57803468208092486);
-  w[3] = -16.54810288924490272 * (s - 1.21712927295533244) * (s - 0.61620406037800089) * s2;
-  w[4] = 47.37952196281928122 * (s - 1.203071208372362603) * (s - 0.658047292653547382) * s2;
-  w[5] = -34.87065786149660974 * (s - 1.2) * (s - 0.666666666666666667) * s2;
-  w[6] = 2.5 * (s - 1.0) * (s - 0.6) * s2;
+  vd k[JD_DENSE_N_PRE];
+  jd_dense_pre(nullptr, k);  // its constants (folded by the compiler)
+  jd_dense_rhs(s, nullptr, nullptr, k, w);
 }
 
 JD_INLINE vd rms(const vd* v) {
