@@ -40,6 +40,7 @@ _STUB = """#!/bin/sh
 case " $* " in
   *" --version "*) echo "stub c++ VERSION"; exit 0;;
   *" -dM "*) WIDTH exit 0;;
+  *"-print-file-name=libmvec.so"*) echo "/usr/lib/stub/libmvec.so"; exit 0;;
 esac
 echo "$*" >> "LOG"
 COMPILE
@@ -56,7 +57,7 @@ exit 1
 
 def _stub(tmp_path, version="1.0", fail=False, avx512=False):
     """A stand-in C++ compiler: prints `version` for --version, answers the vector-width
-    query (`-dM -E`; AVX-512 or not), logs every other call's arguments to a file and
+    query (`-dM -E`; AVX-512 or not) and the libmvec query (found), logs every other call's arguments to a file and
     writes a file to its `-o` argument, or (`fail`) prints two error lines and exits 1.
     Returns (its path, its log)."""
     path = tmp_path / f"stub-cxx-{version}{'-fail' if fail else ''}"
@@ -91,7 +92,7 @@ SOURCE = pathlib.Path(engine.__file__).with_name("kernel.cc").read_text()
 
 
 def test_kernel_constants_match_the_python_side():
-    # No model physics in the hand-written kernel: its sizes come from the generated header.
+    # No model physics in kernel.cc: its sizes come from the generated header.
     assert "enum Col" not in SOURCE and "#include JD_MODEL" in SOURCE
     assert "constexpr int NS = JD_N_STATE;" in SOURCE and "constexpr int N_COLS = JD_N_IN;" in SOURCE
     assert int(re.search(r"constexpr int N_TAB = ([0-9 +]+);", SOURCE).group(1).replace(" ", "").count("+")) == 3
@@ -300,3 +301,26 @@ def test_sweep_falls_back_to_refill_warns_once_and_records_why(case, fresh, tmp_
         jd.sweep(P, GRID, engine="native", **KW)
     if log is not None:
         assert len(_runs(log)) == 1  # the failed build, tried once in this process
+
+
+def test_compiler_falls_back_to_clang_then_the_ziglang_wheel(fresh, tmp_path, monkeypatch):
+    import types
+
+    monkeypatch.delenv("CXX", raising=False)
+    real_which = build.shutil.which
+    have = {"g++": None, "clang++": "/usr/bin/clang++"}
+    monkeypatch.setattr(build.shutil, "which", lambda n: have[n] if n in have else real_which(n))
+    assert build.compiler() == "/usr/bin/clang++"
+    have["clang++"] = None
+    monkeypatch.setitem(sys.modules, "ziglang", None)  # not installed
+    with pytest.raises(RuntimeError, match=r"neither g\+\+ nor clang\+\+.*jaxdrill\[zig\]"):
+        build.compiler()
+    wheel = tmp_path / "ziglang"
+    wheel.mkdir()
+    (wheel / "zig").write_text("#!/bin/sh\necho zig \"$@\"\n")
+    (wheel / "zig").chmod(0o755)
+    monkeypatch.setitem(sys.modules, "ziglang", types.SimpleNamespace(__file__=str(wheel / "__init__.py")))
+    cxx = build.compiler()  # a wrapper in the cache that runs `zig c++`
+    assert pathlib.Path(cxx).parent == fresh
+    out = subprocess.run([cxx, "--version"], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "zig c++ --version"

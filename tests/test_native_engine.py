@@ -3,7 +3,7 @@ Tsit5 kernel against `jd.simulate` + `jd.classify` (diffrax) and against the pur
 engine, on bouncing points, wall-contact starts and smooth contact; its failure codes
 (max_steps, non-finite lanes), its lane counts (`lanes=`: one library each), no retrace
 on a new tolerance, and its own transcendentals against numpy with stated ulp bounds.
-Its column table against the C++ enum, the build cache and the engine choice without a
+Its constants against the Python side, the build cache and the engine choice without a
 kernel are in tests/test_engine_choice.py (they need no compiler).
 
 Tolerances. The kernel follows diffrax's Tsit5 step sequence, but its sin/cos/atan are its
@@ -43,12 +43,14 @@ GRID_BOUNCE = {"rpm": np.array([30.0, 45.0, 60.0]), "wob": np.array([40e3, 60e3]
 N_PEAKS = 32
 # Bouncing points, t1 = 8 s (see the module docstring): metrics to REL relative (worst
 # measured 3.8e-6, stick-slip severity; the refill engine's own worst is 2.5e-6), min z to
-# MIN_Z_ABS (worst measured 5e-8 m, after two impacts), step counts to STEPS_FRAC (4%
+# MIN_Z_ABS (after two impacts), step counts to STEPS_FRAC (4%
 # measured with AVX2's 4 lanes, 6.6% with AVX-512's 8 on 2026-12-21: the step sequence of a
 # bouncing run turns on error estimates near 1, which last-bit differences of the
 # transcendentals move, while the records above agree to REL).
 REL = 1e-5
-MIN_Z_ABS = 1e-7  # m
+# m; 1.06e-7 measured since the kernel is compiled with -ffp-contract=off (no fused a*b+c:
+# g++ and clang++ then give the same bits; before, g++ fused, and measured 5e-8)
+MIN_Z_ABS = 2e-7
 # Peaks and troughs (samples of the window at its local extrema): the same counts, values
 # to EXTREMA_REL of the largest of them (worst measured 3.5e-5, troughs of z after the
 # impacts, and 3.0e-5 for its peaks; with smooth contact 3e-8 for both).
@@ -349,3 +351,67 @@ def test_transcendentals_against_numpy():
     assert _ulp(engine.vmath(x)["exp"], np.exp(x)) <= 4.0
     x = np.exp(rng.uniform(-40.0, 40.0, 100_000)) - 0.5
     assert _ulp(engine.vmath(x)["log1p"], np.log1p(x)) <= 4.0
+
+
+def test_own_exp_and_log1p_against_numpy():
+    """vmath.h's own vector exp (<= 1 ulp measured, bound 1) and log1p (<= 3 ulp measured,
+    bound 3), what the kernel uses where there is no libmvec (`JAXDRILL_NATIVE_MATH=own`,
+    other C libraries, other CPUs): over exp's normal range, the smooth contact's arguments
+    (exp(-|x|) of x up to 1e3, log1p of (0, 1]) and log1p's whole domain; special values."""
+    rng = np.random.default_rng(1)
+    x = np.concatenate([rng.uniform(-708.0, 709.0, 100_000), rng.uniform(-1.0, 1.0, 50_000),
+                        -np.abs(rng.standard_normal(50_000)) * 10.0 ** rng.integers(-8, 3, 50_000)])
+    assert _ulp(engine.vmath(x)["exp_own"], np.exp(x)) <= 1.0
+    v = np.concatenate([np.exp(rng.uniform(-40.0, 40.0, 50_000)) - 0.5, rng.uniform(-0.999, 1.0, 50_000),
+                        rng.standard_normal(50_000) * 10.0 ** rng.integers(-20, 0, 50_000)])
+    assert _ulp(engine.vmath(v)["log1p_own"], np.log1p(v)) <= 3.0
+    special = np.array([np.inf, -np.inf, np.nan, 0.0, 800.0, -800.0])
+    np.testing.assert_array_equal(engine.vmath(special)["exp_own"], np.exp(special))
+    special = np.array([np.inf, -1.0, -2.0, np.nan, 0.0, 1e-300])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        np.testing.assert_array_equal(engine.vmath(special)["log1p_own"], np.log1p(special))
+
+
+_BUILD_CHECK = """
+import json, sys, warnings
+import numpy as np
+import jaxdrill as jd
+from jaxdrill.sweeps.native import build
+warnings.simplefilter("ignore")
+ok, info = build.available()
+p = jd.presets["bounce_whirl"].replace(start="steady")
+s = jd.SolveSettings(contact="smooth", delta=1e-4)
+res = jd.sweep(p, {"rpm": np.array([60.0, 80.0]), "wob": np.array([50e3])}, t1=4.0, t_transient=2.0,
+               progress=False, engine="native", settings=s)
+print(json.dumps({"info": info, "mean_phi_dot": np.asarray(res.metrics["mean_phi_dot"]).ravel().tolist(),
+                  "max_r": np.asarray(res.metrics["max_r"]).ravel().tolist()}))
+"""
+
+
+def _build_elsewhere(tmp_path, **env):
+    import json
+    import os
+    import subprocess
+    import sys
+
+    full = dict(os.environ, JAXDRILL_CACHE=str(tmp_path / "cache"), **env)
+    r = subprocess.run([sys.executable, "-c", _BUILD_CHECK], env=full, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("compiler,math", [("g++", "own"), ("clang++", "libmvec"), ("clang++", "own")])
+def test_kernel_builds_with_other_compilers_and_its_own_math(tmp_path, compiler, math):
+    """The kernel (with its generated model) built by clang++ and g++, with glibc's libmvec or
+    vmath.h's own exp/log1p (smooth contact uses them), gives the same records as this
+    process's kernel to the solver's tolerance (no contact switch: 1e-8)."""
+    import shutil
+
+    if shutil.which(compiler) is None:
+        pytest.skip(f"{compiler} is not installed")
+    got = _build_elsewhere(tmp_path, CXX=compiler, JAXDRILL_NATIVE_MATH=math)
+    assert f"math={math}" in got["info"]
+    ref = _build_elsewhere(tmp_path / "here")
+    for k in ("mean_phi_dot", "max_r"):
+        np.testing.assert_allclose(got[k], ref[k], rtol=1e-8, err_msg=k)

@@ -40,8 +40,13 @@ __all__ = ["FLAGS", "LANE_COUNTS", "TARGETS", "available", "cache_dir", "check_l
 
 SOURCE = pathlib.Path(__file__).with_name("kernel.cc")
 HEADERS = (pathlib.Path(__file__).with_name("vmath.h"),)  # included by kernel.cc (part of the key)
-FLAGS = ("-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-Wno-psabi")
+# -ffp-contract=off: no a*b+c fused where the source does not say so (clang contracts by
+# default, g++ in ISO mode does not): the same roundings with either compiler.
+FLAGS = ("-O3", "-march=native", "-std=c++17", "-ffp-contract=off", "-shared", "-fPIC", "-Wno-psabi")
 LIBS = ("-lmvec", "-lm")
+# The kernel's exp/log1p/pow: glibc's libmvec where the compiler finds it, else (or with
+# JAXDRILL_NATIVE_MATH=own) vmath.h's own vector functions (-DJD_NO_LIBMVEC, no -lmvec).
+MATH_ENV = "JAXDRILL_NATIVE_MATH"
 # Doubles per kernel vector (vmath.h's JD_LANES), a multiple of the native width. The default
 # is one native vector: on AVX2, 8 lanes (64-byte vectors) measured 3x slower than 4, the
 # vectors no longer fit the registers.
@@ -119,18 +124,43 @@ def _cpu_flags() -> str:
 
 
 def compiler() -> str:
-    """The C++ compiler: `$CXX` where set, else `g++` on PATH. Raises `RuntimeError`
-    naming what is missing."""
+    """The C++ compiler: `$CXX` where set, else `g++`, else `clang++` on PATH, else the `zig c++`
+    of the `ziglang` wheel where it is installed (`pip install 'jaxdrill[zig]'`: a compiler
+    for machines without one; called through a two-line wrapper script in the cache
+    directory). Raises `RuntimeError` naming what is missing."""
     cxx = os.environ.get("CXX")
     if cxx:
         found = shutil.which(cxx)
         if found is None:
             raise RuntimeError(f"no C++ compiler ($CXX={cxx!r} is not an executable file)")
         return found
-    found = shutil.which("g++")
-    if found is None:
-        raise RuntimeError("no C++ compiler (g++ is not on PATH and $CXX is not set)")
-    return found
+    for name in ("g++", "clang++"):
+        found = shutil.which(name)
+        if found is not None:
+            return found
+    zig = _zig_wrapper()
+    if zig is not None:
+        return zig
+    raise RuntimeError("no C++ compiler (neither g++ nor clang++ is on PATH, $CXX is not set and the `ziglang` "
+                       "wheel is not installed: pip install 'jaxdrill[zig]')")
+
+
+def _zig_wrapper() -> str | None:
+    """A script running the `ziglang` wheel's `zig c++` (None where the wheel is absent)."""
+    try:
+        import ziglang
+    except ImportError:
+        return None
+    zig = pathlib.Path(ziglang.__file__).resolve().parent / "zig"
+    if not zig.exists():
+        return None
+    wrapper = cache_dir() / "zig-c++"
+    text = f'#!/bin/sh\nexec "{zig}" c++ "$@"\n'
+    if not wrapper.exists() or wrapper.read_text() != text:
+        wrapper.parent.mkdir(parents=True, exist_ok=True)
+        _write_atomic(wrapper, text)
+        wrapper.chmod(0o755)
+    return str(wrapper)
 
 
 def _first_error(stderr: str) -> str:
@@ -180,6 +210,32 @@ def _flags(lanes: int) -> tuple[str, ...]:
     return (*FLAGS, f"-DJD_LANES={int(lanes)}")
 
 
+def own_math(cxx: str) -> bool:
+    """Whether the kernel uses its own exp/log1p/pow: `$JAXDRILL_NATIVE_MATH` = "own" (or
+    "libmvec"), else where `cxx` finds no libmvec (not glibc, another CPU)."""
+    choice = os.environ.get(MATH_ENV, "").strip().lower()
+    if choice in ("own", "libmvec"):
+        return choice == "own"
+    if choice:
+        raise ValueError(f"${MATH_ENV} must be 'own' or 'libmvec', got {choice!r}.")
+    key = ("libmvec", cxx)
+    if key not in _STATE:  # asked once per compiler and process
+        try:
+            r = subprocess.run([cxx, "-print-file-name=libmvec.so"], check=False, capture_output=True, text=True,
+                               timeout=60)
+            _STATE[key] = os.path.isabs(r.stdout.strip())
+        except (OSError, subprocess.SubprocessError):
+            _STATE[key] = False
+    return not _STATE[key]
+
+
+def _link(cxx: str, lanes: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(compile flags, libraries) for `lanes` lanes with `cxx`."""
+    if own_math(cxx):
+        return (*_flags(lanes), "-DJD_NO_LIBMVEC"), ("-lm",)
+    return _flags(lanes), LIBS
+
+
 def _key(cxx: str, lanes: int, model) -> str:
     import jax
     import jaxlib
@@ -190,7 +246,8 @@ def _key(cxx: str, lanes: int, model) -> str:
         version = "?"
     h = hashlib.sha256()
     sources = (SOURCE.read_bytes(), *(hd.read_bytes() for hd in HEADERS), model_header(model).encode())
-    for part in (*sources, " ".join(_flags(lanes) + LIBS).encode(), version.encode(),
+    flags, libs = _link(cxx, lanes)
+    for part in (*sources, " ".join(flags + libs).encode(), version.encode(),
                  jaxlib.__version__.encode(), jax.ffi.include_dir().encode(), _cpu_flags().encode(),
                  sys.platform.encode()):
         h.update(part)
@@ -253,8 +310,8 @@ def library_path(lanes: int, model=None, directory: os.PathLike | None = None) -
         os.close(fd)
         header = out_dir / f"{stem}.model.h"  # kept beside the library: the C++ a user can read
         _write_atomic(header, model_header(model))
-        cmd = [cxx, *_flags(lanes), f'-DJD_MODEL="{header}"', "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp,
-               *LIBS]
+        flags, libs = _link(cxx, lanes)
+        cmd = [cxx, *flags, f'-DJD_MODEL="{header}"', "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp, *libs]
         try:
             _compile(cmd, tmp, lib, failed, f"compiling {SOURCE.name} ({lanes} lanes) with {cxx}")
         finally:

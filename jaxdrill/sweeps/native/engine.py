@@ -214,10 +214,11 @@ def native_rhs(fields, t, y, lanes: int | None = None):
 
 def vmath(x, lanes: int | None = None):
     """The kernel's transcendentals at the float64 array `x` (flattened): a dict of
-    sin, cos, atan, exp, log1p, sqrt (for the accuracy tests)."""
+    sin, cos, atan, exp, log1p, sqrt (those the kernel uses) and exp_own, log1p_own (vmath.h's
+    own, used where there is no libmvec), for the accuracy tests."""
     lanes = build.kernel_lanes(lanes)
     build.load(lanes)
     x = jnp.asarray(x, jnp.float64).ravel()
-    out_type = jax.ShapeDtypeStruct((6, x.shape[0]), jnp.float64)
+    out_type = jax.ShapeDtypeStruct((8, x.shape[0]), jnp.float64)
     out = jax.ffi.ffi_call(build.target_name("jaxdrill_vmath", lanes, build.default_model()), out_type)(x)
-    return dict(zip(("sin", "cos", "atan", "exp", "log1p", "sqrt"), np.asarray(out)))
+    return dict(zip(("sin", "cos", "atan", "exp", "log1p", "sqrt", "exp_own", "log1p_own"), np.asarray(out)))

@@ -367,19 +367,19 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxdrillRhs, RhsImpl,
                                   .Ret<ffi::Buffer<ffi::F64>>());
 
 // The kernel's transcendentals on an array (for the accuracy test): out rows sin, cos,
-// atan, exp, log1p, sqrt of x.
+// atan, exp, log1p, sqrt (the ones the model uses) and the own exp, log1p of x.
 static ffi::Error VmathImpl(ffi::Buffer<ffi::F64> x, ffi::ResultBuffer<ffi::F64> out) {
   const int64_t n = static_cast<int64_t>(x.element_count());
-  if (out->element_count() != static_cast<size_t>(6 * n))
-    return ffi::Error::InvalidArgument("jaxdrill native: vmath output must have shape (6, n)");
+  if (out->element_count() != static_cast<size_t>(8 * n))
+    return ffi::Error::InvalidArgument("jaxdrill native: vmath output must have shape (8, n)");
   const double* xp = x.typed_data();
   double* o = out->typed_data();
   for (int64_t s = 0; s < n; s += W) {
     vd v = vd{};
     const int64_t m = std::min<int64_t>(W, n - s);
     for (int l = 0; l < m; ++l) v[l] = xp[s + l];
-    const vd r[6] = {vsin_own(v), vcos_own(v), vatan_own(v), vexp(v), vlog1p(v), vsqrt(v)};
-    for (int k = 0; k < 6; ++k)
+    const vd r[8] = {vsin_own(v), vcos_own(v), vatan_own(v), vexp(v), vlog1p(v), vsqrt(v), vexp_own(v), vlog1p_own(v)};
+    for (int k = 0; k < 8; ++k)
       for (int l = 0; l < m; ++l) o[k * n + s + l] = r[k][l];
   }
   return ffi::Error::Success();
@@ -388,7 +388,12 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(JaxdrillVmath, VmathImpl,
                               ffi::Ffi::Bind().Arg<ffi::Buffer<ffi::F64>>().Ret<ffi::Buffer<ffi::F64>>());
 
 extern "C" const char* jaxdrill_native_info() {
-  static const std::string s = std::string("isa=") + JD_ISA + " lanes=" + std::to_string(W) +
+#ifdef JD_LIBMVEC
+  const char* math = " math=libmvec";
+#else
+  const char* math = " math=own";
+#endif
+  static const std::string s = std::string("isa=") + JD_ISA + math + " lanes=" + std::to_string(W) +
                                " columns=" + std::to_string(N_COLS) + " states=" + std::to_string(NS) +
                                " tableau=" + std::to_string(N_TAB) + " model=" + JD_MODEL_KEY;
   return s.c_str();

@@ -1,7 +1,9 @@
 // Vector types and float64 vector math of the native sweep kernel (kernel.cc): W lanes as
 // GCC vector extensions, masked selects, sqrt and fma through the native intrinsics, the
-// kernel's own sin/cos/atan (range reduction + Taylor polynomials, no calls), and glibc's
-// libmvec exp/log1p/pow through its documented x86_64 vector ABI. No -ffast-math.
+// kernel's own sin/cos/atan/exp/log1p (range reduction + Taylor polynomials, no calls), and
+// glibc's libmvec exp/log1p/pow through its documented x86_64 vector ABI where it is there
+// (build.py passes -DJD_NO_LIBMVEC where the compiler finds no libmvec, and on CPUs without
+// AVX2: then the own exp/log1p and pow = exp(y log x) serve). No -ffast-math.
 #pragma once
 
 #include <cmath>
@@ -45,14 +47,12 @@ typedef __m256d nat;
 #define JD_SQRT _mm256_sqrt_pd
 #endif
 
+#if defined(JD_SYM1) && !defined(JD_NO_LIBMVEC)
+#define JD_LIBMVEC 1
+#endif
 #ifdef JD_SYM1
 static_assert(W % NATIVE == 0, "JD_LANES must be a multiple of the native vector width");
-extern "C" {
-nat JD_SYM1(exp)(nat);
-nat JD_SYM1(log1p)(nat);
-nat JD_SYM2(pow)(nat, nat);
-}
-#define JD_VMATH1(fname, expr)                                          \
+#define JD_VNATIVE1(fname, expr)                                        \
   JD_INLINE vd fname(vd x) {                                        \
     nat p[W / NATIVE];                                                  \
     std::memcpy(p, &x, sizeof x);                                       \
@@ -61,9 +61,23 @@ nat JD_SYM2(pow)(nat, nat);
     std::memcpy(&r, p, sizeof r);                                       \
     return r;                                                           \
   }
-JD_VMATH1(vexp, JD_SYM1(exp))
-JD_VMATH1(vlog1p, JD_SYM1(log1p))
-JD_VMATH1(vsqrt, JD_SQRT)
+JD_VNATIVE1(vsqrt, JD_SQRT)
+#else
+#define JD_ISA "scalar"
+JD_INLINE vd vsqrt(vd x) {
+  vd r;
+  for (int i = 0; i < W; ++i) r[i] = std::sqrt(x[i]);
+  return r;
+}
+#endif
+#ifdef JD_LIBMVEC
+extern "C" {
+nat JD_SYM1(exp)(nat);
+nat JD_SYM1(log1p)(nat);
+nat JD_SYM2(pow)(nat, nat);
+}
+JD_VNATIVE1(vexp, JD_SYM1(exp))
+JD_VNATIVE1(vlog1p, JD_SYM1(log1p))
 JD_INLINE vd vpow(vd x, vd y) {
   nat p[W / NATIVE], q[W / NATIVE];
   std::memcpy(p, &x, sizeof x);
@@ -71,22 +85,6 @@ JD_INLINE vd vpow(vd x, vd y) {
   for (int i = 0; i < W / NATIVE; ++i) p[i] = JD_SYM2(pow)(p[i], q[i]);
   vd r;
   std::memcpy(&r, p, sizeof r);
-  return r;
-}
-#else
-#define JD_ISA "scalar"
-#define JD_SMATH1(fname, f)                          \
-  JD_INLINE vd fname(vd x) {                     \
-    vd r;                                            \
-    for (int i = 0; i < W; ++i) r[i] = f(x[i]);      \
-    return r;                                        \
-  }
-JD_SMATH1(vexp, std::exp)
-JD_SMATH1(vlog1p, std::log1p)
-JD_SMATH1(vsqrt, std::sqrt)
-JD_INLINE vd vpow(vd x, vd y) {
-  vd r;
-  for (int i = 0; i < W; ++i) r[i] = std::pow(x[i], y[i]);
   return r;
 }
 #endif
@@ -216,3 +214,65 @@ JD_INLINE vd vatan_own(vd x) {
   return sel(x < 0.0, -r, r);
 }
 
+
+// exp(x): x = k ln2 + r, |r| <= ln2/2 (k = round(x / ln2), ln2 in two parts), e^r by its Taylor
+// series to r^13 (truncation < 1e-17 relative), times 2^k built in the exponent bits, in two
+// factors so that k from -1075 to 1024 (subnormal results, overflow to inf) needs no branch.
+JD_INLINE vd vexp_own(vd x) {
+  const vd xc = vmin(vmax(x, bc(-746.0)), bc(710.0));
+  const vd k = vround(xc * 1.4426950408889634);
+  const vd r = vfma(-k, bc(1.4286068203094172e-06), vfma(-k, bc(0.6931457519531250), xc));
+  vd p = bc(1.0 / 6227020800.0);  // 1/13!
+  const double inv_fact[13] = {1.0 / 479001600.0, 1.0 / 39916800.0, 1.0 / 3628800.0, 1.0 / 362880.0,
+                               1.0 / 40320.0, 1.0 / 5040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0,
+                               1.0 / 6.0, 0.5, 1.0, 1.0};
+  for (double cf : inv_fact) p = vfma(p, r, bc(cf));
+  typedef long long vi __attribute__((vector_size(W * 8)));
+  const vi ki = __builtin_convertvector(k, vi);
+  const vi k1 = ki >> 1, k2 = ki - k1;
+  vd s1, s2;
+  const vi b1 = (k1 + 1023) << 52, b2 = (k2 + 1023) << 52;
+  std::memcpy(&s1, &b1, sizeof s1);
+  std::memcpy(&s2, &b2, sizeof s2);
+  const vd out = p * s1 * s2;
+  return sel(x != x, x, out);  // NaN stays NaN
+}
+
+// log1p(x): u = 1 + x = 2^k m with m in [sqrt(1/2), sqrt(2)); the rounding of u is put back as
+// c = (x - (u - 1)) / u (or (1 - (u - x)) / u where k > 0); log(m) = 2 atanh(s), s = f/(2 + f),
+// f = m - 1, |s| <= 0.172, by its series to s^25. Then k ln2 (two parts) + log(m) + c.
+JD_INLINE vd vlog1p_own(vd x) {
+  typedef long long vi __attribute__((vector_size(W * 8)));
+  const vd u = 1.0 + x;
+  vi ub;
+  std::memcpy(&ub, &u, sizeof ub);
+  vi e = ((ub >> 52) & 0x7ff) - 1023;
+  const vi mb = (ub & 0x000fffffffffffffLL) | 0x3ff0000000000000LL;
+  vd m;
+  std::memcpy(&m, &mb, sizeof m);
+  const vl big = m > 1.4142135623730951;
+  m = sel(big, m * 0.5, m);
+  e = e + (big & 1);
+  const vd k = __builtin_convertvector(e, vd);
+  const vd c = sel(k > 0.0, 1.0 - (u - x), x - (u - 1.0)) / u;
+  const vd f = m - 1.0;
+  const vd sv = f / (2.0 + f);
+  const vd z = sv * sv;
+  vd q = bc(1.0 / 25.0);
+  const double odd[12] = {1.0 / 23.0, 1.0 / 21.0, 1.0 / 19.0, 1.0 / 17.0, 1.0 / 15.0, 1.0 / 13.0,
+                          1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0};
+  for (double cf : odd) q = vfma(q, z, bc(cf));
+  const vd logm = 2.0 * sv * q;
+  vd out = vfma(k, bc(0.6931457519531250), logm + vfma(k, bc(1.4286068203094172e-06), c));
+  out = sel(u == 0.0, bc(-INFINITY), out);
+  out = sel((u < 0.0) | (x != x), bc(NAN), out);
+  return sel(u == INFINITY, u, out);
+}
+
+#ifndef JD_LIBMVEC
+JD_INLINE vd vexp(vd x) { return vexp_own(x); }
+JD_INLINE vd vlog1p(vd x) { return vlog1p_own(x); }
+// The step-size factor's pow (x > 0: 1/error): exp(y log x), log x = log1p(x - 1) near 1 and
+// by the exponent split elsewhere (vlog1p_own takes x - 1 exactly for x in [0.5, 2]).
+JD_INLINE vd vpow(vd x, vd y) { return vexp_own(y * vlog1p_own(x - 1.0)); }
+#endif
