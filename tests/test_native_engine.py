@@ -401,17 +401,20 @@ def _build_elsewhere(tmp_path, **env):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("compiler,math", [("g++", "own"), ("clang++", "libmvec"), ("clang++", "own")])
-def test_kernel_builds_with_other_compilers_and_its_own_math(tmp_path, compiler, math):
+@pytest.mark.parametrize("compiler,math,march", [("g++", "own", "native"), ("clang++", "libmvec", "native"),
+                                                 ("clang++", "own", "native"), ("g++", "own", "x86-64")])
+def test_kernel_builds_with_other_compilers_and_its_own_math(tmp_path, compiler, math, march):
     """The kernel (with its generated model) built by clang++ and g++, with glibc's libmvec or
-    vmath.h's own exp/log1p (smooth contact uses them), gives the same records as this
+    vmath.h's own exp/log1p (smooth contact uses them), and for plain x86-64 (no AVX: the
+    generic lane type and scalar loops other CPUs get), gives the same records as this
     process's kernel to the solver's tolerance (no contact switch: 1e-8)."""
     import shutil
 
     if shutil.which(compiler) is None:
         pytest.skip(f"{compiler} is not installed")
-    got = _build_elsewhere(tmp_path, CXX=compiler, JAXDRILL_NATIVE_MATH=math)
+    got = _build_elsewhere(tmp_path, CXX=compiler, JAXDRILL_NATIVE_MATH=math, JAXDRILL_NATIVE_MARCH=march)
     assert f"math={math}" in got["info"]
+    assert ("isa=scalar" in got["info"]) == (march == "x86-64")
     ref = _build_elsewhere(tmp_path / "here")
     for k in ("mean_phi_dot", "max_r"):
         np.testing.assert_allclose(got[k], ref[k], rtol=1e-8, err_msg=k)

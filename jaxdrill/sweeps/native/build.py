@@ -3,16 +3,21 @@
 The kernel's model is C++ generated from the JAX vector field (`codegen.py`, a `Generated`);
 each model gets its own library, its generated source part of the library's key and its
 FFI targets suffixed with the lane count and the model's key (`target_name`). At first use
-of a model the kernel (with its header `vmath.h` and the generated header) is compiled with the system's `g++`, or
-`$CXX` (`-O3 -march=native -std=c++17 -shared -fPIC`, no `-ffast-math`: IEEE float64
-arithmetic as in the JAX engines), into a cache directory (`$JAXDRILL_CACHE`, else
+of a model the kernel (with its header `vmath.h` and the generated header, kept beside the
+library as `<key>.model.h`) is compiled with `$CXX`, else `g++`, else `clang++`, else the
+`ziglang` wheel's `zig c++` (`compiler`): `-O3 -march=native -std=c++17 -ffp-contract=off
+-shared -fPIC`, no `-ffast-math` (IEEE float64 arithmetic as in the JAX engines; the three
+compilers give the same bits), into a cache directory (`$JAXDRILL_CACHE`, else
 `$XDG_CACHE_HOME/jaxdrill`, else `~/.cache/jaxdrill`). One library per lane count
-(`-DJD_LANES`: 4, 8, 16 or 32 doubles; default one native vector), loaded on demand, its
-FFI targets suffixed as above.
+(`-DJD_LANES`: 4, 8, 16 or 32 doubles; default one native vector) and model, loaded on
+demand. exp/log1p/pow come from glibc's libmvec where the compiler finds it, else from
+vmath.h (`own_math`, `$JAXDRILL_NATIVE_MATH`); `$JAXDRILL_NATIVE_MARCH` builds for another
+`-march` (x86-64: the generic lane type other CPUs get).
 
-The file name is a key: a hash of the sources (the generated model's included), the flags (the lane count included), the
-compiler's version, jaxlib's version and headers and the CPU's flags line, so a
-`-march=native` binary is never reused on another CPU or against other XLA headers. One
+The file name is a key: a hash of the sources (the generated model's included), the flags
+(the lane count included), the compiler's version, jaxlib's version and headers and the
+CPU's flags line, so a `-march=native` binary is never reused on another CPU or against
+other XLA headers. One
 process builds a key at a time (a lock file beside the library; the others wait and load
 its result), and the library is written to a temporary file and renamed into place, so a
 reader never sees half of one. A failed compile leaves
@@ -43,6 +48,13 @@ HEADERS = (pathlib.Path(__file__).with_name("vmath.h"),)  # included by kernel.c
 # -ffp-contract=off: no a*b+c fused where the source does not say so (clang contracts by
 # default, g++ in ISO mode does not): the same roundings with either compiler.
 FLAGS = ("-O3", "-march=native", "-std=c++17", "-ffp-contract=off", "-shared", "-fPIC", "-Wno-psabi")
+# Another target than this CPU (`-march=` value, e.g. x86-64 for the generic lane type with
+# no AVX, the path other CPUs take): for tests and for libraries shared between machines.
+MARCH_ENV = "JAXDRILL_NATIVE_MARCH"
+
+
+def _march() -> str:
+    return f"-march={os.environ.get(MARCH_ENV, 'native').strip() or 'native'}"
 LIBS = ("-lmvec", "-lm")
 # The kernel's exp/log1p/pow: glibc's libmvec where the compiler finds it, else (or with
 # JAXDRILL_NATIVE_MATH=own) vmath.h's own vector functions (-DJD_NO_LIBMVEC, no -lmvec).
@@ -179,7 +191,7 @@ def _native_width(cxx: str) -> int:
     compiler enables AVX-512, else 4 (AVX2 or scalar code). Asked of the compiler's
     preprocessor, not guessed from the CPU: it is the compiler's choice that counts."""
     if "width" not in _STATE:
-        cmd = [cxx, "-march=native", "-dM", "-E", "-x", "c++", os.devnull]
+        cmd = [cxx, _march(), "-dM", "-E", "-x", "c++", os.devnull]
         try:
             r = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=60)
         except (OSError, subprocess.SubprocessError) as e:
@@ -207,7 +219,7 @@ def kernel_lanes(lanes: int | None = None) -> int:
 
 
 def _flags(lanes: int) -> tuple[str, ...]:
-    return (*FLAGS, f"-DJD_LANES={int(lanes)}")
+    return (*(_march() if f == "-march=native" else f for f in FLAGS), f"-DJD_LANES={int(lanes)}")
 
 
 def own_math(cxx: str) -> bool:
