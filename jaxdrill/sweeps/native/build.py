@@ -1,15 +1,23 @@
 """Lazy build of the native sweep kernel (`kernel.cc`) and its registration with XLA.
 
-At first use the kernel (with its header `vmath.h`) is compiled with the system's `g++`, or
-`$CXX` (`-O3 -march=native -std=c++17 -shared -fPIC`, no `-ffast-math`: IEEE float64
-arithmetic as in the JAX engines), into a cache directory (`$JAXDRILL_CACHE`, else
+The kernel's model is C++ generated from the JAX vector field (`codegen.py`, a `Generated`);
+each model gets its own library, its generated source part of the library's key and its
+FFI targets suffixed with the lane count and the model's key (`target_name`). At first use
+of a model the kernel (with its header `vmath.h` and the generated header, kept beside the
+library as `<key>.model.h`) is compiled with `$CXX`, else `g++`, else `clang++`, else the
+`ziglang` wheel's `zig c++` (`compiler`): `-O3 -march=native -std=c++17 -ffp-contract=off
+-shared -fPIC`, no `-ffast-math` (IEEE float64 arithmetic as in the JAX engines; the three
+compilers give the same bits), into a cache directory (`$JAXDRILL_CACHE`, else
 `$XDG_CACHE_HOME/jaxdrill`, else `~/.cache/jaxdrill`). One library per lane count
-(`-DJD_LANES`: 4, 8, 16 or 32 doubles; default one native vector), loaded on demand, its
-FFI targets suffixed with the lane count (`target_name`).
+(`-DJD_LANES`: 4, 8, 16 or 32 doubles; default one native vector) and model, loaded on
+demand. exp/log1p/pow come from glibc's libmvec where the compiler finds it, else from
+vmath.h (`own_math`, `$JAXDRILL_NATIVE_MATH`); `$JAXDRILL_NATIVE_MARCH` builds for another
+`-march` (x86-64: the generic lane type other CPUs get).
 
-The file name is a key: a hash of the sources, the flags (the lane count included), the
-compiler's version, jaxlib's version and headers and the CPU's flags line, so a
-`-march=native` binary is never reused on another CPU or against other XLA headers. One
+The file name is a key: a hash of the sources (the generated model's included), the flags
+(the lane count included), the compiler's version, jaxlib's version and headers and the
+CPU's flags line, so a `-march=native` binary is never reused on another CPU or against
+other XLA headers. One
 process builds a key at a time (a lock file beside the library; the others wait and load
 its result), and the library is written to a temporary file and renamed into place, so a
 reader never sees half of one. A failed compile leaves
@@ -32,27 +40,39 @@ import subprocess
 import sys
 import tempfile
 
-__all__ = ["FLAGS", "LANE_COUNTS", "TARGETS", "available", "cache_dir", "check_lanes", "compiler", "kernel_lanes",
-           "library_path", "load", "status", "target_name"]
+__all__ = ["FLAGS", "LANE_COUNTS", "TARGETS", "available", "cache_dir", "check_lanes", "compiler", "default_model",
+           "kernel_lanes", "library_path", "load", "status", "target_name"]
 
 SOURCE = pathlib.Path(__file__).with_name("kernel.cc")
 HEADERS = (pathlib.Path(__file__).with_name("vmath.h"),)  # included by kernel.cc (part of the key)
-FLAGS = ("-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-Wno-psabi")
+# -ffp-contract=off: no a*b+c fused where the source does not say so (clang contracts by
+# default, g++ in ISO mode does not): the same roundings with either compiler.
+FLAGS = ("-O3", "-march=native", "-std=c++17", "-ffp-contract=off", "-shared", "-fPIC", "-Wno-psabi")
+# Another target than this CPU (`-march=` value, e.g. x86-64 for the generic lane type with
+# no AVX, the path other CPUs take): for tests and for libraries shared between machines.
+MARCH_ENV = "JAXDRILL_NATIVE_MARCH"
+
+
+def _march() -> str:
+    return f"-march={os.environ.get(MARCH_ENV, 'native').strip() or 'native'}"
 LIBS = ("-lmvec", "-lm")
+# The kernel's exp/log1p/pow: glibc's libmvec where the compiler finds it, else (or with
+# JAXDRILL_NATIVE_MATH=own) vmath.h's own vector functions (-DJD_NO_LIBMVEC, no -lmvec).
+MATH_ENV = "JAXDRILL_NATIVE_MATH"
 # Doubles per kernel vector (vmath.h's JD_LANES), a multiple of the native width. The default
 # is one native vector: on AVX2, 8 lanes (64-byte vectors) measured 3x slower than 4, the
 # vectors no longer fit the registers.
 LANE_COUNTS = (4, 8, 16, 32)
 # FFI target name (before its lane suffix, `target_name`) -> exported handler symbol of kernel.cc.
 TARGETS = {
-    "jaxdrill_tsit5_exact": "JaxdrillTsit5Exact",
-    "jaxdrill_tsit5_smooth": "JaxdrillTsit5Smooth",
+    "jaxdrill_tsit5": "JaxdrillTsit5",
+    "jaxdrill_rhs": "JaxdrillRhs",
     "jaxdrill_vmath": "JaxdrillVmath",
 }
 BUILD_TIMEOUT_S = 600
 
-# Per process: "width" -> the CPU's native vector width in doubles; a lane count -> its
-# loaded kernel (dict of lib, path, info) or the reason it cannot be loaded (str).
+# Per process: "width" -> the CPU's native vector width in doubles; (lane count, model key)
+# -> its loaded kernel (dict of lib, path, info) or the reason it cannot be loaded (str).
 _STATE: dict = {}
 
 
@@ -65,9 +85,32 @@ def cache_dir() -> pathlib.Path:
     return pathlib.Path(base) / "jaxdrill"
 
 
-def target_name(name: str, lanes: int) -> str:
-    """The FFI target `name` (a key of `TARGETS`) of the library built for `lanes` lanes."""
-    return f"{name}_w{lanes}"
+def target_name(name: str, lanes: int, model) -> str:
+    """The FFI target `name` (a key of `TARGETS`) of the library built for `lanes` lanes and
+    the generated `model` (`codegen.Generated`)."""
+    return f"{name}_w{lanes}_{model.key}"
+
+
+def model_header(model) -> str:
+    """The generated header the kernel includes (`-DJD_MODEL`): the model's key, Tsit5's
+    dense-output weights (generated from diffrax's interpolation) and the model's code."""
+    if "dense" not in _STATE:
+        from .codegen import dense_output
+
+        _STATE["dense"] = dense_output().source
+    return f'#define JD_MODEL_KEY "{model.key}"\n{_STATE["dense"]}\n{model.source}'
+
+
+def default_model():
+    """The generated model of the paper's field with exact contact (`DrillString()`'s
+    defaults): what `available()` builds to say whether the kernel can run here."""
+    if "default_model" not in _STATE:
+        from ...model.params import DrillString
+        from ...solve.settings import SolveSettings
+        from .engine import generated_model
+
+        _STATE["default_model"] = generated_model(DrillString(), SolveSettings())
+    return _STATE["default_model"]
 
 
 def check_lanes(lanes) -> None:
@@ -93,18 +136,43 @@ def _cpu_flags() -> str:
 
 
 def compiler() -> str:
-    """The C++ compiler: `$CXX` where set, else `g++` on PATH. Raises `RuntimeError`
-    naming what is missing."""
+    """The C++ compiler: `$CXX` where set, else `g++`, else `clang++` on PATH, else the `zig c++`
+    of the `ziglang` wheel where it is installed (`pip install 'jaxdrill[zig]'`: a compiler
+    for machines without one; called through a two-line wrapper script in the cache
+    directory). Raises `RuntimeError` naming what is missing."""
     cxx = os.environ.get("CXX")
     if cxx:
         found = shutil.which(cxx)
         if found is None:
             raise RuntimeError(f"no C++ compiler ($CXX={cxx!r} is not an executable file)")
         return found
-    found = shutil.which("g++")
-    if found is None:
-        raise RuntimeError("no C++ compiler (g++ is not on PATH and $CXX is not set)")
-    return found
+    for name in ("g++", "clang++"):
+        found = shutil.which(name)
+        if found is not None:
+            return found
+    zig = _zig_wrapper()
+    if zig is not None:
+        return zig
+    raise RuntimeError("no C++ compiler (neither g++ nor clang++ is on PATH, $CXX is not set and the `ziglang` "
+                       "wheel is not installed: pip install 'jaxdrill[zig]')")
+
+
+def _zig_wrapper() -> str | None:
+    """A script running the `ziglang` wheel's `zig c++` (None where the wheel is absent)."""
+    try:
+        import ziglang
+    except ImportError:
+        return None
+    zig = pathlib.Path(ziglang.__file__).resolve().parent / "zig"
+    if not zig.exists():
+        return None
+    wrapper = cache_dir() / "zig-c++"
+    text = f'#!/bin/sh\nexec "{zig}" c++ "$@"\n'
+    if not wrapper.exists() or wrapper.read_text() != text:
+        wrapper.parent.mkdir(parents=True, exist_ok=True)
+        _write_atomic(wrapper, text)
+        wrapper.chmod(0o755)
+    return str(wrapper)
 
 
 def _first_error(stderr: str) -> str:
@@ -123,7 +191,7 @@ def _native_width(cxx: str) -> int:
     compiler enables AVX-512, else 4 (AVX2 or scalar code). Asked of the compiler's
     preprocessor, not guessed from the CPU: it is the compiler's choice that counts."""
     if "width" not in _STATE:
-        cmd = [cxx, "-march=native", "-dM", "-E", "-x", "c++", os.devnull]
+        cmd = [cxx, _march(), "-dM", "-E", "-x", "c++", os.devnull]
         try:
             r = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=60)
         except (OSError, subprocess.SubprocessError) as e:
@@ -151,10 +219,36 @@ def kernel_lanes(lanes: int | None = None) -> int:
 
 
 def _flags(lanes: int) -> tuple[str, ...]:
-    return (*FLAGS, f"-DJD_LANES={int(lanes)}")
+    return (*(_march() if f == "-march=native" else f for f in FLAGS), f"-DJD_LANES={int(lanes)}")
 
 
-def _key(cxx: str, lanes: int) -> str:
+def own_math(cxx: str) -> bool:
+    """Whether the kernel uses its own exp/log1p/pow: `$JAXDRILL_NATIVE_MATH` = "own" (or
+    "libmvec"), else where `cxx` finds no libmvec (not glibc, another CPU)."""
+    choice = os.environ.get(MATH_ENV, "").strip().lower()
+    if choice in ("own", "libmvec"):
+        return choice == "own"
+    if choice:
+        raise ValueError(f"${MATH_ENV} must be 'own' or 'libmvec', got {choice!r}.")
+    key = ("libmvec", cxx)
+    if key not in _STATE:  # asked once per compiler and process
+        try:
+            r = subprocess.run([cxx, "-print-file-name=libmvec.so"], check=False, capture_output=True, text=True,
+                               timeout=60)
+            _STATE[key] = os.path.isabs(r.stdout.strip())
+        except (OSError, subprocess.SubprocessError):
+            _STATE[key] = False
+    return not _STATE[key]
+
+
+def _link(cxx: str, lanes: int) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(compile flags, libraries) for `lanes` lanes with `cxx`."""
+    if own_math(cxx):
+        return (*_flags(lanes), "-DJD_NO_LIBMVEC"), ("-lm",)
+    return _flags(lanes), LIBS
+
+
+def _key(cxx: str, lanes: int, model) -> str:
     import jax
     import jaxlib
 
@@ -163,8 +257,9 @@ def _key(cxx: str, lanes: int) -> str:
     except (OSError, subprocess.SubprocessError):
         version = "?"
     h = hashlib.sha256()
-    sources = (SOURCE.read_bytes(), *(hd.read_bytes() for hd in HEADERS))
-    for part in (*sources, " ".join(_flags(lanes) + LIBS).encode(), version.encode(),
+    sources = (SOURCE.read_bytes(), *(hd.read_bytes() for hd in HEADERS), model_header(model).encode())
+    flags, libs = _link(cxx, lanes)
+    for part in (*sources, " ".join(flags + libs).encode(), version.encode(),
                  jaxlib.__version__.encode(), jax.ffi.include_dir().encode(), _cpu_flags().encode(),
                  sys.platform.encode()):
         h.update(part)
@@ -197,9 +292,9 @@ def _compile(cmd: list[str], tmp: str, lib: pathlib.Path, failed: pathlib.Path, 
     raise RuntimeError(f"{summary} (the compiler's messages are in {failed})")
 
 
-def library_path(lanes: int, directory: os.PathLike | None = None) -> pathlib.Path:
-    """The compiled kernel of `lanes` lanes (4, 8, 16, 32) for this source, compiler,
-    jaxlib and CPU, built into `directory` (default `cache_dir()`) if it is not there yet.
+def library_path(lanes: int, model=None, directory: os.PathLike | None = None) -> pathlib.Path:
+    """The compiled kernel of `lanes` lanes (4, 8, 16, 32) for the generated `model`
+    (default `default_model()`), this source, compiler, jaxlib and CPU, built into `directory` (default `cache_dir()`) if it is not there yet.
     Raises `RuntimeError` when it cannot be built (no compiler, compile error), also where
     an earlier build of the same key failed (its `.failed` file, read, not rerun)."""
     import jax
@@ -207,8 +302,9 @@ def library_path(lanes: int, directory: os.PathLike | None = None) -> pathlib.Pa
     if lanes not in LANE_COUNTS:
         raise ValueError(f"`lanes` must be one of {LANE_COUNTS}, got {lanes!r}.")
     cxx = compiler()
+    model = default_model() if model is None else model
     out_dir = pathlib.Path(directory) if directory is not None else cache_dir()
-    stem = f"jaxdrill_native_{_key(cxx, lanes)}"
+    stem = f"jaxdrill_native_{_key(cxx, lanes, model)}"
     lib, failed = out_dir / f"{stem}.so", out_dir / f"{stem}.failed"
     if lib.exists():
         return lib
@@ -224,7 +320,10 @@ def library_path(lanes: int, directory: os.PathLike | None = None) -> pathlib.Pa
         _remembered(failed)
         fd, tmp = tempfile.mkstemp(prefix=stem + ".", suffix=".tmp.so", dir=out_dir)
         os.close(fd)
-        cmd = [cxx, *_flags(lanes), "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp, *LIBS]
+        header = out_dir / f"{stem}.model.h"  # kept beside the library: the C++ a user can read
+        _write_atomic(header, model_header(model))
+        flags, libs = _link(cxx, lanes)
+        cmd = [cxx, *flags, f'-DJD_MODEL="{header}"', "-I", jax.ffi.include_dir(), str(SOURCE), "-o", tmp, *libs]
         try:
             _compile(cmd, tmp, lib, failed, f"compiling {SOURCE.name} ({lanes} lanes) with {cxx}")
         finally:
@@ -244,35 +343,41 @@ def _remembered(failed: pathlib.Path) -> None:
                            f"sources: delete {failed} to retry)")
 
 
-def _register(lanes: int) -> dict:
-    """Build (if needed) and load the library of `lanes` lanes, register its FFI targets."""
+def _register(lanes: int, model) -> dict:
+    """Build (if needed) and load the library of `lanes` lanes and `model`, register its FFI
+    targets."""
     import jax
 
-    path = library_path(lanes)
+    path = library_path(lanes, model)
     lib = ctypes.CDLL(str(path))  # RTLD_LOCAL: each lane count's symbols stay in its own library
     lib.jaxdrill_native_info.restype = ctypes.c_char_p
     info = lib.jaxdrill_native_info().decode()
-    if f"lanes={lanes} " not in info + " ":
-        raise RuntimeError(f"the kernel {path} reports {info!r}, not {lanes} lanes: delete it to rebuild")
+    if f"lanes={lanes} " not in info + " " or f"model={model.key}" not in info:
+        raise RuntimeError(f"the kernel {path} reports {info!r}, not {lanes} lanes and model {model.key}: delete it "
+                           "to rebuild")
     for name, sym in TARGETS.items():
-        jax.ffi.register_ffi_target(target_name(name, lanes), jax.ffi.pycapsule(getattr(lib, sym)), platform="cpu")
+        jax.ffi.register_ffi_target(target_name(name, lanes, model), jax.ffi.pycapsule(getattr(lib, sym)),
+                                    platform="cpu")
     return {"lib": lib, "path": path, "info": info}
 
 
-def load(lanes: int | None = None):
+def load(lanes: int | None = None, model=None):
     """Build (if needed), load and register the kernel of `lanes` lanes (None: one native
-    vector) once per process; returns the `ctypes.CDLL`. Raises `RuntimeError` where that
-    is not possible here (the reason is kept for the process), `ValueError` for a lane
-    count the kernel cannot run (`kernel_lanes`)."""
+    vector) for the generated `model` (default `default_model()`) once per process; returns
+    the `ctypes.CDLL`. Raises `RuntimeError` where that is not possible here (the reason is
+    kept for the process), `ValueError` for a lane count the kernel cannot run
+    (`kernel_lanes`)."""
     n = kernel_lanes(lanes)
-    if n not in _STATE:
+    model = default_model() if model is None else model
+    key = (n, model.key)
+    if key not in _STATE:
         try:
-            _STATE[n] = _register(n)
+            _STATE[key] = _register(n, model)
         except (RuntimeError, OSError, AttributeError) as e:  # remembered, reported by available()
-            _STATE[n] = str(e) if isinstance(e, RuntimeError) else f"loading the native kernel failed: {e}"
-    if isinstance(_STATE[n], str):
-        raise RuntimeError(_STATE[n])
-    return _STATE[n]["lib"]
+            _STATE[key] = str(e) if isinstance(e, RuntimeError) else f"loading the native kernel failed: {e}"
+    if isinstance(_STATE[key], str):
+        raise RuntimeError(_STATE[key])
+    return _STATE[key]["lib"]
 
 
 def available(lanes: int | None = None) -> tuple[bool, str]:
@@ -284,7 +389,7 @@ def available(lanes: int | None = None) -> tuple[bool, str]:
         load(lanes)
     except RuntimeError as e:
         return False, str(e)
-    kernel = _STATE[kernel_lanes(lanes)]
+    kernel = _STATE[(kernel_lanes(lanes), default_model().key)]
     return True, f"native kernel {kernel['info']} ({kernel['path']})"
 
 
@@ -302,5 +407,6 @@ def status(lanes: int | None = None) -> dict:
            "compiler": cxx, "cache": str(cache_dir())}
     if ok:
         n = kernel_lanes(lanes)
-        out.update(lanes=n, kernel=_STATE[n]["info"], library=str(_STATE[n]["path"]))
+        k = _STATE[(n, default_model().key)]
+        out.update(lanes=n, kernel=k["info"], library=str(k["path"]))
     return out
