@@ -23,7 +23,7 @@ import jaxdrill as jd
 import jaxdrill.model.vector_field as vector_field
 from jaxdrill.solve import RESULTS, SolveSettings
 from jaxdrill.solve.integrate import build_field
-from jaxdrill.sweeps.native import available, build, codegen, engine
+from jaxdrill.sweeps.native import available, codegen, engine, models
 
 OK, WHY = available()
 pytestmark = pytest.mark.filterwarnings("ignore::jaxdrill.PlausibilityWarning")
@@ -73,7 +73,7 @@ def _compare(p, schedule=None, contact="exact", n=256, seed=0):
 @native
 def test_generated_rhs_equals_the_jax_field_exact_paper():
     fields = _compare(jd.presets["normal"])
-    assert engine.lane_model(fields).key == build.default_model().key  # the default model is this one
+    assert models.lane_model(fields).key == models.default_model().key  # the default model is this one
 
 
 @native
@@ -85,9 +85,9 @@ def test_generated_rhs_equals_the_jax_field_smooth_consistent():
 def test_generated_rhs_follows_a_schedule():
     s = jd.Schedule(rpm=[40.0, 15.0, 70.0], wob=[40e3, 70e3, 25e3], t_switch=[10.0, 30.0], ramp=[5.0, 12.0])
     fields = _compare(jd.presets["normal"], schedule=s)
-    model = engine.lane_model(fields)
+    model = models.lane_model(fields)
     assert model.primitives.get("reduce_sum", 0) > 0  # Ω(t), W_ob(t): the schedule's ramps, traced
-    assert model.n_in > build.default_model().n_in  # its levels and times are input columns
+    assert model.n_in > models.default_model().n_in  # its levels and times are input columns
 
 
 @native
@@ -123,7 +123,7 @@ def test_generator_primitives_on_a_toy_field():
     toy = Toy(a=jnp.asarray(rng.normal(size=(n, 3))), k=jnp.asarray(rng.integers(-3, 4, n)),
               flag=jnp.asarray(rng.random(n) < 0.3))
     y, t = rng.normal(0, 1, (n, 6)), rng.uniform(-1, 1, n)
-    model = engine.lane_model(toy, n_state=6)
+    model = models.lane_model(toy, n_state=6)
     assert {"cumsum", "clamp", "reduce_max", "reduce_min", "concatenate", "reshape", "iota", "and", "or", "not"} <= \
         set(model.primitives) and model.active == -1
     ref = np.asarray(jax.vmap(lambda f, tt, yy: f(tt, yy, None))(toy, t, y))
@@ -152,7 +152,7 @@ def test_integer_arithmetic_that_doubles_cannot_carry_is_refused():
 def test_lane_constants_are_hoisted_out_of_the_rhs():
     # Everything that depends on the parameters only (masses, stiffnesses, the cutting arm at a
     # constant speed, eq. 19's coefficients) is computed once per point in jd_pre.
-    m = build.default_model() if OK else engine.generated_model(jd.DrillString(), SolveSettings())
+    m = models.default_model()
     pre, rhs = m.source.split("JD_INLINE void jd_rhs")
     assert m.n_pre >= 5 and "k[" in rhs
     assert "vsqrt" in pre  # the cutting arm's square root (eq. 8) is a lane constant ...
@@ -168,12 +168,12 @@ def test_native_follows_an_edited_vector_field(monkeypatch, tmp_path):
     grid = {"rpm": np.array([30.0, 60.0]), "wob": np.array([50e3])}
     kw = dict(t1=3.0, t_transient=1.5, progress=False)
     before = jd.sweep(p, grid, engine="native", **kw)
-    n_models = len(engine._MODELS)
+    n_models = len(models._MODELS)
     original = vector_field.friction
     monkeypatch.setattr(vector_field, "friction", lambda v, *a, **k: 1.5 * original(v, *a, **k))
     edited = jd.sweep(p, grid, engine="native", **kw)
     refill = jd.sweep(p, grid, engine="refill", **kw)
-    assert len(engine._MODELS) == n_models + 1  # a new generated model (and library) for the edit
+    assert len(models._MODELS) == n_models + 1  # a new generated model (and library) for the edit
     assert np.all(edited.result == RESULTS.SUCCESS)
     for k in ("mean_phi_dot", "max_r", "mean_torque"):
         np.testing.assert_allclose(edited.metrics[k], refill.metrics[k], rtol=1e-5, err_msg=k)
@@ -181,4 +181,4 @@ def test_native_follows_an_edited_vector_field(monkeypatch, tmp_path):
     monkeypatch.setattr(vector_field, "friction", original)
     again = jd.sweep(p, grid, engine="native", **kw)  # back to the original: its model, from the cache
     np.testing.assert_array_equal(again.metrics["mean_torque"], before.metrics["mean_torque"])
-    assert len(engine._MODELS) == n_models + 1
+    assert len(models._MODELS) == n_models + 1

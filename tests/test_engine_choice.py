@@ -29,7 +29,7 @@ from jaxdrill import DrillString
 from jaxdrill.solve import EXACT, RESULTS, SolveSettings
 from jaxdrill.sweeps import Execution, engines
 from jaxdrill.sweeps.engines import choose_engine
-from jaxdrill.sweeps.native import build, engine
+from jaxdrill.sweeps.native import build, engine, models
 
 P = jd.presets["bounce_whirl"].replace(start="steady")
 GRID = {"rpm": np.array([60.0, 80.0])}
@@ -150,8 +150,8 @@ def test_build_cache_is_keyed_and_reused(fresh, tmp_path, monkeypatch):
     monkeypatch.setattr(build, "SOURCE", changed)
     assert build.library_path(8) not in (lib, lib16) and len(_runs(log)) == 3
     # ... and so is another generated model (another field): its own library.
-    other = engine.generated_model(DrillString(lateral_stiffness="consistent"), SolveSettings(contact="smooth"))
-    assert other.key != build.default_model().key
+    other = models.generated_model(DrillString(lateral_stiffness="consistent"), SolveSettings(contact="smooth"))
+    assert other.key != models.default_model().key
     lib_other = build.library_path(8, other)
     assert lib_other not in (lib, lib16) and len(_runs(log)) == 4
     assert f'-DJD_MODEL="{lib_other.with_suffix(".model.h")}"' in _runs(log)[3].split()

@@ -28,7 +28,7 @@ from jaxdrill.solve import EXACT, RESULTS
 from jaxdrill.solve.integrate import build_field, start_state
 from jaxdrill.sweeps import chunk as chunk_mod
 from jaxdrill.sweeps.engines import choose_engine
-from jaxdrill.sweeps.native import available, build, engine
+from jaxdrill.sweeps.native import available, build, engine, models
 from jaxdrill.sweeps.plan import batched_params
 from jaxdrill.sweeps.refill import RefillConfig, refill_solve
 
@@ -267,7 +267,7 @@ def test_lanes_choose_the_kernel_that_runs():
     default = jd.sweep(P, grid, **kw)
     wide = jd.sweep(P, grid, lanes=16, **kw)
     assert default.meta["config"]["lanes"] == build.kernel_lanes() and wide.meta["config"]["lanes"] == 16
-    m = build.default_model()
+    m = models.default_model()
     assert build.target_name("jaxdrill_tsit5", 16, m) != build.target_name("jaxdrill_tsit5", 8, m)
     for k in ("mean_phi_dot", "max_r", "min_z"):
         np.testing.assert_array_equal(wide.metrics[k], default.metrics[k], err_msg=k)

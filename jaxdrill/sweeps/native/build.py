@@ -40,8 +40,8 @@ import subprocess
 import sys
 import tempfile
 
-__all__ = ["FLAGS", "LANE_COUNTS", "TARGETS", "available", "cache_dir", "check_lanes", "compiler", "default_model",
-           "kernel_lanes", "library_path", "load", "status", "target_name"]
+__all__ = ["FLAGS", "LANE_COUNTS", "TARGETS", "available", "cache_dir", "check_lanes", "compiler",
+           "kernel_lanes", "library_path", "load", "model_header", "status", "target_name"]
 
 SOURCE = pathlib.Path(__file__).with_name("kernel.cc")
 HEADERS = (pathlib.Path(__file__).with_name("vmath.h"),)  # included by kernel.cc (part of the key)
@@ -91,6 +91,14 @@ def target_name(name: str, lanes: int, model) -> str:
     return f"{name}_w{lanes}_{model.key}"
 
 
+def _default_model():
+    if "default_model" not in _STATE:  # traced and generated once per process
+        from .models import default_model
+
+        _STATE["default_model"] = default_model()
+    return _STATE["default_model"]
+
+
 def model_header(model) -> str:
     """The generated header the kernel includes (`-DJD_MODEL`): the model's key, Tsit5's
     dense-output weights (generated from diffrax's interpolation) and the model's code."""
@@ -99,18 +107,6 @@ def model_header(model) -> str:
 
         _STATE["dense"] = dense_output().source
     return f'#define JD_MODEL_KEY "{model.key}"\n{_STATE["dense"]}\n{model.source}'
-
-
-def default_model():
-    """The generated model of the paper's field with exact contact (`DrillString()`'s
-    defaults): what `available()` builds to say whether the kernel can run here."""
-    if "default_model" not in _STATE:
-        from ...model.params import DrillString
-        from ...solve.settings import SolveSettings
-        from .engine import generated_model
-
-        _STATE["default_model"] = generated_model(DrillString(), SolveSettings())
-    return _STATE["default_model"]
 
 
 def check_lanes(lanes) -> None:
@@ -294,7 +290,8 @@ def _compile(cmd: list[str], tmp: str, lib: pathlib.Path, failed: pathlib.Path, 
 
 def library_path(lanes: int, model=None, directory: os.PathLike | None = None) -> pathlib.Path:
     """The compiled kernel of `lanes` lanes (4, 8, 16, 32) for the generated `model`
-    (default `default_model()`), this source, compiler, jaxlib and CPU, built into `directory` (default `cache_dir()`) if it is not there yet.
+    (default: the paper's field, `models.default_model()`), this source, compiler, jaxlib and CPU,
+    built into `directory` (default `cache_dir()`) if it is not there yet.
     Raises `RuntimeError` when it cannot be built (no compiler, compile error), also where
     an earlier build of the same key failed (its `.failed` file, read, not rerun)."""
     import jax
@@ -302,7 +299,7 @@ def library_path(lanes: int, model=None, directory: os.PathLike | None = None) -
     if lanes not in LANE_COUNTS:
         raise ValueError(f"`lanes` must be one of {LANE_COUNTS}, got {lanes!r}.")
     cxx = compiler()
-    model = default_model() if model is None else model
+    model = _default_model() if model is None else model
     out_dir = pathlib.Path(directory) if directory is not None else cache_dir()
     stem = f"jaxdrill_native_{_key(cxx, lanes, model)}"
     lib, failed = out_dir / f"{stem}.so", out_dir / f"{stem}.failed"
@@ -363,12 +360,12 @@ def _register(lanes: int, model) -> dict:
 
 def load(lanes: int | None = None, model=None):
     """Build (if needed), load and register the kernel of `lanes` lanes (None: one native
-    vector) for the generated `model` (default `default_model()`) once per process; returns
+    vector) for the generated `model` (default `models.default_model()`) once per process; returns
     the `ctypes.CDLL`. Raises `RuntimeError` where that is not possible here (the reason is
     kept for the process), `ValueError` for a lane count the kernel cannot run
     (`kernel_lanes`)."""
     n = kernel_lanes(lanes)
-    model = default_model() if model is None else model
+    model = _default_model() if model is None else model
     key = (n, model.key)
     if key not in _STATE:
         try:
@@ -389,7 +386,7 @@ def available(lanes: int | None = None) -> tuple[bool, str]:
         load(lanes)
     except RuntimeError as e:
         return False, str(e)
-    kernel = _STATE[(kernel_lanes(lanes), default_model().key)]
+    kernel = _STATE[(kernel_lanes(lanes), _default_model().key)]
     return True, f"native kernel {kernel['info']} ({kernel['path']})"
 
 
@@ -407,6 +404,6 @@ def status(lanes: int | None = None) -> dict:
            "compiler": cxx, "cache": str(cache_dir())}
     if ok:
         n = kernel_lanes(lanes)
-        k = _STATE[(n, default_model().key)]
+        k = _STATE[(n, _default_model().key)]
         out.update(lanes=n, kernel=k["info"], library=str(k["path"]))
     return out

@@ -3,11 +3,11 @@
 classifier (`analysis.regime.point_record`) then turns each saved window into its record,
 exactly as for the other engines.
 
-The kernel's model is generated from the JAX vector field (`generated_model`, `codegen.py`):
-the field of one lane (`DrillStringField`, the same object the refill engine integrates) is
+The kernel's model is generated from the JAX vector field (`models.py`, `codegen.py`): the
+field of one lane (`DrillStringField`, the same object the refill engine integrates) is
 traced to a jaxpr and written out as C++, so a change of the field reaches the native
 engine at its next build, with no C++ edit. The input columns of a lane are the field's
-flattened leaves (`field_columns`), in `jax.tree_util` order.
+flattened leaves (`models.field_columns`), in `jax.tree_util` order.
 
 Data flow of one chunk on one device: `build_field` under `vmap` (sanitised parameters,
 derived coefficients) -> `field_columns`, the (N, K) float64 table of leaves -> groups of
@@ -32,61 +32,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from ...analysis.regime import point_record
-from ...model.params import DrillString
 from ...model.vector_field import DrillStringField
-from ...solve.integrate import build_field
 from ...solve.results import RESULTS
 from ...solve.settings import SolveSettings
 from . import build, codegen
+from .models import default_model, field_columns, lane_model
 
-__all__ = ["NativeUnavailable", "check_native", "default_group", "field_columns", "generated_model", "native_rhs",
-           "native_solve", "tableau", "vmath"]
+__all__ = ["NativeUnavailable", "check_native", "default_group", "native_rhs", "native_solve", "solver_scalars",
+           "tableau", "vmath"]
 
 _GROUP_BYTES = 256 * 2**20  # windows of one group (G · n_save · n_state · 8 bytes) kept below this
-_MODELS: dict = {}  # the one-lane field's jaxpr (text) and leaf layout -> codegen.Generated, per process
-
-
-def _lane_fn(treedef):
-    def rhs(leaves, t, y):  # one lane's dy/dt, exactly the field the refill engine integrates
-        return jax.tree_util.tree_unflatten(treedef, leaves)(t, y, None)
-    return rhs
-
-
-def _active_leaf(field: DrillStringField) -> int | None:
-    paths = [path for path, _ in jax.tree_util.tree_flatten_with_path(field)[0]]
-    hits = [i for i, path in enumerate(paths) if len(path) == 1 and getattr(path[0], "name", None) == "active"]
-    return hits[0] if hits else None
-
-
-def lane_model(fields: DrillStringField, n_state: int = 9, batched: bool = True) -> codegen.Generated:
-    """The generated C++ model of `fields` (leaves with a leading batch axis where
-    `batched`). Keyed by the one-lane field's jaxpr, so an edit of the JAX model in a
-    running process (a new law, an extra term) gives a new model, hence a new library."""
-    leaves, treedef = jax.tree_util.tree_flatten(fields)
-    avals = [jax.ShapeDtypeStruct(np.shape(x)[1:] if batched else np.shape(x), x.dtype) for x in leaves]
-    fn = _lane_fn(treedef)
-    jaxpr = jax.make_jaxpr(fn)(avals, jax.ShapeDtypeStruct((), jnp.float64),
-                               jax.ShapeDtypeStruct((n_state,), jnp.float64))
-    key = (str(jaxpr), tuple(str(np.asarray(c).tolist()) for c in jaxpr.consts), n_state, _active_leaf(fields))
-    if key not in _MODELS:
-        _MODELS[key] = codegen.generate(fn, avals, n_state, active=key[3])
-    return _MODELS[key]
-
-
-def generated_model(p: DrillString, settings: SolveSettings) -> codegen.Generated:
-    """The generated model of `p`'s field under `settings` (contact law, stiffness form)."""
-    return lane_model(build_field(p, None, settings), batched=False)
-
-
-def field_columns(fields: DrillStringField):
-    """The kernel's input table (N, n_in) of the batched `fields` (leading axis N): every
-    leaf flattened per point and cast to float64, in `jax.tree_util` order (the generated
-    model's columns). Traceable."""
-    leaves = jax.tree_util.tree_leaves(fields)
-    n = leaves[0].shape[0]
-    return jnp.concatenate([jnp.reshape(x, (n, -1)).astype(jnp.float64) for x in leaves], axis=1)
-
-
 def solver_scalars(settings: SolveSettings, t1):
     """(rtol, atol, t1, safety, factormin, factormax, exponent) of the kernel, the controller
     constants read from `settings.controller()` (diffrax's PIDController) and Tsit5's error
@@ -220,5 +175,5 @@ def vmath(x, lanes: int | None = None):
     build.load(lanes)
     x = jnp.asarray(x, jnp.float64).ravel()
     out_type = jax.ShapeDtypeStruct((8, x.shape[0]), jnp.float64)
-    out = jax.ffi.ffi_call(build.target_name("jaxdrill_vmath", lanes, build.default_model()), out_type)(x)
+    out = jax.ffi.ffi_call(build.target_name("jaxdrill_vmath", lanes, default_model()), out_type)(x)
     return dict(zip(("sin", "cos", "atan", "exp", "log1p", "sqrt", "exp_own", "log1p_own"), np.asarray(out)))
