@@ -114,7 +114,11 @@ class Toy(eqx.Module):
         idx = jnp.arange(3.0)
         big = (y[:3] > 0.1) & ~(y[3:] < -0.2) | self.flag
         out = jnp.where(big, red * idx, jnp.minimum(y[:3], t) * y[3:] ** -2)
-        return jnp.concatenate([out, jnp.exp(-y[3:] ** 2) + jnp.log1p(jnp.abs(y[:3])) * self.k])
+        tail = jnp.exp(-y[3:] ** 2) + jnp.log1p(jnp.abs(y[:3])) * self.k
+        # indexing with indices known when generating: gather, dynamic slices, scatter
+        picked = y[jnp.array([0, 2, 5])] + jax.lax.dynamic_slice(y, (2,), (3,))
+        tail = jax.lax.dynamic_update_slice(tail, picked[:2] * 0.5, (1,)).at[0].set(picked[2])
+        return jnp.concatenate([out, tail]).at[jnp.array([1, 4])].add(y[:2] * self.a[0])
 
 
 @native
@@ -124,8 +128,9 @@ def test_generator_primitives_on_a_toy_field():
               flag=jnp.asarray(rng.random(n) < 0.3))
     y, t = rng.normal(0, 1, (n, 6)), rng.uniform(-1, 1, n)
     model = models.lane_model(toy, n_state=6)
-    assert {"cumsum", "clamp", "reduce_max", "reduce_min", "concatenate", "reshape", "iota", "and", "or", "not"} <= \
-        set(model.primitives) and model.active == -1
+    assert {"cumsum", "clamp", "reduce_max", "reduce_min", "concatenate", "reshape", "iota", "and", "or", "not",
+            "gather", "dynamic_slice", "dynamic_update_slice", "scatter", "scatter-add"} <= set(model.primitives)
+    assert model.active == -1
     ref = np.asarray(jax.vmap(lambda f, tt, yy: f(tt, yy, None))(toy, t, y))
     np.testing.assert_allclose(np.asarray(engine.native_rhs(toy, t, y)), ref, rtol=RTOL, atol=1e-300)
 
@@ -134,6 +139,7 @@ def test_generator_primitives_on_a_toy_field():
     (lambda y: jnp.tanh(y), "'tanh'"),
     (lambda y: jnp.sort(y), "'sort'"),
     (lambda y: y[jnp.argmax(y)] * y, "'argmax'"),
+    (lambda y: y.at[(y[0] > 0).astype(jnp.int32)].add(1.0), "indices computed from the state"),
 ])
 def test_unsupported_primitive_is_named(fn, name):
     with pytest.raises(codegen.UnsupportedPrimitive, match=name) as e:
@@ -161,9 +167,10 @@ def test_lane_constants_are_hoisted_out_of_the_rhs():
 
 @native
 def test_native_follows_an_edited_vector_field(monkeypatch, tmp_path):
-    """Replace the friction law (eq. 7/12) in the running process: the next native sweep
-    generates and builds a new model and agrees with the refill engine's sweep of the edited
-    model, and both differ from the original."""
+    """Replace the friction law (eq. 7/12) in the running process, then add a term to the
+    field's method: each time the next native sweep generates and builds a new model and
+    agrees with the refill engine's sweep of the edited model, and both differ from the
+    original."""
     p = jd.presets["bounce_whirl"].replace(start="steady")
     grid = {"rpm": np.array([30.0, 60.0]), "wob": np.array([50e3])}
     kw = dict(t1=3.0, t_transient=1.5, progress=False)
@@ -182,3 +189,13 @@ def test_native_follows_an_edited_vector_field(monkeypatch, tmp_path):
     again = jd.sweep(p, grid, engine="native", **kw)  # back to the original: its model, from the cache
     np.testing.assert_array_equal(again.metrics["mean_torque"], before.metrics["mean_torque"])
     assert len(models._MODELS) == n_models + 1
+    # An extra term in the field's method (extra torsional damping, written as users write
+    # it: `dy.at[7].add(...)`, a scatter-add)
+    call = vector_field.DrillStringField.__call__
+    monkeypatch.setattr(vector_field.DrillStringField, "__call__",
+                        lambda self, t, y, args=None: call(self, t, y, args).at[7].add(-0.05 * y[7]))
+    damped = jd.sweep(p, grid, engine="native", **kw)
+    refill = jd.sweep(p, grid, engine="refill", **kw)
+    assert len(models._MODELS) == n_models + 2
+    np.testing.assert_allclose(damped.metrics["mean_phi_dot"], refill.metrics["mean_phi_dot"], rtol=1e-5)
+    assert np.all(damped.metrics["mean_phi_dot"] < before.metrics["mean_phi_dot"] * 0.99)

@@ -40,7 +40,12 @@ __all__ = ["Generated", "PRIMITIVES", "UnsupportedPrimitive", "generate"]
 
 
 class UnsupportedPrimitive(ValueError):
-    """The traced model uses a primitive the native code generator does not translate."""
+    """The traced model uses a primitive the native code generator does not translate (the
+    message names it and says what to do instead)."""
+
+    def __init__(self, message: str):
+        hint = "use engine='refill' for this model"
+        super().__init__(message if hint in message else f"{message.rstrip('.')}; {hint}.")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,7 +76,9 @@ _SHAPE = ("broadcast_in_dim", "squeeze", "reshape", "slice", "concatenate", "sta
           "convert_element_type", "select_n", "integer_pow", "clamp", "reduce_sum", "reduce_max", "reduce_min",
           "not", "iota", "cumsum", "dot_general")
 _CALLS = ("jit", "pjit", "custom_jvp_call", "custom_vjp_call", "custom_vjp_call_jaxpr", "closed_call")
-PRIMITIVES = tuple(sorted({*_UNARY, *_BINARY, *_COMPARE, *_LOGIC, *_SHAPE, *_CALLS}))
+# Indexing with indices known when generating (x.at[i].add(v), x.at[i].set(v), x[idx]):
+_INDEXED = ("scatter", "scatter-add", "gather", "dynamic_slice", "dynamic_update_slice")
+PRIMITIVES = tuple(sorted({*_UNARY, *_BINARY, *_COMPARE, *_LOGIC, *_SHAPE, *_CALLS, *_INDEXED}))
 
 
 def _literal(x) -> str:
@@ -126,14 +133,51 @@ def _as_float(w: _Writer, name: str) -> str:
     return w.new(f"sel({name}, bc(1.0), bc(0.0))", (name,)) if name in w.boolean else name
 
 
+class _Known:
+    """A value known when the code is generated (literals, constants and what is computed
+    from them alone): folded by evaluating the primitive, written as literals where read."""
+
+    def __init__(self, value):
+        self.value = np.asarray(value)
+        self.names = None
+
+
+def _literals(w: _Writer, val: np.ndarray) -> np.ndarray:
+    is_bool = val.dtype == np.bool_
+    if val.ndim:
+        return np.vectorize(lambda v: w.lit(v, is_bool), otypes=[object])(val)
+    return np.asarray(w.lit(val.item(), is_bool), dtype=object)
+
+
 def _read(w: _Writer, env: dict, atom) -> np.ndarray:
     """The element names of a jaxpr atom (a variable or a literal)."""
     if isinstance(atom, jax_core.Literal):
-        val = np.asarray(atom.val)
-        is_bool = val.dtype == np.bool_
-        return np.vectorize(lambda v: w.lit(v, is_bool), otypes=[object])(val) if val.ndim else \
-            np.asarray(w.lit(val.item(), is_bool), dtype=object)
-    return env[atom]
+        return _literals(w, np.asarray(atom.val))
+    got = env[atom]
+    if isinstance(got, _Known):
+        if got.names is None:
+            got.names = _literals(w, got.value)
+        return got.names
+    return got
+
+
+def _value(env: dict, atom):
+    """The value of `atom` if it is known when generating, else None."""
+    if isinstance(atom, jax_core.Literal):
+        return np.asarray(atom.val)
+    got = env.get(atom)
+    return got.value if isinstance(got, _Known) else None
+
+
+def _fold(eqn, vals):
+    """The outputs of `eqn` evaluated on known inputs (XLA's own arithmetic), or None."""
+    try:
+        with jax.ensure_compile_time_eval():  # concrete values, also while a sweep is being traced
+            out = eqn.primitive.bind(*vals, **eqn.params)
+        out = [np.asarray(o) for o in (out if eqn.primitive.multiple_results else [out])]
+    except Exception:  # noqa: BLE001 - a primitive that cannot be evaluated here is emitted instead
+        return None
+    return [_Known(o) for o in out]
 
 
 def _elementwise(w, names, fmt, boolean=False, to_bool=False):
@@ -290,6 +334,55 @@ def _select(w, pred, on_true, on_false):
     return out
 
 
+def _index_tuples(idx: np.ndarray, ndim: int, prim: str):
+    if idx is None:
+        raise UnsupportedPrimitive(f"{prim} with indices computed from the state or the parameters is not supported by "
+                                   "the native code generator (indices must be known when the code is generated).")
+    idx = np.asarray(idx).astype(np.int64)
+    return idx.reshape(-1, idx.shape[-1] if idx.ndim else 1) if ndim else idx.reshape(-1, 0)
+
+
+def _indexed(w, prim, ins, vals, params):
+    """Scatter, scatter-add, gather and dynamic slices whose indices are known: each index
+    addresses single elements (the forms `x.at[i].add(v)`, `x.at[i].set(v)`, `x[idx]` and
+    constant-start dynamic slices take); other forms are refused."""
+    x = ins[0]
+    if prim in ("dynamic_slice", "dynamic_update_slice"):
+        k = 1 if prim == "dynamic_slice" else 2
+        if any(v is None for v in vals[k:]):
+            return _index_tuples(None, 0, prim)
+        start = [int(np.clip(int(v), 0, x.shape[d] - (params["slice_sizes"][d] if k == 1 else ins[1].shape[d])))
+                 for d, v in enumerate(vals[k:])]
+        if k == 1:
+            return x[tuple(slice(a, a + n) for a, n in zip(start, params["slice_sizes"]))]
+        out = x.copy()
+        out[tuple(slice(a, a + n) for a, n in zip(start, ins[1].shape))] = ins[1]
+        return out
+    dn = params["dimension_numbers"]
+    if prim == "gather":
+        if dn.offset_dims or tuple(dn.collapsed_slice_dims) != tuple(range(x.ndim)) or \
+                tuple(dn.start_index_map) != tuple(range(x.ndim)):
+            raise UnsupportedPrimitive("gather other than picking single elements is not supported by the native "
+                                       "code generator.")
+        idx = _index_tuples(vals[1], x.ndim, prim)
+        if np.any(idx < 0) or np.any(idx >= np.asarray(x.shape)):
+            raise UnsupportedPrimitive("gather with an index out of bounds is not supported by the native code generator.")
+        picked = [x[tuple(i)] for i in idx]
+        return np.asarray(picked, dtype=object).reshape(np.shape(vals[1])[:-1])
+    if dn.update_window_dims or tuple(dn.inserted_window_dims) != tuple(range(x.ndim)) or \
+            tuple(dn.scatter_dims_to_operand_dims) != tuple(range(x.ndim)):
+        raise UnsupportedPrimitive(f"{prim} other than on single elements is not supported by the native code generator.")
+    idx = _index_tuples(vals[1], x.ndim, prim)
+    upd = np.broadcast_to(ins[2], np.shape(vals[1])[:-1]).reshape(-1)
+    out = x.copy()
+    for i, u in zip(idx, upd):
+        if np.any(i < 0) or np.any(i >= np.asarray(x.shape)):
+            continue  # FILL_OR_DROP: an update out of bounds is dropped
+        cur = out[tuple(i)]
+        out[tuple(i)] = u if prim == "scatter" else w.new(f"({_as_float(w, cur)} + {_as_float(w, u)})", (cur, u))
+    return out
+
+
 def _inner(eqn):
     """The closed jaxpr of a call-like equation (jit, custom_jvp_call, ...)."""
     for key in ("jaxpr", "call_jaxpr", "fun_jaxpr"):
@@ -301,14 +394,23 @@ def _inner(eqn):
 def _emit(w: _Writer, jaxpr, consts, args, counts: dict) -> list:
     env = {}
     for v, c in zip(jaxpr.constvars, consts):
-        c = np.asarray(c)
-        env[v] = np.vectorize(lambda e: w.lit(e, c.dtype == np.bool_), otypes=[object])(c) if c.ndim else \
-            np.asarray(w.lit(c.item(), c.dtype == np.bool_), dtype=object)
+        env[v] = _Known(c)
     for v, a in zip(jaxpr.invars, args):
         env[v] = a
     for eqn in jaxpr.eqns:
         prim = eqn.primitive.name
         counts[prim] = counts.get(prim, 0) + 1
+        vals = [_value(env, a) for a in eqn.invars]
+        folded = _fold(eqn, vals) if all(v is not None for v in vals) else None
+        if folded is not None:
+            for v, o in zip(eqn.outvars, folded):
+                env[v] = o
+            continue
+        if prim in _INDEXED:
+            outs = [_indexed(w, prim, [_read(w, env, a) for a in eqn.invars], vals, eqn.params)]
+            for v, o in zip(eqn.outvars, outs):
+                env[v] = np.asarray(o, dtype=object)
+            continue
         ins = [_read(w, env, a) for a in eqn.invars]
         avals = [a.aval for a in eqn.invars]
         if prim in _CALLS:
