@@ -418,3 +418,38 @@ def test_kernel_builds_with_other_compilers_and_its_own_math(tmp_path, compiler,
     ref = _build_elsewhere(tmp_path / "here")
     for k in ("mean_phi_dot", "max_r"):
         np.testing.assert_allclose(got[k], ref[k], rtol=1e-8, err_msg=k)
+
+
+def test_scheduled_inputs_follow_simulate():
+    """Time-varying inputs through the generated kernel: a `Schedule` (rpm 60 -> 80 ramped over
+    2 s from t = 1 s, W_ob 50 -> 60 kN) traced into the model; records against `jd.simulate`
+    with the schedule, for points that stay on the rock (no contact switch). The kernel does
+    not clip its steps at the ramps' kinks as diffrax does (the inputs are C¹ there), so the
+    step sequences differ and the records agree to the solver's tolerance (1e-6 measured
+    bound, the steps to 10 %)."""
+    import equinox as eqx
+
+    sched = jd.Schedule(rpm=[60.0, 80.0], wob=[50e3, 60e3], t_switch=[1.0], ramp=[2.0])
+    grid = {"c_a": np.array([1e4, 3e4])}  # the schedule sets rpm and W_ob; the points differ in damping
+    pb = batched_params(P, grid, np.arange(2))
+    n_save = _n_save(T1, TT)
+    dyn, static = eqx.partition(EXACT, eqx.is_array)
+
+    @jax.jit
+    def run(pb, dyn):
+        s = eqx.combine(dyn, static)
+        sb = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (2,) + jnp.shape(a)), sched)
+        fields = jax.vmap(lambda q, sc: build_field(q, sc, s))(pb, sb)
+        y = jax.vmap(lambda f: start_state(f, None))(fields)
+        return engine.native_solve(fields, y, s, t1=T1, t_transient=TT, n_save=n_save, stick_tol=0.05,
+                                   n_peaks=N_PEAKS, max_steps=100_000)
+
+    rec, _ = run(pb, dyn)
+    assert models.lane_model(jax.vmap(lambda q: build_field(q, sched, EXACT))(pb)).primitives.get("reduce_sum")
+    ts = np.linspace(TT, T1, n_save)
+    for i, c_a in enumerate(grid["c_a"]):
+        q = P.replace(c_a=float(c_a))
+        tr = jd.simulate(q, schedule=sched, t1=T1, ts=ts)
+        reg = jd.classify(tr, q, t_transient=TT, n_peaks=N_PEAKS)
+        assert float(reg.metrics["off_rock_fraction"]) == 0.0  # no contact switch
+        _assert_close(rec, i, tr, reg, rel=1e-6, what="scheduled", extrema_rel=1e-5)
