@@ -6,9 +6,12 @@ on preset `bounce_whirl` (l_dp = 5000 m), every point from the default steady st
 t1 = 50 s, classified over t ≥ 25 s sampled every 0.01 s, rtol 1e-8, atol 1e-10:
 
 - jaxdrill `jd.sweep` with the native engine (the compiled Tsit5 kernel of
-  `jaxdrill/sweeps/native/`, called through the XLA FFI) on 1 and on 2 CPU devices
-  (`--xla_force_host_platform_device_count=2` is set below, before JAX starts), and with the
-  pure-JAX refill engine on 1 device for reference;
+  `jaxdrill/sweeps/native/`, its model generated from the JAX field, called through the XLA
+  FFI) on 1 and on 2 CPU devices (`--xla_force_host_platform_device_count=2` is set below,
+  before JAX starts), and with the pure-JAX refill engine on 1 device for reference;
+- `kernels`: the generated kernel and the hand-written kernel it replaced
+  (`benchmarks/hand_kernel/`, jaxdrill 477206d) alone on one device, the same fields and starts,
+  one jitted kernel call + the classifier each (no sweep driver): the generator's cost;
 - `benchmarks/numba_engine.py`: the same equations, Tsit5 with diffrax's tableau, error
   norm, I-controller and initial step, summaries on the fly at the save times; one `@njit`
   loop on 1 core and a `prange` loop on 2 threads;
@@ -63,6 +66,52 @@ import numba  # noqa: E402
 import numba_engine as ne  # noqa: E402
 
 
+class KernelResult:
+    """The records of a kernel-only run (`kernel_run`) with the attributes the report reads
+    from a `SweepResult`."""
+
+    def __init__(self, rec, executed, lanes):
+        self.record = rec
+        self.num_steps, self.result = np.asarray(rec.num_steps), np.asarray(rec.result)
+        self.flags = {k: np.asarray(getattr(rec, k)) for k in ne.FLAG_NAMES}
+        self.metrics = {k: np.asarray(v) for k, v in rec.metrics.items()}
+        useful = float(np.sum(self.num_steps))
+        self.meta = {"lane_efficiency": useful / max(float(executed), 1.0), "config": {"lanes": lanes}}
+
+
+def kernel_run(which: str, p, grid: dict, kw: dict):
+    """Kernel-only runs on one device (the grid's fields and starts built once, then one
+    jitted kernel call + the JAX classifier, no sweep driver): `which` = "generated" (the
+    native engine's kernel, its model generated from JAX) or "hand-written" (the kernel of
+    477206d, `benchmarks/hand_kernel/`). The pair that measures the generator's cost."""
+    import jax.numpy as jnp
+
+    from hand_kernel.reference import hand_solve
+    from jaxdrill.solve import SolveSettings
+    from jaxdrill.solve.integrate import build_field, start_state
+    from jaxdrill.sweeps.native import build
+    from jaxdrill.sweeps.native.engine import native_solve
+
+    R, W = np.meshgrid(grid["rpm"], grid["wob"], indexing="ij")  # jd.sweep's point order
+    n = R.size
+    ps = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(jnp.asarray(a), (n,) + jnp.shape(a)), p)
+    ps = ps.replace(rpm=jnp.asarray(R.ravel()), wob=jnp.asarray(W.ravel()))
+    s = SolveSettings(rtol=kw["rtol"], atol=kw["atol"])
+    fields = jax.vmap(lambda q: build_field(q, None, s))(ps)
+    y0 = jax.vmap(lambda f: start_state(f, None))(fields)
+    lanes = build.kernel_lanes()
+    n_save = max(int(round((kw["t1"] - kw["t_transient"]) / kw["save_dt"])) + 1, 2)
+    ckw = dict(t1=kw["t1"], t_transient=kw["t_transient"], n_save=n_save, stick_tol=0.05, n_peaks=32,
+               max_steps=s.steps_for(kw["t1"]), lanes=lanes)
+    solve = native_solve if which == "generated" else hand_solve
+    fn = jax.jit(lambda f, y: solve(f, y, s, **ckw))
+
+    def run():
+        rec, executed = jax.block_until_ready(fn(fields, y0))
+        return KernelResult(rec, executed, lanes)
+    return run
+
+
 def _peak_mib() -> float:
     """Peak resident memory of this process so far (MiB; Linux reports KiB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -97,8 +146,9 @@ def main(argv=None):
                     "vector; each lane count is compiled once)")
     ap.add_argument("--chunk-size", type=int, default=None, help="jd.sweep points per call (default: its own)")
     ap.add_argument("--json", type=str, default=None, help="also write the figures to this JSON file")
-    ap.add_argument("--engines", type=str, default="native1,native2,refill1,numba1,numba2,scipy",
-                    help="comma-separated subset of native1, native2, refill1, numba1, numba2, scipy")
+    ap.add_argument("--engines", type=str, default="native1,native2,refill1,numba1,numba2,scipy,kernels",
+                    help="comma-separated subset of native1, native2, refill1, numba1, numba2, scipy, kernels (the "
+                         "generated and the hand-written kernel alone, one device)")
     args = ap.parse_args(argv)
 
     n, t1, tt = args.n, args.t1, args.t_transient
@@ -151,12 +201,16 @@ def main(argv=None):
 
     # name -> (run, points it covers, warm-up)
     want = set(args.engines.split(","))
-    unknown = want - {"native1", "native2", "refill1", "numba1", "numba2", "scipy"}
+    unknown = want - {"native1", "native2", "refill1", "numba1", "numba2", "scipy", "kernels"}
     if unknown:
         raise SystemExit(f"--engines: unknown {sorted(unknown)}")
     engines = {}
     if "native1" in want:
         engines["jaxdrill native 1 device"] = (jd_run(1, "native"), npts, jd_run(1, "native", True))
+    if "kernels" in want:  # kernel only: the generated kernel against the hand-written one it replaced
+        for which in ("generated", "hand-written"):
+            r = kernel_run(which, p, grid, kw)
+            engines[f"jaxdrill kernel {which}"] = (r, npts, r)
     if "native2" in want and len(devs) > 1:
         engines["jaxdrill native 2 devices"] = (jd_run(2, "native"), npts, jd_run(2, "native", True))
     if "refill1" in want:
@@ -232,7 +286,8 @@ def main(argv=None):
     print()
     ratios = {}
     pairs = [("jaxdrill native 1 device", "numba 1 core"), ("jaxdrill native 2 devices", f"numba {threads} cores"),
-             ("jaxdrill refill 1 device", "numba 1 core"), ("jaxdrill native 1 device", "jaxdrill refill 1 device")]
+             ("jaxdrill refill 1 device", "numba 1 core"), ("jaxdrill native 1 device", "jaxdrill refill 1 device"),
+             ("jaxdrill kernel generated", "jaxdrill kernel hand-written"), ("jaxdrill kernel generated", "numba 1 core")]
     for m in ("RK45", "LSODA"):
         pairs += [("jaxdrill native 1 device", f"SciPy {m}"), ("numba 1 core", f"SciPy {m}")]
     for a, b in pairs:
