@@ -79,11 +79,12 @@ class KernelResult:
         self.meta = {"lane_efficiency": useful / max(float(executed), 1.0), "config": {"lanes": lanes}}
 
 
-def kernel_run(which: str, p, grid: dict, kw: dict):
+def kernel_run(which: str, p, grid: dict, kw: dict, contact: str = "exact"):
     """Kernel-only runs on one device (the grid's fields and starts built once, then one
     jitted kernel call + the JAX classifier, no sweep driver): `which` = "generated" (the
     native engine's kernel, its model generated from JAX) or "hand-written" (the kernel of
-    477206d, `benchmarks/hand_kernel/`). The pair that measures the generator's cost."""
+    477206d, `benchmarks/hand_kernel/`), with `contact` "exact" or "smooth". The pair that
+    measures the generator's cost (also `benchmarks/generated_kernel.py`)."""
     import jax.numpy as jnp
 
     from hand_kernel.reference import hand_solve
@@ -96,7 +97,7 @@ def kernel_run(which: str, p, grid: dict, kw: dict):
     n = R.size
     ps = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(jnp.asarray(a), (n,) + jnp.shape(a)), p)
     ps = ps.replace(rpm=jnp.asarray(R.ravel()), wob=jnp.asarray(W.ravel()))
-    s = SolveSettings(rtol=kw["rtol"], atol=kw["atol"])
+    s = SolveSettings(rtol=kw["rtol"], atol=kw["atol"], contact=contact)
     fields = jax.vmap(lambda q: build_field(q, None, s))(ps)
     y0 = jax.vmap(lambda f: start_state(f, None))(fields)
     lanes = build.kernel_lanes()

@@ -2,7 +2,7 @@
 kernel it replaced (`benchmarks/hand_kernel/`, jaxdrill 477206d) and a hand-written numba loop
 on one core, side by side in one run (issue 22 item 3).
 
-The same batch of points goes through both kernels: preset `bounce_whirl` (5000 m) from the
+The same batch of points goes through both kernels (`engines.kernel_run`): preset `bounce_whirl` (5000 m) from the
 steady start over an n×n grid rpm 15–75 × W_ob 15–95 kN, t1 s, classified over t ≥ t_transient
 every 0.01 s, rtol 1e-8, atol 1e-10, one device (one core), the kernel's default lanes. Each
 side is one jitted function (fields -> kernel -> the JAX classifier), compiled and warmed up
@@ -26,7 +26,6 @@ import time
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=1")
 
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
@@ -34,22 +33,8 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 import jaxdrill as jd  # noqa: E402
-from jaxdrill.solve import SolveSettings  # noqa: E402
-from jaxdrill.solve.integrate import build_field, start_state  # noqa: E402
+from engines import kernel_run  # noqa: E402  (benchmarks/engines.py: the same kernel-only runs)
 from jaxdrill.sweeps.native import build  # noqa: E402
-from jaxdrill.sweeps.native.engine import native_solve  # noqa: E402
-from hand_kernel.reference import hand_solve  # noqa: E402
-
-
-def batch(n: int, contact: str):
-    p = jd.presets["bounce_whirl"].replace(start="steady")
-    R, W = np.meshgrid(np.linspace(15.0, 75.0, n), np.linspace(15e3, 95e3, n), indexing="ij")
-    ps = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(jnp.asarray(a), (n * n,) + jnp.shape(a)), p)
-    ps = ps.replace(rpm=jnp.asarray(R.ravel()), wob=jnp.asarray(W.ravel()))
-    s = SolveSettings(rtol=1e-8, atol=1e-10, contact=contact)
-    fields = jax.vmap(lambda q: build_field(q, None, s))(ps)
-    y0 = jax.vmap(lambda f: start_state(f, None))(fields)
-    return fields, y0, s, R.ravel(), W.ravel()
 
 
 def main(argv=None):
@@ -64,22 +49,18 @@ def main(argv=None):
     import warnings
 
     warnings.simplefilter("ignore")  # the grid's corners are outside the plausible ranges; not the subject
-    fields, y0, s, R, W = batch(args.n, args.contact)
+    p = jd.presets["bounce_whirl"].replace(start="steady")
+    grid = {"rpm": np.linspace(15.0, 75.0, args.n), "wob": np.linspace(15e3, 95e3, args.n)}
+    kw = dict(t1=args.t1, t_transient=args.t_transient, save_dt=0.01, rtol=1e-8, atol=1e-10)
     lanes = build.kernel_lanes()
-    n_save = int(round((args.t1 - args.t_transient) / 0.01)) + 1
-    kw = dict(t1=args.t1, t_transient=args.t_transient, n_save=n_save, stick_tol=0.05, n_peaks=32,
-              max_steps=s.steps_for(args.t1), lanes=lanes)
-    gen = jax.jit(lambda f, y: native_solve(f, y, s, **kw))
-    hand = jax.jit(lambda f, y: hand_solve(f, y, s, **kw))
-    sides = {"generated": lambda: jax.block_until_ready(gen(fields, y0)),
-             "hand-written": lambda: jax.block_until_ready(hand(fields, y0))}
+    sides = {which: kernel_run(which, p, grid, kw, contact=args.contact) for which in ("generated", "hand-written")}
     npts = args.n * args.n
     counts = {"generated": npts, "hand-written": npts}
     if args.contact == "exact":
         import numba_engine as ne
         import reference_model as ref
 
-        pts = ne.points_from_grid(ref.preset("bounce_whirl"), {"rpm": np.unique(R), "wob": np.unique(W)})
+        pts = ne.points_from_grid(ref.preset("bounce_whirl"), grid)
         k = npts if args.numba_points is None else min(args.numba_points, npts)
         idx = np.linspace(0, npts - 1, k).round().astype(int)
         sub = [pts[i] for i in idx]
@@ -109,12 +90,11 @@ def main(argv=None):
     if "numba 1 core" in rate:
         print(f"ratio generated / numba 1 core: {rate['generated'] / rate['numba 1 core']:.2f}x; "
               f"hand-written / numba 1 core: {rate['hand-written'] / rate['numba 1 core']:.2f}x")
-    (rg, eg), (rh, eh) = last["generated"], last["hand-written"]
-    same_steps = np.asarray(rg.num_steps) == np.asarray(rh.num_steps)
-    flags = ("bit_bounce", "stick_slip", "whirl", "backward_whirl")
-    same_flags = np.all([np.asarray(getattr(rg, f)) == np.asarray(getattr(rh, f)) for f in flags], axis=0)
+    rg, rh = last["generated"], last["hand-written"]
+    same_steps = rg.num_steps == rh.num_steps
+    same_flags = np.all([rg.flags[f] == rh.flags[f] for f in rg.flags], axis=0)
     print(f"generated vs hand-written: equal step counts at {same_steps.sum()} of {npts} points, equal flags at "
-          f"{same_flags.sum()}; lane-steps executed {int(eg)} vs {int(eh)}")
+          f"{same_flags.sum()}; lane efficiency {rg.meta['lane_efficiency']:.3f} vs {rh.meta['lane_efficiency']:.3f}")
 
 
 if __name__ == "__main__":
