@@ -334,10 +334,14 @@ def _select(w, pred, on_true, on_false):
     return out
 
 
+def _unknown_indices(prim: str):
+    raise UnsupportedPrimitive(f"{prim} with indices computed from the state or the parameters is not supported by "
+                               "the native code generator (indices must be known when the code is generated).")
+
+
 def _index_tuples(idx: np.ndarray, ndim: int, prim: str):
     if idx is None:
-        raise UnsupportedPrimitive(f"{prim} with indices computed from the state or the parameters is not supported by "
-                                   "the native code generator (indices must be known when the code is generated).")
+        _unknown_indices(prim)
     idx = np.asarray(idx).astype(np.int64)
     return idx.reshape(-1, idx.shape[-1] if idx.ndim else 1) if ndim else idx.reshape(-1, 0)
 
@@ -350,7 +354,7 @@ def _indexed(w, prim, ins, vals, params):
     if prim in ("dynamic_slice", "dynamic_update_slice"):
         k = 1 if prim == "dynamic_slice" else 2
         if any(v is None for v in vals[k:]):
-            return _index_tuples(None, 0, prim)
+            _unknown_indices(prim)
         start = [int(np.clip(int(v), 0, x.shape[d] - (params["slice_sizes"][d] if k == 1 else ins[1].shape[d])))
                  for d, v in enumerate(vals[k:])]
         if k == 1:
@@ -440,17 +444,24 @@ def _emit(w: _Writer, jaxpr, consts, args, counts: dict) -> list:
     return [_read(w, env, a) for a in jaxpr.outvars]
 
 
+def trace(fn: Callable, leaves: Sequence, n_state: int):
+    """The closed jaxpr of `fn(leaves, t, y)` for one lane (`leaves` arrays or
+    `jax.ShapeDtypeStruct`s, `t` scalar, `y` (n_state,)): what `generate` translates."""
+    avals = [jax.ShapeDtypeStruct(np.shape(x), x.dtype) for x in leaves]
+    return jax.make_jaxpr(fn)(avals, jax.ShapeDtypeStruct((), jnp.float64),
+                              jax.ShapeDtypeStruct((n_state,), jnp.float64))
+
+
 def generate(fn: Callable, leaves: Sequence, n_state: int, active: int | None = None,
-             prefix: str = "jd") -> Generated:
-    """Trace `fn(leaves, t, y)` (one lane: `leaves` arrays or `jax.ShapeDtypeStruct`s, `t`
-    scalar, `y` (n_state,)) and write its C++ (module docstring). `active`: the index of
+             prefix: str = "jd", jaxpr=None) -> Generated:
+    """Trace `fn(leaves, t, y)` (one lane, as `trace`; or take its closed `jaxpr` where
+    the caller has it already) and write its C++ (module docstring). `active`: the index of
     the leaf holding the lane's boolean `active` flag (the kernel parks a lane whose flag is
     False without integrating it), or None. `prefix`: of the C++ names (`jd_pre`, `jd_rhs`,
     `JD_N_STATE`, ...). Raises `UnsupportedPrimitive` naming a primitive it cannot
     translate."""
     avals = [jax.ShapeDtypeStruct(np.shape(x), x.dtype) for x in leaves]
-    closed = jax.make_jaxpr(fn)(avals, jax.ShapeDtypeStruct((), jnp.float64),
-                                jax.ShapeDtypeStruct((n_state,), jnp.float64))
+    closed = trace(fn, avals, n_state) if jaxpr is None else jaxpr
     w = _Writer()
     args, col, active_col = [], 0, -1
     for i, a in enumerate(avals):
@@ -483,7 +494,8 @@ def dense_output() -> Generated:
     """Tsit5's dense-output weights b_1(s) ... b_7(s) (y(t0 + s h) = y0 + h Σ b_j(s) f_j),
     generated from diffrax's own interpolation (`diffrax.Tsit5.interpolation_cls`, evaluated
     with k = the unit vectors): the C++ function `jd_dense_rhs(s, ...)` writes the seven
-    weights, the same arithmetic as diffrax's. `jd_dense_pre` is empty."""
+    weights, the same arithmetic as diffrax's; `jd_dense_pre` holds its constants (the
+    rescaling's 1/(t1 - t0) = 1), which the kernel computes before each use."""
     import diffrax
 
     interp = diffrax.Tsit5.interpolation_cls

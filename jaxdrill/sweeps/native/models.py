@@ -44,11 +44,10 @@ def lane_model(fields, n_state: int = 9, batched: bool = True) -> codegen.Genera
     leaves, treedef = jax.tree_util.tree_flatten(fields)
     avals = [jax.ShapeDtypeStruct(np.shape(x)[1:] if batched else np.shape(x), x.dtype) for x in leaves]
     fn = _lane_fn(treedef)
-    jaxpr = jax.make_jaxpr(fn)(avals, jax.ShapeDtypeStruct((), jnp.float64),
-                               jax.ShapeDtypeStruct((n_state,), jnp.float64))
+    jaxpr = codegen.trace(fn, avals, n_state)  # traced once: the cache key and, on a miss, the code
     key = (str(jaxpr), tuple(str(np.asarray(c).tolist()) for c in jaxpr.consts), n_state, _active_leaf(fields))
     if key not in _MODELS:
-        _MODELS[key] = codegen.generate(fn, avals, n_state, active=key[3])
+        _MODELS[key] = codegen.generate(fn, avals, n_state, active=key[3], jaxpr=jaxpr)
     return _MODELS[key]
 
 
@@ -64,8 +63,6 @@ def field_columns(fields: DrillStringField):
     leaves = jax.tree_util.tree_leaves(fields)
     n = leaves[0].shape[0]
     return jnp.concatenate([jnp.reshape(x, (n, -1)).astype(jnp.float64) for x in leaves], axis=1)
-
-
 
 
 def default_model() -> codegen.Generated:
