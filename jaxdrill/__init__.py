@@ -39,7 +39,9 @@ from .model.ranges import PlausibilityWarning as PlausibilityWarning
 from .model.perturbation import Perturbation as Perturbation
 from .model.presets import presets as presets
 from .model.schedule import Schedule as Schedule
+from .model.top_drive import TopDrive as TopDrive
 from .model.vector_field import initial_state as initial_state
+from .model.vector_field import state_names as state_names
 from .optimise.optimiser import optimise_schedule as optimise_schedule
 from .optimise.replay import replay_strategy as replay_strategy
 from .solve.results import Trajectory as Trajectory

@@ -362,3 +362,53 @@ def solve(p, ts, y0=None, method="DOP853", rtol=1e-12, atol=1e-14, **kw):
         "z": z, "zd": zd, "phi": phi, "phid": phid, "phi_rt": phi_rt,
         "nfev": sol.nfev,
     }
+
+
+# --------------------------------------------------------------------------
+# Top drive (docs/model.md section 9): the table as an inertia under a PI speed loop
+# --------------------------------------------------------------------------
+
+def top_drive_gains(p, kind, j_td=2900.0, t_max=60e3):
+    """(j_td, k_p, k_i, t_max) of the named tunings "stiff" and "soft_speed" of section 9."""
+    d = derived(p)
+    Z = math.pi / 32.0 * (p["d_dp_out"] ** 4 - p["d_dp_in"] ** 4) * math.sqrt(p["G"] * p["rho"])
+    if kind == "stiff":
+        return j_td, 50.0 * Z, 5.0 * j_td, t_max
+    if kind == "soft_speed":
+        return j_td, Z, j_td * d["k_t"] / d["J"], t_max
+    raise ValueError(kind)
+
+
+def motor_torque(u, t_max, smooth=False, delta=10.0):
+    """Saturated PI output T_m of section 9: clip to [0, t_max], or the softplus pair."""
+    u = np.asarray(u, dtype=float)
+    if not smooth:
+        return np.clip(u, 0.0, t_max)
+    sp = lambda x: np.logaddexp(x, 0.0)  # noqa: E731
+    return delta * sp(u / delta) - delta * sp((u - t_max) / delta)
+
+
+def make_rhs_top_drive(p, td, smooth=False):
+    """f(t, s) for the 11 states [.., phi_rt, omega_td, e_I]: the BHA's equations of
+    `make_rhs` with phi_rt driven by the top drive (td = (j_td, k_p, k_i, t_max))."""
+    base = make_rhs(p)
+    j_td, k_p, k_i, t_max = (float(v) for v in td)
+    omega_ref, k_t = derived(p)["omega"], derived(p)["k_t"]
+
+    def rhs_(t, s):
+        ds = base(t, s[:9])
+        om_td, e_i = s[9], s[10]
+        T_m = float(motor_torque(k_p * (omega_ref - om_td) + k_i * e_i, t_max, smooth))
+        ds[8] = om_td
+        return ds + [(T_m - k_t * (s[8] - s[6])) / j_td, omega_ref - om_td]
+
+    return rhs_
+
+
+def initial_state_top_drive(p, td, start="steady"):
+    """Section 9's starts: steady/wall with omega_td = Omega, e_I = T0/k_i; rest all zero."""
+    y = initial_state(p, start)
+    if start == "rest":
+        return np.concatenate([y, [0.0, 0.0]])
+    T0 = -derived(p)["k_t"] * y[6]  # the steady pipe torque -k_t phi0 (phi_rt = 0)
+    return np.concatenate([y, [derived(p)["omega"], T0 / float(td[2])]])

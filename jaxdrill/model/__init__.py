@@ -8,6 +8,7 @@ from .contact import friction as friction
 from .contact import penetration_force as penetration_force
 from .inputs import AbstractInput as AbstractInput
 from .inputs import ConstantInput as ConstantInput
+from .params import FIELD_INFO as FIELD_INFO
 from .params import PARAMETER_INFO as PARAMETER_INFO
 from .params import START_STATES as START_STATES
 from .params import DrillString as DrillString
@@ -21,8 +22,11 @@ from .perturbation import perturb_states as perturb_states
 from .params import rpm_to_rad_s as rpm_to_rad_s
 from .presets import presets as presets
 from .schedule import Schedule as Schedule
+from .top_drive import TOP_DRIVE_INFO as TOP_DRIVE_INFO
+from .top_drive import TopDrive as TopDrive
 from .units import parse_quantity as parse_quantity
 from .vector_field import STATE_NAMES as STATE_NAMES
 from .vector_field import DrillStringField as DrillStringField
 from .vector_field import Forces as Forces
 from .vector_field import initial_state as initial_state
+from .vector_field import state_names as state_names

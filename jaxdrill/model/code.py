@@ -15,7 +15,8 @@ import sys
 
 __all__ = ["fingerprint"]
 
-_MODULES = ("coefficients", "contact", "inputs", "params", "schedule", "stiffness", "units", "vector_field")
+_MODULES = ("coefficients", "contact", "fields", "inputs", "params", "schedule", "stiffness", "top_drive", "units",
+            "vector_field")
 
 
 def fingerprint() -> int:

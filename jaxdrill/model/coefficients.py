@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from .contact import cutting
 from .params import DrillString
-from .stiffness import axial_stiffness, second_moment
+from .stiffness import axial_stiffness, second_moment, torsional_inertia, torsional_stiffness
 
 __all__ = ["Coefficients", "derive"]
 
@@ -51,12 +51,9 @@ def derive(p: DrillString) -> Coefficients:
     m_ad = p.rho_fl * pi * (p.d_co_in**2 + p.c_am * p.d_co_out**2) * p.l_bha / 4
     m_a = m_bha + m_ad + p.rho * pi * area_dp * p.l_dp / 12
     m_l = m_bha + m_ad
-    J = (
-        p.rho * pi * (p.d_co_out**4 - p.d_co_in**4) * p.l_bha / 32
-        + p.rho * pi * (p.d_dp_out**4 - p.d_dp_in**4) * p.l_dp / 96
-    )
+    J = torsional_inertia(p)
     k_a = axial_stiffness(p.E, p.d_dp_out, p.d_dp_in, p.l_dp)
-    k_t = p.G * pi * (p.d_dp_out**4 - p.d_dp_in**4) / (32 * p.l_dp)
+    k_t = torsional_stiffness(p.G, p.d_dp_out, p.d_dp_in, p.l_dp)
     I = second_moment(p.d_co_out, p.d_co_in)
     c_h = 2 * p.rho_fl * p.c_d * p.d_co_out * p.l_bha / (3 * pi)
     c_t = pi * p.mu_fl * p.l_bha * p.d_co_out**3 / (2 * (p.d_well - p.d_co_out))

@@ -8,7 +8,6 @@ graph.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from types import SimpleNamespace
 from typing import Any
@@ -20,10 +19,12 @@ import numpy as np
 
 from ..warn import warn
 from .contact import rate_of_penetration
+from .fields import RULE_TEXT, NotANumber, ParameterInfo, num, rule_holds
 from .ranges import PLAUSIBLE, PlausibilityWarning
 from .stiffness import axial_stiffness, lateral_stiffness, second_moment, static_bit_load
+from .top_drive import TOP_DRIVE_INFO, TopDrive
 
-__all__ = ["DrillString", "rpm_to_rad_s", "PARAMETER_INFO", "ParameterInfo", "START_STATES", "STATIC_FIELDS",
+__all__ = ["DrillString", "rpm_to_rad_s", "PARAMETER_INFO", "FIELD_INFO", "ParameterInfo", "START_STATES", "STATIC_FIELDS",
            "PlausibilityWarning", "implausible_fields", "static_lateral_stiffness", "warn_implausible"]
 
 _TWO_PI_OVER_60 = 2.0 * math.pi / 60.0
@@ -34,54 +35,11 @@ def rpm_to_rad_s(rpm):
     return rpm * _TWO_PI_OVER_60
 
 
-def _as_float(x):
-    # Concrete numbers become float64 arrays (so `filter_jit` treats them as traced data,
-    # not as static constants that would force a recompile per value); tracers pass through.
-    # A value that is not a number is kept as `_NotANumber` so that `__check_init__` can name
-    # the field in its `ValueError` (a converter does not know which field it converts).
-    if isinstance(x, jax.core.Tracer):
-        return x
-    try:
-        return jnp.asarray(x, dtype=jnp.float64)
-    except (TypeError, ValueError):
-        return _NotANumber(x)
-
-
-class _NotANumber:
-    def __init__(self, value):
-        self.value = value
-
-
-def _num(default):
-    return eqx.field(default=default, converter=_as_float)
-
-
 # name -> ParameterInfo. Rules: "pos" (> 0), "nonneg" (>= 0), "any" (finite), "ge1" (>= 1);
 # relations between fields are checked separately and listed in `valid`. `dimension` says
 # which unit suffixes `jaxdrill.model.units.parse_quantity` accepts for the field.
 
 
-@dataclasses.dataclass(frozen=True)
-class ParameterInfo:
-    """What one `DrillString` field is: `unit` (the model's unit: SI, `rpm` in rev/min),
-    `rule` (the check: "pos", "nonneg", "any", "ge1"), `description`, `name`, `default`
-    (the paper's value, Tables 1-2), `valid` (the valid range, in words: outside it a
-    `ValueError`), `dimension` (the kind of quantity, for unit suffixes), `plausible`
-    (low, high): where real strings lie, outside it a `PlausibilityWarning`, and `source`,
-    where that range comes from (`jaxdrill.model.ranges`)."""
-
-    unit: str
-    rule: str
-    description: str
-    name: str
-    default: float
-    valid: str
-    dimension: str
-    plausible: tuple[float, float]
-    source: str
-
-
-_RULE_TEXT = {"pos": "> 0", "nonneg": ">= 0", "any": "finite", "ge1": ">= 1"}
 _RELATIONS = {"d_co_in": "< d_co_out", "d_co_out": "> d_co_in, < d_well", "d_dp_in": "< d_dp_out",
               "d_dp_out": "> d_dp_in, < d_well", "d_well": "> d_co_out, > d_dp_out", "mu_d": "<= mu_e",
               "mu_e": ">= mu_d", "e_o": "< c_w = (d_well - d_co_out)/2",
@@ -119,12 +77,16 @@ _INFO = {
     "tau": ("s/rad (bit), s/m (wall)", "nonneg", "friction-law decay", 10.0, "none"),
 }
 
+# The DrillString's own numeric fields (`PARAMETER_INFO`); `FIELD_INFO` adds the top drive's
+# (`TOP_DRIVE_INFO`), which sweeps, `--set` and `replace` take by their own names too.
 PARAMETER_INFO: dict[str, ParameterInfo] = {
     name: ParameterInfo(unit=unit, rule=rule, description=desc, name=name, default=default,
-                        valid=", ".join(x for x in (_RULE_TEXT[rule], _RELATIONS.get(name)) if x),
+                        valid=", ".join(x for x in (RULE_TEXT[rule], _RELATIONS.get(name)) if x),
                         dimension=dim, plausible=PLAUSIBLE[name][:2], source=PLAUSIBLE[name][2])
     for name, (unit, rule, desc, default, dim) in _INFO.items()
 }
+
+FIELD_INFO: dict[str, ParameterInfo] = {**PARAMETER_INFO, **TOP_DRIVE_INFO}
 
 _LATERAL_STIFFNESS = ("paper", "consistent")
 # The named start states of docs/model.md section 5 (built by `initial_state`).
@@ -142,6 +104,10 @@ class DrillString(eqx.Module):
     "consistent" (the dimensionally consistent form). `start` names the default start
     state of runs of this drill string (docs/model.md section 5: "steady", the default,
     "wall" or "rest"; `simulate`, `sweep` and `initial_state` use it unless told otherwise).
+    `top_drive`: None (the default: the paper's prescribed table speed, Ω(t) = the set-point)
+    or a `TopDrive`, the table as an inertia under a PI speed controller (docs/model.md
+    section 9; two more states). Its fields are set through `replace` by their own names
+    (`p.replace(k_p=2e3)`) once `p` has a top drive.
 
     Construction with concrete values checks every field and raises `ValueError` naming
     the field and its value. Under `jit`/`vmap` the values are traced: `simulate` then
@@ -155,34 +121,35 @@ class DrillString(eqx.Module):
     ```
     """
 
-    E: Any = _num(210e9)
-    G: Any = _num(78e9)
-    rho: Any = _num(7850.0)
-    rho_fl: Any = _num(1500.0)
-    e_o: Any = _num(0.0127)
-    c1: Any = _num(1.35e-8)
-    c2: Any = _num(-1.9e-4)
-    mu_fl: Any = _num(0.2)
-    mu_e: Any = _num(0.35)
-    mu_d: Any = _num(0.30)
-    c_a: Any = _num(4000.0)
-    c_am: Any = _num(1.7)
-    c_d: Any = _num(1.0)
-    zeta: Any = _num(0.1)
-    k_c: Any = _num(2.5e7)
-    s_o: Any = _num(0.001)
-    n_b: Any = _num(3.0)
-    l_bha: Any = _num(300.0)
-    l_dp: Any = _num(2000.0)
-    d_dp_in: Any = _num(0.1358)
-    d_dp_out: Any = _num(0.1683)
-    d_co_in: Any = _num(0.0762)
-    d_co_out: Any = _num(0.2286)
-    d_well: Any = _num(0.3810)
-    wob: Any = _num(44.763e3)
-    rpm: Any = _num(30.0)
-    eps: Any = _num(100.0)
-    tau: Any = _num(10.0)
+    E: Any = num(210e9)
+    G: Any = num(78e9)
+    rho: Any = num(7850.0)
+    rho_fl: Any = num(1500.0)
+    e_o: Any = num(0.0127)
+    c1: Any = num(1.35e-8)
+    c2: Any = num(-1.9e-4)
+    mu_fl: Any = num(0.2)
+    mu_e: Any = num(0.35)
+    mu_d: Any = num(0.30)
+    c_a: Any = num(4000.0)
+    c_am: Any = num(1.7)
+    c_d: Any = num(1.0)
+    zeta: Any = num(0.1)
+    k_c: Any = num(2.5e7)
+    s_o: Any = num(0.001)
+    n_b: Any = num(3.0)
+    l_bha: Any = num(300.0)
+    l_dp: Any = num(2000.0)
+    d_dp_in: Any = num(0.1358)
+    d_dp_out: Any = num(0.1683)
+    d_co_in: Any = num(0.0762)
+    d_co_out: Any = num(0.2286)
+    d_well: Any = num(0.3810)
+    wob: Any = num(44.763e3)
+    rpm: Any = num(30.0)
+    eps: Any = num(100.0)
+    tau: Any = num(10.0)
+    top_drive: Any = None
     lateral_stiffness: str = eqx.field(default="paper", static=True)
     start: str = eqx.field(default="steady", static=True)
 
@@ -190,40 +157,84 @@ class DrillString(eqx.Module):
         for name, allowed in STATIC_FIELDS.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(f"`{name}` must be one of {allowed}, got {getattr(self, name)!r}.")
+        if self.top_drive is not None and not isinstance(self.top_drive, TopDrive):
+            raise ValueError(f"DrillString field `top_drive` must be None (prescribed table speed) or a "  # noqa: TRY004
+                             f"jaxdrill.TopDrive, got {self.top_drive!r}.")
         values = {}
         for name, info in PARAMETER_INFO.items():
             v = getattr(self, name)
-            if isinstance(v, _NotANumber):  # a bad value, as every other field check: ValueError
+            if isinstance(v, NotANumber):  # a bad value, as every other field check: ValueError
                 raise ValueError(  # noqa: TRY004
                     f"DrillString field `{name}` ({info.description}) needs a number in {info.unit}, got {v.value!r}.")
             if isinstance(v, jax.core.Tracer):
                 return  # traced: checked by `is_valid` inside the computation instead
             values[name] = np.asarray(v)
+        if self.top_drive is not None:
+            if any(isinstance(getattr(self.top_drive, n), jax.core.Tracer) for n in TOP_DRIVE_INFO):
+                return  # traced gains (tuning): checked by `is_valid` as well
+            values.update({n: np.asarray(getattr(self.top_drive, n)) for n in TOP_DRIVE_INFO})
         _check_concrete(values, self.lateral_stiffness)
 
     # -- convenience -----------------------------------------------------------------
 
     def replace(self, **changes) -> "DrillString":
-        """A copy with some fields changed (validated like a new `DrillString`)."""
-        unknown = sorted(set(changes) - set(PARAMETER_INFO) - set(STATIC_FIELDS))
+        """A copy with some fields changed (validated like a new `DrillString`). The top
+        drive's fields (`k_p`, `k_i`, `j_td`, `t_max`) change `top_drive`'s, which must
+        be set (here or before)."""
+        unknown = sorted(set(changes) - set(FIELD_INFO) - set(STATIC_FIELDS) - {"top_drive"})
         if unknown:
             raise ValueError(
                 f"Unknown DrillString field(s) {unknown}; known fields: "
-                f"{sorted(PARAMETER_INFO) + sorted(STATIC_FIELDS)}."
+                f"{sorted(PARAMETER_INFO) + sorted(STATIC_FIELDS) + ['top_drive'] + sorted(TOP_DRIVE_INFO)}."
             )
-        fields = {n: getattr(self, n) for n in (*PARAMETER_INFO, *STATIC_FIELDS)}
+        fields = {n: getattr(self, n) for n in (*PARAMETER_INFO, *STATIC_FIELDS, "top_drive")}
+        td_changes = {n: changes.pop(n) for n in list(changes) if n in TOP_DRIVE_INFO}
         fields.update(changes)
+        if td_changes:
+            if fields["top_drive"] is None:
+                raise ValueError(f"{sorted(td_changes)}: fields of the top drive, but this DrillString has none "
+                                 "(top_drive=None, the prescribed speed); set top_drive=jd.TopDrive(...) first.")
+            fields["top_drive"] = fields["top_drive"].replace(**td_changes)
         return DrillString(**fields)
 
+    def field_names(self) -> tuple[str, ...]:
+        """The numeric fields of this drill string, in the order of its pytree leaves: the
+        `PARAMETER_INFO` names, then the top drive's (`TOP_DRIVE_INFO`) if it has one."""
+        return tuple(PARAMETER_INFO) + (tuple(TOP_DRIVE_INFO) if self.top_drive is not None else ())
+
+    def get(self, name: str):
+        """The value of the numeric field `name` (a `field_names` entry)."""
+        if name in TOP_DRIVE_INFO and self.top_drive is not None:
+            return getattr(self.top_drive, name)
+        if name not in PARAMETER_INFO:
+            raise ValueError(f"{name!r} is not a numeric field of this DrillString; known: {list(self.field_names())}.")
+        return getattr(self, name)
+
     def to_dict(self) -> dict:
-        """Plain-Python dict of every field (floats, or lists for batched fields)."""
+        """Plain-Python dict of every field (floats, or lists for batched fields; `top_drive`
+        None or the `TopDrive`'s dict); `DrillString.from_dict` reads it back."""
         out = {}
         for n in PARAMETER_INFO:
             a = np.asarray(getattr(self, n))
             out[n] = a.item() if a.ndim == 0 else a.tolist()
         for n in STATIC_FIELDS:
             out[n] = getattr(self, n)
+        out["top_drive"] = None if self.top_drive is None else self.top_drive.to_dict()
         return out
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DrillString":
+        """The `DrillString` of a `to_dict` (as saved in sweep and trajectory files'
+        metadata); fields it lacks take their defaults."""
+        d = dict(d)
+        td = d.pop("top_drive", None)
+        return cls(**d, top_drive=None if td is None else TopDrive(**td))
+
+    def default_like(self) -> "DrillString":
+        """The default drill string with this one's static fields and kind of table drive
+        (the default `TopDrive` if it has one): the same pytree structure, default values."""
+        return DrillString(lateral_stiffness=self.lateral_stiffness, start=self.start,
+                           top_drive=None if self.top_drive is None else TopDrive())
 
     @property
     def omega(self):
@@ -236,15 +247,9 @@ class DrillString(eqx.Module):
         Used by `simulate` and `sweep` where values are traced."""
         ok = jnp.asarray(True)
         for name, info in PARAMETER_INFO.items():
-            rule = info.rule
-            v = getattr(self, name)
-            ok = ok & jnp.isfinite(v)
-            if rule == "pos":
-                ok = ok & (v > 0)
-            elif rule == "nonneg":
-                ok = ok & (v >= 0)
-            elif rule == "ge1":
-                ok = ok & (v >= 1)
+            ok = ok & rule_holds(info.rule, getattr(self, name))
+        if self.top_drive is not None:
+            ok = ok & self.top_drive.is_valid()
         ok = ok & (self.d_co_in < self.d_co_out) & (self.d_dp_in < self.d_dp_out)
         ok = ok & (self.d_co_out < self.d_well) & (self.d_dp_out < self.d_well) & (self.mu_d <= self.mu_e)
         ok = ok & (self.e_o < (self.d_well - self.d_co_out) / 2)
@@ -254,11 +259,13 @@ class DrillString(eqx.Module):
 
     def implausible(self):
         """Which fields lie outside their plausible range (`PARAMETER_INFO[name].plausible`):
-        a bitmask over `PARAMETER_INFO`'s order as float64 (0: every field plausible;
+        a bitmask over `FIELD_INFO`'s order as float64 (0: every field plausible;
         `implausible_fields` names the bits). Traceable; one value per point when batched."""
         mask = jnp.zeros(())
-        for bit, (name, info) in enumerate(PARAMETER_INFO.items()):
-            v = getattr(self, name)
+        for bit, (name, info) in enumerate(FIELD_INFO.items()):
+            if name not in self.field_names():
+                continue
+            v = self.get(name)
             lo, hi = info.plausible
             mask = mask + jnp.where((v < lo) | (v > hi), float(2**bit), 0.0)
         return mask
@@ -266,12 +273,12 @@ class DrillString(eqx.Module):
 
 def implausible_fields(mask) -> list[str]:
     """The field names of one `DrillString.implausible()` bitmask (or of the record's metric
-    `implausible` at one point), in `PARAMETER_INFO`'s order."""
+    `implausible` at one point), in `FIELD_INFO`'s order."""
     m = float(np.asarray(mask))
     if not np.isfinite(m):
         return []
     bits = int(m)
-    return [name for bit, name in enumerate(PARAMETER_INFO) if bits >> bit & 1]
+    return [name for bit, name in enumerate(FIELD_INFO) if bits >> bit & 1]
 
 
 def static_lateral_stiffness(p):
@@ -348,7 +355,9 @@ def _check_relations(values: dict[str, np.ndarray], form: str) -> None:
 def _warn_implausible(values: dict[str, np.ndarray], context: str = "") -> None:
     """One `PlausibilityWarning` naming every field outside its plausible range."""
     parts = []
-    for name, info in PARAMETER_INFO.items():
+    for name, info in FIELD_INFO.items():
+        if name not in values:  # the top drive's fields, where there is none
+            continue
         v = values[name]
         lo, hi = info.plausible
         out = (v < lo) | (v > hi)
@@ -366,6 +375,6 @@ def warn_implausible(p: DrillString, axes: dict | None = None, context: str = ""
     """One `PlausibilityWarning` for `p` with the 1-D value arrays `axes` (field -> values,
     e.g. a sweep's grid) in place of its fields, naming every field with a value outside
     its plausible range; `context` is added to the message."""
-    values = {n: np.asarray(getattr(p, n)) for n in PARAMETER_INFO}
-    values.update({n: np.asarray(v, np.float64) for n, v in (axes or {}).items() if n in PARAMETER_INFO})
+    values = {n: np.asarray(p.get(n)) for n in p.field_names()}
+    values.update({n: np.asarray(v, np.float64) for n, v in (axes or {}).items() if n in values})
     _warn_implausible(values, context)

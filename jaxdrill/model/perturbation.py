@@ -54,8 +54,9 @@ class Perturbation:
 
 
 def perturb_states(y0, perturbation: Perturbation, n: int, seed: int, index: int) -> np.ndarray:
-    """`n` kicked copies (n, 9) of the start `y0` (9,) of grid point `index` (its flat
-    index), drawn from `default_rng((seed, index))`."""
+    """`n` kicked copies (n, n_state) of the start `y0` (n_state,) of grid point `index`
+    (its flat index), drawn from `default_rng((seed, index))`. Only the string's states are
+    kicked (a top drive's ω_td, e_I are not)."""
     if not isinstance(perturbation, Perturbation):
         raise TypeError(f"`perturbation` must be a jaxdrill Perturbation, got {type(perturbation).__name__}.")
     rng = np.random.default_rng((int(seed), int(index)))

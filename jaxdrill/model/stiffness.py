@@ -12,7 +12,8 @@ import jax.numpy as jnp
 
 from .contact import cutting, friction
 
-__all__ = ["second_moment", "axial_stiffness", "lateral_stiffness", "static_bit_load"]
+__all__ = ["second_moment", "axial_stiffness", "torsional_stiffness", "torsional_inertia", "lateral_stiffness",
+           "static_bit_load"]
 
 
 def second_moment(d_out, d_in):
@@ -23,6 +24,18 @@ def second_moment(d_out, d_in):
 def axial_stiffness(E, d_out, d_in, length):
     """Axial stiffness E π (D² − d²)/(4 l) of the drill pipe (eq. 17), N/m."""
     return E * jnp.pi * (d_out**2 - d_in**2) / (4 * length)
+
+
+def torsional_stiffness(G, d_out, d_in, length):
+    """Torsional stiffness G π (D⁴ − d⁴)/(32 l) of the drill pipe (eq. 18), N m/rad."""
+    return G * jnp.pi * (d_out**4 - d_in**4) / (32 * length)
+
+
+def torsional_inertia(p):
+    """Lumped torsional inertia J of eq. 16 (kg m²): the collars and a third of the drill
+    pipe's polar inertia."""
+    return (p.rho * jnp.pi * (p.d_co_out**4 - p.d_co_in**4) * p.l_bha / 32
+            + p.rho * jnp.pi * (p.d_dp_out**4 - p.d_dp_in**4) * p.l_dp / 96)
 
 
 def lateral_stiffness(form: str, EI, length, T_ob, F_ob):

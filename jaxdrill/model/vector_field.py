@@ -3,8 +3,9 @@ diffrax vector field, in Cartesian lateral coordinates, and the default initial 
 
 State `y` (9 numbers, docs/model.md section 1): x, y, ẋ, ẏ (m, m/s; geometric centre of
 the collars), z, ż (m, m/s; bit, positive downward), φ, φ̇ (rad, rad/s; bit), φ_rt (rad;
-table). The first axis of `y` is the state; further axes (lanes) broadcast, so the same
-field serves one run and a structure-of-arrays batch of shape (9, lanes).
+table); with a top drive (section 9) two more, ω_td (rad/s) and e_I (rad): `state_names(p)`.
+The first axis of `y` is the state; further axes (lanes) broadcast, so the same field
+serves one run and a structure-of-arrays batch of shape (n_state, lanes).
 """
 
 from __future__ import annotations
@@ -19,10 +20,17 @@ from .contact import cutting, friction, penetration_force, safe_norm
 from .inputs import AbstractInput, ConstantInput
 from .params import START_STATES, DrillString
 from .stiffness import lateral_stiffness, static_bit_load
+from .top_drive import TOP_DRIVE_STATES, motor_torque
 
-__all__ = ["Forces", "DrillStringField", "initial_state", "check_start", "STATE_NAMES"]
+__all__ = ["Forces", "DrillStringField", "initial_state", "check_start", "STATE_NAMES", "state_names"]
 
 STATE_NAMES = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt")
+
+
+def state_names(p: DrillString) -> tuple[str, ...]:
+    """The names of the state of `p`'s model, in order: `STATE_NAMES`, then ω_td and e_I
+    (`omega_td`, `e_i`) if `p` has a top drive. Its length is the state size."""
+    return STATE_NAMES + (TOP_DRIVE_STATES if p.top_drive is not None else ())
 
 
 class Forces(NamedTuple):
@@ -39,9 +47,11 @@ class Forces(NamedTuple):
     r_theta_dot: Any  # m/s, tangential velocity r θ̇
     sin_d: Any  # sin(φ − θ)
     cos_d: Any  # cos(φ − θ)
-    omega: Any  # rad/s, table speed at this time
+    omega: Any  # rad/s, table speed (the set-point Ω_ref with a top drive) at this time
     wob: Any  # N, weight on bit at this time
     rop: Any  # m/s, eq. 9 at this time
+    T_m: Any  # N m, torque the table delivers: the pipe spring's k_t (φ_rt − φ) at a
+    #           prescribed speed, the saturated PI motor torque with a top drive (section 9)
 
 
 class DrillStringField(eqx.Module):
@@ -95,7 +105,11 @@ class DrillStringField(eqx.Module):
 
         # Lateral stiffness of the compressed, twisted BHA (eq. 19; section 3 item 6).
         k_r = lateral_stiffness(p.lateral_stiffness, p.E * c.I, p.l_bha, T_ob, F_ob)
-        return Forces(F_ob, T_ob, F_cr, F_ct, k_r, p_b, r, V, r_theta_dot, sin_d, cos_d, omega, wob, rop)
+        if p.top_drive is None:
+            T_m = c.k_t * (y[8] - phi)
+        else:
+            T_m = motor_torque(p.top_drive, omega, y[9], y[10], smooth=self.contact == "smooth")
+        return Forces(F_ob, T_ob, F_cr, F_ct, k_r, p_b, r, V, r_theta_dot, sin_d, cos_d, omega, wob, rop, T_m)
 
     def __call__(self, t, y, args=None):
         p, c = self.p, self.coeffs
@@ -127,7 +141,12 @@ class DrillStringField(eqx.Module):
         ) / m
         # Axial (eq. 3).
         zdd = (f.wob - f.F_ob - p.c_a * zd - c.k_a * z) / c.m_a
-        dy = jnp.stack([xd, yd, xdd, ydd, zd, zdd, phid, phidd, jnp.broadcast_to(f.omega, phid.shape)])
+        if p.top_drive is None:  # the paper's prescribed table speed: φ̇_rt = Ω(t)
+            dy = jnp.stack([xd, yd, xdd, ydd, zd, zdd, phid, phidd, jnp.broadcast_to(f.omega, phid.shape)])
+        else:  # the top drive of section 9: J_td ω̇_td = T_m − k_t (φ_rt − φ), ė_I = Ω_ref − ω_td
+            om_td = y[9]
+            om_td_dot = (f.T_m - c.k_t * (phi_rt - phi)) / p.top_drive.j_td
+            dy = jnp.stack([xd, yd, xdd, ydd, zd, zdd, phid, phidd, om_td, om_td_dot, f.omega - om_td])
         if self.active is None:  # a structural switch (no leaf), so no select in the graph
             return dy
         return jnp.where(self.active, dy, 0.0)
@@ -144,7 +163,9 @@ def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: C
                   start: str | None = None):
     """A named initial state of docs/model.md section 5 (SI units).
 
-    Returns the 9-vector [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt]. With a schedule the operating
+    Returns the 9-vector [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt], with a top drive the 11-vector
+    that adds [ω_td, e_I] (section 9: ω_td = Ω, e_I = T₀/k_i so that the motor gives the
+    steady pipe torque T₀ at t = 0; at "rest" both 0). With a schedule the operating
     point at t = 0 is used. `coeffs`: `derive(p)` where the caller has it already (a built
     vector field), else derived here. `start` (default `p.start`, itself "steady" unless
     the `DrillString` says otherwise):
@@ -165,9 +186,10 @@ def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: C
         inputs = ConstantInput.from_params(p)
     omega, wob = inputs(jnp.asarray(0.0))
     z_s, T0 = static_bit_load(p, c.k_a, c.r_w, omega, wob)
+    zero = jnp.zeros_like(z_s)
     if start == "rest":
-        zero = jnp.zeros_like(z_s)
-        return jnp.stack([zero, zero, zero, zero, z_s, zero, zero, zero, zero])
+        return jnp.stack([zero, zero, zero, zero, z_s, zero, zero, zero, zero]
+                         + ([zero, zero] if p.top_drive is not None else []))
     phi0 = -T0 / c.k_t
     # Undamped linear forced response of the axial mode in contact, clipped (resonance).
     A = p.k_c * p.s_o / (c.k_a + p.k_c - c.m_a * (p.n_b * omega) ** 2)
@@ -185,4 +207,5 @@ def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: C
         y0 = -p.e_o * jnp.sin(phi0)
         xd0 = -omega * y0
         yd0 = omega * x0
-    return jnp.stack([x0, y0, xd0, yd0, z0, zd0, phi0, omega, jnp.zeros_like(phi0)])
+    td = [] if p.top_drive is None else [omega + zero, T0 / p.top_drive.k_i]
+    return jnp.stack([x0, y0, xd0, yd0, z0, zd0, phi0, omega, zero, *td])

@@ -22,7 +22,7 @@ import numpy as np
 from ..model.coefficients import derive
 from ..model.inputs import AbstractInput, ConstantInput
 from ..model.params import START_STATES, DrillString
-from ..model.vector_field import DrillStringField, check_start, initial_state
+from ..model.vector_field import STATE_NAMES, DrillStringField, check_start, initial_state, state_names
 from .adjoint import solve_saved_discrete
 from .memory import check_save_memory
 from .results import RESULTS, SimulationError, Trajectory
@@ -42,7 +42,7 @@ def _safe_params(p: DrillString):
     """Replace the fields of invalid lanes by defaults so a bad lane cannot poison the
     solve with NaN; the lane is then reported as INVALID_PARAMS."""
     valid = p.is_valid()
-    default = DrillString(lateral_stiffness=p.lateral_stiffness, start=p.start)
+    default = p.default_like()
     safe = jax.tree_util.tree_map(lambda a, d: jnp.where(valid, a, d), p, default)
     return safe, valid
 
@@ -73,7 +73,7 @@ def start_state(field: DrillStringField, y0):
     state where the lane is invalid: under `vmap` an invalid lane then costs a few steps
     instead of running the whole batch to `max_steps`."""
     own = initial_state(field.p, field.inputs, field.coeffs) if y0 is None else jnp.asarray(y0, dtype=jnp.float64)
-    parked = initial_state(DrillString(lateral_stiffness=field.p.lateral_stiffness))
+    parked = initial_state(field.p.default_like(), start="steady")
     return jnp.where(field.active & jnp.all(jnp.isfinite(own)), own, parked)
 
 
@@ -89,7 +89,7 @@ def result_code(result, ys, active):
 
 def solve_field(field: DrillStringField, y0, ts, t1, settings: SolveSettings, *, max_steps: int, adjoint=None):
     """`diffeqsolve` of `field` from `y0` at t = 0 to `t1`, saving at `ts`. Returns
-    `(ys, code, stats)`: states (len(ts), 9), the `RESULTS` code, the step counts."""
+    `(ys, code, stats)`: states (len(ts), n_state), the `RESULTS` code, the step counts."""
     kwargs = {} if adjoint is None else {"adjoint": adjoint}
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(field), settings.solver, t0=0.0, t1=t1, dt0=None, y0=y0,
@@ -154,7 +154,7 @@ def trajectory(field: DrillStringField, ts, ys, code, stats) -> Trajectory:
     return Trajectory(
         t=ts, ys=ys, F_ob=f.F_ob, T_ob=f.T_ob, F_cr=f.F_cr, F_ct=f.F_ct, p_b=f.p_b,
         omega=jnp.broadcast_to(f.omega, shape), wob=jnp.broadcast_to(f.wob, shape),
-        rop=jnp.broadcast_to(f.rop, shape), result=code, stats=stats, contact=field.contact,
+        rop=jnp.broadcast_to(f.rop, shape), motor_torque=f.T_m, result=code, stats=stats, contact=field.contact,
     )
 
 
@@ -195,13 +195,16 @@ def check_t1(t1, name: str = "t1") -> float:
     return v
 
 
-def check_y0(y0):
-    """`y0` as a finite float64 (9,) numpy array (None passes), or a `ValueError`."""
+def check_y0(y0, p: DrillString | None = None):
+    """`y0` as a finite float64 numpy array of `p`'s state size (`state_names(p)`: 9, or
+    11 with a top drive; `p` None: 9), None passes; else a `ValueError`."""
     if y0 is None:
         return None
+    names = state_names(p) if p is not None else STATE_NAMES
     y0 = np.asarray(y0, dtype=np.float64)
-    if y0.shape != (9,):
-        raise ValueError(f"`y0` must have shape (9,) (x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt), got shape {y0.shape}.")
+    if y0.shape != (len(names),):
+        raise ValueError(f"`y0` must have shape ({len(names)},) ({', '.join(names)}), got shape {y0.shape}"
+                         + (" (a top drive adds omega_td, e_i)." if len(names) == 9 and y0.shape == (11,) else "."))
     if not np.all(np.isfinite(y0)):
         raise ValueError(f"`y0` must be finite, got {y0}.")
     return y0
@@ -227,7 +230,8 @@ def simulate(
     - `ts`: save times in s, non-decreasing, within [0, t1]; default every 0.01 s (a
       default grid larger than half the machine's memory raises `ValueError` with its size
       in GiB before anything is allocated).
-    - `y0`: initial state, the 9 numbers [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt] (SI); or
+    - `y0`: initial state, the 9 numbers [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt] (SI), with a top
+      drive 11 (adding ω_td, e_I; `jd.state_names(p)`); or
     - `start`: a named start of docs/model.md section 5, "steady", "wall" (collars on the
       wall, whirling backward) or "rest" (`jd.initial_state(p, start=...)`); default
       `p.start` ("steady" unless the `DrillString` says otherwise). Give `y0` or `start`,
@@ -258,7 +262,7 @@ def simulate(
         raise ValueError(
             f"`ts` must be finite, non-decreasing and within [0, t1={t1f}], got [{ts[0]}, ..., {ts[-1]}]."
         )
-    y0 = check_y0(y0)
+    y0 = check_y0(y0, p)
     if y0 is not None and start is not None:
         raise ValueError(f"Give `y0` or `start`, not both (got start={start!r} and a y0).")
     start = check_start(p.start if start is None else start)
@@ -267,7 +271,7 @@ def simulate(
         raise TypeError(f"`schedule` must be a jaxdrill schedule, got {type(schedule).__name__}.")
 
     p, start_index = start_as_data(p, start)
-    traj = _solve(p, jnp.zeros(9) if y0 is None else jnp.asarray(y0), jnp.asarray(y0 is None), jnp.asarray(ts),
+    traj = _solve(p, jnp.zeros(len(state_names(p))) if y0 is None else jnp.asarray(y0), jnp.asarray(y0 is None), jnp.asarray(ts),
                   jnp.asarray(t1f), inputs, settings, start_index)
     if not traj.success:
         msg = f"simulate: {traj.message} (result code {np.asarray(traj.result).tolist()})."

@@ -16,6 +16,8 @@ import numpy as np
 from ..files import json_default, read_npz
 from ..model.coefficients import derive
 from ..model.params import DrillString
+from ..model.top_drive import TOP_DRIVE_STATES
+from ..model.vector_field import STATE_NAMES
 from .export import trajectory_dataset, write_netcdf
 
 __all__ = ["RESULTS", "RESULT_MESSAGES", "SimulationError", "Trajectory", "TIME_FIELDS"]
@@ -60,18 +62,21 @@ class SimulationError(RuntimeError):
 
 
 # Fields of a `Trajectory` indexed by save time (first axis after any batch axes).
-TIME_FIELDS = ("t", "ys", "F_ob", "T_ob", "F_cr", "F_ct", "p_b", "omega", "wob", "rop")
+TIME_FIELDS = ("t", "ys", "F_ob", "T_ob", "F_cr", "F_ct", "p_b", "omega", "wob", "rop", "motor_torque")
 
 
 class Trajectory(eqx.Module):
     """A simulated run at its save times `t` (s).
 
     States: `x, y` (m), `x_dot, y_dot` (m/s), `z` (m), `z_dot` (m/s), `phi` (rad),
-    `phi_dot` (rad/s), `phi_rt` (rad). Derived: `r` (m), `theta` (rad), `r_dot` (m/s),
+    `phi_dot` (rad/s), `phi_rt` (rad); with a top drive (docs/model.md section 9) also
+    `omega_td` (rad/s) and `e_i` (rad). Derived: `r` (m), `theta` (rad), `r_dot` (m/s),
     `theta_dot` (rad/s). Forces: `F_ob` (N), `T_ob` (N m), `F_cr`, `F_ct` (N); `p_b` (m),
-    the bit's penetration. Operating inputs at `t`: `omega` (rad/s), `wob` (N), `rop`
-    (m/s). `result` is the integer result code (`RESULTS`); `stats` holds the solver's
-    step counts. Surface quantities, given the run's `DrillString` `p`:
+    the bit's penetration; `motor_torque` (N m), the torque the table delivers (the
+    saturated PI torque of a top drive; at a prescribed speed the pipe spring's).
+    Operating inputs at `t`: `omega` (rad/s; the set-point with a top drive), `wob` (N),
+    `rop` (m/s). `result` is the integer result code (`RESULTS`); `stats` holds the
+    solver's step counts. Surface quantities, given the run's `DrillString` `p`:
     `surface_torque(p)` (N m), `top_force(p)` and `surface_wob(p)` (N).
     """
 
@@ -87,6 +92,7 @@ class Trajectory(eqx.Module):
     rop: Any
     result: Any
     stats: dict
+    motor_torque: Any = None
     contact: str = eqx.field(static=True, default="exact")
 
     def _col(self, i):
@@ -101,6 +107,21 @@ class Trajectory(eqx.Module):
     phi = property(lambda s: s._col(6))
     phi_dot = property(lambda s: s._col(7))
     phi_rt = property(lambda s: s._col(8))
+
+    @property
+    def has_top_drive(self) -> bool:
+        """Whether the run had a top drive (11 states) rather than a prescribed speed."""
+        return self.ys.shape[-1] > 9
+
+    @property
+    def omega_td(self):
+        """Top-drive speed ω_td (rad/s); at a prescribed speed, the table's Ω(t)."""
+        return self._col(9) if self.has_top_drive else self.omega
+
+    @property
+    def e_i(self):
+        """The speed controller's error integral e_I (rad); NaN at a prescribed speed."""
+        return self._col(10) if self.has_top_drive else jnp.full_like(self.t, jnp.nan)
 
     @property
     def r(self):
@@ -124,12 +145,16 @@ class Trajectory(eqx.Module):
     # -- surface quantities (docs/model.md section 8) ----------------------------------
 
     def surface_torque(self, p) -> Any:
-        """Surface torque T_s = k_t (φ_rt − φ) (N m) at the save times: the torque of the
-        drill-pipe spring of eq. 4 (k_t of eq. 18), which the rotary table delivers (the
-        pipe's inertia is lumped into J at the bit, so the spring carries the same torque at
-        both ends). φ_rt is the table angle, a state, so this holds under schedules too.
-        `p`: the `DrillString` the run was simulated with."""
+        """Surface torque (N m) at the save times, what the driller reads: at a prescribed
+        speed T_s = k_t (φ_rt − φ), the torque of the drill-pipe spring of eq. 4 (k_t of
+        eq. 18), which the rotary table delivers (the pipe's inertia is lumped into J at
+        the bit, so the spring carries the same torque at both ends; φ_rt is a state, so
+        this holds under schedules too); with a top drive the motor torque T_m (section 9),
+        which differs from the spring's by J_td ω̇_td. `p`: the `DrillString` the run was
+        simulated with."""
         c = _coeffs(p)
+        if p.top_drive is not None:
+            return self.motor_torque
         return _per_lane(c.k_t) * (self.phi_rt - self.phi)
 
     def top_force(self, p) -> Any:
@@ -153,7 +178,7 @@ class Trajectory(eqx.Module):
 
     @property
     def y_final(self):
-        """The last saved state (9,), e.g. to continue a run."""
+        """The last saved state (9,; 11 with a top drive), e.g. to continue a run."""
         return self.ys[..., -1, :]
 
     @property
@@ -171,13 +196,14 @@ class Trajectory(eqx.Module):
             index = np.asarray(index)
             if index.dtype == bool:
                 index = np.flatnonzero(index)
-        return dataclasses.replace(self, **{k: getattr(self, k)[index] for k in TIME_FIELDS})
+        return dataclasses.replace(self, **{k: getattr(self, k)[index] for k in TIME_FIELDS
+                                            if getattr(self, k) is not None})
 
     def to_dict(self) -> dict[str, np.ndarray]:
         """Every named array as numpy (for saving with `np.savez`)."""
-        names = ["t", "x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt",
+        names = ["t", *_STATE_FIELDS, *(_TD_FIELDS if self.has_top_drive else ()),
                  "r", "theta", "r_dot", "theta_dot", "F_ob", "T_ob", "F_cr", "F_ct", "p_b",
-                 "omega", "wob", "rop", "result"]
+                 "omega", "wob", "rop", *(("motor_torque",) if self.motor_torque is not None else ()), "result"]
         return {n: np.asarray(getattr(self, n)) for n in names}
 
     # -- export and files ------------------------------------------------------------
@@ -223,7 +249,7 @@ class Trajectory(eqx.Module):
         if "__meta__" in arrays:
             raise ValueError(f"{path} is a sweep file (`jaxdrill sweep --out`, `SweepResult.save`), not a trajectory; "
                              "read it with `jaxdrill.SweepResult.load`.")
-        names = ["t", *_STATE_FIELDS, *TIME_FIELDS[2:], "result"]
+        names = ["t", *_STATE_FIELDS, *TIME_FIELDS[2:-1], "result"]  # motor_torque: absent from older files
         missing = [n for n in names if n not in arrays]
         if missing:
             raise ValueError(f"{path} is not a jaxdrill trajectory file (missing {', '.join(missing)}).")
@@ -235,8 +261,10 @@ class Trajectory(eqx.Module):
             raise ValueError(f"{path} is not a jaxdrill trajectory file of this version (its metadata lacks the kind, "
                              "contact law or step counts that `Trajectory.save` writes).")
         stats = {k: np.asarray(v) for k, v in meta["stats"].items()}
-        ys = np.stack([arrays[n] for n in _STATE_FIELDS], axis=-1)
-        return cls(ys=ys, stats=stats, contact=meta["contact"], **{n: arrays[n] for n in ("t", *TIME_FIELDS[2:], "result")})
+        states = _STATE_FIELDS + (_TD_FIELDS if all(n in arrays for n in _TD_FIELDS) else ())
+        ys = np.stack([arrays[n] for n in states], axis=-1)
+        return cls(ys=ys, stats=stats, contact=meta["contact"], motor_torque=arrays.get("motor_torque"),
+                   **{n: arrays[n] for n in ("t", *TIME_FIELDS[2:-1], "result")})
 
 
 def _coeffs(p):
@@ -250,4 +278,5 @@ def _per_lane(k):
     return jnp.expand_dims(jnp.asarray(k), -1)
 
 
-_STATE_FIELDS = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt")
+_STATE_FIELDS = STATE_NAMES
+_TD_FIELDS = TOP_DRIVE_STATES

@@ -63,13 +63,14 @@ def _normal_quantile(q: float) -> float:
 
 
 def grid_starts(p: DrillString, grid: dict, start: str | None = None) -> np.ndarray:
-    """The named start (default `p.start`) of every grid point, shape grid shape + (9,)."""
+    """The named start (default `p.start`) of every grid point, shape grid shape + (n_state,)
+    (`state_names(p)`: 9, or 11 with a top drive)."""
     grid = check_grid(p, grid)
     start = check_start(p.start if start is None else start)
     shape = tuple(len(v) for v in grid.values())
     pb = batched_params(p, grid, np.arange(int(np.prod(shape))))
     y0 = jax.jit(jax.vmap(lambda q: initial_state(q, None, None, start)))(pb)
-    return np.asarray(y0).reshape(shape + (9,))
+    return np.asarray(y0).reshape(shape + (-1,))
 
 
 @dataclasses.dataclass
@@ -165,10 +166,10 @@ def basin_stability(
         raise ValueError("`grid` must not have a 'sample' axis: basin_stability adds it.")
     y0 = grid_starts(p, grid, start)
     shape = y0.shape[:-1]
-    flat = y0.reshape(-1, 9)
+    flat = y0.reshape(-1, y0.shape[-1])
     kicked = np.stack([perturb_states(flat[i], perturbation, n, seed, i) for i in range(flat.shape[0])])
     full = dict(grid, sample=np.arange(n))
-    res = sweep(p, full, t1=t1, t_transient=t_transient, y0=kicked.reshape(shape + (n, 9)), **sweep_kw)
+    res = sweep(p, full, t1=t1, t_transient=t_transient, y0=kicked.reshape(shape + (n, y0.shape[-1])), **sweep_kw)
     res.meta["basin"] = dict(n=n, seed=int(seed), start=check_start(p.start if start is None else start),
                              perturbation=perturbation.to_dict())
     return BasinResult(res)
@@ -203,7 +204,7 @@ def _linear_threshold(p, grid, y0):
         c = field.coeffs
         return jnp.sqrt(jnp.maximum(f.k_r, 0.0) / c.m_l) * (c.c_w - q.e_o)
 
-    return np.asarray(jax.jit(jax.vmap(one))(pb, jnp.asarray(y0.reshape(-1, 9)))).reshape(shape)
+    return np.asarray(jax.jit(jax.vmap(one))(pb, jnp.asarray(y0.reshape(-1, y0.shape[-1])))).reshape(shape)
 
 
 def whirl_threshold(

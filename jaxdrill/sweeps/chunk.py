@@ -29,7 +29,7 @@ from jax.sharding import Mesh, PartitionSpec
 from ..analysis.regime import point_record
 from ..model.code import fingerprint
 from ..model.params import DrillString
-from ..model.vector_field import initial_state
+from ..model.vector_field import initial_state, state_names
 from ..solve.integrate import build_field, run_field, start_state
 from ..solve.settings import SolveSettings
 from .native.engine import native_solve
@@ -117,7 +117,7 @@ def _native_body(cfg, static, lanes, p, y0_given, use_y0, dyn):
 
 
 def _continue_body(cfg, static, lanes, p, y0, dyn):
-    # p: leaves (seg, lanes); y0: (lanes, 9). Scan along the axis, vmap across lanes.
+    # p: leaves (seg, lanes); y0: (lanes, n_state). Scan along the axis, vmap across lanes.
     TRACE_COUNT["chunk"] += 1
     s = eqx.combine(dyn, static)
 
@@ -157,7 +157,7 @@ def chunk_fn(cfg: ChunkConfig, static, mode: str, devices: tuple, lanes: int | N
 
 def run_chunk(p, grid, cfg, settings, mode, chunk, y0_prev, devices, lanes=None):
     """One chunk: (flat record arrays with leading axis = its points, lane-steps executed
-    or None). `y0_prev`: in reset mode the chunk's own start states (len(idx), 9) or None
+    or None). `y0_prev`: in reset mode the chunk's own start states (len(idx), n_state) or None
     (each point's named start); in continue mode the previous points' final states."""
     dyn, static = eqx.partition(settings, eqx.is_array)
     fn = chunk_fn(cfg, static, mode, devices, lanes)
@@ -166,7 +166,7 @@ def run_chunk(p, grid, cfg, settings, mode, chunk, y0_prev, devices, lanes=None)
     if mode != "continue":
         pb = pad_lanes(batched_params(p, grid, idx), len(idx), ndev)
         use = np.full(len(idx), y0_prev is not None)
-        y0c = np.zeros((len(idx), 9)) if y0_prev is None else np.asarray(y0_prev, dtype=np.float64)
+        y0c = np.zeros((len(idx), len(state_names(p)))) if y0_prev is None else np.asarray(y0_prev, dtype=np.float64)
         out = fn(pb, pad_lanes(jnp.asarray(y0c), len(idx), ndev), pad_lanes(jnp.asarray(use), len(idx), ndev), dyn)
         rec, executed = (out, None) if mode == "reset" else out
         flat = {k: v[: len(idx)] for k, v in rec.to_flat().items()}

@@ -28,6 +28,7 @@ import uuid
 
 import numpy as np
 
+from ..model.vector_field import state_names
 from .execute import Assembly, SweepJob
 from .store import ChunkStore
 
@@ -87,7 +88,7 @@ def run_task(job: SweepJob, chunks: list, store_spec):
 
     devices = tuple(jax.local_devices())
     store = None if store_spec is None else ChunkStore.attach(*store_spec)
-    y_final = np.full((job.n_points, 9), np.nan)  # this task's walks' final states
+    y_final = np.full((job.n_points, len(state_names(job.p))), np.nan)  # this task's walks' final states
     done = []
     for ci, chunk, y0 in chunks:
         flat = store.load_chunk(ci) if store is not None else None

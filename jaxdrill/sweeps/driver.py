@@ -28,7 +28,7 @@ import numpy as np
 
 from ..analysis.regime import DEFAULT_N_PEAKS, STICK_TOL, default_t_transient, warn_wall_penetration
 from ..model.params import DrillString
-from ..model.vector_field import check_start
+from ..model.vector_field import check_start, state_names
 from ..solve.integrate import check_t1
 from ..solve.memory import check_save_memory, memory_limit, size_text
 from ..solve.settings import EXACT, SolveSettings, resolve_settings
@@ -81,7 +81,7 @@ class _Request(NamedTuple):
     mode: str
     axis: str | None
     reverse: bool
-    y0_all: Any  # (n_points, 9) per-point starts, or None (the named start of p)
+    y0_all: Any  # (n_points, n_state) per-point starts, or None (the named start of p)
 
     @property
     def n_points(self) -> int:
@@ -114,7 +114,7 @@ def _request(p, grid, t1, t_transient, mode, axis, reverse, start, y0, save_dt, 
     shape = tuple(len(v) for v in grid.values())
     cfg = ChunkConfig(t1=t1, t_transient=t_transient, save_dt=float(save_dt), stick_tol=float(stick_tol),
                       n_peaks=int(n_peaks))
-    return _Request(p, grid, shape, cfg, mode, axis, bool(reverse), check_point_starts(y0, shape, mode))
+    return _Request(p, grid, shape, cfg, mode, axis, bool(reverse), check_point_starts(y0, shape, mode, len(state_names(p))))
 
 
 class _Resources(NamedTuple):
@@ -247,7 +247,8 @@ def sweep(p: DrillString, grid: dict, *, t1: float = 200.0, t_transient: float |
       (walk `axis` in order, `reverse=True` backwards, each point from the previous
       point's final state).
     - `start`: the named start of every point ("steady", "wall", "rest"; default `p.start`);
-      or `y0`: every point's own start, shape grid shape + (9,) (reset mode).
+      or `y0`: every point's own start, shape grid shape + (n_state,) (reset mode; 9, or 11
+      with a top drive: `jd.state_names(p)`).
 
     **Classification** (`jd.classify`'s, per point): the window t >= `t_transient`
     (default min(100 s, t1/2), `jaxdrill.analysis.default_t_transient`) saved every

@@ -12,7 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..model.params import PARAMETER_INFO, DrillString, PlausibilityWarning, warn_implausible
+from ..model.params import FIELD_INFO, DrillString, PlausibilityWarning, warn_implausible
+from ..model.top_drive import TOP_DRIVE_INFO
 from ..files import json_default
 
 __all__ = ["INDEX_AXES", "check_grid", "check_point_starts", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "default_chunk_size",
@@ -37,8 +38,11 @@ def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
                 raise ValueError(f"`grid[{name!r}]` (an index axis) must be non-negative integers, got {vals!r}.")
             out[name] = v
             continue
-        if name not in PARAMETER_INFO:
-            raise ValueError(f"`grid` key {name!r} is not a DrillString field; known: {sorted(PARAMETER_INFO)}.")
+        if name in TOP_DRIVE_INFO and p.top_drive is None:
+            raise ValueError(f"`grid` key {name!r} is a field of the top drive, but `p` has none (top_drive=None, "
+                             "the prescribed speed): sweep p.replace(top_drive=jd.TopDrive(...)).")
+        if name not in FIELD_INFO:
+            raise ValueError(f"`grid` key {name!r} is not a DrillString field; known: {sorted(p.field_names())}.")
         v = np.asarray(vals, dtype=np.float64)
         if v.ndim != 1 or v.size == 0:
             raise ValueError(f"`grid[{name!r}]` must be a non-empty 1-D array, got shape {v.shape}.")
@@ -69,21 +73,23 @@ def _check_axis(p: DrillString, name: str, values: np.ndarray) -> None:
         raise
 
 
-def check_point_starts(y0, shape, mode):
-    """`y0` (grid shape + (9,)) as a flat (n_points, 9) float64 array, or None."""
+def check_point_starts(y0, shape, mode, n_state: int = 9):
+    """`y0` (grid shape + (n_state,)) as a flat (n_points, n_state) float64 array, or None."""
     if y0 is None:
         return None
     if mode != "reset":
         raise ValueError("`y0` per point applies to mode='reset' (a walk starts from the previous point); "
                          "use `start=` for mode='continue'.")
     a = np.asarray(y0, dtype=np.float64)
-    if a.shape != tuple(shape) + (9,):
-        raise ValueError(f"`y0` must have the grid's shape + (9,) = {tuple(shape) + (9,)}, got {a.shape}.")
+    want = tuple(shape) + (n_state,)
+    if a.shape != want:
+        raise ValueError(f"`y0` must have the grid's shape + ({n_state},) = {want} (the state of `p`'s model), "
+                         f"got {a.shape}.")
     bad = ~np.all(np.isfinite(a), axis=-1)
     if np.any(bad):
         first = tuple(int(i) for i in np.argwhere(bad)[0])
         raise ValueError(f"`y0` must be finite; the start of grid point {first} is {a[first].tolist()}.")
-    return a.reshape(-1, 9)
+    return a.reshape(-1, n_state)
 
 
 def batched_params(p: DrillString, grid: dict[str, np.ndarray], idx: np.ndarray) -> DrillString:
@@ -91,13 +97,14 @@ def batched_params(p: DrillString, grid: dict[str, np.ndarray], idx: np.ndarray)
     flattened Cartesian product (C order over the grid's axes)."""
     shape = tuple(len(v) for v in grid.values())
     sub = np.unravel_index(idx, shape)
-    fields = {n: np.full(len(idx), float(np.asarray(getattr(p, n)))) for n in PARAMETER_INFO}
+    names = p.field_names()  # the order of p's pytree leaves (the top drive's last)
+    fields = {n: np.full(len(idx), float(np.asarray(p.get(n)))) for n in names}
     for k, (n, v) in enumerate(grid.items()):
-        if n in PARAMETER_INFO:  # index axes ("sample") label points, they set no field
+        if n in fields:  # index axes ("sample") label points, they set no field
             fields[n] = v[sub[k]]
     # Built without re-validating each lane (values were checked in `check_grid`):
     # equinox's tree_unflatten bypasses __init__.
-    leaves = [jnp.asarray(fields[n]) for n in PARAMETER_INFO]
+    leaves = [jnp.asarray(fields[n]) for n in names]
     return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(p), leaves)
 
 

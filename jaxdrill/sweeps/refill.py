@@ -99,6 +99,7 @@ class _Method(NamedTuple):
     ts: Any  # (n_save,) save times of the window, s
     t1: Any
     n: int  # points
+    n_state: int  # state size (9; 11 with a top drive)
     lanes: int
     k_sum: int  # lanes summarised per refill round
 
@@ -123,7 +124,7 @@ class _Method(NamedTuple):
         return self.cfg.n_save
 
 
-def _method(settings: SolveSettings, cfg: RefillConfig, n: int) -> _Method:
+def _method(settings: SolveSettings, cfg: RefillConfig, n: int, n_state: int) -> _Method:
     solver = settings.solver
     tab = type(solver).tableau
     ctrl = settings.controller()
@@ -133,11 +134,11 @@ def _method(settings: SolveSettings, cfg: RefillConfig, n: int) -> _Method:
         tab=tab, interp_cls=type(solver).interpolation_cls, a_rows=[np.asarray(a, dtype=np.float64) for a in tab.a_lower],
         c_nodes=np.asarray(tab.c, dtype=np.float64), b_sol=np.asarray(tab.b_sol, dtype=np.float64),
         b_err=np.asarray(tab.b_error, dtype=np.float64), ctrl=ctrl, order=order, cfg=cfg, ts=cfg.ts,
-        t1=jnp.asarray(cfg.t1, jnp.float64), n=n, lanes=lanes, k_sum=max(1, lanes // 4))
+        t1=jnp.asarray(cfg.t1, jnp.float64), n=n, n_state=n_state, lanes=lanes, k_sum=max(1, lanes // 4))
 
 
-# States are kept as (9, lanes) ("structure of arrays"): the vector field then works on
-# contiguous rows, which vectorises far better on the CPU than vmap's (lanes, 9).
+# States are kept as (n_state, lanes) ("structure of arrays"): the vector field then works
+# on contiguous rows, which vectorises far better on the CPU than vmap's (lanes, n_state).
 
 def _rms(x):  # diffrax's default norm, per lane
     return jnp.sqrt(jnp.mean(x**2, axis=0))
@@ -234,7 +235,7 @@ def _dense_saves(m: _Method, state, accept, t, t_new, h, y, y_new, ks):
     """The solver's own interpolant at the save times in (t, t + h]: all _SAVE_SLOTS
     candidates at once, then one scatter into the lanes' window buffers. Returns the
     buffers and the lanes' next save indices."""
-    k = jnp.stack([(h * kk).T for kk in ks], axis=1)  # (L, stages, 9): diffrax's k = f·dt
+    k = jnp.stack([(h * kk).T for kk in ks], axis=1)  # (L, stages, n_state): diffrax's k = f·dt
     si0 = state["si"]
     idx = si0[:, None] + jnp.arange(_SAVE_SLOTS)[None, :]  # (L, S)
     tj = m.ts[jnp.minimum(idx, m.n_save - 1)]
@@ -245,7 +246,7 @@ def _dense_saves(m: _Method, state, accept, t, t_new, h, y, y_new, ks):
         f = m.interp_cls(t0=t0, t1=tt1, y0=y0, y1=y1, k=kk)
         return jax.vmap(f.evaluate)(tq_row)
 
-    yj = jax.vmap(interp)(t, t_new, y.T, y_new.T, k, tq)  # (L, S, 9)
+    yj = jax.vmap(interp)(t, t_new, y.T, y_new.T, k, tq)  # (L, S, n_state)
     rows = jnp.broadcast_to(jnp.arange(m.lanes)[:, None], idx.shape)
     buf = state["buf"].at[rows, jnp.where(ok, idx, m.n_save)].set(yj, mode="drop")
     return buf, si0 + jnp.sum(ok, axis=1).astype(si0.dtype)
@@ -310,7 +311,7 @@ def _out_template(m: _Method, fields_all):
     """Records of every point before any is solved, shaped by one abstract evaluation of
     the record: flags False, counts 0, metrics NaN, result SOLVER_FAILED."""
     shapes = jax.eval_shape(lambda f, b, k, s: _summarise_lane(m, f, b, k, s), _take(fields_all, 0),
-                            jnp.zeros((m.n_save, 9)), jnp.asarray(0), jnp.asarray(0, jnp.int32))
+                            jnp.zeros((m.n_save, m.n_state)), jnp.asarray(0), jnp.asarray(0, jnp.int32))
 
     def empty(sd):
         fill = False if sd.dtype == bool else (0 if jnp.issubdtype(sd.dtype, jnp.integer) else jnp.nan)
@@ -324,9 +325,9 @@ def _empty_lanes(m: _Method, fields_all):
     L = m.lanes
     return dict(
         pid=jnp.full(L, -1), field=_take(fields_all, jnp.zeros(L, int)), t=jnp.zeros(L), h=jnp.full(L, 1e-3),
-        y=jnp.zeros((9, L)), f=jnp.zeros((9, L)), si=jnp.zeros(L, jnp.int32), nst=jnp.zeros(L, jnp.int32),
+        y=jnp.zeros((m.n_state, L)), f=jnp.zeros((m.n_state, L)), si=jnp.zeros(L, jnp.int32), nst=jnp.zeros(L, jnp.int32),
         code=jnp.zeros(L, jnp.int32), active=jnp.zeros(L, bool), done=jnp.zeros(L, bool),
-        buf=jnp.zeros((L, m.n_save, 9)), next=jnp.asarray(0),
+        buf=jnp.zeros((L, m.n_save, m.n_state)), next=jnp.asarray(0),
     )
 
 
@@ -350,11 +351,11 @@ def _round(m: _Method, fields_all, y0_all, carry):
 
 def refill_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, cfg: RefillConfig):
     """Solve every point of the batched `fields_all` (leaves with leading axis N, from
-    `build_field` under vmap) from `y0_all` (N, 9) with `cfg.lanes` lanes and lane refill.
+    `build_field` under vmap) from `y0_all` (N, n_state) with `cfg.lanes` lanes and lane refill.
 
     Returns `(records, executed)`: the per-point `Regime` records (leading axis N) and the
     number of lane-steps executed. Traceable (jit, shard_map)."""
-    m = _method(settings, cfg, y0_all.shape[0])
+    m = _method(settings, cfg, y0_all.shape[0], y0_all.shape[1])
     state = _load(m, fields_all, y0_all, _empty_lanes(m, fields_all), jnp.ones(m.lanes, bool))
     carry = (state, _out_template(m, fields_all), jnp.asarray(0, jnp.int64))
 

@@ -1,0 +1,202 @@
+"""The top drive of docs/model.md section 9 against the independent numpy/SciPy oracle
+(tests/reference_model.py: `make_rhs_top_drive`, written from the section, importing
+nothing of jaxdrill): the vector field point by point, the start states, a trajectory,
+the named tunings; the stiff limit (k_p, k_i → ∞ gives the prescribed speed, the error
+falling like 1/k_p); saturation at both ends; gradients of a smooth stick-slip measure
+with respect to the gains against central differences; sweeps over the gains.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxdrill as jd
+import reference_model as rm
+from jaxdrill.model import ConstantInput, DrillStringField
+from jaxdrill.solve.integrate import solve_arrays
+from conftest import PIN, REF_TIGHT, TIGHT
+
+L5000 = dict(l_dp=5000.0, **PIN)
+
+
+def _pair(kind="soft_speed", stiffness="paper", start="steady", **kw):
+    """(jaxdrill DrillString with a top drive, reference dict, reference gains)."""
+    p = jd.DrillString(**L5000, lateral_stiffness=stiffness, start=start, **kw)
+    q = rm.params(**L5000, lateral_stiffness=stiffness, **kw)
+    td = rm.top_drive_gains(q, kind)
+    return p.replace(top_drive=getattr(jd.TopDrive, kind)(p)), q, td
+
+
+def _field(p, contact="exact"):
+    return DrillStringField(p=p, coeffs=jd.derive(p), inputs=ConstantInput.from_params(p),
+                            delta=jnp.asarray(1e-4), contact=contact)
+
+
+def _probe_states(q, td, n=40):
+    """Random states about the steady start, the motor's PI output u ranging from far below
+    0 to far above t_max (both saturations and the linear range)."""
+    rng = np.random.default_rng(1)
+    y0 = rm.initial_state_top_drive(q, td)
+    out = []
+    for k in range(n):
+        y = y0.copy()
+        y[:9] += rng.normal(scale=[5e-3, 5e-3, 0.1, 0.1, 1e-3, 0.01, 1.0, 1.0, 1.0])
+        y[9] = y0[9] + rng.normal(scale=2.0)
+        y[10] = rng.choice([-100.0, 0.0, y0[10], 20.0, 60.0]) + rng.normal(scale=0.5)
+        out.append(y)
+    return out
+
+
+@pytest.mark.filterwarnings("ignore:DrillString. k_r of eq. 19")  # the consistent form buckles at 5000 m
+@pytest.mark.parametrize("kind", ["stiff", "soft_speed"])
+@pytest.mark.parametrize("stiffness", ["paper", "consistent"])
+def test_vector_field_matches_reference(kind, stiffness):
+    p, q, td = _pair(kind, stiffness)
+    np.testing.assert_allclose([float(getattr(p.top_drive, n)) for n in ("j_td", "k_p", "k_i", "t_max")], td,
+                               rtol=1e-14)
+    f = jax.jit(jax.vmap(lambda y: _field(p)(0.3, y)))
+    ys = np.stack(_probe_states(q, td))
+    got = np.asarray(f(jnp.asarray(ys)))
+    want = np.stack([rm.make_rhs_top_drive(q, td)(0.3, y) for y in ys])
+    scale = np.maximum(np.abs(want), 1e-12)
+    assert np.all(np.abs(got - want) <= 1e-11 * scale + 1e-14)
+    # the probes cover both saturations and the linear range of the motor torque
+    u = td[1] * (rm.derived(q)["omega"] - ys[:, 9]) + td[2] * ys[:, 10]
+    assert np.any(u < 0) and np.any(u > td[3]) and np.any((u > 0) & (u < td[3]))
+
+
+def test_smooth_saturation_matches_reference():
+    p, q, td = _pair()
+    ys = np.stack(_probe_states(q, td))
+    field = _field(p, "smooth")
+    got = np.asarray(jax.jit(jax.vmap(lambda y: field.forces(0.3, y).T_m))(jnp.asarray(ys)))
+    u = td[1] * (rm.derived(q)["omega"] - ys[:, 9]) + td[2] * ys[:, 10]
+    np.testing.assert_allclose(got, rm.motor_torque(u, td[3], smooth=True), rtol=1e-12, atol=1e-9)
+    # within δ_T·ln 2 of the exact clip everywhere
+    assert np.max(np.abs(got - np.clip(u, 0, td[3]))) <= 10.0 * np.log(2) + 1e-9
+
+
+@pytest.mark.parametrize("start", ["steady", "wall", "rest"])
+def test_start_states_match_reference(start):
+    p, q, td = _pair()
+    y0 = np.asarray(jd.initial_state(p, start=start))
+    np.testing.assert_allclose(y0, rm.initial_state_top_drive(q, td, start), rtol=1e-13, atol=1e-16)
+    assert jd.state_names(p)[9:] == ("omega_td", "e_i") and y0.shape == (11,)
+    if start != "rest":  # the motor gives the steady pipe torque: the top drive starts unaccelerated
+        dy = np.asarray(_field(p)(0.0, jnp.asarray(y0)))
+        assert abs(dy[9]) < 1e-12 and abs(dy[10]) < 1e-15
+
+
+def test_trajectory_matches_reference():
+    p, q, td = _pair("soft_speed", rpm=20.0, start="rest")
+    ts = np.linspace(0.0, 5.0, 51)
+    tr = jd.simulate(p, t1=5.0, ts=ts, **TIGHT)
+    ref = rm.solve_ivp(rm.make_rhs_top_drive(q, td), (0.0, 5.0), rm.initial_state_top_drive(q, td, "rest"),
+                       t_eval=ts, **REF_TIGHT)
+    assert tr.success and ref.success
+    for i, name in enumerate(jd.state_names(p)):
+        got, want = np.asarray(tr.ys[:, i]), ref.y[i]
+        assert np.max(np.abs(got - want)) <= 1e-6 * np.max(np.abs(want)) + 1e-12, name
+    u = td[1] * (rm.derived(q)["omega"] - ref.y[9]) + td[2] * ref.y[10]
+    np.testing.assert_allclose(np.asarray(tr.motor_torque), rm.motor_torque(u, td[3]), rtol=1e-6, atol=1e-3)
+    np.testing.assert_array_equal(np.asarray(tr.omega_td), np.asarray(tr.ys[:, 9]))
+    np.testing.assert_array_equal(np.asarray(tr.surface_torque(p)), np.asarray(tr.motor_torque))
+    assert float(np.max(tr.omega_td)) > 0.5  # the motor spun the string up from rest
+
+
+def test_stiff_limit_tends_to_prescribed_speed():
+    # k_p, k_i → ∞ (no saturation): the top drive holds the set-point and the model tends to
+    # the paper's; the largest bit-speed difference over 20 s falls like 1/k_p.
+    p = jd.presets["mitigation"].replace(**PIN)
+    ts = np.linspace(0.0, 20.0, 401)
+    ref = jd.simulate(p, t1=20.0, ts=ts)
+    err = []
+    for kp in (1e4, 1e5, 1e6):
+        with pytest.warns(jd.PlausibilityWarning, match="t_max"):
+            q = p.replace(top_drive=jd.TopDrive(k_p=kp, k_i=2.0 * kp, t_max=1e9))
+        tr = jd.simulate(q, t1=20.0, ts=ts)
+        err.append(np.max(np.abs(np.asarray(tr.phi_dot) - np.asarray(ref.phi_dot))))
+    ratios = np.asarray(err[:-1]) / np.asarray(err[1:])
+    assert np.all((ratios > 8.0) & (ratios < 12.0)), (err, ratios)
+    assert err[-1] < 2e-4
+
+
+def test_saturation_at_both_ends():
+    # The set-point steps 60 -> 10 rpm (the motor would brake: T_m = 0) with a t_max below
+    # the drilling torque at 60 rpm (the motor stays at t_max while it can).
+    p = jd.DrillString(**L5000, rpm=60.0)
+    with pytest.warns(jd.PlausibilityWarning, match="t_max"):  # a small motor, on purpose
+        p = p.replace(top_drive=jd.TopDrive.soft_speed(p, t_max=1.5e3))
+    sched = jd.Schedule(rpm=[60.0, 10.0], wob=[p.wob, p.wob], t_switch=[5.0], ramp=1.0, max_rpm_rate=100.0)
+    tr = jd.simulate(p, t1=30.0, ts=np.linspace(0, 30.0, 3001), schedule=sched)
+    T = np.asarray(tr.motor_torque)
+    assert tr.success and T.min() == 0.0 and T.max() == 1.5e3
+    assert np.mean(T == 0.0) > 0.01 and np.mean(T == 1.5e3) > 0.01
+    np.testing.assert_allclose(np.asarray(tr.omega)[-1], 10.0 * np.pi / 30, rtol=1e-12)  # Ω_ref follows the schedule
+
+
+def test_none_is_the_prescribed_model():
+    p = jd.presets["normal"]
+    assert p.top_drive is None and jd.state_names(p) == jd.model.STATE_NAMES
+    tr = jd.simulate(p, t1=0.2)
+    assert tr.ys.shape[-1] == 9 and not tr.has_top_drive
+    np.testing.assert_array_equal(np.asarray(tr.omega_td), np.asarray(tr.omega))
+    k_t = float(jd.derive(p).k_t)
+    np.testing.assert_allclose(np.asarray(tr.motor_torque), k_t * np.asarray(tr.phi_rt - tr.phi), rtol=1e-15)
+
+
+def _smooth_severity(log_gains, p, ts):
+    """Variance of φ̇/Ω over the window t ≥ 2 s (smooth contact and saturation)."""
+    q = p.replace(top_drive=p.top_drive.replace(k_p=jnp.exp(log_gains[0]), k_i=jnp.exp(log_gains[1])))
+    sol = solve_arrays(q, None, ts, ts[-1], settings=jd.SolveSettings(contact="smooth", rtol=1e-10, atol=1e-12),
+                       differentiated=True)
+    w = sol.ys[ts >= 2.0, 7] / q.omega
+    return jnp.var(w)
+
+
+def test_gradient_of_smooth_severity_matches_central_differences():
+    p = jd.DrillString(**L5000, rpm=20.0, start="rest")
+    p = p.replace(top_drive=jd.TopDrive.soft_speed(p))
+    ts = np.linspace(0.0, 4.0, 81)
+    x0 = jnp.log(jnp.asarray([float(p.top_drive.k_p), float(p.top_drive.k_i)]))
+    f = jax.jit(lambda x: _smooth_severity(x, p, ts))
+    g = np.asarray(jax.jit(jax.grad(lambda x: _smooth_severity(x, p, ts)))(x0))
+    h = 1e-4
+    fd = [(float(f(x0.at[i].add(h))) - float(f(x0.at[i].add(-h)))) / (2 * h) for i in range(2)]
+    np.testing.assert_allclose(g, fd, rtol=1e-4, atol=1e-9 * abs(float(f(x0))))
+    assert np.all(np.abs(g) > 1e-6 * float(f(x0)))  # the gains do move the measure
+
+
+def test_sweep_over_the_gains_equals_simulate():
+    p = jd.DrillString(**L5000, rpm=40.0)
+    p = p.replace(top_drive=jd.TopDrive.soft_speed(p))
+    grid = {"k_p": np.array([500.0, 2000.0]), "k_i": np.array([1e3, 4e3])}
+    res = jd.sweep(p, grid, t1=20.0, t_transient=10.0, engine="vmap", progress=False)
+    assert res.shape == (2, 2) and np.all(np.asarray(res.record.result) == 0)
+    assert np.asarray(res.record.y_final).shape == (2, 2, 11)
+    ts = np.linspace(10.0, 20.0, 1001)  # the sweep's save grid (save_dt 0.01 s over the window)
+    for i, kp in enumerate(grid["k_p"]):
+        for j, ki in enumerate(grid["k_i"]):
+            q = p.replace(k_p=kp, k_i=ki)
+            reg = jd.classify(jd.simulate(q, t1=20.0, ts=ts), q, t_transient=10.0)
+            for m in ("stick_slip_severity", "off_rock_fraction", "max_r"):
+                np.testing.assert_allclose(res.record.metrics[m][i, j], reg.metrics[m], rtol=1e-9, err_msg=m)
+
+
+def test_top_drive_fields_are_checked():
+    with pytest.raises(ValueError, match="k_i"):
+        jd.TopDrive(k_i=0.0)
+    with pytest.raises(ValueError, match="j_td"):
+        jd.TopDrive(j_td="heavy")
+    with pytest.raises(ValueError, match="top_drive"):
+        jd.DrillString(top_drive="stiff")
+    with pytest.raises(ValueError, match="set top_drive"):
+        jd.DrillString().replace(k_p=1e3)
+    with pytest.raises(ValueError, match="k_p.*top drive"):
+        jd.sweep(jd.DrillString(), {"k_p": [1e3, 2e3]}, t1=1.0)
+    with pytest.raises(ValueError, match=r"shape \(11,\)"):
+        jd.simulate(jd.DrillString(top_drive=jd.TopDrive()), t1=0.1, y0=np.zeros(9))
+    p = jd.DrillString(top_drive=jd.TopDrive(k_p=2e3))
+    assert jd.DrillString.from_dict(p.to_dict()).to_dict() == p.to_dict()
+    assert jd.DrillString.from_dict(jd.DrillString().to_dict()).top_drive is None
