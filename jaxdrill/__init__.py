@@ -44,6 +44,7 @@ from .model.vector_field import initial_state as initial_state
 from .model.vector_field import state_names as state_names
 from .optimise.optimiser import optimise_schedule as optimise_schedule
 from .optimise.replay import replay_strategy as replay_strategy
+from .optimise.top_drive import tune_top_drive as tune_top_drive
 from .solve.results import Trajectory as Trajectory
 from .solve.settings import SolveSettings as SolveSettings
 from .solve.integrate import simulate as simulate

@@ -200,3 +200,72 @@ def test_top_drive_fields_are_checked():
     p = jd.DrillString(top_drive=jd.TopDrive(k_p=2e3))
     assert jd.DrillString.from_dict(p.to_dict()).to_dict() == p.to_dict()
     assert jd.DrillString.from_dict(jd.DrillString().to_dict()).top_drive is None
+
+
+def test_cli_top_drive_simulate_save_and_load(tmp_path):
+    from _cli_util import is_png, run_main
+
+    out = run_main("simulate", "--preset", "bounce_stickslip", "--top-drive", "soft_speed", "--set", "k_p=2kN m s/rad",
+                   "--set", "t_max=40kNm", "--t1", "4", "--json", "--save", tmp_path / "run.npz",
+                   "--plot", tmp_path / "run.png")
+    assert out.returncode == 0, out.stderr
+    import json
+
+    rec = json.loads(out.stdout)
+    assert rec["changed"]["top_drive"] == "soft_speed" and rec["changed"]["k_p"] == 2e3
+    assert rec["parameters"]["top_drive"]["t_max"] == 40e3
+    p = jd.DrillString.from_dict(rec["parameters"])
+    ref = jd.simulate(p, t1=4.0)
+    tr = jd.Trajectory.load(tmp_path / "run.npz")
+    assert tr.has_top_drive and tr.ys.shape[-1] == 11
+    np.testing.assert_allclose(np.asarray(tr.omega_td), np.asarray(ref.omega_td), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(tr.motor_torque), np.asarray(ref.motor_torque), rtol=1e-12, atol=1e-9)
+    assert is_png(tmp_path / "run.png")
+    bad = run_main("simulate", "--set", "k_p=2000", "--t1", "1")
+    assert bad.returncode == 2 and "--top-drive" in bad.stderr
+    bad = run_main("simulate", "--top-drive", "soft_speed", "--set", "k_i=5m", "--t1", "1")
+    assert bad.returncode == 2 and "k_i" in bad.stderr
+
+
+def test_xarray_export_has_the_top_drive():
+    pytest.importorskip("xarray")
+    p = jd.DrillString(top_drive=jd.TopDrive())
+    tr = jd.simulate(p, t1=0.2)
+    ds = tr.to_xarray(p)
+    assert ds["omega_td"].attrs["units"] == "rad/s" and ds["motor_torque"].attrs["units"] == "N m"
+    np.testing.assert_array_equal(ds["surface_torque"].values, np.asarray(tr.motor_torque))
+
+
+def test_native_engine_follows_the_top_drive():
+    # The generated native kernel takes the 11-state model (no C++ edit): its records equal
+    # the refill engine's on a quiet, non-chaotic grid (steady start, on the rock).
+    p = jd.presets["mitigation"].replace(**PIN)
+    p = p.replace(top_drive=jd.TopDrive.soft_speed(p))
+    grid = {"k_p": np.array([600.0, 1200.0]), "rpm": np.array([45.0, 50.0])}
+    kw = dict(t1=10.0, t_transient=5.0, progress=False)
+    nat = jd.sweep(p, grid, engine="native", **kw)
+    ref = jd.sweep(p, grid, engine="refill", **kw)
+    assert np.all(np.asarray(nat.record.result) == 0)
+    for m in ("mean_phi_dot", "max_phi_dot", "min_phi_dot", "max_r", "mean_torque"):
+        np.testing.assert_allclose(nat.record.metrics[m], ref.record.metrics[m], rtol=1e-6, err_msg=m)
+    np.testing.assert_allclose(nat.record.y_final, ref.record.y_final, rtol=1e-6, atol=1e-9)
+
+
+def test_tune_top_drive_tiny():
+    from jaxdrill.optimise.top_drive import VALIDATION_KEYS
+
+    p = jd.DrillString(**L5000)
+    res = jd.tune_top_drive(p, {"rpm": [20.0]}, n_starts=2, steps=2, horizon=3.0, warmup=3.0,
+                            validate={"rpm": [30.0]}, validate_t1=8.0, validate_t_transient=4.0)
+    assert res.history.shape == (3, 2) and res.gains.shape == (3, 2, 2) and np.all(res.gains > 0)
+    assert np.all(np.isfinite(res.history))
+    # the first start is soft_speed's gains; the best is the exact model's choice among the finals
+    np.testing.assert_allclose(res.gains[0, 0], [float(jd.TopDrive.soft_speed(p).k_p),
+                                                 float(jd.TopDrive.soft_speed(p).k_i)], rtol=1e-12)
+    best = int(np.argmin(res.scores))
+    np.testing.assert_allclose([float(res.top_drive.k_p), float(res.top_drive.k_i)], res.gains[-1, best], rtol=1e-12)
+    assert set(res.validation) == {"tuned", "soft_speed", "stiff", "prescribed"}
+    assert all(set(VALIDATION_KEYS) <= set(row) for row in res.validation.values())
+    assert "k_p" in res.summary()
+    with pytest.raises(ValueError, match="steps"):
+        jd.tune_top_drive(p, {"rpm": [20.0]}, steps=-1)

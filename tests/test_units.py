@@ -84,7 +84,14 @@ def test_every_dimension_has_its_model_unit():
 
 def test_parameter_info_is_public_and_complete():
     p = jd.DrillString()
-    assert set(jd.PARAMETER_INFO) == set(p.to_dict()) - {"lateral_stiffness", "start"}
+    assert set(jd.PARAMETER_INFO) == set(p.to_dict()) - {"lateral_stiffness", "start", "top_drive"}
+    td = jd.TopDrive()  # the top drive's fields: their own table, in FIELD_INFO with the string's
+    assert set(jd.model.TOP_DRIVE_INFO) == set(td.to_dict())
+    assert set(jd.model.FIELD_INFO) == set(jd.PARAMETER_INFO) | set(td.to_dict())
+    for name, info in jd.model.TOP_DRIVE_INFO.items():
+        assert info.default == float(getattr(td, name)) and info.unit and info.description, name
+    assert jd.model.units.parse_quantity("t_max", "40kNm") == 40e3
+    assert jd.model.units.parse_quantity("k_p", "2kN m s/rad") == 2e3
     for name, info in jd.PARAMETER_INFO.items():
         assert info.name == name and info.default == float(getattr(p, name)), name
         assert info.unit and info.description and info.valid
@@ -135,7 +142,8 @@ def test_set_errors_are_one_line(args, words, capsys):
 def test_params_command(capsys):
     assert main(["params", "--json"]) == 0
     rec = json.loads(capsys.readouterr().out)
-    assert set(rec) == set(jd.PARAMETER_INFO)
+    assert set(rec) == set(jd.model.FIELD_INFO)  # the string's fields and the top drive's
+    assert rec["t_max"]["unit"] == "N m" and "kNm" in rec["t_max"]["suffixes"]
     assert rec["wob"]["unit"] == "N" and rec["wob"]["default"] == 44763.0
     assert "klbf" in rec["wob"]["suffixes"] and "ft" in rec["l_dp"]["suffixes"]
     assert rec["d_well"]["valid"] == "> 0, > d_co_out, > d_dp_out"

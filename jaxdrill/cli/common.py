@@ -21,7 +21,7 @@ import jaxdrill as jd
 
 from .. import plots
 from ..analysis.regime import default_t_transient
-from ..model import PARAMETER_INFO
+from ..model import FIELD_INFO, TOP_DRIVE_INFO
 from ..model.params import START_STATES, STATIC_FIELDS
 from ..model.units import parse_quantity
 from ..plots.style import run_title, sweep_title
@@ -116,7 +116,7 @@ def transient(t1: float, t_transient: float | None) -> float:
 
 
 def add_parameter_options(parser: argparse.ArgumentParser, *, default_preset: str = "normal") -> None:
-    """`--preset NAME` and repeatable `--set FIELD=VALUE`."""
+    """`--preset NAME`, repeatable `--set FIELD=VALUE` and `--top-drive none|stiff|soft_speed`."""
     parser.add_argument(
         "--preset", default=default_preset, choices=sorted(jd.presets), metavar="NAME",
         help=f"named operating point ({', '.join(sorted(jd.presets))}; default {default_preset})",
@@ -125,7 +125,14 @@ def add_parameter_options(parser: argparse.ArgumentParser, *, default_preset: st
         "--set", dest="set", action="append", default=[], metavar="FIELD=VALUE",
         help="change one DrillString field (repeatable, each field once), SI units and rpm in rev/min, "
         "or with a unit suffix: --set rpm=45 --set wob=66.72kN (or 15klbf) --set l_dp=5000ft "
-        "(`jaxdrill params` lists fields, units and suffixes)",
+        "(`jaxdrill params` lists fields, units and suffixes); the top drive's k_p, k_i, j_td, t_max "
+        "(e.g. --set k_p=2000 or --set t_max=40kNm) need --top-drive",
+    )
+    parser.add_argument(
+        "--top-drive", dest="top_drive", choices=("none", "stiff", "soft_speed"), default="none",
+        help="the table drive (docs/model.md section 9): none = the paper's prescribed speed (default); stiff = "
+        "a stiff PI speed loop (k_p = 50 Z, k_i = 5 J_td); soft_speed = impedance-matched (k_p = Z, k_i = J_td k_t/J), "
+        "for the string as --set changes it; --set k_p=..., k_i=... then change its gains",
     )
 
 
@@ -147,7 +154,7 @@ def field_assignment(item: str, option: str, known, form: str, what: str) -> tup
 
 
 def _parse_set(items: list[str]) -> dict:
-    known = sorted(PARAMETER_INFO) + sorted(STATIC_FIELDS)
+    known = sorted(FIELD_INFO) + sorted(STATIC_FIELDS)
     changes: dict = {}
     given: dict = {}
     for item in items:
@@ -186,11 +193,21 @@ def parameters_from_args(args: argparse.Namespace):
     """The `DrillString` of `--preset` with the `--set` changes; returns (p, changes).
     Invalid values raise `CLIError` with the package's message."""
     changes = _parse_set(args.set)
+    drive = getattr(args, "top_drive", None) or "none"
+    td_changes = {k: v for k, v in changes.items() if k in TOP_DRIVE_INFO}
+    if td_changes and drive == "none":
+        raise CLIError(f"--set {', '.join(sorted(td_changes))}: fields of the top drive; choose one with "
+                       "--top-drive stiff|soft_speed (the preset's table speed is prescribed)")
     try:
-        p = jd.presets[args.preset].replace(**changes) if changes else jd.presets[args.preset]
+        p = jd.presets[args.preset]
+        p = p.replace(**{k: v for k, v in changes.items() if k not in TOP_DRIVE_INFO})
+        if drive != "none":  # the named tuning for the string as changed, then its own --set fields
+            p = p.replace(top_drive=getattr(jd.TopDrive, drive)(p), **td_changes)
     except ValueError as e:
         shown = " ".join(f"--set {item}" for item in args.set)
         raise CLIError(f"{shown}: {e}") from None
+    if drive != "none":
+        changes = dict(changes, top_drive=drive)
     return p, changes
 
 

@@ -14,7 +14,7 @@ import jax
 
 import jaxdrill as jd
 
-from ..model.params import PARAMETER_INFO
+from ..model.params import FIELD_INFO
 from ..model.units import format_units
 from ..sweeps.native import build as native_build
 from .common import markdown_table, register
@@ -34,7 +34,7 @@ def parameter_records() -> dict:
     return {name: {"unit": i.unit, "default": i.default, "valid": i.valid, "plausible": list(i.plausible),
                    "source": i.source, "rule": i.rule, "dimension": i.dimension, "suffixes": format_units(name),
                    "description": i.description}
-            for name, i in PARAMETER_INFO.items()}
+            for name, i in FIELD_INFO.items()}
 
 
 def run_params(args: argparse.Namespace) -> int:
@@ -50,6 +50,7 @@ def run_params(args: argparse.Namespace) -> int:
     print("\nWhere the plausible ranges come from (jaxdrill.model.ranges):")
     for n, r in records.items():
         print(f"  {n:9s} {r['source']}")
+    print("\nk_p, k_i, j_td, t_max belong to the top drive (--top-drive stiff|soft_speed; docs/model.md section 9).")
     print("\nAlso `lateral_stiffness`: 'paper' (eq. 19 as printed, default) or 'consistent'; `start`: the start "
           "state, 'steady' (default), 'wall' or 'rest' (docs/model.md section 5). A bare number is in "
           "the field's unit; e.g. --set wob=66.72kN, --set wob=15klbf, --set l_dp=5000ft, --set d_well=15in, "
@@ -121,7 +122,7 @@ def run_info(args: argparse.Namespace) -> int:
 register("params", help="list the DrillString fields: units, defaults, valid ranges, unit suffixes",
          add_arguments=_json_arg, run=run_params,
          description="Print every DrillString field with its unit, the paper's default, the valid range, the "
-         "unit suffixes --set and --grid accept for it, and its meaning (jd.PARAMETER_INFO).")
+         "unit suffixes --set and --grid accept for it, and its meaning (jd.PARAMETER_INFO; the top drive's fields: jd.model.TOP_DRIVE_INFO).")
 register("presets", help="list the named operating points and their key values",
          add_arguments=_json_arg, run=run_presets,
          description="Print each preset's rotary speed, weight on bit, lengths and diameters and the fields in "

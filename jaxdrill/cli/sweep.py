@@ -16,7 +16,7 @@ import numpy as np
 
 import jaxdrill as jd
 
-from ..model import PARAMETER_INFO
+from ..model import FIELD_INFO
 from ..analysis import REGIME_NAMES
 from ..sweeps.parts import parse_part
 from .common import (
@@ -32,7 +32,7 @@ def _parse_grid(items: list[str]) -> dict[str, np.ndarray]:
     `l_dp=3000ft,5000ft`), repeatable; the grid is their Cartesian product, in the order given."""
     grid: dict[str, np.ndarray] = {}
     for item in items:
-        name, spec = field_assignment(item, "--grid", PARAMETER_INFO,
+        name, spec = field_assignment(item, "--grid", FIELD_INFO,
                                       "FIELD=START:STOP:N or FIELD=v1,v2,... (e.g. --grid rpm=10:80:64)",
                                       "a numeric DrillString field")
         if name in grid:

@@ -1,9 +1,9 @@
 """Numbers with unit suffixes for `DrillString` fields: `"66.72kN"`, `"15klbf"`, `"5000ft"`,
 `"9in"`, `"45rpm"`, `"0.5m"`, converted to the model's units (SI, `rpm` in rev/min).
 
-Each field has a dimension (`PARAMETER_INFO[name].dimension`); a suffix is accepted only
+Each field has a dimension (`FIELD_INFO[name].dimension`: the DrillString's and the top drive's fields); a suffix is accepted only
 if it is a unit of that dimension, so `wob=5000ft` is an error, not a silent 5000 N. A bare
-number is taken in the model's unit (`PARAMETER_INFO[name].unit`). The command line's
+number is taken in the model's unit (`FIELD_INFO[name].unit`). The command line's
 `--set` and `--grid` go through `parse_quantity`; Python users can too:
 
 ```python
@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import re
 
-from .params import PARAMETER_INFO
+from .params import FIELD_INFO
 
 __all__ = ["UNITS", "format_units", "parse_quantity", "units_of"]
 
@@ -38,6 +38,11 @@ UNITS: dict[str, dict[str, float]] = {
     "damping": {"N s/m": 1.0, "N*s/m": 1.0, "Ns/m": 1.0, "kN s/m": 1e3},
     "stiffness": {"N/m": 1.0, "kN/m": 1e3, "MN/m": 1e6, "kN/mm": 1e6, "lbf/in": _LBF / _IN},
     "dimensionless": {"-": 1.0},
+    "inertia": {"kg m^2": 1.0, "kg*m^2": 1.0, "kg m2": 1.0},
+    "torque": {"N m": 1.0, "N*m": 1.0, "Nm": 1.0, "kN m": 1e3, "kN*m": 1e3, "kNm": 1e3, "ft lbf": _FT * _LBF,
+               "kft lbf": 1e3 * _FT * _LBF},
+    "torsional_damping": {"N m s/rad": 1.0, "Nms/rad": 1.0, "kN m s/rad": 1e3},
+    "torsional_stiffness": {"N m/rad": 1.0, "Nm/rad": 1.0, "kN m/rad": 1e3},
     "none": {},  # compound units (c1, eps, tau): the model's unit only, no suffix
 }
 
@@ -46,7 +51,7 @@ _NUMBER = re.compile(r"\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*(.*?
 
 def units_of(name: str) -> dict[str, float]:
     """The suffixes accepted for the field `name` (suffix -> factor to its model unit)."""
-    return UNITS[PARAMETER_INFO[name].dimension]
+    return UNITS[FIELD_INFO[name].dimension]
 
 
 def format_units(name: str) -> str:
@@ -76,9 +81,9 @@ def parse_quantity(name: str, text) -> float:
     Raises `ValueError` naming the field, the value and the expected unit for: an unknown
     field, text that is not a finite number, an unknown suffix, or a suffix of another
     dimension (e.g. `wob` in ft)."""
-    if name not in PARAMETER_INFO:
-        raise ValueError(f"{name!r} is not a numeric DrillString field; known fields: {', '.join(sorted(PARAMETER_INFO))}.")
-    info = PARAMETER_INFO[name]
+    if name not in FIELD_INFO:
+        raise ValueError(f"{name!r} is not a numeric DrillString field; known fields: {', '.join(sorted(FIELD_INFO))}.")
+    info = FIELD_INFO[name]
     expected = f"{name} ({info.description}) is in {info.unit}; accepted suffixes: {format_units(name)}"
     if isinstance(text, (int, float)) and not isinstance(text, bool):
         value = float(text)
@@ -106,5 +111,5 @@ def parse_quantity(name: str, text) -> float:
 
 def _example(name: str) -> str:
     units = [u for u in units_of(name) if u != "-"]
-    default = PARAMETER_INFO[name].default
+    default = FIELD_INFO[name].default
     return f"{name}={default:g}" + (f" or {name}={default:g}{units[0]}" if units else "")

@@ -1,6 +1,7 @@
 """Mitigation: replay RPM/WOB schedules on the exact model stage by stage
 (`replay_strategy`), and optimise them by gradient descent through the smooth-contact solver
-(replay → objective → projection → optimiser)."""
+(replay → objective → projection → optimiser); tune the top drive's gains the same way
+(`top_drive.tune_top_drive`)."""
 
 from .objective import schedule_objective as schedule_objective
 from .objective import schedule_params as schedule_params
@@ -9,3 +10,6 @@ from .optimiser import optimise_schedule as optimise_schedule
 from .replay import paper_strategy_rpm as paper_strategy_rpm
 from .replay import paper_strategy_rpm_wob as paper_strategy_rpm_wob
 from .replay import replay_strategy as replay_strategy
+from .top_drive import TuneResult as TuneResult
+from .top_drive import tune_top_drive as tune_top_drive
+from .top_drive import validate_top_drives as validate_top_drives

@@ -66,6 +66,15 @@ s = jd.sensitivities(q, t1=20.0)             # the first t_transient = 10 s disc
 plots.sensitivity_bars(s).savefig("sensitivity.png", dpi=150)  # ranked f·∂m/∂f per measure
 ```
 
+Figures of the top drive (docs/model.md section 9, `docs/control.md`):
+
+```python
+maps = {"prescribed": res_prescribed, "soft_speed": res_soft}   # 2-D sweeps, rpm x W_ob
+plots.controller_maps(maps)                  # one colour scale across the controllers
+plots.gain_map(res_gains, marks={"soft_speed": jd.TopDrive.soft_speed(p)})  # a k_p x k_i sweep
+plots.controller_histories({"prescribed": tr0, "soft_speed": tr1})
+```
+
 Every figure of a result is a function here that takes the result and returns the
 `Figure` (with `ax=` to draw into given axes where the figure has them); results carry
 no `plot` method.
@@ -80,7 +89,8 @@ Modules, each one figure family read top to bottom: `trajectory` (phase portrait
 histories), `spectrum` (amplitude spectra with the natural frequencies), `bifurcation` (with
 its marker rows and legend in `bifurcation_marks`), `curves` (a metric against the swept
 field), `maps` (regime and severity maps), `schedule`, `basin` (basin-stability and
-whirl-threshold maps), `sensitivity` (ranked sensitivity bars); `style` holds the colours,
+whirl-threshold maps), `sensitivity` (ranked sensitivity bars), `top_drive` (controllers
+side by side, the gain landscape, histories under each controller); `style` holds the colours,
 units and helpers they share.
 """
 
@@ -94,6 +104,9 @@ from .maps import severity_maps as severity_maps
 from .schedule import plot_schedule as plot_schedule
 from .sensitivity import sensitivity_bars as sensitivity_bars
 from .spectrum import spectra as spectra
+from .top_drive import controller_histories as controller_histories
+from .top_drive import controller_maps as controller_maps
+from .top_drive import gain_map as gain_map
 from .trajectory import phase_portraits as phase_portraits
 from .trajectory import time_histories as time_histories
 
@@ -101,4 +114,5 @@ __all__ = [
     "phase_portraits", "time_histories", "spectra",
     "bifurcation", "bifurcation_panels", "sweep_metric", "regime_map", "severity_maps",
     "plot_schedule", "basin_map", "threshold_map", "sensitivity_bars",
+    "controller_maps", "gain_map", "controller_histories",
 ]

@@ -11,7 +11,7 @@ import re
 
 import numpy as np
 
-from ..model import PARAMETER_INFO, DrillString
+from ..model import FIELD_INFO, DrillString
 from ..solve.results import Trajectory
 from ..sweeps.result import SweepResult
 
@@ -30,7 +30,7 @@ SHADE = {
 FONT = 9  # pt, axis labels; titles and legends are sized relative to it
 _WALL_SHOWN_FRACTION = 0.5  # draw the wall on the r axes when max r ≥ this · c_w
 
-# Names of the swept coordinates on the axes (other fields: PARAMETER_INFO's description).
+# Names of the swept coordinates on the axes (other fields: FIELD_INFO's description).
 _COORD_NAMES = {
     "rpm": "rotary speed Ω",
     "wob": "weight on bit W_ob",
@@ -145,7 +145,7 @@ def as_results(results) -> list:
 def coord_scale(name: str, units: dict | None) -> tuple[float, str]:
     """(scale from SI, unit) of a swept field on an axis: rpm in rev/min, wob in kN,
     lengths in m unless `units` names another ("mm", "in", "ft")."""
-    si_unit = PARAMETER_INFO[name].unit if name in PARAMETER_INFO else ""
+    si_unit = FIELD_INFO[name].unit if name in FIELD_INFO else ""
     if name == "wob":
         options, default = {"kN": 1e-3, "N": 1.0}, "kN"
     elif name == "rpm":
@@ -165,7 +165,7 @@ def coord_label(name: str, units: dict | None) -> str:
     _, unit = coord_scale(name, units)
     what = _COORD_NAMES.get(name)
     if what is None:
-        what = f"{PARAMETER_INFO[name].description} {name}" if name in PARAMETER_INFO else name
+        what = f"{FIELD_INFO[name].description} {name}" if name in FIELD_INFO else name
     return f"{what} ({unit})" if unit and unit != "-" else what
 
 

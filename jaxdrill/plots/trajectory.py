@@ -350,11 +350,15 @@ def _z_history(ax, t, a, s_o):
 
 
 def _phi_history(ax, t, a):
-    """φ̇ and the table's Ω(t) (rad/s), with the stuck spans shaded."""
+    """φ̇ and the table's Ω(t) (rad/s), with the stuck spans shaded; with a top drive its
+    speed ω_td beside the set-point."""
     om = a["omega"]
     _shade(ax, t, a["phi_dot"] <= STICK_TOL * om, "stuck", f"stuck (φ̇ ≤ {STICK_TOL:g} Ω)")
     ax.plot(t, a["phi_dot"], label="bit φ̇", **_CURVE_KW)
-    ax.plot(t, om, color=TABLE, ls="-.", lw=1.1, label="table Ω(t)", zorder=3)
+    if "omega_td" in a:
+        ax.plot(t, a["omega_td"], color=SURFACE, lw=0.9, label="top drive ω_td", zorder=2.5)
+    ax.plot(t, om, color=TABLE, ls="-.", lw=1.1, label="set-point Ω(t)" if "omega_td" in a else "table Ω(t)",
+            zorder=3)
     hline(ax, 0.0, CRITICAL, "--", "φ̇ = 0")
     ax.set_ylabel("φ̇ (rad/s)", fontsize=FONT)
 
@@ -385,14 +389,18 @@ def _load_histories(ax_f, ax_t, t, a, surface, traj, p, mask):
     also the weight on bit and torque read at the surface."""
     ax_f.plot(t, 1e-3 * a["F_ob"], label="bit F_ob" if surface else None, **_CURVE_KW)
     hline(ax_f, 1e-3 * float(np.mean(a["wob"])), TABLE, "-.", "W_ob")
-    ax_t.plot(t, 1e-3 * a["T_ob"], label="bit T_ob" if surface else None, **_CURVE_KW)
+    top_drive = "omega_td" in a
+    ax_t.plot(t, 1e-3 * a["T_ob"], label="bit T_ob" if surface or top_drive else None, **_CURVE_KW)
+    if top_drive:  # the motor torque is what the driller reads (docs/model.md section 9)
+        ax_t.plot(t, 1e-3 * a["motor_torque"], color=SURFACE, lw=0.9, label="top-drive motor T_m", zorder=2.5)
     if surface:
         ax_f.plot(t, 1e-3 * np.asarray(traj.surface_wob(p))[mask], color=SURFACE, lw=0.9,
                   label="surface W_ob − k_a z", zorder=2.5)
-        ax_t.plot(t, 1e-3 * np.asarray(traj.surface_torque(p))[mask], color=SURFACE, lw=0.9,
-                  label="surface k_t (φ_rt − φ)", zorder=2.5)
+        if not top_drive:
+            ax_t.plot(t, 1e-3 * np.asarray(traj.surface_torque(p))[mask], color=SURFACE, lw=0.9,
+                      label="surface k_t (φ_rt − φ)", zorder=2.5)
     ax_f.set_ylabel("force (kN)" if surface else "F_ob (kN)", fontsize=FONT)
-    ax_t.set_ylabel("torque (kN m)" if surface else "T_ob (kN m)", fontsize=FONT)
+    ax_t.set_ylabel("torque (kN m)" if surface or top_drive else "T_ob (kN m)", fontsize=FONT)
     ax_t.set_xlabel("time t (s)", fontsize=FONT)
     ax_t.set_xlim(float(t[0]), float(t[-1]))
 
@@ -432,7 +440,8 @@ def time_histories(
     shaded grey on every panel. With `surface=True` the last two panels also show what is
     read at the surface (docs/model.md section 8): the weight on bit W_ob − k_a z
     (`Trajectory.surface_wob`) beside F_ob, and the surface torque k_t (φ_rt − φ)
-    (`Trajectory.surface_torque`) beside T_ob.
+    (`Trajectory.surface_torque`) beside T_ob. With a top drive (docs/model.md section 9)
+    the φ̇ panel also shows its speed ω_td and the torque panel its motor torque T_m.
 
     **Arguments**
     - `traj`, `p`: a single run and its parameters.

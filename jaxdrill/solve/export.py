@@ -62,10 +62,16 @@ TRAJECTORY_UNITS = {
     "wob": ("N", "weight on bit"),
     "rop": ("m/s", "rate of penetration (eq. 9)"),
 }
+# ... and of a run with a top drive (docs/model.md section 9).
+TOP_DRIVE_UNITS = {
+    "omega_td": ("rad/s", "top-drive speed"),
+    "e_i": ("rad", "integral of the speed controller's error"),
+    "motor_torque": ("N m", "top-drive motor torque"),
+}
 
 # method -> (unit, description) of the surface quantities (need the run's DrillString).
 SURFACE_UNITS = {
-    "surface_torque": ("N m", "surface torque k_t (phi_rt - phi)"),
+    "surface_torque": ("N m", "surface torque: k_t (phi_rt - phi), or the motor torque with a top drive"),
     "top_force": ("N", "axial force at the top of the drill pipe k_a z (hook load less the pipe's weight)"),
     "surface_wob": ("N", "weight on bit read at the surface W_ob - k_a z"),
 }
@@ -106,6 +112,9 @@ def trajectory_dataset(traj, params=None, meta: dict | None = None):
     data = {}
     for name, (unit, desc) in TRAJECTORY_UNITS.items():
         data[name] = xr.Variable(("time",), np.asarray(getattr(traj, name)), {"units": unit, "long_name": desc})
+    if traj.has_top_drive:
+        for name, (unit, desc) in TOP_DRIVE_UNITS.items():
+            data[name] = xr.Variable(("time",), np.asarray(getattr(traj, name)), {"units": unit, "long_name": desc})
     if params is not None:
         for name, (unit, desc) in SURFACE_UNITS.items():
             data[name] = xr.Variable(("time",), np.asarray(getattr(traj, name)(params)),

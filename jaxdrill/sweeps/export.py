@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..analysis.regime import FLAG_NAMES, METRIC_INFO, REGIME_NAMES
-from ..model.params import PARAMETER_INFO
+from ..model.params import FIELD_INFO
+from ..model.top_drive import TOP_DRIVE_STATES
 from ..model.vector_field import STATE_NAMES
 from ..solve.export import TRAJECTORY_UNITS, netcdf_attrs, require_xarray
 
@@ -26,7 +27,7 @@ __all__ = ["sweep_dataset"]
 
 def sweep_dataset(res):
     """The Dataset of a `SweepResult`: one dimension and coordinate per grid axis (units
-    and description from `PARAMETER_INFO`); variables: the four flags, every metric
+    and description from `FIELD_INFO`); variables: the four flags, every metric
     (units from `METRIC_INFO`), `regime_code` (CF `flag_values`/`flag_meanings` from
     `REGIME_NAMES`), `result`, `num_steps`, `y_final` (dimension `state`), the peaks
     `peaks_<variable>` (dimension `peak`) and `peak_counts_<variable>`, the troughs
@@ -37,10 +38,11 @@ def sweep_dataset(res):
     dims = tuple(res.dims)
     coords = {}
     for d, v in res.coords.items():
-        info = PARAMETER_INFO.get(d)
+        info = FIELD_INFO.get(d)
         attrs = {"units": info.unit, "long_name": info.description} if info else {}
         coords[d] = (d, np.asarray(v), attrs)
-    coords["state"] = ("state", np.array(STATE_NAMES, dtype=str), {"long_name": "state variable of y_final"})
+    names = STATE_NAMES + (TOP_DRIVE_STATES if np.shape(res.record.y_final)[-1] > len(STATE_NAMES) else ())
+    coords["state"] = ("state", np.array(names, dtype=str), {"long_name": "state variable of y_final"})
     data = {}
     for k in FLAG_NAMES:
         data[k] = xr.Variable(dims, np.asarray(res.flags[k], bool), {"long_name": k.replace("_", " ") + " flag"})
