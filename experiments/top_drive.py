@@ -10,7 +10,7 @@ gains for the 5000 m string.
    gains marked.
 4. One point's time history under the four controllers.
 
-    python experiments/top_drive.py                 # the default size (about 30 min on 2 cores)
+    python experiments/top_drive.py                 # the default size (about 5 min on 2 cores)
     python experiments/top_drive.py --size smoke    # a smoke test
 
 Writes `top_drive_<size>.json` and `.md` to `--out` (default `experiments/out/`) and, at the
@@ -40,7 +40,7 @@ SIZES = {
                   t1=40.0, tt=20.0, map_n=3, gain_n=3, hist_rpm=20.0),
     "default": dict(train={"rpm": [20.0, 40.0], "wob": [40e3, 60e3]},
                     held={"rpm": [25.0, 35.0, 50.0], "wob": [35e3, 50e3, 70e3]},
-                    starts=3, steps=20, horizon=20.0, warmup=40.0, t1=300.0, tt=100.0, map_n=16, gain_n=12,
+                    starts=4, steps=40, horizon=20.0, warmup=40.0, t1=300.0, tt=100.0, map_n=16, gain_n=16,
                     hist_rpm=20.0),
 }
 
@@ -85,7 +85,7 @@ def gains(p, tuned, cfg):
     n = cfg["gain_n"]
     soft = jd.TopDrive.soft_speed(p)
     grid = {"k_p": float(soft.k_p) * np.logspace(-1.5, 1.5, n), "k_i": float(soft.k_i) * np.logspace(-1.5, 1.5, n)}
-    q = p.replace(rpm=cfg["hist_rpm"], top_drive=soft)
+    q = p.replace(rpm=cfg["hist_rpm"], top_drive=soft, start="rest")
     res = jd.sweep(q, grid, t1=cfg["t1"], t_transient=cfg["tt"], start="rest", engine="native", progress=False)
     sev = np.asarray(res.metrics["stick_slip_severity"])
     i, j = np.unravel_index(np.nanargmin(sev), sev.shape)
