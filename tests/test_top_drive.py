@@ -6,6 +6,8 @@ falling like 1/k_p); saturation at both ends; gradients of a smooth stick-slip m
 with respect to the gains against central differences; sweeps over the gains.
 """
 
+import importlib.util
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -269,3 +271,37 @@ def test_tune_top_drive_tiny():
     assert "k_p" in res.summary()
     with pytest.raises(ValueError, match="steps"):
         jd.tune_top_drive(p, {"rpm": [20.0]}, steps=-1)
+
+
+def test_sweep_file_export_and_basin_with_a_top_drive(tmp_path):
+    p = jd.DrillString(l_dp=5000.0, rpm=40.0)
+    p = p.replace(top_drive=jd.TopDrive.soft_speed(p))
+    res = jd.sweep(p, {"k_p": [800.0, 1600.0]}, t1=2.0, t_transient=1.0, engine="vmap", progress=False,
+                   out=tmp_path / "gains.npz")
+    back = jd.SweepResult.load(tmp_path / "gains.npz")
+    np.testing.assert_array_equal(back.metrics["max_r"], res.metrics["max_r"])
+    assert jd.DrillString.from_dict(back.meta["params"]).top_drive.to_dict() == p.top_drive.to_dict()
+    if importlib.util.find_spec("xarray"):
+        ds = back.to_xarray()
+        assert list(ds["state"].values[-2:]) == ["omega_td", "e_i"] and ds["k_p"].attrs["units"] == "N m s/rad"
+    # basin stability: the kicks move the string's states, never the drive's
+    basin = jd.basin_stability(p, {"rpm": [40.0]}, n=2, t1=2.0, t_transient=1.0, engine="vmap", progress=False)
+    assert basin.probability("whirl").shape == (1,)
+    y0 = np.asarray(jd.initial_state(p))
+    kicked = jd.model.perturb_states(y0, jd.Perturbation(lateral_velocity=0.05), 3, 0, 0)
+    assert kicked.shape == (3, 11) and np.all(kicked[:, 9:] == y0[9:])
+
+
+def test_sensitivities_include_the_gains():
+    # reverse-mode sensitivities of the smooth measures with respect to the drive's gains
+    # too, against a central difference in k_p
+    p = jd.DrillString(**L5000, rpm=20.0)
+    p = p.replace(top_drive=jd.TopDrive.soft_speed(p))
+    kw = dict(t1=3.0, t_transient=1.0, fields=("k_p", "k_i", "wob"))
+    s = jd.sensitivities(p, **kw)
+    assert set(s.fields) == {"k_p", "k_i", "wob"}
+    h = 1e-4 * float(p.top_drive.k_p)
+    up = jd.sensitivities(p.replace(k_p=float(p.top_drive.k_p) + h), **kw).values["bounce"]
+    dn = jd.sensitivities(p.replace(k_p=float(p.top_drive.k_p) - h), **kw).values["bounce"]
+    g = s.gradient["bounce"]["k_p"]
+    assert abs(g) > 1e-12 and g == pytest.approx((up - dn) / (2 * h), rel=1e-3)

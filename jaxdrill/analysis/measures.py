@@ -60,7 +60,7 @@ class ObjectiveWeights(eqx.Module):
 def smooth_terms(ys, omega, p: DrillString, w: ObjectiveWeights, bounce_measure: str = "indicator"):
     """Pointwise smooth bit-bounce, stick-slip and whirl measures of saved states.
 
-    `ys` (..., 9) states, `omega` (...) table speed in rad/s at the same times. Returns
+    `ys` (..., n_state) states (9, or 11 with a top drive), `omega` (...) table speed in rad/s at the same times. Returns
     `(bounce, stick, whirl)`, each of shape `ys.shape[:-1]` (see `schedule_objective`
     for their definitions and `ObjectiveWeights` for the widths); their means over a
     window are the differentiable counterparts of `classify`'s time fractions.

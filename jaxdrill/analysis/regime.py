@@ -111,7 +111,7 @@ class Regime(eqx.Module):
     bifurcation diagram: a bit-bounce or stick point reaches its critical level in the
     troughs of z or φ̇, never in the peaks).
     `result`: the run's result code (`RESULTS`); metrics of a failed run are NaN and flags
-    False. `num_steps`: solver steps (-1 where unknown). `y_final`: the state (9,) at the
+    False. `num_steps`: solver steps (-1 where unknown). `y_final`: the state (9,; 11 with a top drive) at the
     end of the classified trajectory (to continue a run from).
     """
 

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..model.inputs import ConstantInput
-from ..model.params import PARAMETER_INFO, DrillString
+from ..model.params import FIELD_INFO, PARAMETER_INFO, DrillString
 from ..solve.results import RESULT_MESSAGES, RESULTS
 from ..solve.settings import SMOOTH, SolveSettings, resolve_settings
 from ..solve.integrate import build_field, check_t1, check_y0, named_start, run_field, start_as_data
@@ -37,7 +37,7 @@ MEASURES = ("bounce", "stick_slip", "whirl")
 # n_b (the number of bit lobes) is a count: its derivative exists in the model's formulas
 # but grows with the accumulated bit angle (∂ sin(n_b φ)/∂n_b = φ cos(n_b φ)) and would top
 # every ranking without meaning. It can still be asked for by name.
-DEFAULT_FIELDS = tuple(f for f in PARAMETER_INFO if f != "n_b")
+DEFAULT_FIELDS = tuple(f for f in PARAMETER_INFO if f != "n_b")  # and a top drive's gains, where p has one
 
 # Below this, a dimensionless measure and its scaled sensitivities are noise, not signal:
 # the measures are means of O(1) smooth terms from a solve at rtol 1e-7 (`SMOOTH`), so values
@@ -93,7 +93,7 @@ class Sensitivities:
         lines = [f"{measure} = {self.values[measure]:.4g}; f·∂/∂f, largest first (below {self.floor:g}: noise)",
                  f"{'field':>16s} {'f·∂m/∂f':>12s} {'∂m/∂f':>12s} unit of f"]
         for f, v in rows:
-            lines.append(f"{f:>16s} {v:+12.4g} {self.gradient[measure][f]:+12.4g} {PARAMETER_INFO[f].unit}")
+            lines.append(f"{f:>16s} {v:+12.4g} {self.gradient[measure][f]:+12.4g} {FIELD_INFO[f].unit}")
         return "\n".join(lines)
 
 
@@ -102,7 +102,7 @@ def _check_arguments(p, t1, t_transient, save_dt, fields, y0, settings, shortcut
     or `TypeError`/`ValueError` naming the argument and its value."""
     if not isinstance(p, DrillString):
         raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
-    if any(np.ndim(getattr(p, f)) != 0 for f in PARAMETER_INFO):
+    if any(np.ndim(p.get(f)) != 0 for f in p.field_names()):
         raise ValueError("`p` must be a single operating point (scalar fields), not a batch.")
     settings = resolve_settings(settings, SMOOTH, shortcuts)
     if settings.contact != "smooth":
@@ -116,12 +116,12 @@ def _check_arguments(p, t1, t_transient, save_dt, fields, y0, settings, shortcut
         raise ValueError(f"`t_transient` must be in [0, t1={t1:g}) s, got {t_transient!r}.")
     if not (np.isfinite(save_dt) and 0 < save_dt <= t1 - t_tr):
         raise ValueError(f"`save_dt` must be in (0, t1 - t_transient = {t1 - t_tr:g}] s, got {save_dt!r}.")
-    known = tuple(PARAMETER_INFO)
-    fields = DEFAULT_FIELDS if fields is None else tuple(fields)
+    known = p.field_names()  # with a top drive, its gains too
+    fields = (DEFAULT_FIELDS + known[len(PARAMETER_INFO):]) if fields is None else tuple(fields)
     bad = [f for f in fields if f not in known]
     if bad or not fields:
         raise ValueError(f"`fields` must be names among {list(known)}, got {list(fields)}.")
-    y0a = check_y0(y0)
+    y0a = check_y0(y0, p)
     return settings, t1, t_tr, fields, None if y0a is None else jnp.asarray(y0a)
 
 
@@ -166,7 +166,7 @@ def sensitivities(
     ts = jnp.linspace(t_tr, t1, n)
     # Reverse mode costs the same for one field or all of them, so the compiled function
     # always differentiates every field (one compilation serves any `fields`).
-    theta = {f: jnp.asarray(getattr(p, f), float) for f in PARAMETER_INFO}
+    theta = {f: jnp.asarray(p.get(f), float) for f in p.field_names()}
     # One compiled function gives the values (as aux) and the Jacobian. The settings'
     # numbers (tolerances, delta) are traced: a new one does not recompile. The step
     # budget follows the horizon (`SolveSettings.steps_for`), so a new t1 does.
@@ -188,7 +188,7 @@ def sensitivities(
 
 
 def _measures(theta, p, start, ts, t1, w, settings, max_steps):
-    q = eqx.tree_at(lambda m: [getattr(m, f) for f in theta], p, [theta[f] for f in theta])
+    q = eqx.tree_at(lambda m: [m.get(f) for f in theta], p, [theta[f] for f in theta])
     inputs = ConstantInput.from_params(q)
     # t1 is traced here, so the step budget comes from the caller (concrete);
     # diffrax's default adjoint checkpoints it.
