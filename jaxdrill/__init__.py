@@ -40,6 +40,7 @@ from .model.perturbation import Perturbation as Perturbation
 from .model.presets import presets as presets
 from .model.schedule import Schedule as Schedule
 from .model.top_drive import TopDrive as TopDrive
+from .model.uncertainty import Uncertainty as Uncertainty
 from .model.vector_field import initial_state as initial_state
 from .model.vector_field import state_names as state_names
 from .optimise.optimiser import optimise_schedule as optimise_schedule

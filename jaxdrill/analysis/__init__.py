@@ -27,3 +27,5 @@ from .spectrum import natural_frequencies as natural_frequencies
 from .spectrum import spectrum as spectrum
 from .axial import AxialResponse as AxialResponse
 from .axial import axial_response as axial_response
+from .sobol import SobolIndices as SobolIndices
+from .sobol import sobol_indices as sobol_indices

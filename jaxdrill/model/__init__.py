@@ -24,6 +24,7 @@ from .presets import presets as presets
 from .schedule import Schedule as Schedule
 from .top_drive import TOP_DRIVE_INFO as TOP_DRIVE_INFO
 from .top_drive import TopDrive as TopDrive
+from .uncertainty import Uncertainty as Uncertainty
 from .units import parse_quantity as parse_quantity
 from .vector_field import STATE_NAMES as STATE_NAMES
 from .vector_field import DrillStringField as DrillStringField

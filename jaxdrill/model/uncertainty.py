@@ -1,0 +1,127 @@
+"""Uncertain parameters: `DrillString` (and top-drive) fields mapped to scipy.stats frozen
+distributions, sampled by quasi-Monte Carlo.
+
+Friction coefficients, the rock's irregularity, the contact stiffness and the friction-law
+constants ε, τ are known to tens of percent at best. `Uncertainty(mu_e=stats.uniform(0.30,
+0.10), s_o=stats.lognorm(0.3, scale=1e-3))` says how: any frozen scipy.stats distribution
+(no distribution classes of jaxdrill's own). Samples are the distributions' `ppf` of a
+scrambled Sobol' sequence (`sampler="sobol"`, the default) or of a Latin hypercube
+(`"lhs"`) from `scipy.stats.qmc`, seeded by `seed`: the same seed gives the same samples, and
+the first n of a larger draw are the n of a smaller one (Sobol'), so a sample's values do
+not depend on how many are drawn, nor on chunks or parts of a sweep that uses them.
+
+Correlation (optional) is a Gaussian copula: the uniforms u are mapped to z = Φ⁻¹(u), given
+the correlation C by z' = L z (C = L Lᵀ, Cholesky), and mapped back u' = Φ(z') before the
+`ppf`; C is the correlation of the normal scores (close to the rank correlation for
+moderate values), in the order the fields are given.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .fields import rule_holds
+from .params import FIELD_INFO
+
+__all__ = ["Uncertainty", "SAMPLERS"]
+
+SAMPLERS = ("sobol", "lhs")
+
+
+def _is_distribution(d) -> bool:
+    return callable(getattr(d, "ppf", None)) and callable(getattr(d, "rvs", None))
+
+
+def _describe(d) -> dict:
+    """A JSON-able description of a frozen distribution: its name, args and keywords."""
+    name = getattr(getattr(d, "dist", None), "name", type(d).__name__)
+    return {"distribution": name, "args": [float(a) for a in getattr(d, "args", ())],
+            "kwds": {k: float(v) for k, v in getattr(d, "kwds", {}).items()}}
+
+
+class Uncertainty:
+    """Uncertain fields of a drill string: name -> frozen scipy.stats distribution (in the
+    field's model unit, `jd.PARAMETER_INFO[name].unit`; the top drive's fields too).
+
+    - `correlation`: None (independent) or a (d, d) correlation matrix of the fields in the
+      order given (Gaussian copula, module docstring);
+    - `sampler`: "sobol" (scrambled Sobol', the default) or "lhs" (Latin hypercube).
+
+    `samples(n, seed)` gives name -> (n,) values; a drawn value outside the field's valid
+    range raises `ValueError` naming the field and the value.
+    """
+
+    def __init__(self, *, correlation=None, sampler: str = "sobol", **fields):
+        if not fields:
+            raise ValueError("Uncertainty needs at least one field -> distribution, e.g. "
+                             "Uncertainty(mu_e=scipy.stats.uniform(0.30, 0.10)).")
+        for name, d in fields.items():
+            if name not in FIELD_INFO:
+                raise ValueError(f"Uncertainty: {name!r} is not a numeric DrillString field; known: {sorted(FIELD_INFO)}.")
+            if not _is_distribution(d):
+                raise ValueError(f"Uncertainty field `{name}` needs a frozen scipy.stats distribution "
+                                 f"(e.g. scipy.stats.uniform(0.3, 0.1)), got {d!r}.")
+        if sampler not in SAMPLERS:
+            raise ValueError(f"`sampler` must be one of {SAMPLERS}, got {sampler!r}.")
+        self.fields = dict(fields)
+        self.sampler = sampler
+        self.correlation = None if correlation is None else self._check_correlation(correlation)
+
+    def _check_correlation(self, c) -> np.ndarray:
+        c = np.asarray(c, dtype=np.float64)
+        d = len(self.fields)
+        if c.shape != (d, d) or not np.allclose(c, c.T) or not np.allclose(np.diag(c), 1.0):
+            raise ValueError(f"`correlation` must be a symmetric ({d}, {d}) matrix with unit diagonal "
+                             f"(fields {list(self.fields)}), got shape {c.shape}.")
+        try:
+            np.linalg.cholesky(c)
+        except np.linalg.LinAlgError:
+            raise ValueError("`correlation` must be positive definite.") from None
+        return c
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.fields)
+
+    def unit_samples(self, n: int, seed: int = 0) -> np.ndarray:
+        """(n, d) points in the open unit cube, correlated as `correlation` says."""
+        from scipy.stats import norm, qmc
+
+        if int(n) != n or n < 1:
+            raise ValueError(f"`n` must be a positive integer, got {n!r}.")
+        n, d = int(n), len(self.fields)
+        if self.sampler == "sobol":
+            m = int(np.ceil(np.log2(n)))  # draw a power of two (Sobol's balance), keep the first n
+            u = qmc.Sobol(d, scramble=True, seed=int(seed)).random_base2(m)[:n]
+        else:
+            u = qmc.LatinHypercube(d, seed=int(seed)).random(n)
+        u = np.clip(u, 1e-12, 1 - 1e-12)  # the ppf of an unbounded distribution is infinite at 0 and 1
+        if self.correlation is not None:
+            z = norm.ppf(u) @ np.linalg.cholesky(self.correlation).T
+            u = norm.cdf(z)
+        return u
+
+    def samples(self, n: int, seed: int = 0) -> dict[str, np.ndarray]:
+        """name -> (n,) values in the field's model unit: each distribution's `ppf` of
+        `unit_samples(n, seed)`."""
+        u = self.unit_samples(n, seed)
+        out = {}
+        for k, (name, d) in enumerate(self.fields.items()):
+            v = np.asarray(d.ppf(u[:, k]), dtype=np.float64)
+            info = FIELD_INFO[name]
+            bad = ~rule_holds(info.rule, v, xp=np)
+            if np.any(bad):
+                raise ValueError(f"Uncertainty field `{name}` ({info.description}) drew {float(v[bad][0]):g} "
+                                 f"{info.unit}, outside its valid range ({info.valid}): choose a distribution "
+                                 "whose support lies within it.")
+            out[name] = v
+        return out
+
+    def to_dict(self) -> dict:
+        """A JSON-able description (distributions, correlation, sampler), for files' metadata."""
+        return {"fields": {n: _describe(d) for n, d in self.fields.items()}, "sampler": self.sampler,
+                "correlation": None if self.correlation is None else self.correlation.tolist()}
+
+    def __repr__(self) -> str:
+        parts = [f"{n}={_describe(d)['distribution']}{tuple(_describe(d)['args'])}" for n, d in self.fields.items()]
+        return f"Uncertainty({', '.join(parts)}, sampler={self.sampler!r})"
