@@ -47,7 +47,7 @@ SIZES = {
 
 def drives(p, tuned):
     return {"prescribed": None, "stiff": jd.TopDrive.stiff(p), "soft_speed": jd.TopDrive.soft_speed(p),
-            "tuned": tuned}
+            "tuned": tuned, "ztorque": jd.TopDrive.ztorque(p)}
 
 
 def tune(p, cfg):
@@ -56,6 +56,9 @@ def tune(p, cfg):
                             horizon=cfg["horizon"], warmup=cfg["warmup"], validate=cfg["held"],
                             validate_t1=cfg["t1"], validate_t_transient=cfg["tt"], progress=True)
     wall = time.perf_counter() - t0
+    # Z-Torque (a third law, not a PI tuning) on the same held-out points
+    res.validation.update(validate_top_drives(p.replace(start="rest"), cfg["held"], {"ztorque": jd.TopDrive.ztorque(p)},
+                                              t1=cfg["t1"], t_transient=cfg["tt"]))
     table = {name: {k: dict(mean=float(np.mean(row[k])), worst=float(np.max(row[k])) if k != "mean_rop"
                             else float(np.min(row[k]))) for k in VALIDATION_KEYS}
              for name, row in res.validation.items()}
@@ -89,11 +92,11 @@ def gains(p, tuned, cfg):
     res = jd.sweep(q, grid, t1=cfg["t1"], t_transient=cfg["tt"], start="rest", engine="native", progress=False)
     sev = np.asarray(res.metrics["stick_slip_severity"])
     i, j = np.unravel_index(np.nanargmin(sev), sev.shape)
-    at = validate_top_drives(q, {"rpm": [cfg["hist_rpm"]]}, {"soft_speed": soft, "tuned": tuned},
+    at = validate_top_drives(q, {"rpm": [cfg["hist_rpm"]]}, {"soft_speed": soft, "tuned": tuned,
+                                                             "ztorque": jd.TopDrive.ztorque(p)},
                              t1=cfg["t1"], t_transient=cfg["tt"])
     return res, dict(rpm=cfg["hist_rpm"], grid_min=float(sev[i, j]), at_k_p=float(grid["k_p"][i]),
-                     at_k_i=float(grid["k_i"][j]), soft_speed=float(at["soft_speed"]["stick_slip_severity"][0]),
-                     tuned=float(at["tuned"]["stick_slip_severity"][0]))
+                     at_k_i=float(grid["k_i"][j]), **{n: float(r["stick_slip_severity"][0]) for n, r in at.items()})
 
 
 def histories(p, tuned, cfg):

@@ -388,9 +388,11 @@ def motor_torque(u, t_max, smooth=False, delta=10.0):
     return delta * sp(u / delta) - delta * sp((u - t_max) / delta)
 
 
-def make_rhs_top_drive(p, td, smooth=False):
+def make_rhs_top_drive(p, td, smooth=False, ztorque=None):
     """f(t, s) for the 11 states [.., phi_rt, omega_td, e_I]: the BHA's equations of
-    `make_rhs` with phi_rt driven by the top drive (td = (j_td, k_p, k_i, t_max))."""
+    `make_rhs` with phi_rt driven by the top drive (td = (j_td, k_p, k_i, t_max)). With
+    `ztorque` = (z, tau_hp, tau_lp), section 9's Z-Torque: 13 states, the pipe torque's
+    low-pass T_f and slow part S after e_I, the set-point lowered by (T_f - S)/z."""
     base = make_rhs(p)
     j_td, k_p, k_i, t_max = (float(v) for v in td)
     omega_ref, k_t = derived(p)["omega"], derived(p)["k_t"]
@@ -398,9 +400,14 @@ def make_rhs_top_drive(p, td, smooth=False):
     def rhs_(t, s):
         ds = base(t, s[:9])
         om_td, e_i = s[9], s[10]
-        T_m = float(motor_torque(k_p * (omega_ref - om_td) + k_i * e_i, t_max, smooth))
+        T_p = k_t * (s[8] - s[6])
+        target = omega_ref if ztorque is None else omega_ref - (s[11] - s[12]) / ztorque[0]
+        T_m = float(motor_torque(k_p * (target - om_td) + k_i * e_i, t_max, smooth))
         ds[8] = om_td
-        return ds + [(T_m - k_t * (s[8] - s[6])) / j_td, omega_ref - om_td]
+        out = ds + [(T_m - T_p) / j_td, target - om_td]
+        if ztorque is not None:
+            out += [(T_p - s[11]) / ztorque[2], (s[11] - s[12]) / ztorque[1]]
+        return out
 
     return rhs_
 
@@ -412,3 +419,10 @@ def initial_state_top_drive(p, td, start="steady"):
         return np.concatenate([y, [0.0, 0.0]])
     T0 = -derived(p)["k_t"] * y[6]  # the steady pipe torque -k_t phi0 (phi_rt = 0)
     return np.concatenate([y, [derived(p)["omega"], T0 / float(td[2])]])
+
+
+def initial_state_ztorque(p, td, start="steady"):
+    """Z-Torque's starts: the top drive's, its two filters settled on T0 (0 at rest)."""
+    y = initial_state_top_drive(p, td, start)
+    T0 = 0.0 if start == "rest" else -derived(p)["k_t"] * y[6]
+    return np.concatenate([y, [T0, T0]])

@@ -7,6 +7,7 @@ with respect to the gains against central differences; sweeps over the gains.
 """
 
 import importlib.util
+import math
 
 import jax
 import jax.numpy as jnp
@@ -305,3 +306,49 @@ def test_sensitivities_include_the_gains():
     dn = jd.sensitivities(p.replace(k_p=float(p.top_drive.k_p) - h), **kw).values["bounce"]
     g = s.gradient["bounce"]["k_p"]
     assert abs(g) > 1e-12 and g == pytest.approx((up - dn) / (2 * h), rel=1e-3)
+
+
+def _zt_pair(**kw):
+    p, q, _ = _pair(**kw)
+    p = p.replace(top_drive=jd.TopDrive.ztorque(p))
+    td = rm.top_drive_gains(q, "stiff")
+    d = rm.derived(q)
+    Z = math.pi / 32 * (q["d_dp_out"] ** 4 - q["d_dp_in"] ** 4) * math.sqrt(q["G"] * q["rho"])
+    return p, q, td, (Z, 5.0 / math.sqrt(d["k_t"] / d["J"]), 0.1)
+
+
+def test_ztorque_matches_reference():
+    p, q, td, zt = _zt_pair()
+    assert jd.state_names(p)[-2:] == ("torque_lp", "torque_slow") and p.top_drive.n_states == 4
+    rng = np.random.default_rng(2)
+    ys = []
+    for y in _probe_states(q, td, n=20):
+        T0 = -rm.derived(q)["k_t"] * y[6]
+        ys.append(np.concatenate([y, T0 + rng.normal(scale=500.0, size=2)]))
+    ys = np.stack(ys)
+    got = np.asarray(jax.jit(jax.vmap(lambda y: _field(p)(0.3, y)))(jnp.asarray(ys)))
+    want = np.stack([rm.make_rhs_top_drive(q, td, ztorque=zt)(0.3, y) for y in ys])
+    assert np.all(np.abs(got - want) <= 1e-11 * np.maximum(np.abs(want), 1e-12) + 1e-14)
+    for start in ("steady", "rest"):
+        np.testing.assert_allclose(np.asarray(jd.initial_state(p, start=start)), rm.initial_state_ztorque(q, td, start),
+                                   rtol=1e-13, atol=1e-16)
+    p, q, td, zt = _zt_pair(rpm=20.0, start="rest")
+    ts = np.linspace(0.0, 3.0, 31)
+    tr = jd.simulate(p, t1=3.0, ts=ts, **TIGHT)
+    ref = rm.solve_ivp(rm.make_rhs_top_drive(q, td, ztorque=zt), (0.0, 3.0), rm.initial_state_ztorque(q, td, "rest"),
+                       t_eval=ts, **REF_TIGHT)
+    for i, name in enumerate(jd.state_names(p)):
+        assert np.max(np.abs(np.asarray(tr.ys[:, i]) - ref.y[i])) <= 1e-6 * np.max(np.abs(ref.y[i])) + 1e-12, name
+    assert tr.torque_lp.shape == tr.t.shape and np.all(np.isnan(jd.simulate(jd.DrillString(), t1=0.1).torque_lp))
+
+
+def test_cli_builds_ztorque_with_units():
+    import types
+
+    from jaxdrill.cli.common import parameters_from_args
+
+    args = types.SimpleNamespace(set=["tau_hp=3s", "l_dp=5000"], preset="normal", top_drive="ztorque")
+    p, changes = parameters_from_args(args)
+    assert p.top_drive.law == "ztorque" and float(p.top_drive.tau_hp) == 3.0 and changes["top_drive"] == "ztorque"
+    assert float(p.top_drive.z) == pytest.approx(float(jd.model.top_drive.pipe_impedance(p)))
+    assert jd.DrillString.from_dict(p.to_dict()).top_drive.law == "ztorque"

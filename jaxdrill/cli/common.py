@@ -125,14 +125,15 @@ def add_parameter_options(parser: argparse.ArgumentParser, *, default_preset: st
         "--set", dest="set", action="append", default=[], metavar="FIELD=VALUE",
         help="change one DrillString field (repeatable, each field once), SI units and rpm in rev/min, "
         "or with a unit suffix: --set rpm=45 --set wob=66.72kN (or 15klbf) --set l_dp=5000ft "
-        "(`jaxdrill params` lists fields, units and suffixes); the top drive's k_p, k_i, j_td, t_max "
+        "(`jaxdrill params` lists fields, units and suffixes); the top drive's k_p, k_i, j_td, t_max (z, tau_hp, tau_lp: ztorque) "
         "(e.g. --set k_p=2000 or --set t_max=40kNm) need --top-drive",
     )
     parser.add_argument(
-        "--top-drive", dest="top_drive", choices=("none", "stiff", "soft_speed"), default="none",
+        "--top-drive", dest="top_drive", choices=("none", "stiff", "soft_speed", "ztorque"), default="none",
         help="the table drive (docs/model.md section 9): none = the paper's prescribed speed (default); stiff = "
         "a stiff PI speed loop (k_p = 50 Z, k_i = 5 J_td); soft_speed = impedance-matched (k_p = Z, k_i = J_td k_t/J), "
-        "for the string as --set changes it; --set k_p=..., k_i=... then change its gains",
+        "for the string as --set changes it; ztorque = the stiff PI on a set-point corrected by the pipe torque's "
+        "fluctuation over the impedance Z (after Dwars); --set k_p=..., k_i=..., tau_hp=... then change its fields",
     )
 
 

@@ -50,7 +50,7 @@ def run_params(args: argparse.Namespace) -> int:
     print("\nWhere the plausible ranges come from (jaxdrill.model.ranges):")
     for n, r in records.items():
         print(f"  {n:9s} {r['source']}")
-    print("\nk_p, k_i, j_td, t_max belong to the top drive (--top-drive stiff|soft_speed; docs/model.md section 9).")
+    print("\nk_p, k_i, j_td, t_max (and z, tau_hp, tau_lp of ztorque) belong to the top drive (--top-drive stiff|soft_speed|ztorque; docs/model.md section 9).")
     print("\nAlso `lateral_stiffness`: 'paper' (eq. 19 as printed, default) or 'consistent'; `start`: the start "
           "state, 'steady' (default), 'wall' or 'rest' (docs/model.md section 5). A bare number is in "
           "the field's unit; e.g. --set wob=66.72kN, --set wob=15klbf, --set l_dp=5000ft, --set d_well=15in, "

@@ -232,9 +232,9 @@ class DrillString(eqx.Module):
 
     def default_like(self) -> "DrillString":
         """The default drill string with this one's static fields and kind of table drive
-        (the default `TopDrive` if it has one): the same pytree structure, default values."""
+        (the default `TopDrive` of its law if it has one): the same pytree structure, default values."""
         return DrillString(lateral_stiffness=self.lateral_stiffness, start=self.start,
-                           top_drive=None if self.top_drive is None else TopDrive())
+                           top_drive=None if self.top_drive is None else TopDrive(law=self.top_drive.law))
 
     @property
     def omega(self):

@@ -12,6 +12,16 @@ error e_I (rad):
 `Ω_ref` is the set-point, the Ω(t) of the prescribed model. As k_p, k_i → ∞ the model
 tends to the prescribed one (a test checks it). `TopDrive` is an `eqx.Module` of float64
 arrays: it vmaps (a sweep over its gains) and differentiates (`tune_top_drive`).
+
+`law="ztorque"` (after Dwars' Z-Torque) corrects the set-point by the pipe torque's
+fluctuation through the pipe's impedance, so that the drive meets a torsional wave as the
+impedance `z` would, whatever its inertia, while the (stiff) PI holds the mean speed: with
+T_p = k_t (φ_rt − φ) the pipe torque at the top, low-pass filtered (`tau_lp`, the torque
+measurement) to T_f and high-pass filtered (`tau_hp`) by subtracting its slow part S,
+
+    Ṫ_f = (T_p − T_f)/tau_lp,   Ṡ = (T_f − S)/tau_hp,   ω_set = Ω_ref − (T_f − S)/z
+
+and ω_set replaces Ω_ref in the PI law (states T_f, S after e_I).
 """
 
 from __future__ import annotations
@@ -26,10 +36,13 @@ import numpy as np
 from .fields import RULE_TEXT, NotANumber, ParameterInfo, num, rule_holds
 from .stiffness import torsional_inertia, torsional_stiffness
 
-__all__ = ["TopDrive", "TOP_DRIVE_INFO", "TOP_DRIVE_STATES", "DELTA_T", "motor_torque", "pipe_impedance"]
+__all__ = ["TopDrive", "TOP_DRIVE_INFO", "TOP_DRIVE_STATES", "ZTORQUE_STATES", "LAWS", "DELTA_T", "motor_torque",
+           "pipe_impedance", "drive_states", "set_point"]
 
 DELTA_T = 10.0  # N m, width of the smooth saturation (docs/model.md section 9)
 TOP_DRIVE_STATES = ("omega_td", "e_i")  # the two states a top drive adds, after φ_rt
+ZTORQUE_STATES = ("torque_lp", "torque_slow")  # the Z-Torque filters' states, after e_i
+LAWS = ("pi", "ztorque")
 
 # name: (unit, rule, description, default, dimension, plausible low, high, source)
 _INFO = {
@@ -42,6 +55,12 @@ _INFO = {
             1.0, 1e7, "soft tunings ~1e3, stiff ~1e4 N m/rad (Simulator4nDOF 5 s⁻² J_td)"),
     "t_max": ("N m", "pos", "top drive's maximum torque", 60e3, "torque", 5e3, 150e3,
               "top-drive torque ratings 20-100 kN m; Simulator4nDOF 60 kN m"),
+    "z": ("N m s/rad", "pos", "Z-Torque's impedance (law 'ztorque' only)", 1123.0, "torsional_damping",
+          100.0, 1e4, "the drill pipe's torsional impedance, ~1.1e3 N m s/rad for 5-6 5/8 in pipe"),
+    "tau_hp": ("s", "pos", "Z-Torque's high-pass time constant (law 'ztorque' only)", 6.0, "time", 0.5, 60.0,
+               "below the stick-slip frequency (periods 3-20 s)"),
+    "tau_lp": ("s", "pos", "Z-Torque's torque-measurement low-pass time constant (law 'ztorque' only)", 0.1,
+               "time", 0.001, 2.0, "drive and sensor filters 10 ms-1 s"),
 }
 TOP_DRIVE_INFO: dict[str, ParameterInfo] = {
     name: ParameterInfo(unit=u, rule=r, description=d, name=name, default=v, valid=RULE_TEXT[r], dimension=dim,
@@ -74,8 +93,14 @@ class TopDrive(eqx.Module):
     k_p: Any = num(1.2e3)
     k_i: Any = num(1.7e3)
     t_max: Any = num(60e3)
+    z: Any = num(1123.0)
+    tau_hp: Any = num(6.0)
+    tau_lp: Any = num(0.1)
+    law: str = eqx.field(default="pi", static=True)
 
     def __check_init__(self):
+        if self.law not in LAWS:
+            raise ValueError(f"TopDrive `law` must be one of {LAWS}, got {self.law!r}.")
         for name, info in TOP_DRIVE_INFO.items():
             v = getattr(self, name)
             if isinstance(v, NotANumber):
@@ -104,12 +129,29 @@ class TopDrive(eqx.Module):
         w2 = torsional_stiffness(p.G, p.d_dp_out, p.d_dp_in, p.l_dp) / torsional_inertia(p)
         return cls(j_td=j_td, k_p=pipe_impedance(p), k_i=j_td * w2, t_max=t_max)
 
+    @classmethod
+    def ztorque(cls, p, *, j_td: float = 2900.0, t_max: float = 60e3, tau_hp: float | None = None,
+                tau_lp: float = 0.1) -> "TopDrive":
+        """Z-Torque for the string of `p`: the stiff PI (`stiff`) on a set-point corrected
+        by the pipe torque's fluctuation over z = Z (`pipe_impedance`), high-passed with
+        `tau_hp` (default 5/ω_t: a fifth of the string's torsional frequency, eq. 16, 18)."""
+        if tau_hp is None:
+            w_t = jnp.sqrt(torsional_stiffness(p.G, p.d_dp_out, p.d_dp_in, p.l_dp) / torsional_inertia(p))
+            tau_hp = 5.0 / w_t
+        return cls(j_td=j_td, k_p=50.0 * pipe_impedance(p), k_i=5.0 * j_td, t_max=t_max, z=pipe_impedance(p),
+                   tau_hp=tau_hp, tau_lp=tau_lp, law="ztorque")
+
+    @property
+    def n_states(self) -> int:
+        """States the drive adds after φ_rt: ω_td, e_I (and Z-Torque's two filters)."""
+        return len(drive_states(self))
+
     def replace(self, **changes) -> "TopDrive":
         """A copy with some fields changed (validated like a new `TopDrive`)."""
-        unknown = sorted(set(changes) - set(TOP_DRIVE_INFO))
+        unknown = sorted(set(changes) - set(TOP_DRIVE_INFO) - {"law"})
         if unknown:
             raise ValueError(f"Unknown TopDrive field(s) {unknown}; known fields: {sorted(TOP_DRIVE_INFO)}.")
-        return TopDrive(**{**{n: getattr(self, n) for n in TOP_DRIVE_INFO}, **changes})
+        return TopDrive(**{**{n: getattr(self, n) for n in TOP_DRIVE_INFO}, "law": self.law, **changes})
 
     def is_valid(self):
         """Boolean JAX scalar (or array): every field's rule holds (traceable)."""
@@ -119,12 +161,27 @@ class TopDrive(eqx.Module):
         return ok
 
     def to_dict(self) -> dict:
-        """Plain-Python dict of the fields (floats, or lists when batched)."""
+        """Plain-Python dict of the fields (floats, or lists when batched) and the law."""
         out = {}
         for n in TOP_DRIVE_INFO:
             a = np.asarray(getattr(self, n))
             out[n] = a.item() if a.ndim == 0 else a.tolist()
+        out["law"] = self.law
         return out
+
+
+def drive_states(td: TopDrive | None) -> tuple[str, ...]:
+    """The names of the states `td` adds after φ_rt (none without a top drive)."""
+    if td is None:
+        return ()
+    return TOP_DRIVE_STATES + (ZTORQUE_STATES if td.law == "ztorque" else ())
+
+
+def set_point(td: TopDrive, omega_ref, y):
+    """The speed the PI law tracks: the set-point Ω_ref, or Z-Torque's corrected one."""
+    if td.law != "ztorque":
+        return omega_ref
+    return omega_ref - (y[11] - y[12]) / td.z
 
 
 def _softplus(x):
@@ -134,9 +191,10 @@ def _softplus(x):
 
 
 def motor_torque(td: TopDrive, omega_ref, omega_td, e_i, smooth: bool):
-    """Motor torque T_m (N m) of the PI law at set-point `omega_ref`, top-drive speed
-    `omega_td` (rad/s) and error integral `e_i` (rad), saturated to [0, t_max]: exactly,
-    or (`smooth`) by the softplus pair of width `DELTA_T`."""
+    """Motor torque T_m (N m) of the PI law at set-point `omega_ref` (for Z-Torque, the
+    corrected one: `set_point`), top-drive speed `omega_td` (rad/s) and error integral `e_i`
+    (rad), saturated to [0, t_max]: exactly, or (`smooth`) by the softplus pair of width
+    `DELTA_T`."""
     u = td.k_p * (omega_ref - omega_td) + td.k_i * e_i
     if smooth:
         return DELTA_T * (_softplus(u / DELTA_T) - _softplus((u - td.t_max) / DELTA_T))

@@ -38,6 +38,7 @@ UNITS: dict[str, dict[str, float]] = {
     "damping": {"N s/m": 1.0, "N*s/m": 1.0, "Ns/m": 1.0, "kN s/m": 1e3},
     "stiffness": {"N/m": 1.0, "kN/m": 1e3, "MN/m": 1e6, "kN/mm": 1e6, "lbf/in": _LBF / _IN},
     "dimensionless": {"-": 1.0},
+    "time": {"s": 1.0, "ms": 1e-3, "min": 60.0},
     "inertia": {"kg m^2": 1.0, "kg*m^2": 1.0, "kg m2": 1.0},
     "torque": {"N m": 1.0, "N*m": 1.0, "Nm": 1.0, "kN m": 1e3, "kN*m": 1e3, "kNm": 1e3, "ft lbf": _FT * _LBF,
                "kft lbf": 1e3 * _FT * _LBF},

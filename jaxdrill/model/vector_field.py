@@ -20,7 +20,7 @@ from .contact import cutting, friction, penetration_force, safe_norm
 from .inputs import AbstractInput, ConstantInput
 from .params import START_STATES, DrillString
 from .stiffness import lateral_stiffness, static_bit_load
-from .top_drive import TOP_DRIVE_STATES, motor_torque
+from .top_drive import drive_states, motor_torque, set_point
 
 __all__ = ["Forces", "DrillStringField", "initial_state", "check_start", "STATE_NAMES", "state_names"]
 
@@ -29,8 +29,9 @@ STATE_NAMES = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_
 
 def state_names(p: DrillString) -> tuple[str, ...]:
     """The names of the state of `p`'s model, in order: `STATE_NAMES`, then ω_td and e_I
-    (`omega_td`, `e_i`) if `p` has a top drive. Its length is the state size."""
-    return STATE_NAMES + (TOP_DRIVE_STATES if p.top_drive is not None else ())
+    (`omega_td`, `e_i`) if `p` has a top drive, and Z-Torque's filtered torques
+    (`torque_lp`, `torque_slow`) for `law="ztorque"`. Its length is the state size."""
+    return STATE_NAMES + drive_states(p.top_drive)
 
 
 class Forces(NamedTuple):
@@ -108,7 +109,8 @@ class DrillStringField(eqx.Module):
         if p.top_drive is None:
             T_m = c.k_t * (y[8] - phi)
         else:
-            T_m = motor_torque(p.top_drive, omega, y[9], y[10], smooth=self.contact == "smooth")
+            T_m = motor_torque(p.top_drive, set_point(p.top_drive, omega, y), y[9], y[10],
+                               smooth=self.contact == "smooth")
         return Forces(F_ob, T_ob, F_cr, F_ct, k_r, p_b, r, V, r_theta_dot, sin_d, cos_d, omega, wob, rop, T_m)
 
     def __call__(self, t, y, args=None):
@@ -143,10 +145,14 @@ class DrillStringField(eqx.Module):
         zdd = (f.wob - f.F_ob - p.c_a * zd - c.k_a * z) / c.m_a
         if p.top_drive is None:  # the paper's prescribed table speed: φ̇_rt = Ω(t)
             dy = jnp.stack([xd, yd, xdd, ydd, zd, zdd, phid, phidd, jnp.broadcast_to(f.omega, phid.shape)])
-        else:  # the top drive of section 9: J_td ω̇_td = T_m − k_t (φ_rt − φ), ė_I = Ω_ref − ω_td
-            om_td = y[9]
-            om_td_dot = (f.T_m - c.k_t * (phi_rt - phi)) / p.top_drive.j_td
-            dy = jnp.stack([xd, yd, xdd, ydd, zd, zdd, phid, phidd, om_td, om_td_dot, f.omega - om_td])
+        else:  # the top drive of section 9: J_td ω̇_td = T_m − k_t (φ_rt − φ), ė_I = ω_set − ω_td
+            td, om_td = p.top_drive, y[9]
+            T_p = c.k_t * (phi_rt - phi)
+            rows = [xd, yd, xdd, ydd, zd, zdd, phid, phidd, om_td, (f.T_m - T_p) / td.j_td,
+                    set_point(td, f.omega, y) - om_td]
+            if td.law == "ztorque":  # the torque measurement's low-pass and its slow part
+                rows += [(T_p - y[11]) / td.tau_lp, (y[11] - y[12]) / td.tau_hp]
+            dy = jnp.stack(rows)
         if self.active is None:  # a structural switch (no leaf), so no select in the graph
             return dy
         return jnp.where(self.active, dy, 0.0)
@@ -189,7 +195,7 @@ def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: C
     zero = jnp.zeros_like(z_s)
     if start == "rest":
         return jnp.stack([zero, zero, zero, zero, z_s, zero, zero, zero, zero]
-                         + ([zero, zero] if p.top_drive is not None else []))
+                         + [zero] * len(drive_states(p.top_drive)))
     phi0 = -T0 / c.k_t
     # Undamped linear forced response of the axial mode in contact, clipped (resonance).
     A = p.k_c * p.s_o / (c.k_a + p.k_c - c.m_a * (p.n_b * omega) ** 2)
@@ -208,4 +214,6 @@ def initial_state(p: DrillString, inputs: AbstractInput | None = None, coeffs: C
         xd0 = -omega * y0
         yd0 = omega * x0
     td = [] if p.top_drive is None else [omega + zero, T0 / p.top_drive.k_i]
+    if p.top_drive is not None and p.top_drive.law == "ztorque":  # the filters settled on T₀
+        td += [T0 + zero, T0 + zero]
     return jnp.stack([x0, y0, xd0, yd0, z0, zd0, phi0, omega, zero, *td])

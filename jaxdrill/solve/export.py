@@ -68,6 +68,10 @@ TOP_DRIVE_UNITS = {
     "e_i": ("rad", "integral of the speed controller's error"),
     "motor_torque": ("N m", "top-drive motor torque"),
 }
+ZTORQUE_UNITS = {
+    "torque_lp": ("N m", "Z-Torque: low-passed pipe torque"),
+    "torque_slow": ("N m", "Z-Torque: slow part of the pipe torque"),
+}
 
 # method -> (unit, description) of the surface quantities (need the run's DrillString).
 SURFACE_UNITS = {
@@ -113,7 +117,8 @@ def trajectory_dataset(traj, params=None, meta: dict | None = None):
     for name, (unit, desc) in TRAJECTORY_UNITS.items():
         data[name] = xr.Variable(("time",), np.asarray(getattr(traj, name)), {"units": unit, "long_name": desc})
     if traj.has_top_drive:
-        for name, (unit, desc) in TOP_DRIVE_UNITS.items():
+        units = TOP_DRIVE_UNITS | (ZTORQUE_UNITS if traj.ys.shape[-1] > 11 else {})
+        for name, (unit, desc) in units.items():
             data[name] = xr.Variable(("time",), np.asarray(getattr(traj, name)), {"units": unit, "long_name": desc})
     if params is not None:
         for name, (unit, desc) in SURFACE_UNITS.items():

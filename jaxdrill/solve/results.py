@@ -16,7 +16,7 @@ import numpy as np
 from ..files import json_default, read_npz
 from ..model.coefficients import derive
 from ..model.params import DrillString
-from ..model.top_drive import TOP_DRIVE_STATES
+from ..model.top_drive import TOP_DRIVE_STATES, ZTORQUE_STATES
 from ..model.vector_field import STATE_NAMES
 from .export import trajectory_dataset, write_netcdf
 
@@ -124,6 +124,16 @@ class Trajectory(eqx.Module):
         return self._col(10) if self.has_top_drive else jnp.full_like(self.t, jnp.nan)
 
     @property
+    def torque_lp(self):
+        """Z-Torque's low-passed pipe torque T_f (N m); NaN for other drives."""
+        return self._col(11) if self.ys.shape[-1] > 11 else jnp.full_like(self.t, jnp.nan)
+
+    @property
+    def torque_slow(self):
+        """Z-Torque's slow part S of the torque (N m); NaN for other drives."""
+        return self._col(12) if self.ys.shape[-1] > 12 else jnp.full_like(self.t, jnp.nan)
+
+    @property
     def r(self):
         return jnp.hypot(self.x, self.y)
 
@@ -201,7 +211,7 @@ class Trajectory(eqx.Module):
 
     def to_dict(self) -> dict[str, np.ndarray]:
         """Every named array as numpy (for saving with `np.savez`)."""
-        names = ["t", *_STATE_FIELDS, *(_TD_FIELDS if self.has_top_drive else ()),
+        names = ["t", *_STATE_FIELDS, *_TD_FIELDS[: self.ys.shape[-1] - len(_STATE_FIELDS)],
                  "r", "theta", "r_dot", "theta_dot", "F_ob", "T_ob", "F_cr", "F_ct", "p_b",
                  "omega", "wob", "rop", *(("motor_torque",) if self.motor_torque is not None else ()), "result"]
         return {n: np.asarray(getattr(self, n)) for n in names}
@@ -261,7 +271,7 @@ class Trajectory(eqx.Module):
             raise ValueError(f"{path} is not a jaxdrill trajectory file of this version (its metadata lacks the kind, "
                              "contact law or step counts that `Trajectory.save` writes).")
         stats = {k: np.asarray(v) for k, v in meta["stats"].items()}
-        states = _STATE_FIELDS + (_TD_FIELDS if all(n in arrays for n in _TD_FIELDS) else ())
+        states = _STATE_FIELDS + tuple(n for n in _TD_FIELDS if n in arrays)
         ys = np.stack([arrays[n] for n in states], axis=-1)
         return cls(ys=ys, stats=stats, contact=meta["contact"], motor_torque=arrays.get("motor_torque"),
                    **{n: arrays[n] for n in ("t", *TIME_FIELDS[2:-1], "result")})
@@ -279,4 +289,4 @@ def _per_lane(k):
 
 
 _STATE_FIELDS = STATE_NAMES
-_TD_FIELDS = TOP_DRIVE_STATES
+_TD_FIELDS = TOP_DRIVE_STATES + ZTORQUE_STATES  # those a run has, in order (Z-Torque's last)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..analysis.regime import FLAG_NAMES, METRIC_INFO, REGIME_NAMES
 from ..model.params import FIELD_INFO
-from ..model.top_drive import TOP_DRIVE_STATES
+from ..model.top_drive import TOP_DRIVE_STATES, ZTORQUE_STATES
 from ..model.vector_field import STATE_NAMES
 from ..solve.export import TRAJECTORY_UNITS, netcdf_attrs, require_xarray
 
@@ -41,7 +41,8 @@ def sweep_dataset(res):
         info = FIELD_INFO.get(d)
         attrs = {"units": info.unit, "long_name": info.description} if info else {}
         coords[d] = (d, np.asarray(v), attrs)
-    names = STATE_NAMES + (TOP_DRIVE_STATES if np.shape(res.record.y_final)[-1] > len(STATE_NAMES) else ())
+    extra = np.shape(res.record.y_final)[-1] - len(STATE_NAMES)  # a top drive's states, in order
+    names = STATE_NAMES + (TOP_DRIVE_STATES + ZTORQUE_STATES)[:extra]
     coords["state"] = ("state", np.array(names, dtype=str), {"long_name": "state variable of y_final"})
     data = {}
     for k in FLAG_NAMES:
