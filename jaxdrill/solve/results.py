@@ -70,7 +70,8 @@ class Trajectory(eqx.Module):
 
     States: `x, y` (m), `x_dot, y_dot` (m/s), `z` (m), `z_dot` (m/s), `phi` (rad),
     `phi_dot` (rad/s), `phi_rt` (rad); with a top drive (docs/model.md section 9) also
-    `omega_td` (rad/s) and `e_i` (rad). Derived: `r` (m), `theta` (rad), `r_dot` (m/s),
+    `omega_td` (rad/s) and `e_i` (rad), and with Z-Torque `torque_lp`, `torque_slow` (N m).
+    Derived: `r` (m), `theta` (rad), `r_dot` (m/s),
     `theta_dot` (rad/s). Forces: `F_ob` (N), `T_ob` (N m), `F_cr`, `F_ct` (N); `p_b` (m),
     the bit's penetration; `motor_torque` (N m), the torque the table delivers (the
     saturated PI torque of a top drive; at a prescribed speed the pipe spring's).
