@@ -72,12 +72,12 @@ def test_sobol_indices_of_ishigami_match_the_analytic_values():
     v = v1 + v2 + v13
     first, total = np.array([v1, v2, 0.0]) / v, np.array([v1 + v13, v2, v13]) / v
     dists = {k: stats.uniform(-math.pi, 2 * math.pi) for k in ("x1", "x2", "x3")}
-    s = sobol_indices(_ishigami, dists, n=2**13, seed=1)
-    np.testing.assert_allclose(s.first[0], first, atol=0.03)
-    np.testing.assert_allclose(s.total[0], total, atol=0.03)
+    s = sobol_indices(_ishigami, dists, n=2**12, seed=1, n_resamples=100)
+    np.testing.assert_allclose(s.first[0], first, atol=0.01)  # measured errors below 0.002
+    np.testing.assert_allclose(s.total[0], total, atol=0.01)
     lo, hi = s.total_ci
     assert np.all(lo[0] - 0.02 <= total) and np.all(total <= hi[0] + 0.02)  # the intervals hold the truth
-    assert s.ranking() == ["x1", "x2", "x3"] and s.n_evaluations == 2**13 * 5
+    assert s.ranking() == ["x1", "x2", "x3"] and s.n_evaluations == 2**12 * 5
     with pytest.raises(ValueError, match="power of 2"):
         sobol_indices(_ishigami, dists, n=1000)
     with pytest.raises(ValueError, match="independent"):
