@@ -41,7 +41,8 @@ from .execute import Assembly, SweepJob, run_local
 from .execution import EXECUTION_FIELDS, Execution, resolve_execution
 from .native import build as native_build
 from .native.engine import default_group
-from .plan import check_grid, check_point_starts, default_chunk_size, default_lanes, fingerprint, plan_chunks
+from .plan import (check_grid, check_point_starts, default_chunk_size, default_lanes, fingerprint, first_point,
+                   plan_chunks, point_grid)
 from .progress import Progress
 from .result import FORMAT_VERSION, SweepResult
 from .store import ChunkStore
@@ -164,7 +165,7 @@ def _resources(req: _Request, settings: SolveSettings, ex: Execution) -> _Resour
 
 def _estimate(req: _Request, settings: SolveSettings, ex: Execution, res: _Resources) -> SweepEstimate:
     """The memory estimate of a sweep (no rate yet; `estimate` module)."""
-    per_point = record_nbytes(req.p, req.cfg, settings)
+    per_point = record_nbytes(first_point(req.p), req.cfg, settings)
     # The devices of a local CPU sweep share this host's memory; accelerators and Dask
     # workers hold their windows elsewhere.
     window_sets = res.ndev if (res.platform == "cpu" and ex.client is None) else 0
@@ -233,16 +234,20 @@ def _finish(req: _Request, res: _Resources, ex: Execution, meta: dict, asm, stor
     return out
 
 
-def sweep(p: DrillString, grid: dict, *, t1: float = 200.0, t_transient: float | None = None, mode: str = "reset",
+def sweep(p: DrillString, grid: dict | None = None, *, points: dict | None = None, t1: float = 200.0, t_transient: float | None = None, mode: str = "reset",
           axis: str | None = None, reverse: bool = False, start: str | None = None, y0=None, save_dt: float = 0.01,
           stick_tol: float = STICK_TOL, n_peaks: int = DEFAULT_N_PEAKS, settings: SolveSettings | None = None,
           execution: Execution | None = None, **options) -> SweepResult:
-    """Simulate every point of the Cartesian product of `grid` and classify each.
+    """Simulate every point of the Cartesian product of `grid` (or of the point list
+    `points`) and classify each.
 
     **What is computed**
     - `p`: base `DrillString`; `grid`: field names -> 1-D values (SI, rpm in rev/min), e.g.
       `{"rpm": np.linspace(10, 80, 64), "wob": np.linspace(10e3, 100e3, 64)}`; an index
       axis `"sample"` (values 0..n−1) labels several starts per point (`basin_stability`).
+    - or `points`: field names -> equal-length 1-D values, one point per index (any
+      design: Monte Carlo, Latin hypercube, a list of cases); the result has the one axis
+      `"point"` and `SweepResult.points` gives the fields' values per point.
     - `t1` (s): the horizon. `mode`: "reset" (every point from its start) or "continue"
       (walk `axis` in order, `reverse=True` backwards, each point from the previous
       point's final state).
@@ -275,6 +280,7 @@ def sweep(p: DrillString, grid: dict, *, t1: float = 200.0, t_transient: float |
     """
     t_start = time.perf_counter()
     settings, ex = split_options(settings, execution, options)
+    p, grid = point_grid(p, grid, points)
     req = _request(p, grid, t1, t_transient, mode, axis, reverse, start, y0, save_dt, stick_tol, n_peaks)
     res = _resources(req, settings, ex)
     est = _estimate(req, settings, ex, res)
@@ -322,7 +328,7 @@ def _plan(req: _Request, settings: SolveSettings, ex: Execution, res: _Resources
     return plan, meta, store
 
 
-def sweep_estimate(p: DrillString, grid: dict, *, pilot_points: int = 128, **keywords) -> SweepEstimate:
+def sweep_estimate(p: DrillString, grid: dict | None = None, *, pilot_points: int = 128, **keywords) -> SweepEstimate:
     """The memory and time `sweep(p, grid, **keywords)` would take (the same keywords),
     without running the sweep. Returns a `jaxdrill.sweeps.SweepEstimate`: `record_bytes`
     (all points' records, from the record's structure), `memory_bytes` (what the sweep
@@ -346,6 +352,7 @@ def sweep_estimate(p: DrillString, grid: dict, *, pilot_points: int = 128, **key
     a.apply_defaults()
     a = dict(a.arguments)
     settings, ex = split_options(a["settings"], a["execution"], a["options"])
+    a["p"], a["grid"] = point_grid(a["p"], a["grid"], a["points"])
     req = _request(*(a[k] for k in ("p", "grid", "t1", "t_transient", "mode", "axis", "reverse", "start", "y0",
                                      "save_dt", "stick_tol", "n_peaks")))
     res = _resources(req, settings, ex)

@@ -43,6 +43,9 @@ def sweep_dataset(res):
         coords[d] = (d, np.asarray(v), attrs)
     extra = np.shape(res.record.y_final)[-1] - len(STATE_NAMES)  # a top drive's states, in order
     names = STATE_NAMES + (TOP_DRIVE_STATES + ZTORQUE_STATES)[:extra]
+    for k, v in res.points.items():  # a point list: its fields as coordinates along "point"
+        info = FIELD_INFO.get(k)
+        coords[k] = ("point", v, {"units": info.unit, "long_name": info.description} if info else {})
     coords["state"] = ("state", np.array(names, dtype=str), {"long_name": "state variable of y_final"})
     data = {}
     for k in FLAG_NAMES:

@@ -17,12 +17,51 @@ from ..model.top_drive import TOP_DRIVE_INFO
 from ..files import json_default
 
 __all__ = ["INDEX_AXES", "check_grid", "check_point_starts", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "default_chunk_size",
-           "pad_lanes"]
+           "pad_lanes", "point_grid", "first_point"]
 
 
-# Grid axes that index points without setting a DrillString field (several starts per
-# operating point: `basin_stability`).
-INDEX_AXES = ("sample",)
+# Grid axes that index points without setting a DrillString field: several starts per
+# operating point (`basin_stability`), and the points of a point list (`sweep(points=...)`,
+# whose values ride in `p` as (n_points,) fields).
+INDEX_AXES = ("sample", "point")
+
+
+def point_grid(p: DrillString, grid, points):
+    """`(p, grid)` of a sweep: `grid` as given, or for a point list `points` (field -> equal
+    -length 1-D values: any design, Monte Carlo, Latin hypercube, a list of cases) `p` with
+    those fields as (n,) arrays (validated as a `DrillString`) and the grid {"point": 0..n−1}."""
+    if points is None:
+        if grid is None:
+            raise ValueError("`sweep` needs a `grid` (field -> values, their Cartesian product) or `points` "
+                             "(field -> equal-length values, one point each).")
+        return p, grid
+    if grid is not None:
+        raise ValueError("Give `grid` or `points`, not both.")
+    if not isinstance(points, dict) or not points:
+        raise ValueError(f"`points` must be a non-empty dict field -> 1-D values, got {points!r}.")
+    arrays = {}
+    for name, vals in points.items():
+        if name not in FIELD_INFO:
+            raise ValueError(f"`points` key {name!r} is not a DrillString field; known: {sorted(p.field_names())}.")
+        if name in TOP_DRIVE_INFO and p.top_drive is None:
+            raise ValueError(f"`points` key {name!r} is a field of the top drive, but `p` has none.")
+        a = np.asarray(vals, dtype=np.float64)
+        if a.ndim != 1 or a.size == 0:
+            raise ValueError(f"`points[{name!r}]` must be a non-empty 1-D array, got shape {a.shape}.")
+        arrays[name] = a
+    sizes = {n: a.size for n, a in arrays.items()}
+    if len(set(sizes.values())) > 1:
+        raise ValueError(f"`points` arrays must have equal lengths (one value per point), got {sizes}.")
+    try:
+        q = p.replace(**arrays)
+    except ValueError as e:
+        raise ValueError(f"`points` contains an invalid point: {e}") from None
+    return q, {"point": np.arange(next(iter(sizes.values())), dtype=np.float64)}
+
+
+def first_point(p: DrillString) -> DrillString:
+    """`p` with every (n,) field (a point list's) at its first value: one scalar point."""
+    return jax.tree_util.tree_map(lambda a: jnp.asarray(a).reshape(-1)[0] if jnp.ndim(a) == 1 else a, p)
 
 
 def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
@@ -30,6 +69,9 @@ def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
     before anything is computed)."""
     if not isinstance(grid, dict) or not grid:
         raise ValueError(f"`grid` must be a non-empty dict field -> 1-D values, got {grid!r}.")
+    batched = [n for n in p.field_names() if np.ndim(p.get(n)) != 0]
+    if batched and "point" not in grid:
+        raise ValueError(f"`p` has array fields {batched}: give them as `points={{...}}` (a point list) or as grid axes.")
     out = {}
     for name, vals in grid.items():
         if name in INDEX_AXES:
@@ -98,7 +140,11 @@ def batched_params(p: DrillString, grid: dict[str, np.ndarray], idx: np.ndarray)
     shape = tuple(len(v) for v in grid.values())
     sub = np.unravel_index(idx, shape)
     names = p.field_names()  # the order of p's pytree leaves (the top drive's last)
-    fields = {n: np.full(len(idx), float(np.asarray(p.get(n)))) for n in names}
+    pt = sub[list(grid).index("point")] if "point" in grid else None  # a point list's rows
+    fields = {}
+    for n in names:
+        v = np.asarray(p.get(n), dtype=np.float64)
+        fields[n] = np.full(len(idx), float(v)) if v.ndim == 0 else v[pt]
     for k, (n, v) in enumerate(grid.items()):
         if n in fields:  # index axes ("sample") label points, they set no field
             fields[n] = v[sub[k]]

@@ -77,6 +77,16 @@ class SweepResult(eqx.Module):
         return tuple(len(v) for v in self.axes)
 
     @property
+    def points(self) -> dict:
+        """A point-list sweep's fields (`sweep(points=...)`): name -> (n_points,) values in
+        model units, in point order; {} for a grid sweep."""
+        if "point" not in self.dims:
+            return {}
+        params = dict(self.meta.get("params", {}))
+        params.update((params.pop("top_drive", None) or {}) if isinstance(params.get("top_drive"), dict) else {})
+        return {k: np.asarray(v, np.float64) for k, v in params.items() if isinstance(v, list)}
+
+    @property
     def flags(self) -> dict:
         return {k: getattr(self.record, k) for k in FLAG_NAMES}
 
