@@ -172,6 +172,7 @@ def test_whirl_threshold_brackets_the_transition():
     th = jd.whirl_threshold(p, grid, v_max=0.2, iterations=5, t1=30.0, t_transient=15.0)
     lo, hi = float(th.lo[0]), float(th.hi[0])
     assert 0 < lo < hi <= 0.2 and hi - lo <= 0.2 / 2**5 + 1e-12
+    assert th.points_run == th.points_grid == 7  # bracketed: both ends and 5 halvings
     c = derive(p)
     omega_n = float(th.linear[0]) / (float(c.c_w) - float(p.e_o))
     assert 0.1 < omega_n < 3.0

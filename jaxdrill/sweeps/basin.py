@@ -27,7 +27,7 @@ from ..model.perturbation import Perturbation, perturb_states
 from ..model.vector_field import check_start, initial_state
 from ..solve.integrate import build_field
 from ..solve.settings import EXACT
-from .plan import batched_params, check_grid
+from .plan import INDEX_AXES, batched_params, check_grid
 from .result import SweepResult
 from .driver import sweep
 
@@ -188,6 +188,8 @@ class WhirlThreshold:
     linear: np.ndarray
     start: str
     v_max: float
+    points_run: int = 0  # points simulated: both ends on the whole grid, halvings on the bracketed only
+    points_grid: int = 0  # what whole-grid halvings would have simulated, (2 + iterations) x points
 
     @property
     def estimate(self) -> np.ndarray:
@@ -237,23 +239,39 @@ def whirl_threshold(
     if "progress" not in sweep_kw and getattr(sweep_kw.get("execution"), "progress", None) is None:
         sweep_kw["progress"] = False  # one sweep per halving: a bar each would be noise
 
-    def whirls(v):
-        y = y0.copy()
-        y[..., 2] += v * ux
-        y[..., 3] += v * uy
-        res = sweep(p, grid_c, t1=t1, t_transient=t_tr, y0=y, **sweep_kw)
-        return res.flags["whirl"] & ~res.failed
-
     shape = y0.shape[:-1]
-    at0, atmax = whirls(np.zeros(shape)), whirls(np.full(shape, float(v_max)))
+    flat_y0 = y0.reshape(-1, y0.shape[-1])
+    cells = np.unravel_index(np.arange(flat_y0.shape[0]), shape)
+    names = [k for k in grid_c if k not in INDEX_AXES]
+    runs = []  # points simulated per sweep (`WhirlThreshold.points_run`)
+
+    def whirls(idx, v):
+        """Whether the points `idx` (flat indices) whirl with the kick `v` (per point): one
+        point-list sweep of just those points (the bracketed ones, after the first two)."""
+        out = np.zeros(shape, bool)
+        if idx.size == 0:
+            return out
+        y = flat_y0[idx].copy()
+        y[:, 2] += v * ux.ravel()[idx]
+        y[:, 3] += v * uy.ravel()[idx]
+        pts = {k: np.asarray(grid_c[k])[cells[list(grid_c).index(k)][idx]] for k in names}
+        res = sweep(p, points=pts, t1=t1, t_transient=t_tr, y0=y, **sweep_kw)
+        out.reshape(-1)[idx] = np.asarray(res.flags["whirl"]) & ~np.asarray(res.failed)
+        runs.append(int(idx.size))
+        return out
+
+    every = np.arange(flat_y0.shape[0])
+    at0, atmax = whirls(every, 0.0), whirls(every, float(v_max))
     lo, hi = np.zeros(shape), np.full(shape, float(v_max))
     active = ~at0 & atmax
+    bracketed = np.flatnonzero(active.ravel())
     for _ in range(int(iterations)):
         mid = 0.5 * (lo + hi)
-        w = whirls(np.where(active, mid, 0.0))
+        w = whirls(bracketed, mid.ravel()[bracketed])
         hi = np.where(active & w, mid, hi)
         lo = np.where(active & ~w, mid, lo)
     hi = np.where(at0, 0.0, np.where(atmax, hi, np.nan))
     lo = np.where(at0, 0.0, np.where(atmax, lo, float(v_max)))
     return WhirlThreshold(coords={k: np.asarray(v) for k, v in grid_c.items()}, lo=lo, hi=hi,
-                          linear=_linear_threshold(p, grid_c, y0), start=start, v_max=float(v_max))
+                          linear=_linear_threshold(p, grid_c, y0), start=start, v_max=float(v_max),
+                          points_run=sum(runs), points_grid=(2 + int(iterations)) * flat_y0.shape[0])
