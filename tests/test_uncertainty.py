@@ -82,3 +82,31 @@ def test_sobol_indices_of_ishigami_match_the_analytic_values():
         sobol_indices(_ishigami, dists, n=1000)
     with pytest.raises(ValueError, match="independent"):
         sobol_indices(_ishigami, _u(correlation=np.eye(3)))
+
+
+def test_basin_with_uncertainty_equals_an_explicit_loop():
+    # P(regime) under sampled parameters and kicks = the same samples run one by one
+    p = jd.presets["bounce_whirl"].replace(start="steady")
+    u = jd.Uncertainty(s_o=stats.uniform(0.5e-3, 1e-3), c_a=stats.uniform(2e3, 4e3))
+    kick = jd.Perturbation(lateral_velocity=0.03)
+    grid = {"rpm": np.array([45.0, 70.0])}
+    b = jd.basin_stability(p, grid, n=3, perturbation=kick, uncertainty=u, seed=5, t1=6.0, t_transient=3.0,
+                           engine="vmap", progress=False)
+    assert b.dims == ("rpm",) and b.sweep.shape == (2, 3)
+    drawn = u.samples(3, seed=5)
+    ts = np.linspace(3.0, 6.0, 301)
+    for i, rpm in enumerate(grid["rpm"]):
+        kicks = jd.model.perturb_states(np.zeros(9), kick, 3, 5, i)
+        for k in range(3):
+            q = p.replace(rpm=rpm, s_o=drawn["s_o"][k], c_a=drawn["c_a"][k])
+            y0 = np.asarray(jd.initial_state(q)) + kicks[k]
+            reg = jd.classify(jd.simulate(q, t1=6.0, ts=ts, y0=y0), q, t_transient=3.0)
+            for f in ("bit_bounce", "whirl", "stick_slip"):
+                assert bool(b.sweep.flags[f][i, k]) == bool(getattr(reg, f)), (i, k, f)
+            np.testing.assert_allclose(b.sweep.metrics["off_rock_fraction"][i, k], reg.metrics["off_rock_fraction"],
+                                       rtol=1e-9, atol=1e-12)
+    k_, n_ = b.counts()
+    np.testing.assert_array_equal(b.probability("bit_bounce"), k_["bit_bounce"] / n_)
+    assert "uncertain fields: s_o, c_a" in b.summary()
+    with pytest.raises(ValueError, match="one or the other"):
+        jd.basin_stability(p, {"s_o": [1e-3]}, n=2, uncertainty=u, t1=6.0)

@@ -27,7 +27,8 @@ from ..model.perturbation import Perturbation, perturb_states
 from ..model.vector_field import check_start, initial_state
 from ..solve.integrate import build_field
 from ..solve.settings import EXACT
-from .plan import INDEX_AXES, batched_params, check_grid
+from ..model.uncertainty import Uncertainty
+from .plan import INDEX_AXES, batched_params, check_grid, point_grid
 from .result import SweepResult
 from .driver import sweep
 
@@ -119,6 +120,8 @@ class BasinResult:
         c = self.config
         lines = [f"basin stability: {int(np.prod([len(v) for v in self.coords.values()]))} points x n = {c['n']} "
                  f"kicked copies of the {c['start']} start (seed {c['seed']}); perturbation {c['perturbation']}"]
+        if c.get("uncertainty"):
+            lines.append(f"  uncertain fields: {', '.join(c['uncertainty']['fields'])} ({c['uncertainty']['sampler']})")
         for r in BASIN_REGIMES:
             pr = self.probability(r)
             lines.append(f"  P({r}): min {np.nanmin(pr):.2f}, mean {np.nanmean(pr):.2f}, max {np.nanmax(pr):.2f}")
@@ -141,7 +144,8 @@ def basin_stability(
     grid: dict,
     *,
     n: int = 32,
-    perturbation: Perturbation = Perturbation(),
+    perturbation: Perturbation | None = Perturbation(),
+    uncertainty: Uncertainty | None = None,
     seed: int = 0,
     start: str | None = None,
     t1: float = 200.0,
@@ -156,14 +160,24 @@ def basin_stability(
     `"sample"`; `**sweep_kw` go to `sweep` (`out=` to resume, `progress`, `devices`,
     `settings`, ...). `t_transient` defaults to min(100 s, t1/2), as for `sweep`. Returns a `BasinResult`
     (`probability`, `interval`, `save`/`load`).
+
+    `uncertainty` (a `jd.Uncertainty`): sample k also draws the uncertain fields (the k-th
+    of `uncertainty.samples(n, seed)`, the same at every grid point: common random numbers,
+    so the map's differences come from the operating point, not the draw), and starts from
+    its own named start plus the same kick as without it; `perturbation=None`: no kicks
+    (uncertain parameters alone). Run as one point-list sweep of grid points × samples.
     """
     n = int(n)
     if n < 1:
         raise ValueError(f"`n` must be a positive integer, got {n}.")
-    if not isinstance(perturbation, Perturbation):
+    if perturbation is None and uncertainty is None:
+        raise ValueError("Give a `perturbation` (kicked starts), an `uncertainty` (sampled parameters), or both.")
+    if perturbation is not None and not isinstance(perturbation, Perturbation):
         raise TypeError(f"`perturbation` must be a jaxdrill Perturbation, got {type(perturbation).__name__}.")
     if "sample" in grid:
         raise ValueError("`grid` must not have a 'sample' axis: basin_stability adds it.")
+    if uncertainty is not None:
+        return _uncertain_basin(p, grid, n, perturbation, uncertainty, seed, start, t1, t_transient, sweep_kw)
     y0 = grid_starts(p, grid, start)
     shape = y0.shape[:-1]
     flat = y0.reshape(-1, y0.shape[-1])
@@ -173,6 +187,37 @@ def basin_stability(
     res.meta["basin"] = dict(n=n, seed=int(seed), start=check_start(p.start if start is None else start),
                              perturbation=perturbation.to_dict())
     return BasinResult(res)
+
+
+def _uncertain_basin(p, grid, n, perturbation, uncertainty, seed, start, t1, t_transient, sweep_kw) -> BasinResult:
+    """`basin_stability` with sampled parameters: grid points × samples as one point list,
+    the record reshaped to the grid's shape + (n,) under the axes of `grid` and `"sample"`."""
+    if not isinstance(uncertainty, Uncertainty):
+        raise TypeError(f"`uncertainty` must be a jaxdrill Uncertainty, got {type(uncertainty).__name__}.")
+    grid_c = check_grid(p, grid)
+    both = sorted(set(grid_c) & set(uncertainty.names))
+    if both:
+        raise ValueError(f"{both}: swept by `grid` and drawn by `uncertainty`; a field is one or the other.")
+    shape = tuple(len(v) for v in grid_c.values())
+    n_pts = int(np.prod(shape))
+    cells = np.unravel_index(np.repeat(np.arange(n_pts), n), shape)  # point i, sample k -> row i n + k
+    points = {k: np.asarray(v)[cells[j]] for j, (k, v) in enumerate(grid_c.items())}
+    drawn = uncertainty.samples(n, seed)
+    points.update({k: np.tile(v, n_pts) for k, v in drawn.items()})
+    q, pgrid = point_grid(p, None, points)
+    y0 = grid_starts(q, pgrid, start)  # each sample's own named start (it depends on the fields)
+    if perturbation is not None:  # the kicks of point i, as without uncertainty (perturb_states only adds)
+        zero = np.zeros(y0.shape[-1])
+        kicks = np.concatenate([perturb_states(zero, perturbation, n, seed, i) for i in range(n_pts)])
+        y0 = y0 + kicks
+    res = sweep(q, points=points, t1=t1, t_transient=t_transient, y0=y0, **sweep_kw)
+    rec = jax.tree_util.tree_map(lambda a: np.asarray(a).reshape(shape + (n,) + np.shape(a)[1:]), res.record)
+    meta = dict(res.meta, basin=dict(n=n, seed=int(seed), start=check_start(p.start if start is None else start),
+                                     perturbation=None if perturbation is None else perturbation.to_dict(),
+                                     uncertainty=uncertainty.to_dict()))
+    out = SweepResult(dims=tuple(grid_c) + ("sample",), axes=tuple(grid_c.values()) + (np.arange(n),), record=rec,
+                      meta=meta)
+    return BasinResult(out)
 
 
 @dataclasses.dataclass
