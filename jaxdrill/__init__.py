@@ -54,6 +54,7 @@ from .sweeps.driver import sweep as sweep
 from .sweeps.driver import sweep_estimate as sweep_estimate
 from .sweeps.basin import basin_stability as basin_stability
 from .sweeps.basin import whirl_threshold as whirl_threshold
+from .sweeps.uncertainty import sobol_indices as sobol_indices
 
 from .version import __version__ as __version__
 

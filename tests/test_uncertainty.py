@@ -1,6 +1,6 @@
 """Uncertain parameters (`jd.Uncertainty`): samples reproducible by seed, a draw's first n
 equal to a smaller draw, the marginals those of the scipy distributions, the copula's
-correlation, clear errors; Sobol' indices (`jaxdrill.analysis.sobol_indices`) on the
+correlation, clear errors; Sobol' indices (`jaxdrill.analysis.sobol_estimate`) on the
 Ishigami function against its analytic indices."""
 
 import math
@@ -10,7 +10,7 @@ import pytest
 from scipy import stats
 
 import jaxdrill as jd
-from jaxdrill.analysis.sobol import sobol_indices
+from jaxdrill.analysis.sobol import sobol_estimate
 
 
 def _u(**kw):
@@ -72,16 +72,16 @@ def test_sobol_indices_of_ishigami_match_the_analytic_values():
     v = v1 + v2 + v13
     first, total = np.array([v1, v2, 0.0]) / v, np.array([v1 + v13, v2, v13]) / v
     dists = {k: stats.uniform(-math.pi, 2 * math.pi) for k in ("x1", "x2", "x3")}
-    s = sobol_indices(_ishigami, dists, n=2**12, seed=1, n_resamples=100)
+    s = sobol_estimate(_ishigami, dists, n=2**12, seed=1, n_resamples=100)
     np.testing.assert_allclose(s.first[0], first, atol=0.01)  # measured errors below 0.002
     np.testing.assert_allclose(s.total[0], total, atol=0.01)
     lo, hi = s.total_ci
     assert np.all(lo[0] - 0.02 <= total) and np.all(total <= hi[0] + 0.02)  # the intervals hold the truth
     assert s.ranking() == ["x1", "x2", "x3"] and s.n_evaluations == 2**12 * 5
     with pytest.raises(ValueError, match="power of 2"):
-        sobol_indices(_ishigami, dists, n=1000)
+        sobol_estimate(_ishigami, dists, n=1000)
     with pytest.raises(ValueError, match="independent"):
-        sobol_indices(_ishigami, _u(correlation=np.eye(3)))
+        sobol_estimate(_ishigami, _u(correlation=np.eye(3)))
 
 
 def test_basin_with_uncertainty_equals_an_explicit_loop():
@@ -110,3 +110,20 @@ def test_basin_with_uncertainty_equals_an_explicit_loop():
     assert "uncertain fields: s_o, c_a" in b.summary()
     with pytest.raises(ValueError, match="one or the other"):
         jd.basin_stability(p, {"s_o": [1e-3]}, n=2, uncertainty=u, t1=6.0)
+
+
+def test_sobol_indices_of_the_model_and_their_bars():
+    # at a bouncing point: the indices of the off-rock fraction with respect to s_o and c_a
+    # through point-list sweeps (tiny: n = 8, 32 runs of 4 s); the bars draw them
+    from jaxdrill import plots
+
+    p = jd.presets["bounce_whirl"].replace(start="steady")
+    u = jd.Uncertainty(s_o=stats.uniform(0.5e-3, 1e-3), c_a=stats.uniform(2e3, 4e3))
+    s = jd.sobol_indices(p, u, output="off_rock_fraction", n=8, t1=4.0, t_transient=2.0, engine="vmap",
+                         n_resamples=20)
+    assert s.first.shape == (1, 2) and s.n_evaluations == 32 and np.all(np.isfinite(s.total))
+    assert set(s.ranking()) == {"s_o", "c_a"}
+    fig = plots.sobol_bars(s)
+    assert len(fig.axes) == 1 and "off_rock_fraction" in fig.axes[0].get_title()
+    with pytest.raises(ValueError, match="output"):
+        jd.sobol_indices(p, u, output="nope")

@@ -28,4 +28,4 @@ from .spectrum import spectrum as spectrum
 from .axial import AxialResponse as AxialResponse
 from .axial import axial_response as axial_response
 from .sobol import SobolIndices as SobolIndices
-from .sobol import sobol_indices as sobol_indices
+from .sobol import sobol_estimate as sobol_estimate

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..model.uncertainty import Uncertainty
 
-__all__ = ["SobolIndices", "sobol_indices"]
+__all__ = ["SobolIndices", "sobol_estimate"]
 
 
 @dataclasses.dataclass
@@ -35,6 +35,7 @@ class SobolIndices:
     total_ci: tuple
     n: int
     n_evaluations: int
+    output: str = ""  # what was decomposed (a flag or a metric), where known
 
     def ranking(self, output: int = 0) -> list[str]:
         """The inputs by total index, largest first."""
@@ -49,7 +50,7 @@ class SobolIndices:
         return "\n".join(lines)
 
 
-def sobol_indices(func, inputs, *, n: int = 1024, seed: int = 0, n_resamples: int = 200) -> SobolIndices:
+def sobol_estimate(func, inputs, *, n: int = 1024, seed: int = 0, n_resamples: int = 200) -> SobolIndices:
     """Sobol' indices of `func` with respect to `inputs` (an `Uncertainty` without
     correlation, or a dict name -> frozen scipy.stats distribution).
 

@@ -107,6 +107,7 @@ from .spectrum import spectra as spectra
 from .top_drive import controller_histories as controller_histories
 from .top_drive import controller_maps as controller_maps
 from .top_drive import gain_map as gain_map
+from .uncertainty import sobol_bars as sobol_bars
 from .trajectory import phase_portraits as phase_portraits
 from .trajectory import time_histories as time_histories
 
@@ -114,5 +115,5 @@ __all__ = [
     "phase_portraits", "time_histories", "spectra",
     "bifurcation", "bifurcation_panels", "sweep_metric", "regime_map", "severity_maps",
     "plot_schedule", "basin_map", "threshold_map", "sensitivity_bars",
-    "controller_maps", "gain_map", "controller_histories",
+    "controller_maps", "gain_map", "controller_histories", "sobol_bars",
 ]
