@@ -7,7 +7,7 @@ factors of practice, so μ_d ≤ μ_e always); s_o ~ lognormal(σ = 0.3, median 
 U(1.5e7, 3.5e7) N/m (the paper's 2.5e7 ± 40 %); ε ~ U(30, 300), τ ~ U(3, 30) (the paper gives
 none; the calibration's range, docs/results.md).
 
-    python experiments/uncertainty.py               # n = 64 (512 runs per index set), a few minutes
+    python experiments/uncertainty.py               # n = 512 (4096 runs per index set), about 5 min
     python experiments/uncertainty.py --size smoke
 
 Writes `uncertainty_<size>.json` and `.md` to `--out` (default `experiments/out/`) and, at the
@@ -30,7 +30,7 @@ import jaxdrill as jd  # noqa: E402
 from jaxdrill import plots  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
-SIZES = {"smoke": dict(n=4, t1=20.0, tt=10.0), "default": dict(n=64, t1=200.0, tt=100.0)}
+SIZES = {"smoke": dict(n=4, t1=20.0, tt=10.0), "default": dict(n=512, t1=200.0, tt=100.0)}
 POINTS = {  # name: (DrillString changes, start)
     "bounce_40rpm": (dict(l_dp=5000.0, rpm=40.0, wob=44.763e3), "steady"),
     "stickslip_20rpm": (dict(l_dp=5000.0, rpm=20.0, wob=44.763e3), "rest"),
