@@ -3,6 +3,8 @@ per uncertain field with their 95 % bootstrap intervals, ranked by the total ind
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -20,7 +22,7 @@ def sobol_bars(indices: SobolIndices, *, output: int = 0, title: str | None = No
         raise TypeError(f"`indices` must be a SobolIndices, got {type(indices).__name__}.")
     order = np.argsort(-indices.total[output], kind="stable")
     names = [indices.names[i] for i in order]
-    labels = [f"{n}\n({FIELD_INFO[n].description})" if n in FIELD_INFO else n for n in names]
+    labels = [n + ("\n" + textwrap.fill(FIELD_INFO[n].description, 18) if n in FIELD_INFO else "") for n in names]
     x = np.arange(len(names))
     fig = Figure(figsize=(max(5.0, 1.3 * len(names) + 2.0), 4.0), layout="constrained") if ax is None else ax.figure
     ax = fig.subplots() if ax is None else ax
