@@ -19,7 +19,6 @@ default size, the figures `docs/figures/top_drive_{maps,gains,histories}.png`.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import pathlib
@@ -30,6 +29,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import numpy as np  # noqa: E402
 
 import jaxdrill as jd  # noqa: E402
+from _sizes import size_args  # noqa: E402
 from jaxdrill import plots  # noqa: E402
 from jaxdrill.optimise import validate_top_drives  # noqa: E402
 from jaxdrill.optimise.top_drive import VALIDATION_KEYS  # noqa: E402
@@ -126,11 +126,7 @@ def write(out: pathlib.Path, size: str, doc: dict) -> None:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--size", choices=sorted(SIZES), default="default")
-    ap.add_argument("--out", type=pathlib.Path, default=HERE / "out")
-    args = ap.parse_args(argv)
-    cfg = SIZES[args.size]
+    args, cfg = size_args(__doc__, SIZES, argv)
     p = jd.DrillString(l_dp=5000.0)
     res, tuning = tune(p, cfg)
     tuned = res.top_drive

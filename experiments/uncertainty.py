@@ -16,7 +16,6 @@ default size, `docs/figures/sobol_<point>.png`.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import pathlib
@@ -27,6 +26,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 from scipy import stats  # noqa: E402
 
 import jaxdrill as jd  # noqa: E402
+from _sizes import size_args  # noqa: E402
 from jaxdrill import plots  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
@@ -42,11 +42,7 @@ OUTPUTS = ("off_rock_fraction", "stick_slip_severity")
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--size", choices=sorted(SIZES), default="default")
-    ap.add_argument("--out", type=pathlib.Path, default=HERE / "out")
-    args = ap.parse_args(argv)
-    cfg = SIZES[args.size]
+    args, cfg = size_args(__doc__, SIZES, argv)
     doc, lines = {"size": args.size, "uncertainty": UNCERTAINTY.to_dict(), "points": {}}, []
     for name, (changes, start) in POINTS.items():
         p = jd.DrillString(**changes, start=start)

@@ -22,7 +22,6 @@ time) and `whirl_recovery_map.png` (shortest recovering hold over rpm x WOB) to 
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import pathlib
@@ -35,6 +34,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxdrill as jd  # noqa: E402
+from _sizes import size_args  # noqa: E402
 from jaxdrill.analysis import ObjectiveWeights  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
@@ -267,12 +267,8 @@ def figures(p, cfg, out: pathlib.Path, maps: dict | None) -> None:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--size", choices=sorted(SIZES), default="default")
-    ap.add_argument("--out", type=pathlib.Path, default=HERE / "out")
-    args = ap.parse_args(argv)
+    args, cfg = size_args(__doc__, SIZES, argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    cfg = SIZES[args.size]
     warnings.simplefilter("ignore", jd.PenetrationWarning)  # whirl on the wall is the subject here
     p = jd.presets["bounce_whirl"]  # 5000 m, 40 rpm, 44.76 kN; wall start
     t0 = time.perf_counter()
