@@ -262,8 +262,9 @@ class DrillString(eqx.Module):
         a bitmask over `FIELD_INFO`'s order as float64 (0: every field plausible;
         `implausible_fields` names the bits). Traceable; one value per point when batched."""
         mask = jnp.zeros(())
+        names = self.field_names()
         for bit, (name, info) in enumerate(FIELD_INFO.items()):
-            if name not in self.field_names():
+            if name not in names:
                 continue
             v = self.get(name)
             lo, hi = info.plausible

@@ -20,11 +20,20 @@ from .contact import cutting, friction, penetration_force, safe_norm
 from .inputs import AbstractInput, ConstantInput
 from .params import START_STATES, DrillString
 from .stiffness import lateral_stiffness, static_bit_load
-from .top_drive import drive_states, motor_torque, set_point
+from .top_drive import TOP_DRIVE_STATES, ZTORQUE_STATES, drive_states, motor_torque, set_point
 
-__all__ = ["Forces", "DrillStringField", "initial_state", "check_start", "STATE_NAMES", "state_names"]
+__all__ = ["Forces", "DrillStringField", "initial_state", "check_start", "STATE_NAMES", "state_names",
+           "names_of_states"]
 
 STATE_NAMES = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt")
+# Every state any model has, in order: a run's n states are the first n of these.
+_ALL_STATES = STATE_NAMES + TOP_DRIVE_STATES + ZTORQUE_STATES
+
+
+def names_of_states(n_state: int | None = None) -> tuple[str, ...]:
+    """The names of a saved state of width `n_state` (9, 11 or 13), for records and files
+    that keep the states but not the model; None: every state any model has."""
+    return _ALL_STATES if n_state is None else _ALL_STATES[:n_state]
 
 
 def state_names(p: DrillString) -> tuple[str, ...]:

@@ -16,8 +16,7 @@ import numpy as np
 from ..files import json_default, read_npz
 from ..model.coefficients import derive
 from ..model.params import DrillString
-from ..model.top_drive import TOP_DRIVE_STATES, ZTORQUE_STATES
-from ..model.vector_field import STATE_NAMES
+from ..model.vector_field import STATE_NAMES, names_of_states
 from .export import trajectory_dataset, write_netcdf
 
 __all__ = ["RESULTS", "RESULT_MESSAGES", "SimulationError", "Trajectory", "TIME_FIELDS"]
@@ -163,10 +162,9 @@ class Trajectory(eqx.Module):
         this holds under schedules too); with a top drive the motor torque T_m (section 9),
         which differs from the spring's by J_td ω̇_td. `p`: the `DrillString` the run was
         simulated with."""
-        c = _coeffs(p)
-        if p.top_drive is not None:
+        if isinstance(p, DrillString) and p.top_drive is not None:
             return self.motor_torque
-        return _per_lane(c.k_t) * (self.phi_rt - self.phi)
+        return _per_lane(_coeffs(p).k_t) * (self.phi_rt - self.phi)
 
     def top_force(self, p) -> Any:
         """Axial force at the top of the drill pipe F_top = k_a z (N, tension positive), at
@@ -212,7 +210,7 @@ class Trajectory(eqx.Module):
 
     def to_dict(self) -> dict[str, np.ndarray]:
         """Every named array as numpy (for saving with `np.savez`)."""
-        names = ["t", *_STATE_FIELDS, *_TD_FIELDS[: self.ys.shape[-1] - len(_STATE_FIELDS)],
+        names = ["t", *names_of_states(self.ys.shape[-1]),
                  "r", "theta", "r_dot", "theta_dot", "F_ob", "T_ob", "F_cr", "F_ct", "p_b",
                  "omega", "wob", "rop", *(("motor_torque",) if self.motor_torque is not None else ()), "result"]
         return {n: np.asarray(getattr(self, n)) for n in names}
@@ -260,7 +258,7 @@ class Trajectory(eqx.Module):
         if "__meta__" in arrays:
             raise ValueError(f"{path} is a sweep file (`jaxdrill sweep --out`, `SweepResult.save`), not a trajectory; "
                              "read it with `jaxdrill.SweepResult.load`.")
-        names = ["t", *_STATE_FIELDS, *TIME_FIELDS[2:-1], "result"]  # motor_torque: absent from older files
+        names = ["t", *STATE_NAMES, *TIME_FIELDS[2:-1], "result"]  # motor_torque: absent from older files
         missing = [n for n in names if n not in arrays]
         if missing:
             raise ValueError(f"{path} is not a jaxdrill trajectory file (missing {', '.join(missing)}).")
@@ -272,7 +270,7 @@ class Trajectory(eqx.Module):
             raise ValueError(f"{path} is not a jaxdrill trajectory file of this version (its metadata lacks the kind, "
                              "contact law or step counts that `Trajectory.save` writes).")
         stats = {k: np.asarray(v) for k, v in meta["stats"].items()}
-        states = _STATE_FIELDS + tuple(n for n in _TD_FIELDS if n in arrays)
+        states = tuple(n for n in names_of_states() if n in arrays)
         ys = np.stack([arrays[n] for n in states], axis=-1)
         return cls(ys=ys, stats=stats, contact=meta["contact"], motor_torque=arrays.get("motor_torque"),
                    **{n: arrays[n] for n in ("t", *TIME_FIELDS[2:-1], "result")})
@@ -288,6 +286,3 @@ def _per_lane(k):
     """A coefficient of a (possibly batched) DrillString, broadcast over the time axis."""
     return jnp.expand_dims(jnp.asarray(k), -1)
 
-
-_STATE_FIELDS = STATE_NAMES
-_TD_FIELDS = TOP_DRIVE_STATES + ZTORQUE_STATES  # those a run has, in order (Z-Torque's last)

@@ -28,7 +28,7 @@ from ..model.vector_field import check_start, initial_state
 from ..solve.integrate import build_field
 from ..solve.settings import EXACT
 from ..model.uncertainty import Uncertainty
-from .plan import INDEX_AXES, batched_params, check_grid, point_grid
+from .plan import INDEX_AXES, batched_params, check_grid, grid_values, point_grid
 from .result import SweepResult
 from .driver import sweep
 
@@ -200,8 +200,7 @@ def _uncertain_basin(p, grid, n, perturbation, uncertainty, seed, start, t1, t_t
         raise ValueError(f"{both}: swept by `grid` and drawn by `uncertainty`; a field is one or the other.")
     shape = tuple(len(v) for v in grid_c.values())
     n_pts = int(np.prod(shape))
-    cells = np.unravel_index(np.repeat(np.arange(n_pts), n), shape)  # point i, sample k -> row i n + k
-    points = {k: np.asarray(v)[cells[j]] for j, (k, v) in enumerate(grid_c.items())}
+    points = grid_values(grid_c, np.repeat(np.arange(n_pts), n))  # point i, sample k -> row i n + k
     drawn = uncertainty.samples(n, seed)
     points.update({k: np.tile(v, n_pts) for k, v in drawn.items()})
     q, pgrid = point_grid(p, None, points)
@@ -286,8 +285,6 @@ def whirl_threshold(
 
     shape = y0.shape[:-1]
     flat_y0 = y0.reshape(-1, y0.shape[-1])
-    cells = np.unravel_index(np.arange(flat_y0.shape[0]), shape)
-    names = [k for k in grid_c if k not in INDEX_AXES]
     runs = []  # points simulated per sweep (`WhirlThreshold.points_run`)
 
     def whirls(idx, v):
@@ -299,7 +296,7 @@ def whirl_threshold(
         y = flat_y0[idx].copy()
         y[:, 2] += v * ux.ravel()[idx]
         y[:, 3] += v * uy.ravel()[idx]
-        pts = {k: np.asarray(grid_c[k])[cells[list(grid_c).index(k)][idx]] for k in names}
+        pts = {k: v for k, v in grid_values(grid_c, idx).items() if k not in INDEX_AXES}
         res = sweep(p, points=pts, t1=t1, t_transient=t_tr, y0=y, **sweep_kw)
         out.reshape(-1)[idx] = np.asarray(res.flags["whirl"]) & ~np.asarray(res.failed)
         runs.append(int(idx.size))

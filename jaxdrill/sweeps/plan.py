@@ -17,7 +17,7 @@ from ..model.top_drive import TOP_DRIVE_INFO
 from ..files import json_default
 
 __all__ = ["INDEX_AXES", "check_grid", "check_point_starts", "batched_params", "plan_chunks", "fingerprint", "default_lanes", "default_chunk_size",
-           "pad_lanes", "point_grid", "first_point"]
+           "pad_lanes", "point_grid", "first_point", "grid_values"]
 
 
 # Grid axes that index points without setting a DrillString field: several starts per
@@ -134,20 +134,25 @@ def check_point_starts(y0, shape, mode, n_state: int = 9):
     return a.reshape(-1, n_state)
 
 
+def grid_values(grid: dict[str, np.ndarray], idx) -> dict[str, np.ndarray]:
+    """Every axis's value at the points `idx` of the flattened Cartesian product of `grid`
+    (C order over its axes): name -> (len(idx),) array (index axes give their indices)."""
+    sub = np.unravel_index(np.asarray(idx), tuple(len(v) for v in grid.values()))
+    return {n: np.asarray(v)[s] for (n, v), s in zip(grid.items(), sub)}
+
+
 def batched_params(p: DrillString, grid: dict[str, np.ndarray], idx: np.ndarray) -> DrillString:
     """DrillString whose every numeric leaf has shape (len(idx),): the points `idx` of the
     flattened Cartesian product (C order over the grid's axes)."""
-    shape = tuple(len(v) for v in grid.values())
-    sub = np.unravel_index(idx, shape)
+    at = grid_values(grid, idx)
     names = p.field_names()  # the order of p's pytree leaves (the top drive's last)
-    pt = sub[list(grid).index("point")] if "point" in grid else None  # a point list's rows
+    pt = at["point"].astype(int) if "point" in at else None  # a point list's rows
     fields = {}
     for n in names:
         v = np.asarray(p.get(n), dtype=np.float64)
         fields[n] = np.full(len(idx), float(v)) if v.ndim == 0 else v[pt]
-    for k, (n, v) in enumerate(grid.items()):
-        if n in fields:  # index axes ("sample") label points, they set no field
-            fields[n] = v[sub[k]]
+    # index axes ("sample", "point") label points, they set no field
+    fields.update({n: v for n, v in at.items() if n in fields})
     # Built without re-validating each lane (values were checked in `check_grid`):
     # equinox's tree_unflatten bypasses __init__.
     leaves = [jnp.asarray(fields[n]) for n in names]

@@ -83,7 +83,7 @@ class SweepResult(eqx.Module):
         if "point" not in self.dims:
             return {}
         params = dict(self.meta.get("params", {}))
-        params.update((params.pop("top_drive", None) or {}) if isinstance(params.get("top_drive"), dict) else {})
+        params.update(params.pop("top_drive", None) or {})  # the drive's fields by their own names
         return {k: np.asarray(v, np.float64) for k, v in params.items() if isinstance(v, list)}
 
     @property
