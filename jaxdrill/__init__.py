@@ -45,6 +45,7 @@ from .model.vector_field import initial_state as initial_state
 from .model.vector_field import state_names as state_names
 from .optimise.optimiser import optimise_schedule as optimise_schedule
 from .optimise.replay import replay_strategy as replay_strategy
+from .optimise.robust import validate_schedules as validate_schedules
 from .optimise.top_drive import tune_top_drive as tune_top_drive
 from .solve.results import Trajectory as Trajectory
 from .solve.settings import SolveSettings as SolveSettings
@@ -53,6 +54,7 @@ from .sweeps.result import SweepResult as SweepResult
 from .sweeps.driver import sweep as sweep
 from .sweeps.driver import sweep_estimate as sweep_estimate
 from .sweeps.basin import basin_stability as basin_stability
+from .sweeps.basin import safe_region as safe_region
 from .sweeps.basin import whirl_threshold as whirl_threshold
 from .sweeps.uncertainty import sobol_indices as sobol_indices
 

@@ -243,6 +243,31 @@ def test_second_optimisation_does_not_retrace_the_step(small_run):
     assert TRACE_COUNT["step"] == n
 
 
+def test_robust_schedule_tiny_and_its_held_out_validation():
+    # the arguments of `small_run` (one step): its compiled objective and replay are reused
+    from scipy import stats
+
+    U = jd.Uncertainty(s_o=stats.uniform(0.8e-3, 0.4e-3), k_c=stats.uniform(2.0e7, 1.0e7))
+    kw = dict(t1=10.0, steps=1, lr=0.02, horizon=10.0, t_transient=5.0, segments=1, n_starts=3, min_stage=1.0,
+              weights=ObjectiveWeights(bounce_width=1e-3), train=SMOOTH.replace(delta=3e-4),
+              perturb={"rpm": 5.0, "wob": 5e3, "t_switch": 5.0})
+    s0 = _S0
+    res = jd.optimise_schedule(P, s0, uncertainty=U, n=2, **kw)
+    assert res.robust["scores"].shape == (3,) and res.best_index == int(np.argmin(res.robust["scores"]))
+    assert res.best is res.schedules[res.best_index] and res.settings["uncertainty"]["n"] == 2
+    assert res.robust["final_stage"]["off_rock_fraction"].shape == (2,) and np.all(np.isfinite(res.history))
+    val = jd.validate_schedules(P, {"start": s0, "robust": res.best}, U, t1=10.0, n=1)  # + nominal: 2 lanes
+    table = jd.optimise.quantile_table(val)
+    assert set(table) == {"start", "robust"} and table["robust"]["failed"] == 0
+    v = val["robust"]["samples"]["off_rock_fraction"]
+    assert v.shape == (1,) and table["robust"]["off_rock_fraction"]["p90"] == pytest.approx(np.quantile(v, 0.9))
+    assert table["robust"]["off_rock_fraction"]["nominal"] == val["robust"]["nominal"]["off_rock_fraction"]
+    with pytest.raises(TypeError, match="Uncertainty"):
+        jd.optimise_schedule(P, s0, uncertainty={"s_o": 1}, **kw)
+    with pytest.raises(ValueError, match="`n`"):
+        jd.optimise_schedule(P, s0, uncertainty=U, n=0, **kw)
+
+
 def test_replaying_a_saved_schedule_reproduces_the_final_evaluation(small_run, tmp_path):
     res = small_run
     path = tmp_path / "schedule.json"

@@ -202,6 +202,30 @@ class DrillString(eqx.Module):
         `PARAMETER_INFO` names, then the top drive's (`TOP_DRIVE_INFO`) if it has one."""
         return tuple(PARAMETER_INFO) + (tuple(TOP_DRIVE_INFO) if self.top_drive is not None else ())
 
+    def stacked(self, values: dict, *, check: bool = True) -> "DrillString":
+        """This drill string as a batch of n: every numeric leaf of shape (n,), the fields
+        of `values` (name -> (n,) values, any `field_names` entry) taking their values and
+        the others broadcast; `jax.vmap` maps it lane by lane (a sweep's points, parameter
+        samples, an optimiser's batch). `check=False` skips the checks (values already
+        checked, e.g. a sweep's grid, whose invalid lanes must fail by result code
+        instead)."""
+        if not isinstance(values, dict) or not values:
+            raise ValueError(f"`values` must be a non-empty dict field -> (n,) values, got {values!r}.")
+        cols = {k: np.asarray(v, dtype=np.float64).reshape(-1) for k, v in values.items()}
+        sizes = {k: v.size for k, v in cols.items()}
+        if len(set(sizes.values())) != 1:
+            raise ValueError(f"`values` must have one length, got {sizes}.")
+        n = next(iter(sizes.values()))
+        unknown = sorted(set(cols) - set(self.field_names()))
+        if unknown:
+            raise ValueError(f"{unknown}: not numeric fields of this DrillString; known: {list(self.field_names())}.")
+        if check:
+            self.replace(**cols)  # the construction checks, on the (n,) arrays
+        leaves = [jnp.asarray(cols[k]) if k in cols else jnp.broadcast_to(jnp.asarray(self.get(k), float), (n,))
+                  for k in self.field_names()]
+        # equinox's tree_unflatten bypasses __init__: no second check per lane
+        return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(self), leaves)
+
     def get(self, name: str):
         """The value of the numeric field `name` (a `field_names` entry)."""
         if name in TOP_DRIVE_INFO and self.top_drive is not None:

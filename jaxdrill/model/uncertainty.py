@@ -117,6 +117,23 @@ class Uncertainty:
             out[name] = v
         return out
 
+    def drill_strings(self, p, n: int, seed: int = 0, grid: dict | None = None):
+        """`p` as a batch (`DrillString.stacked`) of its `n` samples (`samples(n, seed)`);
+        with `grid` (field -> 1-D values), of every point of the grid's Cartesian product
+        (C order) times the n samples, point-major (lane i n + k: point i, sample k, the
+        k-th sample common to every point). The batch `jax.vmap` maps (robust objectives,
+        held-out validation)."""
+        drawn = self.samples(n, seed)
+        if not grid:
+            return p.stacked(drawn)
+        both = sorted(set(grid) & set(drawn))
+        if both:
+            raise ValueError(f"{both}: set by `grid` and drawn by the uncertainty; a field is one or the other.")
+        mesh = np.meshgrid(*[np.asarray(v, np.float64).reshape(-1) for v in grid.values()], indexing="ij")
+        values = {k: np.repeat(m.ravel(), n) for k, m in zip(grid, mesh)}
+        values.update({k: np.tile(v, mesh[0].size) for k, v in drawn.items()})
+        return p.stacked(values)
+
     def to_dict(self) -> dict:
         """A JSON-able description (distributions, correlation, sampler), for files' metadata."""
         return {"fields": {n: _describe(d) for n, d in self.fields.items()}, "sampler": self.sampler,

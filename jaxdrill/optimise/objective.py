@@ -91,7 +91,7 @@ from ..solve.results import RESULTS
 from ..solve.settings import SMOOTH, SolveSettings, resolve_settings
 from ..solve.integrate import solve_arrays
 
-__all__ = ["schedule_objective", "schedule_params", "with_params", "reference_rop", "violation_penalty"]
+__all__ = ["schedule_objective", "expected_objective", "schedule_params", "with_params", "reference_rop", "violation_penalty"]
 
 
 def schedule_params(schedule: Schedule) -> dict:
@@ -217,6 +217,20 @@ def schedule_objective(
     ys, ts, seg_codes = _solve_segments(p, s, y_starts, starts, plan, save_dt, settings)
     code = jnp.where(code == RESULTS.SUCCESS, jnp.max(seg_codes), code)
     return _terms(p, template, s, ys, ts, plan, weights, bounce_measure, rop_ref, code)
+
+
+def expected_objective(params: dict, batch: DrillString, template: Schedule, **kwargs):
+    """The mean of `schedule_objective` over the lanes of `batch` (a stacked `DrillString`,
+    e.g. `Uncertainty.drill_strings(p, n, seed)`: n parameter samples), vmapped: the robust
+    objective of `optimise_schedule(..., uncertainty=...)`. `kwargs` are
+    `schedule_objective`'s; pass `rop_ref` (the nominal string's), or each lane normalises
+    its ROP by its own. Returns `(J, aux)` with `aux` the terms' means over the lanes and
+    the worst `code`."""
+    if jnp.ndim(batch.rpm) != 1:
+        raise ValueError("`batch` must be a stacked DrillString (every field of shape (n,)): use "
+                         "DrillString.stacked or Uncertainty.drill_strings.")
+    J, aux = jax.vmap(lambda q: schedule_objective(params, q, template, **kwargs))(batch)
+    return jnp.mean(J), {k: (jnp.max(v) if k == "code" else jnp.mean(v, axis=0)) for k, v in aux.items()}
 
 
 class _Plan(NamedTuple):

@@ -41,9 +41,11 @@ from ..model.params import DrillString
 from ..model.schedule import Schedule
 from ..solve.results import RESULTS, Trajectory
 from ..solve.settings import EXACT, SMOOTH, SolveSettings
-from .objective import reference_rop, schedule_objective, schedule_params
+from ..model.uncertainty import Uncertainty
+from .objective import expected_objective, reference_rop, schedule_objective, schedule_params
 from .projection import PARAM_NAMES, SCALE, from_u, frozen_masks, project, to_u
 from .replay import replay_strategy
+from .robust import final_stage_records
 
 __all__ = ["optimise_schedule", "OptimiseResult", "TRACE_COUNT"]
 
@@ -109,6 +111,9 @@ class OptimiseResult:
       reproduces `final["objective"]`.
     - `settings`: the arguments used, as plain values; `wall_time`: seconds
       (optimisation, evaluations).
+    - `robust` (with `uncertainty=`, else None): `scores` (n_starts,), each start's final
+      schedule's mean exact score over the training samples (which then chooses the
+      best), and `final_stage`, the best's `final_stage_records` on those samples.
     """
 
     best: Schedule
@@ -123,6 +128,7 @@ class OptimiseResult:
     final: dict
     settings: dict
     wall_time: dict
+    robust: dict | None = None
 
     def summary(self) -> str:
         h = self.history
@@ -157,6 +163,8 @@ def _step(u, state, lr, clip_norm, p, template, objective, frozen, bounds):
     mask = {k: (~frozen[k]).astype(float) for k in PARAM_NAMES}
 
     def loss(u_i):
+        if jnp.ndim(p.rpm) == 1:  # a batch of parameter samples: their mean (robust design)
+            return expected_objective(from_u(u_i), p, template, **objective)
         return schedule_objective(from_u(u_i), p, template, **objective)
 
     (J, aux), g = jax.vmap(jax.value_and_grad(loss, has_aux=True))(u)
@@ -179,7 +187,8 @@ def optimise_schedule(
     freeze: Sequence[str] = ("rpm[0]", "wob[0]"), perturb: dict | None = None, clip_norm: float = 1.0,
     min_stage: float = 20.0, final_stage: float | None = None, rop_ref: float | None = None,
     bounce_measure: str = "indicator", save_dt: float = 0.02, train: SolveSettings | None = None,
-    validate: SolveSettings | None = None, progress: bool = False,
+    validate: SolveSettings | None = None, uncertainty: Uncertainty | None = None, n: int = 8, sample_seed: int = 0,
+    progress: bool = False,
 ) -> OptimiseResult:
     """Optimise the levels and switch times of `schedule0` by gradient descent through the
     smooth-contact solver, from `n_starts` starts at once, and validate on the exact model.
@@ -210,6 +219,12 @@ def optimise_schedule(
     - `train`: the `SolveSettings` of the differentiated objective (default `SMOOTH`;
       `train.adjoint` chooses its adjoint); `validate`: those of the exact replays that
       choose the best start (default `EXACT`). `progress`: print one line per step.
+    - `uncertainty` (a `jd.Uncertainty`), `n`, `sample_seed`: a robust design: the objective is
+      the mean of the schedule objective over `n` samples of the uncertain fields
+      (`uncertainty.drill_strings(p, n, sample_seed)`, vmapped beside the starts; ROP normalised
+      by the nominal `rop_ref`), and the best start is the one with the lowest mean exact
+      score over those samples (`OptimiseResult.robust`). Validate it on held-out samples
+      (another seed) with `validate_schedules`.
 
     After every Adam step the parameters are projected (`projection.project`): levels
     clipped to `rpm_bounds`/`wob_bounds`, level differences to the ramp-rate limits,
@@ -226,16 +241,46 @@ def optimise_schedule(
     frozen = frozen_masks(schedule0, freeze)
     u_init = _starts(schedule0, n_starts, jax.random.PRNGKey(0) if key is None else key, perturb, frozen, bounds)
     # rop_ref as an array: traced, so another drill string does not recompile the step.
-    step_args = (p, schedule0, dict(objective, rop_ref=jnp.asarray(objective["rop_ref"]), settings=train), frozen,
-                 bounds)
+    train_p = p if uncertainty is None else _training_batch(p, uncertainty, n, sample_seed)
+    step_args = (train_p, schedule0, dict(objective, rop_ref=jnp.asarray(objective["rop_ref"]), settings=train),
+                 frozen, bounds)
     t_start = time.perf_counter()
     u, history = _descend(u_init, lr, clip_norm, steps, step_args, progress)
     t_opt = time.perf_counter() - t_start
     record = dict(objective, weights=dataclasses.asdict(weights) if dataclasses.is_dataclass(weights) else weights,
                   train=train.to_dict(), validate=validate.to_dict(), steps=steps, lr=lr, n_starts=n_starts,
                   freeze=list(freeze), perturb=perturb, clip_norm=clip_norm, min_stage=min_stage,
-                  final_stage=bounds[2])
-    return _result(p, schedule0, u_init, u, history, objective, train, validate, record, t_opt)
+                  final_stage=bounds[2],
+                  uncertainty=None if uncertainty is None else dict(uncertainty.to_dict(), n=int(n), sample_seed=int(sample_seed)))
+    res = _result(p, schedule0, u_init, u, history, objective, train, validate, record, t_opt)
+    return res if uncertainty is None else _robust_choice(res, p, train_p, objective, train, validate)
+
+
+def _training_batch(p, uncertainty, n, sample_seed):
+    if not isinstance(uncertainty, Uncertainty):
+        raise TypeError(f"`uncertainty` must be a jaxdrill Uncertainty, got {type(uncertainty).__name__}.")
+    _check_count("n", n, 1)
+    return uncertainty.drill_strings(p, n, sample_seed)
+
+
+def _robust_choice(res: OptimiseResult, p, batch, objective, train, validate) -> OptimiseResult:
+    """The best start of a robust design: the lowest mean exact score over the training
+    samples (a lane that fails counts as infinitely bad)."""
+    t0 = time.perf_counter()
+    recs = [final_stage_records(batch, s, t1=objective["t1"], settings=validate) for s in res.schedules]
+    scores = []
+    for r in recs:
+        per = _exact_score(r, objective["weights"], float(objective["rop_ref"]))
+        scores.append(float(np.mean(per)) if np.all(r["result"] == RESULTS.SUCCESS) else np.inf)
+    best = int(np.argmin(scores))
+    if best != res.best_index:  # the nominal replay kept is the robust best's
+        ev = _evaluate(p, res.schedules[best], objective, train, validate)
+        res.trajectory = ev.pop("trajectory")
+        res.evaluations[best] = ev
+    res.best, res.best_index, res.final = res.schedules[best], best, res.evaluations[best]
+    res.robust = {"scores": np.asarray(scores), "final_stage": recs[best]}
+    res.wall_time["evaluate"] += time.perf_counter() - t0
+    return res
 
 
 def _check_arguments(schedule0, t1, steps, n_starts, lr, clip_norm, min_stage, final_stage, train, validate):

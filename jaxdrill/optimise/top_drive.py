@@ -32,6 +32,7 @@ import optax
 from ..analysis.regime import point_record
 from ..model.params import DrillString
 from ..model.top_drive import TopDrive
+from ..model.uncertainty import Uncertainty
 from ..solve.integrate import solve_arrays
 from ..solve.settings import EXACT, SMOOTH, SolveSettings
 
@@ -42,16 +43,23 @@ VALIDATION_KEYS = ("stick_slip_severity", "stuck_fraction", "off_rock_fraction",
                    "mean_rop", "rms_motor_torque")
 
 
-def points_of(p: DrillString, grid: dict) -> DrillString:
+def points_of(p: DrillString, grid: dict, uncertainty: Uncertainty | None = None, n: int = 8,
+              sample_seed: int = 0) -> DrillString:
     """The Cartesian product of `grid` (field -> 1-D values; rpm, wob or any numeric
-    field) as one batched `DrillString` (leaves of shape (n_points,))."""
+    field) as one batched `DrillString` (leaves of shape (n_points,)); with `uncertainty`,
+    every point times its `n` samples (`Uncertainty.drill_strings`, point-major: lane
+    i n + k is point i, sample k)."""
     if not isinstance(grid, dict) or not grid:
         raise ValueError(f"`grid` must be a non-empty dict field -> 1-D values, got {grid!r}.")
+    if uncertainty is not None:
+        if not isinstance(uncertainty, Uncertainty):
+            raise TypeError(f"`uncertainty` must be a jaxdrill Uncertainty, got {type(uncertainty).__name__}.")
+        if int(n) != n or n < 1:
+            raise ValueError(f"`n` must be a positive integer, got {n!r}.")
+        return uncertainty.drill_strings(p, int(n), sample_seed, grid)
     axes = [np.asarray(v, np.float64).reshape(-1) for v in grid.values()]
     mesh = np.meshgrid(*axes, indexing="ij")
-    q = p.replace(**{k: m.ravel() for k, m in zip(grid, mesh)})
-    n = mesh[0].size  # every leaf batched (vmap maps them all), the top drive's too
-    return jax.tree_util.tree_map(lambda a: jnp.broadcast_to(jnp.asarray(a), (n,)), q)
+    return p.stacked({k: m.ravel() for k, m in zip(grid, mesh)})
 
 
 def _with_gains(q: DrillString, u) -> DrillString:
@@ -100,14 +108,18 @@ def _exact_records(pts, ts, t1, t_transient, settings):
 
 
 def validate_top_drives(p: DrillString, grid: dict, drives: dict, *, t1: float = 300.0, t_transient: float = 100.0,
-                        save_dt: float = 0.05, settings: SolveSettings = EXACT) -> dict:
+                        save_dt: float = 0.05, settings: SolveSettings = EXACT, uncertainty: Uncertainty | None = None,
+                        n: int = 32, sample_seed: int = 1) -> dict:
     """Each controller of `drives` (name -> `TopDrive` or None, the prescribed speed) at the
     points of `grid` (`points_of`), exact model, from `p.start`, window t ≥ `t_transient`.
-    Returns name -> {key: (n_points,) array} for `VALIDATION_KEYS`, plus `result`."""
+    With `uncertainty`: at every point, `n` samples of it (`sample_seed`; held-out when
+    training used another), the same samples for every controller.
+    Returns name -> {key: (n_points,) or (n_points n,) array} for `VALIDATION_KEYS`, plus
+    `result`."""
     ts = jnp.asarray(np.linspace(t_transient, t1, int(round((t1 - t_transient) / save_dt)) + 1))
     out = {}
     for name, td in drives.items():
-        pts = points_of(p.replace(top_drive=td), grid)
+        pts = points_of(p.replace(top_drive=td), grid, uncertainty, n, sample_seed)
         rec, rms = _exact_records(pts, ts, t1, t_transient, settings)
         row = {k: np.asarray(rec.metrics[k]) for k in VALIDATION_KEYS[:-1]}
         row["rms_motor_torque"] = np.asarray(rms)
@@ -182,6 +194,7 @@ def tune_top_drive(p: DrillString, grid: dict, *, start: str = "rest", n_starts:
                    lr: float = 0.2, horizon: float = 20.0, warmup: float = 40.0, save_dt: float = 0.05,
                    torque_weight: float = 1.0, settings: SolveSettings = SMOOTH, validate: dict | None = None,
                    validate_t1: float = 300.0, validate_t_transient: float = 100.0, seed: int = 0,
+                   uncertainty: Uncertainty | None = None, n: int = 8, sample_seed: int = 0, validate_n: int = 32,
                    progress: bool = False) -> TuneResult:
     """Tune the top drive's gains (k_p, k_i) by gradients (module docstring).
 
@@ -197,6 +210,10 @@ def tune_top_drive(p: DrillString, grid: dict, *, start: str = "rest", n_starts:
     - `torque_weight`: the weight of the motor-torque swing.
     - `validate`: held-out points (a grid like `grid`) for `validate_top_drives` over
       `validate_t1` s (window from `validate_t_transient`), or None.
+    - `uncertainty`, `n`, `sample_seed`: a robust design: every training point runs under
+      `n` samples of the uncertain fields (`points_of`), the objective is the mean over
+      points and samples, and the starts are scored over the same samples; the validation
+      then uses `validate_n` held-out samples (seed `sample_seed + 1`) at every point.
 
     Returns a `TuneResult`.
     """
@@ -209,18 +226,21 @@ def tune_top_drive(p: DrillString, grid: dict, *, start: str = "rest", n_starts:
     u0 = np.vstack([u_first] + [u_first + rng.uniform(-np.log(10), np.log(10), 2) for _ in range(n_starts - 1)])
     ts = jnp.asarray(np.linspace(0.0, horizon, int(round(horizon / save_dt)) + 1))
     t0 = time.perf_counter()
-    hist, gains = _descend(jnp.asarray(u0), steps, lr, (points_of(p, grid), float(warmup), ts, float(horizon),
-                                                       settings, float(torque_weight)), progress)
+    train = points_of(p, grid, uncertainty, n, sample_seed)
+    hist, gains = _descend(jnp.asarray(u0), steps, lr, (train, float(warmup), ts, float(horizon), settings,
+                                                       float(torque_weight)), progress)
     t_opt = time.perf_counter() - t0
     finals = [base.replace(k_p=float(g[0]), k_i=float(g[1])) for g in gains[-1]]
     scored = validate_top_drives(p, grid, {str(i): td for i, td in enumerate(finals)}, t1=validate_t1,
-                                 t_transient=validate_t_transient)
+                                 t_transient=validate_t_transient, uncertainty=uncertainty, n=n,
+                                 sample_seed=sample_seed)
     scores = np.array([np.mean(scored[str(i)]["stick_slip_severity"]) for i in range(len(finals))])
     best = finals[int(np.nanargmin(scores))]
     table = None
     if validate is not None:
         table = validate_top_drives(p, validate, {"tuned": best, "soft_speed": TopDrive.soft_speed(p),
                                                   "stiff": TopDrive.stiff(p), "prescribed": None},
-                                    t1=validate_t1, t_transient=validate_t_transient)
+                                    t1=validate_t1, t_transient=validate_t_transient, uncertainty=uncertainty,
+                                    n=validate_n, sample_seed=sample_seed + 1)
     return TuneResult(top_drive=best, history=hist, gains=gains, scores=scores, validation=table, start=start,
                       time_s=t_opt)

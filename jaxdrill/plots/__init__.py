@@ -62,6 +62,10 @@ kick = jd.Perturbation(lateral_velocity=(0.0, 0.08))
 basin = jd.basin_stability(q, grid, n=32, perturbation=kick)
 plots.basin_map(basin, "whirl").savefig("basin_whirl.png", dpi=150)  # P(whirl) per cell
 plots.threshold_map(jd.whirl_threshold(q, grid)).savefig("threshold.png", dpi=150)
+nominal = jd.sweep(q, grid, t1=200.0)       # the same grid at the nominal parameters
+u = jd.Uncertainty(mu_e=scipy.stats.uniform(0.30, 0.10))
+under = jd.basin_stability(q, grid, n=64, perturbation=None, uncertainty=u)
+plots.uncertainty_maps(nominal, under, level=0.9)   # regime map | P(bit-bounce) | P(stick-slip)
 s = jd.sensitivities(q, t1=20.0)             # the first t_transient = 10 s discarded
 plots.sensitivity_bars(s).savefig("sensitivity.png", dpi=150)  # ranked f·∂m/∂f per measure
 ```
@@ -108,6 +112,7 @@ from .top_drive import controller_histories as controller_histories
 from .top_drive import controller_maps as controller_maps
 from .top_drive import gain_map as gain_map
 from .uncertainty import sobol_bars as sobol_bars
+from .uncertainty import uncertainty_maps as uncertainty_maps
 from .trajectory import phase_portraits as phase_portraits
 from .trajectory import time_histories as time_histories
 
@@ -115,5 +120,5 @@ __all__ = [
     "phase_portraits", "time_histories", "spectra",
     "bifurcation", "bifurcation_panels", "sweep_metric", "regime_map", "severity_maps",
     "plot_schedule", "basin_map", "threshold_map", "sensitivity_bars",
-    "controller_maps", "gain_map", "controller_histories", "sobol_bars",
+    "controller_maps", "gain_map", "controller_histories", "sobol_bars", "uncertainty_maps",
 ]

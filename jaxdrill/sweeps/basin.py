@@ -10,6 +10,9 @@ disturbance does it take".
 - `whirl_threshold`: per grid point, the smallest radial lateral velocity kick of the
   start that ends in whirl, by a bisection vectorised over the grid (one sweep per
   halving), beside the linear estimate ω_n (c_w − e_o).
+- `safe_region`: a nominal map (`sweep`) beside a basin-stability run on the same grid
+  (under an `Uncertainty`): which cells are safe nominally, which have P(normal) >= a level,
+  and the share of the nominal safe region that stays safe (`SafeRegion`).
 """
 
 from __future__ import annotations
@@ -32,7 +35,8 @@ from .plan import INDEX_AXES, batched_params, check_grid, grid_values, point_gri
 from .result import SweepResult
 from .driver import sweep
 
-__all__ = ["BasinResult", "basin_stability", "WhirlThreshold", "whirl_threshold", "grid_starts", "wilson_interval"]
+__all__ = ["BasinResult", "basin_stability", "WhirlThreshold", "whirl_threshold", "grid_starts", "wilson_interval",
+           "SafeRegion", "safe_region"]
 
 # The regimes whose probabilities are reported: the four flags and "normal" (none of them).
 BASIN_REGIMES = ("bit_bounce", "stick_slip", "whirl", "backward_whirl", "normal")
@@ -317,3 +321,126 @@ def whirl_threshold(
     return WhirlThreshold(coords={k: np.asarray(v) for k, v in grid_c.items()}, lo=lo, hi=hi,
                           linear=_linear_threshold(p, grid_c, y0), start=start, v_max=float(v_max),
                           points_run=sum(runs), points_grid=(2 + int(iterations)) * flat_y0.shape[0])
+
+
+@dataclasses.dataclass
+class SafeRegion:
+    """Which operating points of a grid are safe at the nominal parameters, which stay safe
+    under an uncertainty, and how much of the first survives the second (`safe_region`).
+
+    Every mask has the grid's shape (`dims`, `coords`: the axes, in model units, e.g. rpm in
+    rev/min, wob in N). "Safe" means none of bit-bounce (bit off the rock), stick-slip and
+    forward whirl in the classification window; backward whirl alone does not count against
+    a point, as for the "normal" probability of `BasinResult`.
+
+    - `nominal_safe`: the nominal run succeeded and is safe.
+    - `p_normal`: P(normal), the fraction of the successful samples ending safe (0 to 1; NaN
+      where none succeeded); `p_normal_lower`: the lower end of its two-sided Wilson 95 %
+      interval; `n`: samples per point.
+    - `robust_safe`: p_normal >= `level`; `robust_safe_lower`: p_normal_lower >= `level`
+      (the stricter reading: safe with 95 % confidence despite the finite sample; with all n
+      samples safe it holds only for n >= level z² / (1 − level), z = 1.96: n >= 35 at 0.9).
+    - `stays_safe`, `stays_safe_lower`: nominal_safe and the respective robust reading.
+
+    Counts are `n_*` properties; `fraction` (`fraction_lower`) is the share of the nominal
+    safe cells that stay safe (NaN when no cell is nominally safe).
+    """
+
+    dims: tuple
+    coords: dict
+    level: float
+    n: int
+    nominal_safe: np.ndarray
+    p_normal: np.ndarray
+    p_normal_lower: np.ndarray
+
+    @property
+    def robust_safe(self) -> np.ndarray:
+        return np.nan_to_num(self.p_normal, nan=-1.0) >= self.level
+
+    @property
+    def robust_safe_lower(self) -> np.ndarray:
+        return np.nan_to_num(self.p_normal_lower, nan=-1.0) >= self.level
+
+    @property
+    def stays_safe(self) -> np.ndarray:
+        return self.nominal_safe & self.robust_safe
+
+    @property
+    def stays_safe_lower(self) -> np.ndarray:
+        return self.nominal_safe & self.robust_safe_lower
+
+    n_cells = property(lambda s: int(s.nominal_safe.size))
+    n_nominal_safe = property(lambda s: int(np.sum(s.nominal_safe)))
+    n_robust_safe = property(lambda s: int(np.sum(s.robust_safe)))
+    n_robust_safe_lower = property(lambda s: int(np.sum(s.robust_safe_lower)))
+    n_stays_safe = property(lambda s: int(np.sum(s.stays_safe)))
+    n_stays_safe_lower = property(lambda s: int(np.sum(s.stays_safe_lower)))
+
+    @property
+    def fraction(self) -> float:
+        return self.n_stays_safe / self.n_nominal_safe if self.n_nominal_safe else float("nan")
+
+    @property
+    def fraction_lower(self) -> float:
+        return self.n_stays_safe_lower / self.n_nominal_safe if self.n_nominal_safe else float("nan")
+
+    def to_dict(self) -> dict:
+        """The counts and fractions (JSON-able)."""
+        keys = ("n_cells", "n_nominal_safe", "n_robust_safe", "n_robust_safe_lower", "n_stays_safe",
+                "n_stays_safe_lower", "fraction", "fraction_lower")
+        return dict(level=self.level, n=self.n, **{k: getattr(self, k) for k in keys})
+
+    def summary(self) -> str:
+        lines = [f"safe region over {' x '.join(f'{d}[{len(v)}]' for d, v in self.coords.items())} = "
+                 f"{self.n_cells} cells, level {self.level:g}, n = {self.n} samples per cell",
+                 f"  nominally safe (no bit-bounce, stick-slip, whirl): {self.n_nominal_safe}",
+                 f"  P(normal) >= {self.level:g}: {self.n_robust_safe}; Wilson 95 % lower bound >= "
+                 f"{self.level:g}: {self.n_robust_safe_lower}",
+                 f"  nominally safe and staying safe: {self.n_stays_safe} ({_percent(self.fraction)} of the nominal "
+                 f"safe region); by the lower bound: {self.n_stays_safe_lower} ({_percent(self.fraction_lower)})"]
+        if self.n < self.level * _normal_quantile(0.975) ** 2 / (1 - self.level):
+            lines.append(f"  (n = {self.n} is too few for the lower-bound reading to hold anywhere at {self.level:g})")
+        return "\n".join(lines)
+
+
+def _percent(f: float) -> str:
+    return "n/a" if not np.isfinite(f) else f"{100 * f:.0f} %"
+
+
+def safe_region(nominal: SweepResult, basin: BasinResult, level: float = 0.9) -> SafeRegion:
+    """The nominal safe region of a grid and the part of it that stays safe under the
+    uncertainty (or kicks) of a basin-stability run on the same grid.
+
+    **Arguments**
+    - `nominal`: a `SweepResult` at the nominal parameters (`jd.sweep(p, grid, ...)`).
+    - `basin`: a `BasinResult` (`jd.basin_stability(p, grid, uncertainty=..., ...)`) over
+      the same axes, in the same order, with the same values (to 1e-9 relative).
+    - `level`: the probability P(normal) a cell needs to count as robustly safe, in (0, 1).
+
+    A cell is nominally safe when its nominal run succeeded and shows none of bit-bounce,
+    stick-slip and whirl; robustly safe when P(normal) >= `level` (and, stricter, when the
+    lower end of the Wilson 95 % interval is). Whether both runs share the base parameters
+    (and start) is not checked: that is the caller's choice. Returns a `SafeRegion`.
+    """
+    if not isinstance(nominal, SweepResult):
+        raise TypeError(f"`nominal` must be a SweepResult (jd.sweep), got {type(nominal).__name__}.")
+    if not isinstance(basin, BasinResult):
+        raise TypeError(f"`basin` must be a BasinResult (jd.basin_stability), got {type(basin).__name__}.")
+    level = float(level)
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"`level` must be a probability in (0, 1), got {level!r}.")
+    if tuple(nominal.dims) != tuple(basin.dims):
+        raise ValueError(f"`nominal` and `basin` must share the grid: axes {list(nominal.dims)} vs "
+                         f"{list(basin.dims)}.")
+    for d in basin.dims:
+        a, b = np.asarray(nominal.coords[d], float), np.asarray(basin.coords[d], float)
+        if a.shape != b.shape or not np.allclose(a, b, rtol=1e-9, atol=0.0):
+            raise ValueError(f"`nominal` and `basin` must share the grid: axis {d!r} is {a.tolist()} vs {b.tolist()}.")
+    f = nominal.flags
+    ok = nominal.computed & ~nominal.failed
+    safe = ok & ~(np.asarray(f["bit_bounce"]) | np.asarray(f["stick_slip"]) | np.asarray(f["whirl"]))
+    lo, _ = basin.interval("normal")
+    return SafeRegion(dims=tuple(basin.dims), coords={d: np.asarray(v) for d, v in basin.coords.items()},
+                      level=level, n=int(basin.config["n"]), nominal_safe=np.asarray(safe, bool),
+                      p_normal=np.asarray(basin.probability("normal"), float), p_normal_lower=np.asarray(lo, float))

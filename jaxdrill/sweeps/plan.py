@@ -145,18 +145,15 @@ def batched_params(p: DrillString, grid: dict[str, np.ndarray], idx: np.ndarray)
     """DrillString whose every numeric leaf has shape (len(idx),): the points `idx` of the
     flattened Cartesian product (C order over the grid's axes)."""
     at = grid_values(grid, idx)
-    names = p.field_names()  # the order of p's pytree leaves (the top drive's last)
     pt = at["point"].astype(int) if "point" in at else None  # a point list's rows
-    fields = {}
-    for n in names:
-        v = np.asarray(p.get(n), dtype=np.float64)
-        fields[n] = np.full(len(idx), float(v)) if v.ndim == 0 else v[pt]
+    fields = {} if pt is None else {n: np.asarray(p.get(n), dtype=np.float64)[pt] for n in p.field_names()
+                                    if np.ndim(p.get(n)) == 1}
     # index axes ("sample", "point") label points, they set no field
-    fields.update({n: v for n, v in at.items() if n in fields})
-    # Built without re-validating each lane (values were checked in `check_grid`):
-    # equinox's tree_unflatten bypasses __init__.
-    leaves = [jnp.asarray(fields[n]) for n in names]
-    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(p), leaves)
+    fields.update({n: v for n, v in at.items() if n not in INDEX_AXES})
+    if not fields:  # only index axes: every lane the same drill string
+        fields = {"rpm": np.full(len(idx), float(p.rpm))}
+    # values were checked in `check_grid`; an invalid lane fails by result code
+    return p.stacked(fields, check=False)
 
 
 def plan_chunks(grid, mode, axis, reverse, chunk_size, order_idx=None, part=None) -> list[dict]:
