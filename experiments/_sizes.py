@@ -6,6 +6,7 @@ host device count before JAX)."""
 from __future__ import annotations
 
 import argparse
+import json
 import pathlib
 
 OUT = pathlib.Path(__file__).resolve().parent / "out"
@@ -19,3 +20,12 @@ def size_args(doc: str, sizes: dict, argv=None) -> tuple[argparse.Namespace, dic
     ap.add_argument("--out", type=pathlib.Path, default=OUT)
     args = ap.parse_args(argv)
     return args, sizes[args.size]
+
+
+def write_results(out: pathlib.Path, stem: str, doc: dict, lines: list[str]) -> None:
+    """`doc` as `<stem>.json` and `lines` as `<stem>.md` in `out` (created), and the lines
+    printed: what every sized script leaves behind."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{stem}.json").write_text(json.dumps(doc, indent=1))
+    (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))

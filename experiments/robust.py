@@ -7,14 +7,23 @@ their sources in docs/uncertainty.md). Training samples: seed 0; held-out sample
 independent scrambled Sobol' sequence), common to every design.
 
 1. Schedule at 5000 m from the steady start at 40 rpm, 44.76 kN (which bounces): one change
-   (the first level frozen: where the driller is), final level and switch time free,
-   rpm 10-80, W_ob at most 88.96 kN; `jd.optimise_schedule` nominal and with
-   `uncertainty=u, n=...`; `jd.validate_schedules` on the held-out samples: final stage's
-   off-rock fraction and stick-slip severity (nominal, median, 90th percentile, worst).
+   (the first level frozen: where the driller is), final level and switch time free, in two
+   cases: "open" (rpm 10-80, W_ob at most 88.96 kN, the paper's ranges) and "capped" (rpm
+   at most 50, W_ob at most 70 kN: a rig whose limits keep the optimum near the bouncing
+   band) from 40 rpm, and "slow" (one constant level chosen freely from 20 rpm, 44.76 kN,
+   rpm at most 28: just below the bouncing band, whose edge the uncertainty moves; the bounce
+   weighted 3 instead of 1, since with the default weights the ROP gained at 28 rpm outweighs
+   59 % of the time off the rock);
+   `jd.optimise_schedule` nominal and with `uncertainty=u, n=...`;
+   `jd.validate_schedules` on the held-out samples: the final stage's off-rock fraction and
+   stick-slip severity (nominal, median, 90th percentile, worst).
 2. Top drive at 5000 m from rest: `jd.tune_top_drive` nominal and robust on training points;
    `validate_top_drives` on held-out points × held-out samples, with soft_speed beside them.
 
-    python experiments/robust.py               # about 10 minutes on 2 cores
+    python experiments/robust.py               # about 20 minutes on 2 cores (n = 16 training samples)
+    python experiments/robust.py --size n4     # n = 4 training samples, the open case and the top drive
+    python experiments/robust.py --size capped # the default's capped case alone, about 4 minutes
+    python experiments/robust.py --size slow   # the default's slow case alone (one constant level)
     python experiments/robust.py --size smoke
 
 Writes `robust_<size>.json` and `.md` to `--out` (default `experiments/out/`).
@@ -22,7 +31,6 @@ Writes `robust_<size>.json` and `.md` to `--out` (default `experiments/out/`).
 
 from __future__ import annotations
 
-import json
 import os
 import time
 
@@ -32,20 +40,30 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxdrill as jd  # noqa: E402
-from _sizes import size_args  # noqa: E402
+from _sizes import size_args, write_results  # noqa: E402
+from jaxdrill.analysis import ObjectiveWeights  # noqa: E402
 from jaxdrill.optimise import quantile_table  # noqa: E402
 from jaxdrill.optimise.top_drive import validate_top_drives  # noqa: E402
 from uncertainty import UNCERTAINTY  # noqa: E402
 
 SIZES = {
-    "smoke": dict(t_switch=10.0, t1=30.0, steps=1, starts=1, n=2, held=3, segments=1,
+    "smoke": dict(t_switch=10.0, t1=30.0, steps=1, starts=1, n=2, held=3, segments=1, cases=("capped",),
                   td_train={"rpm": [20.0]}, td_held={"rpm": [30.0]}, td_steps=1, td_horizon=3.0, td_warmup=3.0,
                   td_t1=20.0, td_tt=10.0),
-    "default": dict(t_switch=100.0, t1=250.0, steps=20, starts=2, n=4, held=64, segments=4,
+    "default": dict(t_switch=100.0, t1=250.0, steps=20, starts=2, n=16, held=64, segments=4,
                     td_train={"rpm": [20.0, 40.0], "wob": [40e3, 60e3]},
                     td_held={"rpm": [25.0, 35.0, 50.0], "wob": [35e3, 50e3, 70e3]}, td_steps=20, td_horizon=20.0,
                     td_warmup=40.0, td_t1=300.0, td_tt=100.0),
 }
+SIZES["n4"] = dict(SIZES["default"], n=4, cases=("open",))
+SIZES["capped"] = dict(SIZES["default"], cases=("capped",), top_drive=False)  # the default's capped case alone
+SIZES["slow"] = dict(SIZES["default"], cases=("slow",), top_drive=False)  # the default's slow case alone
+# schedule cases: bounds (rev/min, N) and the start level (rpm, W_ob); "change": one change
+# after the frozen start level, else one constant level chosen freely
+CASES = {"open": dict(rpm_bounds=(10.0, 80.0), wob_bounds=(0.0, 88.96e3), start=(40.0, 44.763e3), change=True),
+         "capped": dict(rpm_bounds=(10.0, 50.0), wob_bounds=(0.0, 70e3), start=(40.0, 44.763e3), change=True),
+         "slow": dict(rpm_bounds=(10.0, 28.0), wob_bounds=(0.0, 88.96e3), start=(20.0, 44.763e3), change=False,
+                      weights=ObjectiveWeights(bounce=3.0))}  # staying on the rock weighs 3x (default 1)
 KEYS = ("off_rock_fraction", "stick_slip_severity")
 
 
@@ -63,12 +81,17 @@ def _rows(table: dict, title: str) -> list[str]:
     return lines + [""]
 
 
-def schedules(cfg) -> tuple[dict, list[str]]:
-    p = jd.presets["mitigation"].replace(rpm=40.0, wob=44.763e3)
-    s0 = jd.Schedule(rpm=[40.0, 40.0], wob=[44.763e3, 44.763e3], t_switch=[cfg["t_switch"]], ramp=10.0,
-                     rpm_bounds=(10.0, 80.0))
+def schedules(cfg, case: str) -> tuple[dict, list[str]]:
+    c = CASES[case]
+    (rpm0, wob0), bounds = c["start"], dict(rpm_bounds=c["rpm_bounds"], wob_bounds=c["wob_bounds"])
+    p = jd.presets["mitigation"].replace(rpm=rpm0, wob=wob0)
+    if c["change"]:
+        s0 = jd.Schedule(rpm=[rpm0] * 2, wob=[wob0] * 2, t_switch=[cfg["t_switch"]], ramp=10.0, **bounds)
+    else:
+        s0 = jd.Schedule(rpm=[rpm0], wob=[wob0], t_switch=[], **bounds)
     kw = dict(t1=cfg["t1"], steps=cfg["steps"], n_starts=cfg["starts"], segments=cfg["segments"],
-              key=jax.random.PRNGKey(0), min_stage=min(20.0, cfg["t_switch"]))
+              key=jax.random.PRNGKey(0), min_stage=min(20.0, cfg["t_switch"]),
+              freeze=("rpm[0]", "wob[0]") if c["change"] else (), weights=c.get("weights", ObjectiveWeights()))
     designs, doc = {"start": s0}, {}
     for name, extra in (("nominal", {}), ("robust", dict(uncertainty=UNCERTAINTY, n=cfg["n"], sample_seed=0))):
         t0 = time.perf_counter()
@@ -83,8 +106,12 @@ def schedules(cfg) -> tuple[dict, list[str]]:
     doc["validation_s"] = time.perf_counter() - t0
     doc["table"] = quantile_table(val, KEYS)
     doc["samples"] = {n: {k: v["samples"][k].tolist() for k in KEYS} for n, v in val.items()}
-    lines = _rows(doc["table"], f"Schedule, 5000 m, 40 rpm / 44.76 kN, steady start: final stage on "
-                                f"{cfg['held']} held-out samples ({doc['validation_s']:.0f} s)")
+    what = "one change after" if c["change"] else "one constant level, starting at"
+    lines = _rows(doc["table"], f"Schedule ({case}: rpm {c['rpm_bounds'][0]:g}-{c['rpm_bounds'][1]:g}, W_ob <= "
+                                f"{c['wob_bounds'][1] / 1e3:g} kN), 5000 m, {what} {rpm0:g} rpm / "
+                                f"{wob0 / 1e3:.2f} kN, steady start: "
+                                f"final stage on {cfg['held']} held-out samples, n = {cfg['n']} training samples "
+                                f"({doc['validation_s']:.0f} s)")
     for name in ("nominal", "robust"):
         s = designs[name]
         lines.append(f"- {name}: rpm {np.round(np.asarray(s.rpm), 1).tolist()}, W_ob kN "
@@ -124,14 +151,14 @@ def main(argv=None):
     args, cfg = size_args(__doc__, SIZES, argv)
     t0 = time.perf_counter()
     doc = {"size": args.size, "uncertainty": UNCERTAINTY.to_dict()}
-    doc["schedule"], lines = schedules(cfg)
-    doc["top_drive"], more = top_drives(cfg)
+    doc["schedule"], lines = {}, []
+    for case in cfg.get("cases", CASES):
+        doc["schedule"][case], more = schedules(cfg, case)
+        lines += more
+    doc["top_drive"], more = top_drives(cfg) if cfg.get("top_drive", True) else ({}, [])
     doc["wall_s"] = time.perf_counter() - t0
     lines = [f"# Robust designs ({args.size}), {doc['wall_s']:.0f} s", ""] + lines + more
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / f"robust_{args.size}.json").write_text(json.dumps(doc, indent=1))
-    (args.out / f"robust_{args.size}.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_results(args.out, f"robust_{args.size}", doc, lines)
 
 
 if __name__ == "__main__":

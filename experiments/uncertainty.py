@@ -16,7 +16,6 @@ default size, `docs/figures/sobol_<point>.png`.
 
 from __future__ import annotations
 
-import json
 import os
 import pathlib
 import time
@@ -26,7 +25,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 from scipy import stats  # noqa: E402
 
 import jaxdrill as jd  # noqa: E402
-from _sizes import size_args  # noqa: E402
+from _sizes import size_args, write_results  # noqa: E402
 from jaxdrill import plots  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
@@ -60,10 +59,7 @@ def main(argv=None):
             if args.size == "default" and output == "off_rock_fraction":
                 plots.sobol_bars(s, title=f"Sobol' indices of the off-rock fraction, {name} ({start} start)").savefig(
                     HERE.parent / "docs" / "figures" / f"sobol_{name}.png", dpi=130)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / f"uncertainty_{args.size}.json").write_text(json.dumps(doc, indent=1))
-    (args.out / f"uncertainty_{args.size}.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_results(args.out, f"uncertainty_{args.size}", doc, lines)
 
 
 if __name__ == "__main__":

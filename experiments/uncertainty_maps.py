@@ -23,7 +23,6 @@ at the default size, `docs/figures/uncertainty_maps.png`.
 
 from __future__ import annotations
 
-import json
 import os
 import pathlib
 import time
@@ -33,7 +32,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import numpy as np  # noqa: E402
 
 import jaxdrill as jd  # noqa: E402
-from _sizes import size_args  # noqa: E402
+from _sizes import size_args, write_results  # noqa: E402
 from jaxdrill import plots  # noqa: E402
 from uncertainty import UNCERTAINTY  # noqa: E402
 
@@ -123,13 +122,10 @@ def main(argv=None):
     nominal, basin, times = _measure(cfg)
     region = jd.safe_region(nominal, basin, level=LEVEL)
     doc, lines = _report(args, cfg, nominal, basin, region, times)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / f"uncertainty_maps_{args.size}.json").write_text(json.dumps(doc, indent=1))
-    (args.out / f"uncertainty_maps_{args.size}.md").write_text("\n".join(lines) + "\n")
     if args.size == "default":
         plots.uncertainty_maps(nominal, basin, level=LEVEL).savefig(
             HERE.parent / "docs" / "figures" / "uncertainty_maps.png", dpi=130)
-    print("\n".join(lines))
+    write_results(args.out, f"uncertainty_maps_{args.size}", doc, lines)
 
 
 if __name__ == "__main__":

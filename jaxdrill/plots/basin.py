@@ -54,7 +54,8 @@ def basin_map(basin: BasinResult, regime: str = "whirl", *, ax=None, units: dict
     fig, ax = _axes(ax)
     m = ax.pcolormesh(g.xe, g.ye, g.image(prob), cmap="magma", vmin=0.0, vmax=1.0)
     g.axes(ax)
-    ax.set_title(f"P({regime}) over n = {c['n']} kicked {c['start']} starts", fontsize=FONT)
+    what = f"kicked {c['start']} starts" if not c.get("uncertainty") else basin.what()
+    ax.set_title(f"P({regime}) over n = {c['n']} {what}", fontsize=FONT)
     fig.colorbar(m, ax=ax, label=f"probability of {regime.replace('_', ' ')}")
     if prob.size <= 64:
         lo, hi = basin.interval(regime)
@@ -77,7 +78,8 @@ def _probability_line(basin, regime, prob, c, ax, units):
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel(coord_label(d, units), fontsize=FONT)
     ax.set_ylabel(f"probability of {regime.replace('_', ' ')}", fontsize=FONT)
-    ax.set_title(f"P({regime}) over n = {c['n']} kicked {c['start']} starts", fontsize=FONT)
+    what = f"kicked {c['start']} starts" if not c.get("uncertainty") else basin.what()
+    ax.set_title(f"P({regime}) over n = {c['n']} {what}", fontsize=FONT)
     ax.legend(fontsize=FONT - 1)
     return fig
 

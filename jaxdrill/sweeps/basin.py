@@ -120,10 +120,19 @@ class BasinResult:
         k, n = self.counts()
         return wilson_interval(k[regime], n, level)
 
+    def what(self) -> str:
+        """What the n runs of a point are, in words: kicked copies of the start, samples of
+        the uncertain parameters, or both."""
+        c = self.config
+        kicked = c.get("perturbation") is not None
+        if not c.get("uncertainty"):
+            return f"kicked copies of the {c['start']} start"
+        return f"parameter samples from the {c['start']} start" + (", kicked" if kicked else " (no kicks)")
+
     def summary(self) -> str:
         c = self.config
         lines = [f"basin stability: {int(np.prod([len(v) for v in self.coords.values()]))} points x n = {c['n']} "
-                 f"kicked copies of the {c['start']} start (seed {c['seed']}); perturbation {c['perturbation']}"]
+                 f"{self.what()} (seed {c['seed']}); perturbation {c['perturbation']}"]
         if c.get("uncertainty"):
             lines.append(f"  uncertain fields: {', '.join(c['uncertainty']['fields'])} ({c['uncertainty']['sampler']})")
         for r in BASIN_REGIMES:
