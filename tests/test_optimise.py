@@ -215,6 +215,12 @@ def test_small_optimisation_lowers_objective_and_keeps_bounds(small_run):
     assert res.final["score"] == min(e["score"] for e in res.evaluations)
     assert res.final["code"] == 0 and res.final["final_stage"]["result"] == 0
     assert "start" in res.summary()
+    # schedule0's own exact score, by hand from its replay: the weights on the final stage
+    fs, w = jd.replay_strategy(P, _S0, t1=10.0)[-1], ObjectiveWeights(bounce_width=1e-3)
+    by_hand = (w.bounce * fs["off_rock_fraction"] + w.stick_slip * fs["stuck_fraction"]
+               + w.whirl * fs["wall_contact_fraction"] - w.rop * fs["mean_rop"] / res.settings["rop_ref"])
+    assert res.start_score == pytest.approx(by_hand, rel=1e-9, abs=1e-12)
+    assert "schedule0 itself" in res.summary() and ("warning" in res.summary()) == (res.final["score"] > by_hand)
 
 
 def test_optimise_result_keeps_the_best_replay(small_run):
@@ -256,6 +262,7 @@ def test_robust_schedule_tiny_and_its_held_out_validation():
     assert res.robust["scores"].shape == (3,) and res.best_index == int(np.argmin(res.robust["scores"]))
     assert res.best is res.schedules[res.best_index] and res.settings["uncertainty"]["n"] == 2
     assert res.robust["final_stage"]["off_rock_fraction"].shape == (2,) and np.all(np.isfinite(res.history))
+    assert np.isfinite(res.start_score) and "mean exact score over the training samples" in res.summary()
     val = jd.validate_schedules(P, {"start": s0, "robust": res.best}, U, t1=10.0, n=1)  # + nominal: 2 lanes
     table = jd.optimise.quantile_table(val)
     assert set(table) == {"start", "robust"} and table["robust"]["failed"] == 0

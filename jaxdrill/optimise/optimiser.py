@@ -114,6 +114,9 @@ class OptimiseResult:
     - `robust` (with `uncertainty=`, else None): `scores` (n_starts,), each start's final
       schedule's mean exact score over the training samples (which then chooses the
       best), and `final_stage`, the best's `final_stage_records` on those samples.
+    - `start_score`: `schedule0`'s own exact score (its mean over the training samples with
+      `uncertainty=`): the best is chosen among the optimised schedules only, so compare
+      (`summary()` warns where the best does not beat it).
     """
 
     best: Schedule
@@ -129,6 +132,7 @@ class OptimiseResult:
     settings: dict
     wall_time: dict
     robust: dict | None = None
+    start_score: float = float("nan")
 
     def summary(self) -> str:
         h = self.history
@@ -142,6 +146,12 @@ class OptimiseResult:
                 f"wob kN {np.round(np.asarray(s.wob) / 1e3, 2).tolist()}, t_switch {np.round(np.asarray(s.t_switch), 1).tolist()}; "
                 f"exact final stage: off rock {100 * fs['off_rock_fraction']:.1f}%, stuck {100 * fs['stuck_fraction']:.1f}%, "
                 f"wall {100 * fs['wall_contact_fraction']:.1f}%, ROP {3600 * fs['mean_rop']:.2f} m/h (score {e['score']:+.4f})")
+        key = "mean exact score over the training samples" if self.robust else "exact score"
+        best = self.robust["scores"][self.best_index] if self.robust else self.final["score"]
+        lines.append(f"   schedule0 itself: {key} {self.start_score:+.4f} (best {best:+.4f})")
+        if best > self.start_score:
+            lines.append("   warning: no optimised schedule beats schedule0 on the exact model: keep schedule0, or "
+                         "change the objective's weights or horizon (the smooth training segments may not see it)")
         return "\n".join(lines)
 
 
@@ -267,11 +277,13 @@ def _robust_choice(res: OptimiseResult, p, batch, objective, train, validate) ->
     """The best start of a robust design: the lowest mean exact score over the training
     samples (a lane that fails counts as infinitely bad)."""
     t0 = time.perf_counter()
-    recs = [final_stage_records(batch, s, t1=objective["t1"], settings=validate) for s in res.schedules]
+    recs = [final_stage_records(batch, s, t1=objective["t1"], settings=validate) for s in
+            [res.initial[0]] + res.schedules]
     scores = []
     for r in recs:
         per = _exact_score(r, objective["weights"], float(objective["rop_ref"]))
         scores.append(float(np.mean(per)) if np.all(r["result"] == RESULTS.SUCCESS) else np.inf)
+    res.start_score, scores, recs = scores[0], scores[1:], recs[1:]
     best = int(np.argmin(scores))
     if best != res.best_index:  # the nominal replay kept is the robust best's
         ev = _evaluate(p, res.schedules[best], objective, train, validate)
@@ -384,6 +396,7 @@ def _result(p, schedule0, u_init, u, history, objective, train, validate, record
              for i in range(n_starts)]
     t_start = time.perf_counter()
     evals = [_evaluate(p, s, objective, train, validate) for s in finals]
+    start_stage = replay_strategy(p, inits[0], t1=objective["t1"], settings=validate)[-1]
     t_eval = time.perf_counter() - t_start
     scores = [e["score"] if e["final_stage"]["result"] == RESULTS.SUCCESS else np.inf for e in evals]
     best = int(np.argmin(scores))
@@ -394,6 +407,8 @@ def _result(p, schedule0, u_init, u, history, objective, train, validate, record
         best=finals[best], best_index=best, trajectory=trajectory, schedules=finals, initial=inits,
         history=history[0], grad_norm=history[1], terms=history[2], evaluations=evals, final=evals[best],
         settings=record, wall_time={"optimise": t_opt, "evaluate": t_eval},
+        start_score=_exact_score(start_stage, objective["weights"], float(objective["rop_ref"]))
+        if start_stage["result"] == RESULTS.SUCCESS else np.inf,
     )
 
 
