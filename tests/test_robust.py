@@ -86,7 +86,7 @@ def test_robust_top_drive_tiny():
     assert set(table) == {"tuned", "soft_speed", "stiff", "prescribed"}
 
 
-def test_uncertain_samples_do_not_depend_on_chunks_or_parts():
+def test_uncertain_samples_do_not_depend_on_chunks_or_parts(tmp_path):
     p = jd.presets["bounce_whirl"].replace(start="steady")
     u = jd.Uncertainty(s_o=stats.uniform(0.5e-3, 1e-3))
     # the shapes of tests/test_uncertainty.py's basin (2 points x 3 samples, 6 s): its
@@ -94,7 +94,14 @@ def test_uncertain_samples_do_not_depend_on_chunks_or_parts():
     kw = dict(n=3, perturbation=None, uncertainty=u, seed=7, t1=6.0, t_transient=3.0, engine="vmap", progress=False)
     grid = {"rpm": [45.0, 70.0]}
     whole = jd.basin_stability(p, grid, **kw)
-    small = jd.basin_stability(p, grid, chunk_size=2, **kw)
+    small = jd.basin_stability(p, grid, chunk_size=2, out=tmp_path / "u.npz", **kw)
+    again = jd.basin_stability(p, grid, chunk_size=2, out=tmp_path / "u.npz", **kw)  # resumed: nothing recomputed
+    assert again.sweep.meta.get("reused")
+    np.testing.assert_array_equal(again.probability("normal"), small.probability("normal"))
+    small.save(tmp_path / "basin.npz")
+    back = jd.sweeps.BasinResult.load(tmp_path / "basin.npz")
+    np.testing.assert_array_equal(back.probability("bit_bounce"), small.probability("bit_bounce"))
+    assert list(back.config["uncertainty"]["fields"]) == ["s_o"]
     parts = [jd.basin_stability(p, grid, chunk_size=2, part=(k, 2), **kw) for k in range(2)]
     merged = jd.SweepResult.merge([b.sweep for b in parts])
     for other in (small.sweep, merged):
