@@ -2,12 +2,13 @@
 off-rock fraction (bit-bounce) and of the stick-slip severity at two operating points of the
 5000 m string, with respect to six uncertain fields.
 
-Uncertainty assumed (model units): μ_e ~ U(0.30, 0.40) and μ_d ~ U(0.25, 0.30) (friction
-factors of practice, so μ_d ≤ μ_e always); s_o ~ lognormal(σ = 0.3, median 1 mm); k_c ~
-U(1.5e7, 3.5e7) N/m (the paper's 2.5e7 ± 40 %); ε ~ U(30, 300), τ ~ U(3, 30) (the paper gives
-none; the calibration's range, docs/results.md).
+Uncertainty assumed (model units; where each range comes from: docs/uncertainty.md):
+μ_e ~ U(0.30, 0.40) and μ_d ~ U(0.25, 0.30) (the defaults 0.35 and 0.30, so μ_d ≤ μ_e
+always); s_o ~ lognormal(σ = 0.3, median 1 mm); k_c ~ U(1.5e7, 3.5e7) N/m (the paper's
+2.5e7 ± 40 %); ε ~ U(30, 300), τ ~ U(3, 30) (the paper gives none; around the defaults 100
+and 10, inside the calibration's search, docs/results.md).
 
-    python experiments/uncertainty.py               # n = 512 (4096 runs per index set), about 5 min
+    python experiments/uncertainty.py               # n = 512 (4096 runs per index set), about 2 min
     python experiments/uncertainty.py --size smoke
 
 Writes `uncertainty_<size>.json` and `.md` to `--out` (default `experiments/out/`) and, at the
