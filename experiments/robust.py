@@ -13,7 +13,9 @@ independent scrambled Sobol' sequence), common to every design.
    band) from 40 rpm, and "slow" (one constant level chosen freely from 20 rpm, 44.76 kN,
    rpm at most 28: just below the bouncing band, whose edge the uncertainty moves; the bounce
    weighted 3 instead of 1, since with the default weights the ROP gained at 28 rpm outweighs
-   59 % of the time off the rock);
+   59 % of the time off the rock), and "margin" (one constant level from 55 rpm, 51.8 kN, a
+   nominally safe point that bounces in a third of the samples; the drilling term weighted
+   0.1 instead of 0.5, so that the dysfunction decides);
    `jd.optimise_schedule` nominal and with `uncertainty=u, n=...`;
    `jd.validate_schedules` on the held-out samples: the final stage's off-rock fraction and
    stick-slip severity (nominal, median, 90th percentile, worst).
@@ -24,6 +26,7 @@ independent scrambled Sobol' sequence), common to every design.
     python experiments/robust.py --size n4     # n = 4 training samples, the open case and the top drive
     python experiments/robust.py --size capped # the default's capped case alone, about 4 minutes
     python experiments/robust.py --size slow   # the default's slow case alone (one constant level)
+    python experiments/robust.py --size margin # the default's margin case alone
     python experiments/robust.py --size smoke
 
 Writes `robust_<size>.json` and `.md` to `--out` (default `experiments/out/`).
@@ -58,12 +61,15 @@ SIZES = {
 SIZES["n4"] = dict(SIZES["default"], n=4, cases=("open",))
 SIZES["capped"] = dict(SIZES["default"], cases=("capped",), top_drive=False)  # the default's capped case alone
 SIZES["slow"] = dict(SIZES["default"], cases=("slow",), top_drive=False)  # the default's slow case alone
+SIZES["margin"] = dict(SIZES["default"], cases=("margin",), top_drive=False)  # the default's margin case alone
 # schedule cases: bounds (rev/min, N) and the start level (rpm, W_ob); "change": one change
 # after the frozen start level, else one constant level chosen freely
 CASES = {"open": dict(rpm_bounds=(10.0, 80.0), wob_bounds=(0.0, 88.96e3), start=(40.0, 44.763e3), change=True),
          "capped": dict(rpm_bounds=(10.0, 50.0), wob_bounds=(0.0, 70e3), start=(40.0, 44.763e3), change=True),
          "slow": dict(rpm_bounds=(10.0, 28.0), wob_bounds=(0.0, 88.96e3), start=(20.0, 44.763e3), change=False,
-                      weights=ObjectiveWeights(bounce=3.0))}  # staying on the rock weighs 3x (default 1)
+                      weights=ObjectiveWeights(bounce=3.0)),  # staying on the rock weighs 3x (default 1)
+         "margin": dict(rpm_bounds=(10.0, 80.0), wob_bounds=(0.0, 88.96e3), start=(55.0, 51.8e3), change=False,
+                        weights=ObjectiveWeights(rop=0.1))}  # little drilling reward: the dysfunction decides
 KEYS = ("off_rock_fraction", "stick_slip_severity")
 
 
