@@ -22,7 +22,7 @@ independent scrambled Sobol' sequence), common to every design.
 2. Top drive at 5000 m from rest: `jd.tune_top_drive` nominal and robust on training points;
    `validate_top_drives` on held-out points × held-out samples, with soft_speed beside them.
 
-    python experiments/robust.py               # about 20 minutes on 2 cores (n = 16 training samples)
+    python experiments/robust.py               # about 15 minutes on 2 cores (n = 16 training samples)
     python experiments/robust.py --size n4     # n = 4 training samples, the open case and the top drive
     python experiments/robust.py --size capped # the default's capped case alone, about 4 minutes
     python experiments/robust.py --size slow   # the default's slow case alone (one constant level)
