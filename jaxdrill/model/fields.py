@@ -9,8 +9,9 @@ import dataclasses
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-__all__ = ["ParameterInfo", "NotANumber", "as_float", "num", "RULE_TEXT", "rule_holds"]
+__all__ = ["ParameterInfo", "NotANumber", "as_float", "num", "RULE_TEXT", "rule_holds", "cartesian"]
 
 # Rules of a field's valid range: "pos" (> 0), "nonneg" (>= 0), "any" (finite), "ge1" (>= 1).
 RULE_TEXT = {"pos": "> 0", "nonneg": ">= 0", "any": "finite", "ge1": ">= 1"}
@@ -72,3 +73,10 @@ def rule_holds(rule: str, v, xp=jnp):
     elif rule == "ge1":
         ok = ok & (v >= 1)
     return ok
+
+
+def cartesian(grid: dict) -> dict:
+    """The Cartesian product of `grid` (field -> 1-D values) as field -> flat values, C
+    order (the last field varies fastest), for `DrillString.stacked`."""
+    mesh = np.meshgrid(*[np.asarray(v, np.float64).reshape(-1) for v in grid.values()], indexing="ij")
+    return {k: m.ravel() for k, m in zip(grid, mesh)}

@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .fields import rule_holds
+from .fields import cartesian, rule_holds
 from .params import FIELD_INFO
 
-__all__ = ["Uncertainty", "SAMPLERS"]
+__all__ = ["Uncertainty", "SAMPLERS", "check_uncertainty"]
 
 SAMPLERS = ("sobol", "lhs")
 
@@ -117,22 +117,25 @@ class Uncertainty:
             out[name] = v
         return out
 
-    def drill_strings(self, p, n: int, seed: int = 0, grid: dict | None = None):
-        """`p` as a batch (`DrillString.stacked`) of its `n` samples (`samples(n, seed)`);
-        with `grid` (field -> 1-D values), of every point of the grid's Cartesian product
-        (C order) times the n samples, point-major (lane i n + k: point i, sample k, the
-        k-th sample common to every point). The batch `jax.vmap` maps (robust objectives,
-        held-out validation)."""
+    def point_values(self, n: int, seed: int = 0, grid: dict | None = None) -> dict[str, np.ndarray]:
+        """The `n` samples (`samples(n, seed)`); with `grid` (field -> 1-D values), every
+        point of the grid's Cartesian product (C order) times the n samples, point-major
+        (row i n + k: point i, sample k, the k-th sample common to every point): field ->
+        flat values, a point list for `sweep(points=...)` or `DrillString.stacked`."""
+        both = sorted(set(grid or {}) & set(self.names))
+        if both:
+            raise ValueError(f"{both}: swept by `grid` and drawn by `uncertainty`; a field is one or the other.")
         drawn = self.samples(n, seed)
         if not grid:
-            return p.stacked(drawn)
-        both = sorted(set(grid) & set(drawn))
-        if both:
-            raise ValueError(f"{both}: set by `grid` and drawn by the uncertainty; a field is one or the other.")
-        mesh = np.meshgrid(*[np.asarray(v, np.float64).reshape(-1) for v in grid.values()], indexing="ij")
-        values = {k: np.repeat(m.ravel(), n) for k, m in zip(grid, mesh)}
-        values.update({k: np.tile(v, mesh[0].size) for k, v in drawn.items()})
-        return p.stacked(values)
+            return drawn
+        at = cartesian(grid)
+        n_pts = next(iter(at.values())).size
+        return {**{k: np.repeat(v, n) for k, v in at.items()}, **{k: np.tile(v, n_pts) for k, v in drawn.items()}}
+
+    def drill_strings(self, p, n: int, seed: int = 0, grid: dict | None = None):
+        """`p` as a batch (`DrillString.stacked`) of `point_values(n, seed, grid)`: the
+        batch `jax.vmap` maps (robust objectives, held-out validation)."""
+        return p.stacked(self.point_values(n, seed, grid))
 
     def to_dict(self) -> dict:
         """A JSON-able description (distributions, correlation, sampler), for files' metadata."""
@@ -142,3 +145,10 @@ class Uncertainty:
     def __repr__(self) -> str:
         parts = [f"{n}={_describe(d)['distribution']}{tuple(_describe(d)['args'])}" for n, d in self.fields.items()]
         return f"Uncertainty({', '.join(parts)}, sampler={self.sampler!r})"
+
+
+def check_uncertainty(u) -> Uncertainty:
+    """`u` if it is an `Uncertainty`, else a `TypeError` saying what was given."""
+    if not isinstance(u, Uncertainty):
+        raise TypeError(f"`uncertainty` must be a jaxdrill Uncertainty, got {type(u).__name__}.")
+    return u

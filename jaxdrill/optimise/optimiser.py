@@ -41,7 +41,7 @@ from ..model.params import DrillString
 from ..model.schedule import Schedule
 from ..solve.results import RESULTS, Trajectory
 from ..solve.settings import EXACT, SMOOTH, SolveSettings
-from ..model.uncertainty import Uncertainty
+from ..model.uncertainty import Uncertainty, check_uncertainty
 from .objective import expected_objective, reference_rop, schedule_objective, schedule_params
 from .projection import PARAM_NAMES, SCALE, from_u, frozen_masks, project, to_u
 from .replay import replay_strategy
@@ -263,12 +263,24 @@ def optimise_schedule(
                   final_stage=bounds[2],
                   uncertainty=None if uncertainty is None else dict(uncertainty.to_dict(), n=int(n), sample_seed=int(sample_seed)))
     res = _result(p, schedule0, u_init, u, history, objective, train, validate, record, t_opt)
-    return res if uncertainty is None else _robust_choice(res, p, train_p, objective, train, validate)
+    if uncertainty is not None:
+        return _robust_choice(res, p, train_p, objective, train, validate)
+    return _with_start_score(res, p, objective, validate)
+
+
+def _with_start_score(res: OptimiseResult, p, objective, validate) -> OptimiseResult:
+    """`res` with `start_score`: the exact score of `schedule0` itself (the first start,
+    unperturbed), from its replay on the exact model."""
+    t0 = time.perf_counter()
+    stage = replay_strategy(p, res.initial[0], t1=objective["t1"], settings=validate)[-1]
+    ok = stage["result"] == RESULTS.SUCCESS
+    res.start_score = _exact_score(stage, objective["weights"], float(objective["rop_ref"])) if ok else np.inf
+    res.wall_time["evaluate"] += time.perf_counter() - t0
+    return res
 
 
 def _training_batch(p, uncertainty, n, sample_seed):
-    if not isinstance(uncertainty, Uncertainty):
-        raise TypeError(f"`uncertainty` must be a jaxdrill Uncertainty, got {type(uncertainty).__name__}.")
+    check_uncertainty(uncertainty)
     _check_count("n", n, 1)
     return uncertainty.drill_strings(p, n, sample_seed)
 
@@ -396,7 +408,6 @@ def _result(p, schedule0, u_init, u, history, objective, train, validate, record
              for i in range(n_starts)]
     t_start = time.perf_counter()
     evals = [_evaluate(p, s, objective, train, validate) for s in finals]
-    start_stage = replay_strategy(p, inits[0], t1=objective["t1"], settings=validate)[-1]
     t_eval = time.perf_counter() - t_start
     scores = [e["score"] if e["final_stage"]["result"] == RESULTS.SUCCESS else np.inf for e in evals]
     best = int(np.argmin(scores))
@@ -407,8 +418,6 @@ def _result(p, schedule0, u_init, u, history, objective, train, validate, record
         best=finals[best], best_index=best, trajectory=trajectory, schedules=finals, initial=inits,
         history=history[0], grad_norm=history[1], terms=history[2], evaluations=evals, final=evals[best],
         settings=record, wall_time={"optimise": t_opt, "evaluate": t_eval},
-        start_score=_exact_score(start_stage, objective["weights"], float(objective["rop_ref"]))
-        if start_stage["result"] == RESULTS.SUCCESS else np.inf,
     )
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from ..analysis.regime import default_t_transient, point_record
 from ..model.params import DrillString
 from ..model.schedule import Schedule
-from ..model.uncertainty import Uncertainty
+from ..model.uncertainty import Uncertainty, check_uncertainty
 from ..solve.integrate import solve_arrays
 from ..solve.settings import EXACT, SolveSettings
 
@@ -76,8 +76,7 @@ def validate_schedules(p: DrillString, designs: dict, uncertainty: Uncertainty, 
     `uncertainty` (`sample_seed`; train on another) and at the nominal `p`, exact model
     by default. Returns name -> {"samples": `final_stage_records` (n,), "nominal": the same
     at `p` (floats)}; `quantile_table` summarises it."""
-    if not isinstance(uncertainty, Uncertainty):
-        raise TypeError(f"`uncertainty` must be a jaxdrill Uncertainty, got {type(uncertainty).__name__}.")
+    check_uncertainty(uncertainty)
     drawn = uncertainty.samples(n, sample_seed)
     # the nominal string as one more lane of the same batch: one compiled solve for both
     batch = p.stacked({k: np.append(v, float(p.get(k))) for k, v in drawn.items()})

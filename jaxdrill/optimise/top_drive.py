@@ -32,7 +32,8 @@ import optax
 from ..analysis.regime import point_record
 from ..model.params import DrillString
 from ..model.top_drive import TopDrive
-from ..model.uncertainty import Uncertainty
+from ..model.fields import cartesian
+from ..model.uncertainty import Uncertainty, check_uncertainty
 from ..solve.integrate import solve_arrays
 from ..solve.settings import EXACT, SMOOTH, SolveSettings
 
@@ -51,15 +52,9 @@ def points_of(p: DrillString, grid: dict, uncertainty: Uncertainty | None = None
     i n + k is point i, sample k)."""
     if not isinstance(grid, dict) or not grid:
         raise ValueError(f"`grid` must be a non-empty dict field -> 1-D values, got {grid!r}.")
-    if uncertainty is not None:
-        if not isinstance(uncertainty, Uncertainty):
-            raise TypeError(f"`uncertainty` must be a jaxdrill Uncertainty, got {type(uncertainty).__name__}.")
-        if int(n) != n or n < 1:
-            raise ValueError(f"`n` must be a positive integer, got {n!r}.")
-        return uncertainty.drill_strings(p, int(n), sample_seed, grid)
-    axes = [np.asarray(v, np.float64).reshape(-1) for v in grid.values()]
-    mesh = np.meshgrid(*axes, indexing="ij")
-    return p.stacked({k: m.ravel() for k, m in zip(grid, mesh)})
+    if uncertainty is not None:  # `samples` checks n (a positive integer)
+        return check_uncertainty(uncertainty).drill_strings(p, n, sample_seed, grid)
+    return p.stacked(cartesian(grid))
 
 
 def _with_gains(q: DrillString, u) -> DrillString:

@@ -56,6 +56,8 @@ Figures of basin stability and of the whirl threshold (docs/model.md section 5b)
 parameter sensitivities:
 
 ```python
+import numpy as np
+import scipy.stats
 q = jd.presets["normal"]
 grid = {"rpm": np.linspace(30, 60, 8), "wob": np.linspace(30e3, 60e3, 8)}
 kick = jd.Perturbation(lateral_velocity=(0.0, 0.08))

@@ -21,6 +21,12 @@ from .style import FONT, coord_label, coord_scale
 __all__ = ["basin_map", "threshold_map"]
 
 
+def _title(basin: BasinResult, regime: str) -> str:
+    c = basin.config
+    what = f"kicked {c['start']} starts" if not c.get("uncertainty") else basin.what()
+    return f"P({regime}) over n = {c['n']} {what}"
+
+
 def _axes(ax):
     if ax is None:
         fig = Figure(figsize=(5.6, 4.4), layout="constrained")
@@ -54,8 +60,7 @@ def basin_map(basin: BasinResult, regime: str = "whirl", *, ax=None, units: dict
     fig, ax = _axes(ax)
     m = ax.pcolormesh(g.xe, g.ye, g.image(prob), cmap="magma", vmin=0.0, vmax=1.0)
     g.axes(ax)
-    what = f"kicked {c['start']} starts" if not c.get("uncertainty") else basin.what()
-    ax.set_title(f"P({regime}) over n = {c['n']} {what}", fontsize=FONT)
+    ax.set_title(_title(basin, regime), fontsize=FONT)
     fig.colorbar(m, ax=ax, label=f"probability of {regime.replace('_', ' ')}")
     if prob.size <= 64:
         lo, hi = basin.interval(regime)
@@ -78,8 +83,7 @@ def _probability_line(basin, regime, prob, c, ax, units):
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel(coord_label(d, units), fontsize=FONT)
     ax.set_ylabel(f"probability of {regime.replace('_', ' ')}", fontsize=FONT)
-    what = f"kicked {c['start']} starts" if not c.get("uncertainty") else basin.what()
-    ax.set_title(f"P({regime}) over n = {c['n']} {what}", fontsize=FONT)
+    ax.set_title(_title(basin, regime), fontsize=FONT)
     ax.legend(fontsize=FONT - 1)
     return fig
 

@@ -125,7 +125,7 @@ def uncertainty_maps(nominal: SweepResult, basin: BasinResult, *, level: float =
         basin_map(basin, regime, ax=ax, units=units)
         _outline(ax, g, g.image(region.nominal_safe), **nominal_line)
         _outline(ax, g, g.image(region.robust_safe), **robust_line)
-        ax.set_title("")  # basin_map's title speaks of kicks; this one of the uncertainty
+        ax.set_title("")  # basin_map's centred title: the figure's title says what was drawn
         ax.set_title(f"({letter}) P({regime.replace('_', '-')}) under the uncertainty", fontsize=FONT, loc="left")
         ax.set_facecolor("0.8")
     handles = [Line2D([], [], color="#00e5ff", lw=2.2, label=f"nominally safe ({region.n_nominal_safe} cells)"),

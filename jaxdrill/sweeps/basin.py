@@ -30,7 +30,7 @@ from ..model.perturbation import Perturbation, perturb_states
 from ..model.vector_field import check_start, initial_state
 from ..solve.integrate import build_field
 from ..solve.settings import EXACT
-from ..model.uncertainty import Uncertainty
+from ..model.uncertainty import Uncertainty, check_uncertainty
 from .plan import INDEX_AXES, batched_params, check_grid, grid_values, point_grid
 from .result import SweepResult
 from .driver import sweep
@@ -205,17 +205,11 @@ def basin_stability(
 def _uncertain_basin(p, grid, n, perturbation, uncertainty, seed, start, t1, t_transient, sweep_kw) -> BasinResult:
     """`basin_stability` with sampled parameters: grid points × samples as one point list,
     the record reshaped to the grid's shape + (n,) under the axes of `grid` and `"sample"`."""
-    if not isinstance(uncertainty, Uncertainty):
-        raise TypeError(f"`uncertainty` must be a jaxdrill Uncertainty, got {type(uncertainty).__name__}.")
+    check_uncertainty(uncertainty)
     grid_c = check_grid(p, grid)
-    both = sorted(set(grid_c) & set(uncertainty.names))
-    if both:
-        raise ValueError(f"{both}: swept by `grid` and drawn by `uncertainty`; a field is one or the other.")
     shape = tuple(len(v) for v in grid_c.values())
     n_pts = int(np.prod(shape))
-    points = grid_values(grid_c, np.repeat(np.arange(n_pts), n))  # point i, sample k -> row i n + k
-    drawn = uncertainty.samples(n, seed)
-    points.update({k: np.tile(v, n_pts) for k, v in drawn.items()})
+    points = uncertainty.point_values(n, seed, grid_c)  # point i, sample k -> row i n + k
     q, pgrid = point_grid(p, None, points)
     y0 = grid_starts(q, pgrid, start)  # each sample's own named start (it depends on the fields)
     if perturbation is not None:  # the kicks of point i, as without uncertainty (perturb_states only adds)

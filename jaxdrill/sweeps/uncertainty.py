@@ -15,7 +15,7 @@ import numpy as np
 from ..analysis.regime import FLAG_NAMES, METRIC_INFO
 from ..analysis.sobol import SobolIndices, sobol_estimate
 from ..model.params import DrillString
-from ..model.uncertainty import Uncertainty
+from ..model.uncertainty import Uncertainty, check_uncertainty
 from .driver import sweep
 
 __all__ = ["sobol_indices"]
@@ -30,8 +30,7 @@ def sobol_indices(p: DrillString, uncertainty: Uncertainty, *, output: str = "bi
     (`n` a power of 2) of `t1` s, classified over t ≥ `t_transient`; `**sweep_kw` go to
     `sweep` (engine, progress, ...). Returns an `analysis.sobol.SobolIndices` (`ranking()`,
     `summary()`; `plots.sobol_bars` draws it)."""
-    if not isinstance(uncertainty, Uncertainty):
-        raise TypeError(f"`uncertainty` must be a jaxdrill Uncertainty, got {type(uncertainty).__name__}.")
+    check_uncertainty(uncertainty)
     if output not in FLAG_NAMES and output not in METRIC_INFO:
         raise ValueError(f"`output` must be a flag {list(FLAG_NAMES)} or a metric {sorted(METRIC_INFO)}, got {output!r}.")
     sweep_kw.setdefault("progress", False)
