@@ -10,6 +10,7 @@ extra grid axes, so one call scores many (ε, τ) pairs at once: this is what
     python experiments/claims.py --eps 100 --tau 3   # another pair
     python experiments/claims.py --size calib        # coarser grids (what calibrate.py uses)
     python experiments/claims.py --starts own        # only the presets' own starts
+    python experiments/claims.py --pipe-segments 20 --size calib   # on the distributed pipe (docs/model.md section 10)
 
 The model is multistable (docs/model.md section 5b), so every claim is scored under each
 start of `--starts`: "own" (each preset's own start: `bounce_whirl` on the wall,
@@ -122,9 +123,10 @@ def _axes(size: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=None, progress=False,
-               stiffness: str = "paper", start: str | None = None) -> dict:
+               stiffness: str = "paper", start: str | None = None, pipe: tuple[int, float] = (0, 0.0)) -> dict:
     """All sweeps the claims need, with `eps` × `tau` as the first two grid axes, every
-    point from `start` (None: each preset's own start).
+    point from `start` (None: each preset's own start); `pipe` = (pipe_segments, c_a_pipe)
+    of the drill pipe (docs/model.md section 10; (0, 0): the paper's lumped pipe).
 
     Returns name -> `SweepResult` (arrays indexed [eps, tau, ...]) and "mitigation" ->
     per-pair stage records of the paper's two strategies."""
@@ -136,11 +138,11 @@ def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=N
     et = {"eps": eps, "tau": tau}
     values = lambda a: "-".join(f"{v:g}" for v in a)  # noqa: E731
     tag = (("" if stiffness == "paper" else f"{stiffness}_") + ("" if start is None else f"{start}_")
-           + f"{size}_e{values(eps)}_t{values(tau)}")
+           + _pipe_tag(pipe) + f"{size}_e{values(eps)}_t{values(tau)}")
     out = pathlib.Path(out) / "claims_sweeps"
     out.mkdir(parents=True, exist_ok=True)
     def preset(name):  # docs/model.md section 3 item 6: "paper" (default) or "consistent" lateral stiffness
-        p = jd.presets[name].replace(lateral_stiffness=stiffness)
+        p = jd.presets[name].replace(lateral_stiffness=stiffness, pipe_segments=pipe[0], c_a_pipe=pipe[1])
         return p if start is None else p.replace(start=start)
 
     normal = preset("normal")
@@ -160,7 +162,7 @@ def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=N
     res = {}
     for name in families:
         if name == "mitigation":
-            res[name] = _mitigation(eps, tau, cfg["stage"], out / f"mitigation_{tag}.json", stiffness, start)
+            res[name] = _mitigation(eps, tau, cfg["stage"], out / f"mitigation_{tag}.json", stiffness, start, pipe)
             continue
         p, grid, extra = plan[name]
         t0 = time.perf_counter()
@@ -170,12 +172,17 @@ def run_sweeps(eps, tau, *, size: str = "default", out: pathlib.Path, families=N
     return res
 
 
-def _mitigation(eps, tau, stage, path: pathlib.Path, stiffness: str = "paper", start: str | None = None) -> dict:
+def _pipe_tag(pipe) -> str:
+    return "" if pipe[0] == 0 else f"pipe{pipe[0]}_ca{pipe[1]:g}_"
+
+
+def _mitigation(eps, tau, stage, path: pathlib.Path, stiffness: str = "paper", start: str | None = None,
+                pipe: tuple[int, float] = (0, 0.0)) -> dict:
     """Stage records of the paper's two strategies (Figs. 12 and 16) for every (ε, τ)."""
     if path.exists():
         return json.loads(path.read_text())
     t0 = time.perf_counter()
-    p = jd.presets["mitigation"].replace(lateral_stiffness=stiffness)
+    p = jd.presets["mitigation"].replace(lateral_stiffness=stiffness, pipe_segments=pipe[0], c_a_pipe=pipe[1])
     p = p if start is None else p.replace(start=start)
     strategies = {"rpm": jd.optimise.paper_strategy_rpm(stage=stage), "rpm_wob": jd.optimise.paper_strategy_rpm_wob(stage=stage)}
     t1 = 3 * stage + 2 * 10.0
@@ -357,11 +364,12 @@ def regime_fractions(res: dict) -> dict:
     return out
 
 
-def whirl_kicks(size: str, stiffness: str = "paper") -> dict:
+def whirl_kicks(size: str, stiffness: str = "paper", pipe: tuple[int, float] = (0, 0.0)) -> dict:
     """The smallest radial lateral kick (m/s) of the steady start that whirls, at 5000 m and
     22.24 kN over 10-80 rpm (`jd.whirl_threshold`), with the linear estimate."""
     n = 4 if size == "smoke" else 8
-    p = jd.presets["normal"].replace(l_dp=5000.0, wob=WOB_LOW, lateral_stiffness=stiffness, start="steady")
+    p = jd.presets["normal"].replace(l_dp=5000.0, wob=WOB_LOW, lateral_stiffness=stiffness, start="steady",
+                                     pipe_segments=pipe[0], c_a_pipe=pipe[1])
     t1 = 40.0 if size == "smoke" else 100.0
     th = jd.whirl_threshold(p, {"rpm": np.linspace(10.0, 80.0, n)}, v_max=0.2, iterations=4 if size == "smoke" else 6,
                             t1=t1)
@@ -447,8 +455,12 @@ def main(argv=None):
                     help="lateral stiffness form (docs/model.md section 3 item 6)")
     ap.add_argument("--starts", default=",".join(STARTS),
                     help=f"comma-separated starts to score under (of {', '.join(STARTS)}; 'own' = each preset's own)")
+    ap.add_argument("--pipe-segments", type=int, default=0,
+                    help="the drill pipe as N segments (docs/model.md section 10; 0: the paper's lumped pipe)")
+    ap.add_argument("--c-a-pipe", type=float, default=0.0, help="the pipe's axial damping, N s/m per m")
     ap.add_argument("--out", type=pathlib.Path, default=HERE / "out")
     args = ap.parse_args(argv)
+    pipe = (args.pipe_segments, args.c_a_pipe)
     starts = [s for s in args.starts.split(",") if s]
     bad = sorted(set(starts) - set(STARTS))
     if bad:
@@ -458,23 +470,24 @@ def main(argv=None):
     for s in starts:
         print(f"start {s}:", flush=True)
         res = run_sweeps([args.eps], [args.tau], size=args.size, out=args.out, stiffness=args.stiffness,
-                         start=None if s == "own" else s)
+                         start=None if s == "own" else s, pipe=pipe)
         scored[s] = score(res, args.size)
         fractions[s] = regime_fractions(res)
         sections.append(f"### Start: {s}\n\n" + table(scored[s]))
-    kicks = whirl_kicks(args.size, args.stiffness) if {"steady", "wall", "rest"} <= set(starts) else None
+    kicks = whirl_kicks(args.size, args.stiffness, pipe) if {"steady", "wall", "rest"} <= set(starts) else None
     mech = mechanisms(fractions, kicks) if kicks is not None else {}
     measured, source = measured_mechanisms(args.out, args.size)  # the six bit-bounce claims (mechanisms.py)
     mech.update(measured)
     summary, counts = start_table(scored, mech)
     md = "\n\n".join([summary] + sections)
     print(md)
-    extra = "" if args.stiffness == "paper" else f"_{args.stiffness}"
+    extra = ("" if args.stiffness == "paper" else f"_{args.stiffness}") + ("" if pipe[0] == 0 else "_" + _pipe_tag(pipe)[:-1])
     stem = args.out / f"claims_{args.size}_eps{args.eps:g}_tau{args.tau:g}{extra}"
     args.out.mkdir(parents=True, exist_ok=True)
     stem.with_suffix(".md").write_text(md + "\n")
     stem.with_suffix(".json").write_text(json.dumps(
         {"eps": args.eps, "tau": args.tau, "size": args.size, "stiffness": args.stiffness, "version": jd.__version__,
+         "pipe_segments": pipe[0], "c_a_pipe": pipe[1],
          "starts": {s: {"claims": {k: {"pass": bool(v["pass"][0, 0]), "value": v["value"][0][0]}
                                    for k, v in scored[s].items()},
                         "score": int(totals(scored[s])[0, 0]), "regime_fractions": fractions[s]} for s in starts},

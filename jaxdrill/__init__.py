@@ -43,6 +43,8 @@ from .model.top_drive import TopDrive as TopDrive
 from .model.uncertainty import Uncertainty as Uncertainty
 from .model.vector_field import initial_state as initial_state
 from .model.vector_field import state_names as state_names
+from .model.layout import StateLayout as StateLayout
+from .model.layout import state_layout as state_layout
 from .optimise.optimiser import optimise_schedule as optimise_schedule
 from .optimise.replay import replay_strategy as replay_strategy
 from .optimise.robust import validate_schedules as validate_schedules

@@ -10,8 +10,11 @@ import jaxdrill as jd
 from jaxdrill import plots
 from jaxdrill.model.coefficients import derive
 from jaxdrill.model.perturbation import perturb_states
+from jaxdrill.model import StateLayout
 from jaxdrill.sweeps import BasinResult, WhirlThreshold
 from jaxdrill.sweeps.basin import wilson_interval
+
+LUMPED = StateLayout()  # the paper's nine states
 
 T1, TT = 12.0, 6.0
 
@@ -58,10 +61,10 @@ def test_perturbation_ranges_and_determinism():
     y0 = np.asarray(jd.initial_state(jd.presets["normal"]))
     pert = jd.Perturbation(lateral_displacement=(0.001, 0.002), lateral_velocity=0.03, axial_velocity=0.01,
                            torsional_velocity=(0.1, 0.2))
-    a = perturb_states(y0, pert, 200, seed=3, index=7)
-    b = perturb_states(y0, pert, 200, seed=3, index=7)
+    a = perturb_states(y0, pert, 200, seed=3, index=7, layout=LUMPED)
+    b = perturb_states(y0, pert, 200, seed=3, index=7, layout=LUMPED)
     np.testing.assert_array_equal(a, b)
-    assert not np.array_equal(a, perturb_states(y0, pert, 200, seed=3, index=8))
+    assert not np.array_equal(a, perturb_states(y0, pert, 200, seed=3, index=8, layout=LUMPED))
     d = np.hypot(a[:, 0] - y0[0], a[:, 1] - y0[1])
     v = np.hypot(a[:, 2] - y0[2], a[:, 3] - y0[3])
     assert d.min() >= 0.001 - 1e-15 and d.max() <= 0.002 + 1e-15
@@ -94,7 +97,7 @@ def test_basin_probabilities_equal_explicit_loop(tmp_path):
     ts = np.linspace(TT, T1, int(round((T1 - TT) / 0.01)) + 1)
     for i, r in enumerate(grid["rpm"]):
         q = p.replace(rpm=r)
-        starts = perturb_states(np.asarray(jd.initial_state(q)), pert, n, 1, i)
+        starts = perturb_states(np.asarray(jd.initial_state(q)), pert, n, 1, i, LUMPED)
         whirl = [bool(jd.classify(jd.simulate(q, t1=T1, ts=ts, y0=y), q, TT).whirl) for y in starts]
         assert b.probability("whirl")[i] == pytest.approx(np.mean(whirl))
         np.testing.assert_array_equal(b.sweep.flags["whirl"][i], whirl)

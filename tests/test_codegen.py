@@ -73,7 +73,7 @@ def _compare(p, schedule=None, contact="exact", n=256, seed=0):
 @native
 def test_generated_rhs_equals_the_jax_field_exact_paper():
     fields = _compare(jd.presets["normal"])
-    assert models.lane_model(fields).key == models.default_model().key  # the default model is this one
+    assert models.lane_model(fields, 9).key == models.default_model().key  # the default model is this one
 
 
 @native
@@ -85,7 +85,7 @@ def test_generated_rhs_equals_the_jax_field_smooth_consistent():
 def test_generated_rhs_follows_a_schedule():
     s = jd.Schedule(rpm=[40.0, 15.0, 70.0], wob=[40e3, 70e3, 25e3], t_switch=[10.0, 30.0], ramp=[5.0, 12.0])
     fields = _compare(jd.presets["normal"], schedule=s)
-    model = models.lane_model(fields)
+    model = models.lane_model(fields, 9)
     assert model.primitives.get("reduce_sum", 0) > 0  # Ω(t), W_ob(t): the schedule's ramps, traced
     assert model.n_in > models.default_model().n_in  # its levels and times are input columns
 

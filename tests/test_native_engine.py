@@ -445,7 +445,7 @@ def test_scheduled_inputs_follow_simulate():
                                    n_peaks=N_PEAKS, max_steps=100_000)
 
     rec, _ = run(pb, dyn)
-    assert models.lane_model(jax.vmap(lambda q: build_field(q, sched, EXACT))(pb)).primitives.get("reduce_sum")
+    assert models.lane_model(jax.vmap(lambda q: build_field(q, sched, EXACT))(pb), 9).primitives.get("reduce_sum")
     ts = np.linspace(TT, T1, n_save)
     for i, c_a in enumerate(grid["c_a"]):
         q = P.replace(c_a=float(c_a))

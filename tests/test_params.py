@@ -73,6 +73,7 @@ DEFAULTS = {
     "n_b": 3.0, "l_bha": 300.0, "l_dp": 2000.0, "d_dp_in": 0.1358, "d_dp_out": 0.1683,
     "d_co_in": 0.0762, "d_co_out": 0.2286, "d_well": 0.3810, "wob": 44.763e3,
     "rpm": 30.0, "eps": 100.0, "tau": 10.0,
+    "c_a_pipe": 0.0,  # docs/model.md section 10: the distributed pipe's axial damping (unused by the lumped pipe)
 }
 
 PRESETS = {
@@ -197,7 +198,7 @@ POSITIVE = ["E", "G", "rho", "k_c", "n_b", "l_bha", "l_dp", "d_dp_out", "d_co_ou
 # Fields that may be 0 but not negative: damping, friction, wob, fluid properties, inner
 # diameters (docs/model.md section 4: 0 <= in < out), and the other >= 0 fields.
 NONNEGATIVE = ["rho_fl", "e_o", "c1", "mu_fl", "mu_e", "mu_d", "c_a", "c_am", "c_d", "zeta",
-               "s_o", "d_dp_in", "d_co_in", "wob", "tau"]
+               "s_o", "d_dp_in", "d_co_in", "wob", "tau", "c_a_pipe"]
 
 
 def _build(**kw):

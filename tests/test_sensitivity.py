@@ -85,7 +85,7 @@ def test_default_transient_is_the_package_rule(point):
 
 def test_every_field_by_default():
     s = jd.sensitivities(jd.presets["normal"], **_KW)  # same settings: no new compilation
-    assert set(s.fields) == set(jd.DrillString().to_dict()) - {"lateral_stiffness", "start", "n_b", "top_drive"}
+    assert set(s.fields) == set(jd.DrillString().to_dict()) - {"lateral_stiffness", "start", "pipe_segments", "n_b", "top_drive"}
     assert all(np.isfinite(v) for m in s.gradient for v in s.gradient[m].values())
 
 

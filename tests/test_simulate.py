@@ -216,12 +216,13 @@ def test_take_indexes_every_per_time_field():
     mask = np.asarray(tr.t) >= 0.02
     by_mask, by_index, by_slice = tr.take(mask), tr.take(np.flatnonzero(mask)), tr.take(slice(2, None))
     # Every field but these is per time: a field added later must be taken too.
-    per_time = [f.name for f in dataclasses.fields(tr) if f.name not in ("result", "stats", "contact")]
+    per_time = [f.name for f in dataclasses.fields(tr) if f.name not in ("result", "stats", "contact", "layout")]
     for sub in (by_mask, by_index, by_slice):
         for name in per_time:
             np.testing.assert_array_equal(np.asarray(getattr(sub, name)), np.asarray(getattr(tr, name))[2:],
                                           err_msg=name)
         assert sub.result is tr.result and sub.stats is tr.stats and sub.contact == tr.contact
+        assert sub.layout == tr.layout
 
 
 # --------------------------------------------------------------------------------------

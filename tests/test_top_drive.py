@@ -289,7 +289,7 @@ def test_sweep_file_export_and_basin_with_a_top_drive(tmp_path):
     basin = jd.basin_stability(p, {"rpm": [40.0]}, n=2, t1=2.0, t_transient=1.0, engine="vmap", progress=False)
     assert basin.probability("whirl").shape == (1,)
     y0 = np.asarray(jd.initial_state(p))
-    kicked = jd.model.perturb_states(y0, jd.Perturbation(lateral_velocity=0.05), 3, 0, 0)
+    kicked = jd.model.perturb_states(y0, jd.Perturbation(lateral_velocity=0.05), 3, 0, 0, jd.state_layout(p))
     assert kicked.shape == (3, 11) and np.all(kicked[:, 9:] == y0[9:])
 
 
@@ -319,7 +319,7 @@ def _zt_pair(**kw):
 
 def test_ztorque_matches_reference():
     p, q, td, zt = _zt_pair()
-    assert jd.state_names(p)[-2:] == ("torque_lp", "torque_slow") and p.top_drive.n_states == 4
+    assert jd.state_names(p)[-2:] == ("torque_lp", "torque_slow") and jd.state_layout(p).drive_names[2:] == ("torque_lp", "torque_slow")
     rng = np.random.default_rng(2)
     ys = []
     for y in _probe_states(q, td, n=20):

@@ -96,7 +96,7 @@ def test_basin_with_uncertainty_equals_an_explicit_loop():
     drawn = u.samples(3, seed=5)
     ts = np.linspace(3.0, 6.0, 301)
     for i, rpm in enumerate(grid["rpm"]):
-        kicks = jd.model.perturb_states(np.zeros(9), kick, 3, 5, i)
+        kicks = jd.model.perturb_states(np.zeros(9), kick, 3, 5, i, jd.state_layout(p))
         for k in range(3):
             q = p.replace(rpm=rpm, s_o=drawn["s_o"][k], c_a=drawn["c_a"][k])
             y0 = np.asarray(jd.initial_state(q)) + kicks[k]

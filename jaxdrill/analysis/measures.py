@@ -15,6 +15,7 @@ import jax.numpy as jnp
 
 from ..model.coefficients import derive
 from ..model.contact import safe_norm
+from ..model.layout import state_layout
 from ..model.params import DrillString
 from .regime import STICK_TOL
 
@@ -60,12 +61,14 @@ class ObjectiveWeights(eqx.Module):
 def smooth_terms(ys, omega, p: DrillString, w: ObjectiveWeights, bounce_measure: str = "indicator"):
     """Pointwise smooth bit-bounce, stick-slip and whirl measures of saved states.
 
-    `ys` (..., n_state) states (9, or 11 with a top drive), `omega` (...) table speed in rad/s at the same times. Returns
+    `ys` (..., n_state) states of `p`'s model (`state_layout(p)`), `omega` (...) table
+    speed in rad/s at the same times. Returns
     `(bounce, stick, whirl)`, each of shape `ys.shape[:-1]` (see `schedule_objective`
     for their definitions and `ObjectiveWeights` for the widths); their means over a
     window are the differentiable counterparts of `classify`'s time fractions.
     """
-    z, phi, phid = ys[..., 4], ys[..., 6], ys[..., 7]
+    lay = state_layout(p)
+    z, phi, phid = ys[..., lay.z], ys[..., lay.phi], ys[..., lay.phi_dot]
     p_b = z - p.s_o * jnp.sin(p.n_b * phi)
     if bounce_measure == "indicator":
         bounce = jax.nn.sigmoid(-p_b / w.bounce_width)
@@ -75,7 +78,7 @@ def smooth_terms(ys, omega, p: DrillString, w: ObjectiveWeights, bounce_measure:
     rel = phid / jnp.where(omega > 0, omega, 1.0)
     stick = w.stick_width * jax.nn.softplus((w.stick_tol - rel) / w.stick_width)
     c_w = derive(p).c_w
-    r = safe_norm(ys[..., 0], ys[..., 1])
+    r = safe_norm(ys[..., lay.x], ys[..., lay.y])
     whirl = w.whirl_width * jax.nn.softplus((r - c_w) / w.whirl_width) / p.e_o
     return bounce, stick, whirl
 

@@ -25,7 +25,7 @@ from ..model.params import DrillString, static_lateral_stiffness
 from ..solve.results import Trajectory
 from .regime import default_t_transient
 
-__all__ = ["Spectrum", "spectrum", "NaturalFrequencies", "natural_frequencies", "SPECTRUM_VARIABLES"]
+__all__ = ["Spectrum", "spectrum", "NaturalFrequencies", "natural_frequencies", "chain_modes", "SPECTRUM_VARIABLES"]
 
 # Named arrays of a Trajectory that `spectrum` accepts by name (`Trajectory.to_dict`).
 SPECTRUM_VARIABLES = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt", "r", "theta",
@@ -138,6 +138,13 @@ class NaturalFrequencies(NamedTuple):
     - `lateral`: sqrt(k_r/m_l)/(2π), eq. 1-2 with k_r of eq. 19 at the static bit load
       F_ob = k_c W_ob/(k_a + k_c), T_ob = T₀ of section 5; NaN where k_r ≤ 0 (a buckled BHA,
       e.g. `lateral_stiffness="consistent"` at the defaults).
+
+    With a distributed pipe (`pipe_segments` N ≥ 1, docs/model.md section 10) `axial_free`,
+    `axial_rock` and `torsional` are the chain's N modes, ascending, shape (..., N): the
+    undamped linearised chain of section 10 with the table fixed (φ_0 = u_0 = 0), the bit
+    free (torsion, `axial_free`) or on the rock (`axial_rock`: k_c at the bit). They tend
+    to the continuous pipe's, the roots of (kL) tan(kL) = pipe/BHA inertia (or mass), with
+    the error falling as 1/N² (docs/model.md section 10).
     """
 
     axial_free: Any
@@ -157,9 +164,35 @@ def natural_frequencies(p: DrillString) -> NaturalFrequencies:
     # 5, turning with the table): the model's one formula, also behind the buckling check.
     k_r = static_lateral_stiffness(p)
     lateral = jnp.where(k_r > 0, jnp.sqrt(jnp.where(k_r > 0, k_r, 1.0) / c.m_l), jnp.nan) / two_pi
+    if c.pipe is not None:
+        k, n = c.pipe, p.pipe_segments
+        return NaturalFrequencies(
+            axial_free=chain_modes(k.k_a_seg, k.m_node, c.m_a, n),
+            axial_rock=chain_modes(k.k_a_seg, k.m_node, c.m_a, n, k_end=p.k_c),
+            torsional=chain_modes(k.k_t_seg, k.J_node, c.J, n),
+            lateral=lateral,
+        )
     return NaturalFrequencies(
         axial_free=jnp.sqrt(c.k_a / c.m_a) / two_pi,
         axial_rock=jnp.sqrt((c.k_a + p.k_c) / c.m_a) / two_pi,
         torsional=jnp.sqrt(c.k_t / c.J) / two_pi,
         lateral=lateral,
     )
+
+
+def chain_modes(k_seg, m_node, m_end, n: int, k_end=0.0):
+    """Natural frequencies (Hz, ascending, shape (..., n)) of a chain of `n` springs `k_seg`
+    from a fixed top through n−1 nodes of mass `m_node` to an end mass `m_end` held by a
+    spring `k_end` to ground (the rock; 0: free): K v = ω² M v, solved as the symmetric
+    M^-1/2 K M^-1/2 (any consistent units: N/m and kg, or N m/rad and kg m²)."""
+    k_seg, m_node, m_end, k_end = jnp.broadcast_arrays(*(jnp.asarray(v, jnp.float64) for v in
+                                                         (k_seg, m_node, m_end, k_end)))
+    eye = jnp.eye(n)
+    tri = 2.0 * eye - jnp.eye(n, k=1) - jnp.eye(n, k=-1)
+    tri = tri.at[n - 1, n - 1].set(1.0)  # the end node hangs from one spring only
+    end = jnp.zeros((n, n)).at[n - 1, n - 1].set(1.0)
+    K = k_seg[..., None, None] * tri + k_end[..., None, None] * end
+    m = jnp.where(jnp.arange(n) == n - 1, m_end[..., None], m_node[..., None])  # (..., n)
+    s = 1.0 / jnp.sqrt(m)
+    w2 = jnp.linalg.eigvalsh(s[..., :, None] * K * s[..., None, :])
+    return jnp.sqrt(jnp.maximum(w2, 0.0)) / (2.0 * jnp.pi)

@@ -22,7 +22,7 @@ import jaxdrill as jd
 from .. import plots
 from ..analysis.regime import default_t_transient
 from ..model import FIELD_INFO, TOP_DRIVE_INFO
-from ..model.params import START_STATES, STATIC_FIELDS
+from ..model.params import PIPE_SEGMENTS_MAX, START_STATES, STATIC_FIELDS, check_pipe_segments
 from ..model.units import parse_quantity
 from ..plots.style import run_title, sweep_title
 from ..solve.settings import DEFAULT_MAX_STEPS, EXACT, SOLVERS, SolveSettings
@@ -155,7 +155,7 @@ def field_assignment(item: str, option: str, known, form: str, what: str) -> tup
 
 
 def _parse_set(items: list[str]) -> dict:
-    known = sorted(FIELD_INFO) + sorted(STATIC_FIELDS)
+    known = sorted(FIELD_INFO) + sorted(STATIC_FIELDS) + ["pipe_segments"]
     changes: dict = {}
     given: dict = {}
     for item in items:
@@ -166,6 +166,13 @@ def _parse_set(items: list[str]) -> dict:
         given[name] = item
         if name in STATIC_FIELDS:  # lateral_stiffness, start: a name, checked by DrillString
             changes[name] = value
+            continue
+        if name == "pipe_segments":  # an integer count (docs/model.md section 10)
+            try:
+                changes[name] = check_pipe_segments(int(value))
+            except ValueError:
+                raise CLIError(f"--set {item}: pipe_segments must be an integer 0..{PIPE_SEGMENTS_MAX} (0: the "
+                               "paper's lumped pipe; N >= 1: N segments)") from None
             continue
         changes[name] = quantity(name, value, f"--set {item}")
     return changes

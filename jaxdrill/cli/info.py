@@ -52,7 +52,9 @@ def run_params(args: argparse.Namespace) -> int:
         print(f"  {n:9s} {r['source']}")
     print("\nk_p, k_i, j_td, t_max (and z, tau_hp, tau_lp of ztorque) belong to the top drive (--top-drive stiff|soft_speed|ztorque; docs/model.md section 9).")
     print("\nAlso `lateral_stiffness`: 'paper' (eq. 19 as printed, default) or 'consistent'; `start`: the start "
-          "state, 'steady' (default), 'wall' or 'rest' (docs/model.md section 5). A bare number is in "
+          "state, 'steady' (default), 'wall' or 'rest' (docs/model.md section 5); `pipe_segments`: 0 (default, the "
+          "paper's lumped pipe) or N >= 1 segments of a distributed pipe carrying torsional and axial waves "
+          "(docs/model.md section 10; c_a_pipe its axial damping). A bare number is in "
           "the field's unit; e.g. --set wob=66.72kN, --set wob=15klbf, --set l_dp=5000ft, --set d_well=15in, "
           "--grid rpm=10:80:64.")
     return 0

@@ -2,11 +2,14 @@
 (docs/model.md sections 1-5)."""
 
 from .coefficients import Coefficients as Coefficients
+from .coefficients import PipeChain as PipeChain
 from .coefficients import derive as derive
 from .contact import cutting as cutting
 from .contact import friction as friction
 from .contact import penetration_force as penetration_force
 from .inputs import AbstractInput as AbstractInput
+from .layout import StateLayout as StateLayout
+from .layout import state_layout as state_layout
 from .inputs import ConstantInput as ConstantInput
 from .params import FIELD_INFO as FIELD_INFO
 from .params import PARAMETER_INFO as PARAMETER_INFO

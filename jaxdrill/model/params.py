@@ -25,6 +25,7 @@ from .stiffness import axial_stiffness, lateral_stiffness, second_moment, static
 from .top_drive import TOP_DRIVE_INFO, TopDrive
 
 __all__ = ["DrillString", "rpm_to_rad_s", "PARAMETER_INFO", "FIELD_INFO", "ParameterInfo", "START_STATES", "STATIC_FIELDS",
+           "PIPE_SEGMENTS_MAX", "PIPE_SEGMENTS_INFO", "check_pipe_segments",
            "PlausibilityWarning", "implausible_fields", "static_lateral_stiffness", "warn_implausible"]
 
 _TWO_PI_OVER_60 = 2.0 * math.pi / 60.0
@@ -75,6 +76,7 @@ _INFO = {
     "rpm": ("rev/min", "pos", "rotary-table speed", 30.0, "rotary_speed"),
     "eps": ("s/rad (bit), s/m (wall)", "pos", "friction-law regularisation", 100.0, "none"),
     "tau": ("s/rad (bit), s/m (wall)", "nonneg", "friction-law decay", 10.0, "none"),
+    "c_a_pipe": ("N s/m per m", "nonneg", "axial damping along the drill pipe (distributed pipe only)", 0.0, "none"),
 }
 
 # The DrillString's own numeric fields (`PARAMETER_INFO`); `FIELD_INFO` adds the top drive's
@@ -93,6 +95,19 @@ _LATERAL_STIFFNESS = ("paper", "consistent")
 START_STATES = ("steady", "wall", "rest")
 # The static (string) fields and their allowed values.
 STATIC_FIELDS = {"lateral_stiffness": _LATERAL_STIFFNESS, "start": START_STATES}
+# The structural integer field: the drill pipe's segments (docs/model.md section 10). It
+# sets the state size, so it is static too (a new value is a new model, not new data).
+PIPE_SEGMENTS_MAX = 1000
+PIPE_SEGMENTS_INFO = ("number of drill-pipe segments: 0 the paper's lumped pipe (one spring), N >= 1 a chain of N "
+                      "segments carrying torsional and axial waves (docs/model.md section 10)")
+
+
+def _as_segments(n):
+    """An integral `pipe_segments` (a numpy int, 40.0) as a Python int; anything else as given,
+    for `check_pipe_segments` to refuse by name."""
+    if isinstance(n, (int, float, np.integer, np.floating)) and not isinstance(n, bool) and float(n).is_integer():
+        return int(n)
+    return n
 
 
 class DrillString(eqx.Module):
@@ -107,7 +122,11 @@ class DrillString(eqx.Module):
     `top_drive`: None (the default: the paper's prescribed table speed, Ω(t) = the set-point)
     or a `TopDrive`, the table as an inertia under a PI speed controller (docs/model.md
     section 9; two more states). Its fields are set through `replace` by their own names
-    (`p.replace(k_p=2e3)`) once `p` has a top drive.
+    (`p.replace(k_p=2e3)`) once `p` has a top drive. `pipe_segments` (an int, static):
+    0, the default, is the paper's lumped pipe (one torsional and one axial spring, a third
+    of the pipe at the BHA); N >= 1 divides the drill pipe into N segments whose N−1 interior
+    nodes carry torsional and axial waves (docs/model.md section 10; 4(N−1) more states,
+    `jd.state_layout(p)`), with `c_a_pipe` (N s/m per m) its axial damping per metre.
 
     Construction with concrete values checks every field and raises `ValueError` naming
     the field and its value. Under `jit`/`vmap` the values are traced: `simulate` then
@@ -149,14 +168,17 @@ class DrillString(eqx.Module):
     rpm: Any = num(30.0)
     eps: Any = num(100.0)
     tau: Any = num(10.0)
+    c_a_pipe: Any = num(0.0)
     top_drive: Any = None
     lateral_stiffness: str = eqx.field(default="paper", static=True)
     start: str = eqx.field(default="steady", static=True)
+    pipe_segments: int = eqx.field(default=0, static=True, converter=_as_segments)
 
     def __check_init__(self):
         for name, allowed in STATIC_FIELDS.items():
             if getattr(self, name) not in allowed:
                 raise ValueError(f"`{name}` must be one of {allowed}, got {getattr(self, name)!r}.")
+        check_pipe_segments(self.pipe_segments)
         if self.top_drive is not None and not isinstance(self.top_drive, TopDrive):
             raise ValueError(f"DrillString field `top_drive` must be None (prescribed table speed) or a "  # noqa: TRY004
                              f"jaxdrill.TopDrive, got {self.top_drive!r}.")
@@ -177,17 +199,23 @@ class DrillString(eqx.Module):
 
     # -- convenience -----------------------------------------------------------------
 
+    @property
+    def structure(self) -> dict:
+        """The non-numeric fields (static: each value is a model of its own): the
+        `STATIC_FIELDS`' names and `pipe_segments`."""
+        return {**{n: getattr(self, n) for n in STATIC_FIELDS}, "pipe_segments": self.pipe_segments}
+
     def replace(self, **changes) -> "DrillString":
         """A copy with some fields changed (validated like a new `DrillString`). The top
         drive's fields (`k_p`, `k_i`, `j_td`, `t_max`) change `top_drive`'s, which must
         be set (here or before)."""
-        unknown = sorted(set(changes) - set(FIELD_INFO) - set(STATIC_FIELDS) - {"top_drive"})
+        unknown = sorted(set(changes) - set(FIELD_INFO) - set(self.structure) - {"top_drive"})
         if unknown:
             raise ValueError(
                 f"Unknown DrillString field(s) {unknown}; known fields: "
-                f"{sorted(PARAMETER_INFO) + sorted(STATIC_FIELDS) + ['top_drive'] + sorted(TOP_DRIVE_INFO)}."
+                f"{sorted(PARAMETER_INFO) + sorted(self.structure) + ['top_drive'] + sorted(TOP_DRIVE_INFO)}."
             )
-        fields = {n: getattr(self, n) for n in (*PARAMETER_INFO, *STATIC_FIELDS, "top_drive")}
+        fields = {n: getattr(self, n) for n in (*PARAMETER_INFO, "top_drive")} | self.structure
         td_changes = {n: changes.pop(n) for n in list(changes) if n in TOP_DRIVE_INFO}
         fields.update(changes)
         if td_changes:
@@ -241,8 +269,7 @@ class DrillString(eqx.Module):
         for n in PARAMETER_INFO:
             a = np.asarray(getattr(self, n))
             out[n] = a.item() if a.ndim == 0 else a.tolist()
-        for n in STATIC_FIELDS:
-            out[n] = getattr(self, n)
+        out.update(self.structure)
         out["top_drive"] = None if self.top_drive is None else self.top_drive.to_dict()
         return out
 
@@ -257,7 +284,7 @@ class DrillString(eqx.Module):
     def default_like(self) -> "DrillString":
         """The default drill string with this one's static fields and kind of table drive
         (the default `TopDrive` of its law if it has one): the same pytree structure, default values."""
-        return DrillString(lateral_stiffness=self.lateral_stiffness, start=self.start,
+        return DrillString(**self.structure,
                            top_drive=None if self.top_drive is None else TopDrive(law=self.top_drive.law))
 
     @property
@@ -294,6 +321,15 @@ class DrillString(eqx.Module):
             lo, hi = info.plausible
             mask = mask + jnp.where((v < lo) | (v > hi), float(2**bit), 0.0)
         return mask
+
+
+def check_pipe_segments(n) -> int:
+    """`n` if it is a valid `pipe_segments` (an int, 0 <= n <= PIPE_SEGMENTS_MAX), else a
+    `ValueError` naming the field."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= PIPE_SEGMENTS_MAX:
+        raise ValueError(f"DrillString field `pipe_segments` ({PIPE_SEGMENTS_INFO}) must be an int in "
+                         f"0..{PIPE_SEGMENTS_MAX}, got {n!r}.")
+    return int(n)
 
 
 def implausible_fields(mask) -> list[str]:

@@ -12,6 +12,8 @@ import dataclasses
 
 import numpy as np
 
+from .layout import StateLayout
+
 __all__ = ["Perturbation", "perturb_states"]
 
 
@@ -53,10 +55,12 @@ class Perturbation:
         return cls(**{k: tuple(v) for k, v in d.items()})
 
 
-def perturb_states(y0, perturbation: Perturbation, n: int, seed: int, index: int) -> np.ndarray:
-    """`n` kicked copies (n, n_state) of the start `y0` (n_state,) of grid point `index`
-    (its flat index), drawn from `default_rng((seed, index))`. Only the string's states are
-    kicked (a top drive's ω_td, e_I are not)."""
+def perturb_states(y0, perturbation: Perturbation, n: int, seed: int, index: int,
+                   layout: StateLayout) -> np.ndarray:
+    """`n` kicked copies (n, n_state) of the start `y0` (n_state,; its entries as `layout`
+    says) of grid point `index` (its flat index), drawn from `default_rng((seed, index))`.
+    Only the BHA's states are kicked (its lateral position and velocity, ż, φ̇), not a top
+    drive's nor a distributed pipe's nodes."""
     if not isinstance(perturbation, Perturbation):
         raise TypeError(f"`perturbation` must be a jaxdrill Perturbation, got {type(perturbation).__name__}.")
     rng = np.random.default_rng((int(seed), int(index)))
@@ -70,12 +74,13 @@ def perturb_states(y0, perturbation: Perturbation, n: int, seed: int, index: int
     out = np.repeat(np.asarray(y0, dtype=np.float64)[None], int(n), axis=0)
     a_d, a_v = 2 * np.pi * u[:, 4], 2 * np.pi * u[:, 5]
     d, v = mag(P.lateral_displacement, 0), mag(P.lateral_velocity, 1)
-    out[:, 0] += d * np.cos(a_d)
-    out[:, 1] += d * np.sin(a_d)
-    out[:, 2] += v * np.cos(a_v)
-    out[:, 3] += v * np.sin(a_v)
-    s_ax = np.where(u[:, 6] < 0.5, -1.0, 1.0)
+    L = layout
+    out[:, L.x] += d * np.cos(a_d)
+    out[:, L.y] += d * np.sin(a_d)
+    out[:, L.x_dot] += v * np.cos(a_v)
+    out[:, L.y_dot] += v * np.sin(a_v)
+    s_ax = np.where(u[:, 6] < 0.5, -1.0, 1.0)  # u's columns: the draws, not states
     s_to = np.where(u[:, 7] < 0.5, -1.0, 1.0)
-    out[:, 5] += s_ax * mag(P.axial_velocity, 2)
-    out[:, 7] += s_to * mag(P.torsional_velocity, 3)
+    out[:, L.z_dot] += s_ax * mag(P.axial_velocity, 2)
+    out[:, L.phi_dot] += s_to * mag(P.torsional_velocity, 3)
     return out

@@ -54,4 +54,7 @@ PLAUSIBLE = {
     "eps": (1.0, 1e4, "regularisation of the friction law (not given by the paper; 100 here): "
                       "below ≈1 the law is no longer Coulomb-like at drilling speeds"),
     "tau": (0.0, 1000.0, "decay of the friction law (not given by the paper; 10 here)"),
+    "c_a_pipe": (0.0, 50.0, "viscous drag of the mud on the pipe, per metre (not in the paper): c/(2 ρ A_p ω) is the "
+                            "damping ratio of a pipe mode, 10 N s/m per m ≈ 7 % of critical for the first axial mode "
+                            "at 5000 m, 50 ≈ 35 %; field estimates of axial damping ratios are a few to ~20 %"),
 }

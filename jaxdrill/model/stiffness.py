@@ -12,7 +12,8 @@ import jax.numpy as jnp
 
 from .contact import cutting, friction
 
-__all__ = ["second_moment", "axial_stiffness", "torsional_stiffness", "torsional_inertia", "lateral_stiffness",
+__all__ = ["second_moment", "axial_stiffness", "torsional_stiffness", "collar_inertia", "torsional_inertia",
+           "lateral_stiffness",
            "static_bit_load"]
 
 
@@ -31,11 +32,15 @@ def torsional_stiffness(G, d_out, d_in, length):
     return G * jnp.pi * (d_out**4 - d_in**4) / (32 * length)
 
 
+def collar_inertia(p):
+    """The collars' polar inertia ρ π (De⁴ − Di⁴) l_BHA/32 (kg m²), eq. 16's first term."""
+    return p.rho * jnp.pi * (p.d_co_out**4 - p.d_co_in**4) * p.l_bha / 32
+
+
 def torsional_inertia(p):
     """Lumped torsional inertia J of eq. 16 (kg m²): the collars and a third of the drill
     pipe's polar inertia."""
-    return (p.rho * jnp.pi * (p.d_co_out**4 - p.d_co_in**4) * p.l_bha / 32
-            + p.rho * jnp.pi * (p.d_dp_out**4 - p.d_dp_in**4) * p.l_dp / 96)
+    return collar_inertia(p) + p.rho * jnp.pi * (p.d_dp_out**4 - p.d_dp_in**4) * p.l_dp / 96
 
 
 def lateral_stiffness(form: str, EI, length, T_ob, F_ob):

@@ -36,13 +36,10 @@ import numpy as np
 from .fields import RULE_TEXT, NotANumber, ParameterInfo, num, rule_holds
 from .stiffness import torsional_inertia, torsional_stiffness
 
-__all__ = ["TopDrive", "TOP_DRIVE_INFO", "TOP_DRIVE_STATES", "ZTORQUE_STATES", "LAWS", "DELTA_T", "motor_torque",
-           "pipe_impedance", "drive_states", "set_point"]
+__all__ = ["TopDrive", "TOP_DRIVE_INFO", "LAWS", "DELTA_T", "motor_torque", "pipe_impedance", "set_point"]
 
 DELTA_T = 10.0  # N m, width of the smooth saturation (docs/model.md section 9)
-TOP_DRIVE_STATES = ("omega_td", "e_i")  # the two states a top drive adds, after φ_rt
-ZTORQUE_STATES = ("torque_lp", "torque_slow")  # the Z-Torque filters' states, after e_i
-LAWS = ("pi", "ztorque")
+LAWS = ("pi", "ztorque")  # the laws of `TopDrive`; each is a drive of `StateLayout`
 
 # name: (unit, rule, description, default, dimension, plausible low, high, source)
 _INFO = {
@@ -141,11 +138,6 @@ class TopDrive(eqx.Module):
         return cls(j_td=j_td, k_p=50.0 * pipe_impedance(p), k_i=5.0 * j_td, t_max=t_max, z=pipe_impedance(p),
                    tau_hp=tau_hp, tau_lp=tau_lp, law="ztorque")
 
-    @property
-    def n_states(self) -> int:
-        """States the drive adds after φ_rt: ω_td, e_I (and Z-Torque's two filters)."""
-        return len(drive_states(self))
-
     def replace(self, **changes) -> "TopDrive":
         """A copy with some fields changed (validated like a new `TopDrive`)."""
         unknown = sorted(set(changes) - set(TOP_DRIVE_INFO) - {"law"})
@@ -170,18 +162,12 @@ class TopDrive(eqx.Module):
         return out
 
 
-def drive_states(td: TopDrive | None) -> tuple[str, ...]:
-    """The names of the states `td` adds after φ_rt (none without a top drive)."""
-    if td is None:
-        return ()
-    return TOP_DRIVE_STATES + (ZTORQUE_STATES if td.law == "ztorque" else ())
-
-
-def set_point(td: TopDrive, omega_ref, y):
-    """The speed the PI law tracks: the set-point Ω_ref, or Z-Torque's corrected one."""
+def set_point(td: TopDrive, omega_ref, torque_fluctuation=None):
+    """The speed the PI law tracks: the set-point Ω_ref, or Z-Torque's corrected one
+    Ω_ref − (T_f − S)/z, `torque_fluctuation` = T_f − S (N m) its high-passed pipe torque."""
     if td.law != "ztorque":
         return omega_ref
-    return omega_ref - (y[11] - y[12]) / td.z
+    return omega_ref - torque_fluctuation / td.z
 
 
 def _softplus(x):

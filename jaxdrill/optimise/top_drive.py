@@ -67,7 +67,7 @@ def top_drive_loss(u, q: DrillString, y_w, ts, horizon: float, settings: SolveSe
     q = _with_gains(q, u)
     sol = solve_arrays(q, y_w, ts, horizon, settings=settings, differentiated=True)
     T_m = jax.vmap(sol.field.forces)(ts, sol.ys).T_m
-    sev = jnp.mean((sol.ys[:, 7] / q.omega - 1.0) ** 2)
+    sev = jnp.mean((sol.ys[:, sol.field.layout.phi_dot] / q.omega - 1.0) ** 2)
     swing = jnp.mean(((T_m - jnp.mean(T_m)) / q.top_drive.t_max) ** 2)
     return sev + torque_weight * swing
 

@@ -81,6 +81,13 @@ plots.gain_map(res_gains, marks={"soft_speed": jd.TopDrive.soft_speed(p)})  # a 
 plots.controller_histories({"prescribed": tr0, "soft_speed": tr1})
 ```
 
+The distributed pipe's waves over depth and time (docs/model.md section 10):
+
+```python
+q = jd.DrillString(l_dp=5000.0, rpm=60.0, pipe_segments=40, start="rest")
+plots.pipe_waves(jd.simulate(q, t1=10.0), q).savefig("waves.png", dpi=150)
+```
+
 Every figure of a result is a function here that takes the result and returns the
 `Figure` (with `ax=` to draw into given axes where the figure has them); results carry
 no `plot` method.
@@ -96,7 +103,8 @@ histories), `spectrum` (amplitude spectra with the natural frequencies), `bifurc
 its marker rows and legend in `bifurcation_marks`), `curves` (a metric against the swept
 field), `maps` (regime and severity maps), `schedule`, `basin` (basin-stability and
 whirl-threshold maps), `sensitivity` (ranked sensitivity bars), `top_drive` (controllers
-side by side, the gain landscape, histories under each controller); `style` holds the colours,
+side by side, the gain landscape, histories under each controller), `pipe` (the distributed
+pipe's space–time maps); `style` holds the colours,
 units and helpers they share.
 """
 
@@ -106,6 +114,7 @@ from .bifurcation import bifurcation as bifurcation
 from .bifurcation import bifurcation_panels as bifurcation_panels
 from .curves import sweep_metric as sweep_metric
 from .maps import regime_map as regime_map
+from .pipe import pipe_waves as pipe_waves
 from .maps import severity_maps as severity_maps
 from .schedule import plot_schedule as plot_schedule
 from .sensitivity import sensitivity_bars as sensitivity_bars
@@ -122,5 +131,5 @@ __all__ = [
     "phase_portraits", "time_histories", "spectra",
     "bifurcation", "bifurcation_panels", "sweep_metric", "regime_map", "severity_maps",
     "plot_schedule", "basin_map", "threshold_map", "sensitivity_bars",
-    "controller_maps", "gain_map", "controller_histories", "sobol_bars", "uncertainty_maps",
+    "controller_maps", "gain_map", "controller_histories", "sobol_bars", "uncertainty_maps", "pipe_waves",
 ]

@@ -32,6 +32,9 @@ _MARKS = {
     "table": ("table Ω/2π", TABLE, "-."),
     "lobes": ("bit lobes n_b Ω/2π", TABLE, ":"),
 }
+# With a distributed pipe (docs/model.md section 10) the first of the chain's modes.
+_PIPE_LABELS = {"axial_free": "axial, bit off rock, first pipe mode", "axial_rock": "axial, bit on rock, first pipe mode",
+                "torsional": "torsional, first pipe mode"}
 _FMAX_MARGIN = 1.5  # default fmax: this times the highest marked frequency
 
 
@@ -39,9 +42,9 @@ def marked_frequencies(p: DrillString, omega_mean: float) -> dict[str, float]:
     """The frequencies (Hz) that `spectra` marks: the natural frequencies of `p`
     (`natural_frequencies`; the lateral one is NaN for a buckled BHA) and the table's
     rotation Ω/2π and bit-lobe passing n_b Ω/2π at the mean table speed `omega_mean`
-    (rad/s)."""
+    (rad/s). With a distributed pipe, the first mode of each of the chain's."""
     nf = natural_frequencies(p)
-    out = {k: scalar(v) for k, v in nf._asdict().items()}
+    out = {k: scalar(v if np.ndim(v) == 0 else np.asarray(v)[0]) for k, v in nf._asdict().items()}
     out["table"] = omega_mean / (2 * math.pi)
     out["lobes"] = scalar(p.n_b) * omega_mean / (2 * math.pi)
     return out
@@ -86,11 +89,13 @@ def _amplitudes(ax_z, ax_p, spec_z, spec_p, fmax):
     ax_p.set_xlabel("frequency f (Hz)", fontsize=FONT)
 
 
-def _frequency_marks(axes, marks, fmax):
+def _frequency_marks(axes, marks, fmax, pipe: bool = False):
     """A vertical line on every axes at each marked frequency up to `fmax` (Hz); returns the
-    legend handles and the notes on the marks not drawn (none, or above fmax)."""
+    legend handles and the notes on the marks not drawn (none, or above fmax). `pipe`: the
+    marks of a distributed pipe's first modes."""
     handles, notes = [], []
     for key, (label, color, ls) in _MARKS.items():
+        label = _PIPE_LABELS.get(key, label) if pipe else label
         v = marks[key]
         if not math.isfinite(v):
             notes.append("lateral: none (k_r ≤ 0, buckled BHA)")
@@ -154,7 +159,7 @@ def spectra(
     fig = Figure(figsize=(9.0, 6.6), layout="constrained")
     ax_z, ax_p = fig.subplots(2, 1, sharex=True)
     _amplitudes(ax_z, ax_p, spec_z, spec_p, fmax)
-    handles, notes = _frequency_marks((ax_z, ax_p), marks, fmax)
+    handles, notes = _frequency_marks((ax_z, ax_p), marks, fmax, pipe=p.pipe_segments > 0)
     _spectrum_decorations(fig, ax_z, ax_p, fmax, handles, notes)
     t_win = t[inside]
     head = title if title is not None else run_title(p)

@@ -72,11 +72,20 @@ ZTORQUE_UNITS = {
     "torque_lp": ("N m", "Z-Torque: low-passed pipe torque"),
     "torque_slow": ("N m", "Z-Torque: slow part of the pipe torque"),
 }
+# ... and the distributed pipe's interior nodes (docs/model.md section 10): (depth, time).
+PIPE_UNITS = {
+    "pipe_phi": ("rad", "drill-pipe node rotation"),
+    "pipe_phi_dot": ("rad/s", "drill-pipe node rotary speed"),
+    "pipe_u": ("m", "drill-pipe node axial displacement (positive downward)"),
+    "pipe_u_dot": ("m/s", "drill-pipe node axial velocity"),
+}
 
 # method -> (unit, description) of the surface quantities (need the run's DrillString).
 SURFACE_UNITS = {
-    "surface_torque": ("N m", "surface torque: k_t (phi_rt - phi), or the motor torque with a top drive"),
-    "top_force": ("N", "axial force at the top of the drill pipe k_a z (hook load less the pipe's weight)"),
+    "surface_torque": ("N m", "surface torque: k_t (phi_rt - phi), the top segment's with a distributed pipe, "
+                              "or the motor torque with a top drive"),
+    "top_force": ("N", "axial force at the top of the drill pipe k_a z, or the top segment's (hook load less the "
+                       "pipe's weight)"),
     "surface_wob": ("N", "weight on bit read at the surface W_ob - k_a z"),
 }
 
@@ -116,10 +125,20 @@ def trajectory_dataset(traj, params=None, meta: dict | None = None):
     data = {}
     for name, (unit, desc) in TRAJECTORY_UNITS.items():
         data[name] = xr.Variable(("time",), np.asarray(getattr(traj, name)), {"units": unit, "long_name": desc})
-    if traj.has_top_drive:
-        units = TOP_DRIVE_UNITS | (ZTORQUE_UNITS if traj.ys.shape[-1] > 11 else {})
+    lay = traj.layout
+    if lay.has_top_drive:
+        units = TOP_DRIVE_UNITS | (ZTORQUE_UNITS if lay.drive == "ztorque" else {})
         for name, (unit, desc) in units.items():
             data[name] = xr.Variable(("time",), np.asarray(getattr(traj, name)), {"units": unit, "long_name": desc})
+    coords = {"time": ("time", t, {"units": "s", "long_name": "time"})}
+    if lay.pipe_nodes:
+        for name, (unit, desc) in PIPE_UNITS.items():
+            data[name] = xr.Variable(("depth", "time"), np.asarray(getattr(traj, name)), {"units": unit, "long_name": desc})
+        depth = np.arange(1, lay.pipe_nodes + 1) / lay.pipe_segments  # × l_dp where the parameters are known
+        if params is not None:
+            depth = traj.node_depths(params)
+        coords["depth"] = ("depth", depth, {"units": "m" if params is not None else "1 (of l_dp)",
+                                            "long_name": "depth of the drill-pipe node below the table"})
     if params is not None:
         for name, (unit, desc) in SURFACE_UNITS.items():
             data[name] = xr.Variable(("time",), np.asarray(getattr(traj, name)(params)),
@@ -130,7 +149,6 @@ def trajectory_dataset(traj, params=None, meta: dict | None = None):
     if params is not None:
         attrs["params"] = params.to_dict()
     attrs.update(meta or {})
-    coords = {"time": ("time", t, {"units": "s", "long_name": "time"})}
     return xr.Dataset(data, coords=coords, attrs=netcdf_attrs(attrs))
 
 

@@ -22,7 +22,8 @@ import numpy as np
 from ..model.coefficients import derive
 from ..model.inputs import AbstractInput, ConstantInput
 from ..model.params import START_STATES, DrillString
-from ..model.vector_field import STATE_NAMES, DrillStringField, check_start, initial_state, state_names
+from ..model.layout import StateLayout, state_layout
+from ..model.vector_field import DrillStringField, check_start, initial_state
 from .adjoint import solve_saved_discrete
 from .memory import check_save_memory
 from .results import RESULTS, SimulationError, Trajectory
@@ -155,6 +156,7 @@ def trajectory(field: DrillStringField, ts, ys, code, stats) -> Trajectory:
         t=ts, ys=ys, F_ob=f.F_ob, T_ob=f.T_ob, F_cr=f.F_cr, F_ct=f.F_ct, p_b=f.p_b,
         omega=jnp.broadcast_to(f.omega, shape), wob=jnp.broadcast_to(f.wob, shape),
         rop=jnp.broadcast_to(f.rop, shape), motor_torque=f.T_m, result=code, stats=stats, contact=field.contact,
+        layout=field.layout,
     )
 
 
@@ -196,15 +198,16 @@ def check_t1(t1, name: str = "t1") -> float:
 
 
 def check_y0(y0, p: DrillString | None = None):
-    """`y0` as a finite float64 numpy array of `p`'s state size (`state_names(p)`: 9, or
-    11 with a top drive; `p` None: 9), None passes; else a `ValueError`."""
+    """`y0` as a finite float64 numpy array of `p`'s state size (`state_layout(p).size`; `p`
+    None: the paper's 9), None passes; else a `ValueError` naming the states."""
     if y0 is None:
         return None
-    names = state_names(p) if p is not None else STATE_NAMES
+    lay = state_layout(p) if p is not None else StateLayout()
     y0 = np.asarray(y0, dtype=np.float64)
-    if y0.shape != (len(names),):
-        raise ValueError(f"`y0` must have shape ({len(names)},) ({', '.join(names)}), got shape {y0.shape}"
-                         + (" (a top drive adds omega_td, e_i)." if len(names) == 9 and y0.shape == (11,) else "."))
+    if y0.shape != (lay.size,):
+        names = ", ".join(lay.names) if lay.size <= 16 else ", ".join(lay.names[:13]) + f", ... ({lay.size} states)"
+        raise ValueError(f"`y0` must have shape ({lay.size},) ({names}), got shape {y0.shape}"
+                         + (" (a top drive adds omega_td, e_i)." if lay.size == 9 and y0.shape == (11,) else "."))
     if not np.all(np.isfinite(y0)):
         raise ValueError(f"`y0` must be finite, got {y0}.")
     return y0
@@ -231,7 +234,8 @@ def simulate(
       default grid larger than half the machine's memory raises `ValueError` with its size
       in GiB before anything is allocated).
     - `y0`: initial state, the 9 numbers [x, y, ẋ, ẏ, z, ż, φ, φ̇, φ_rt] (SI), with a top
-      drive 11 (adding ω_td, e_I; `jd.state_names(p)`); or
+      drive 11 (adding ω_td, e_I), with a distributed pipe 4(N−1) more (its nodes; the
+      order is `jd.state_layout(p).names`); or
     - `start`: a named start of docs/model.md section 5, "steady", "wall" (collars on the
       wall, whirling backward) or "rest" (`jd.initial_state(p, start=...)`); default
       `p.start` ("steady" unless the `DrillString` says otherwise). Give `y0` or `start`,
@@ -271,8 +275,8 @@ def simulate(
         raise TypeError(f"`schedule` must be a jaxdrill schedule, got {type(schedule).__name__}.")
 
     p, start_index = start_as_data(p, start)
-    traj = _solve(p, jnp.zeros(len(state_names(p))) if y0 is None else jnp.asarray(y0), jnp.asarray(y0 is None), jnp.asarray(ts),
-                  jnp.asarray(t1f), inputs, settings, start_index)
+    traj = _solve(p, jnp.zeros(state_layout(p).size) if y0 is None else jnp.asarray(y0), jnp.asarray(y0 is None),
+                  jnp.asarray(ts), jnp.asarray(t1f), inputs, settings, start_index)
     if not traj.success:
         msg = f"simulate: {traj.message} (result code {np.asarray(traj.result).tolist()})."
         if throw:

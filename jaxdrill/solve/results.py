@@ -16,7 +16,8 @@ import numpy as np
 from ..files import json_default, read_npz
 from ..model.coefficients import derive
 from ..model.params import DrillString
-from ..model.vector_field import STATE_NAMES, names_of_states
+from ..model.layout import PIPE_BLOCKS, StateLayout
+from ..model.vector_field import STATE_NAMES
 from .export import trajectory_dataset, write_netcdf
 
 __all__ = ["RESULTS", "RESULT_MESSAGES", "SimulationError", "Trajectory", "TIME_FIELDS"]
@@ -67,10 +68,13 @@ TIME_FIELDS = ("t", "ys", "F_ob", "T_ob", "F_cr", "F_ct", "p_b", "omega", "wob",
 class Trajectory(eqx.Module):
     """A simulated run at its save times `t` (s).
 
-    States: `x, y` (m), `x_dot, y_dot` (m/s), `z` (m), `z_dot` (m/s), `phi` (rad),
-    `phi_dot` (rad/s), `phi_rt` (rad); with a top drive (docs/model.md section 9) also
-    `omega_td` (rad/s) and `e_i` (rad), and with Z-Torque `torque_lp`, `torque_slow` (N m).
-    Derived: `r` (m), `theta` (rad), `r_dot` (m/s),
+    States (`ys`, (..., n_save, n_state), its entries as `layout`, the model's
+    `StateLayout`, says): `x, y` (m), `x_dot, y_dot` (m/s), `z` (m), `z_dot` (m/s), `phi`
+    (rad), `phi_dot` (rad/s), `phi_rt` (rad); with a top drive (docs/model.md section 9)
+    also `omega_td` (rad/s) and `e_i` (rad), and with Z-Torque `torque_lp`, `torque_slow`
+    (N m); with a distributed pipe (section 10) its interior nodes, top first, as
+    (..., N−1, n_save) arrays: `pipe_phi` (rad), `pipe_phi_dot` (rad/s), `pipe_u` (m),
+    `pipe_u_dot` (m/s). Derived: `r` (m), `theta` (rad), `r_dot` (m/s),
     `theta_dot` (rad/s). Forces: `F_ob` (N), `T_ob` (N m), `F_cr`, `F_ct` (N); `p_b` (m),
     the bit's penetration; `motor_torque` (N m), the torque the table delivers (the
     saturated PI torque of a top drive; at a prescribed speed the pipe spring's).
@@ -94,44 +98,78 @@ class Trajectory(eqx.Module):
     stats: dict
     motor_torque: Any = None
     contact: str = eqx.field(static=True, default="exact")
+    layout: StateLayout = eqx.field(static=True, default=StateLayout())
+
+    def __check_init__(self):
+        width = np.shape(self.ys)[-1]
+        if width != self.layout.size:
+            raise ValueError(f"Trajectory: `ys` has {width} states, its layout {self.layout} has {self.layout.size}.")
+
+    def state(self, name: str):
+        """The saved state called `name` (a `layout.names` entry), (..., n_save)."""
+        return self.ys[..., self.layout.index(name)]
 
     def _col(self, i):
         return self.ys[..., i]
 
-    x = property(lambda s: s._col(0))
-    y = property(lambda s: s._col(1))
-    x_dot = property(lambda s: s._col(2))
-    y_dot = property(lambda s: s._col(3))
-    z = property(lambda s: s._col(4))
-    z_dot = property(lambda s: s._col(5))
-    phi = property(lambda s: s._col(6))
-    phi_dot = property(lambda s: s._col(7))
-    phi_rt = property(lambda s: s._col(8))
+    x = property(lambda s: s._col(s.layout.x))
+    y = property(lambda s: s._col(s.layout.y))
+    x_dot = property(lambda s: s._col(s.layout.x_dot))
+    y_dot = property(lambda s: s._col(s.layout.y_dot))
+    z = property(lambda s: s._col(s.layout.z))
+    z_dot = property(lambda s: s._col(s.layout.z_dot))
+    phi = property(lambda s: s._col(s.layout.phi))
+    phi_dot = property(lambda s: s._col(s.layout.phi_dot))
+    phi_rt = property(lambda s: s._col(s.layout.phi_rt))
 
     @property
     def has_top_drive(self) -> bool:
-        """Whether the run had a top drive (11 states) rather than a prescribed speed."""
-        return self.ys.shape[-1] > 9
+        """Whether the run had a top drive rather than a prescribed speed."""
+        return self.layout.has_top_drive
+
+    def _drive(self, name: str, absent):
+        return self._col(self.layout.index(name)) if name in self.layout.drive_names else absent
 
     @property
     def omega_td(self):
         """Top-drive speed ω_td (rad/s); at a prescribed speed, the table's Ω(t)."""
-        return self._col(9) if self.has_top_drive else self.omega
+        return self._drive("omega_td", self.omega)
 
     @property
     def e_i(self):
         """The speed controller's error integral e_I (rad); NaN at a prescribed speed."""
-        return self._col(10) if self.has_top_drive else jnp.full_like(self.t, jnp.nan)
+        return self._drive("e_i", jnp.full_like(self.t, jnp.nan))
 
     @property
     def torque_lp(self):
         """Z-Torque's low-passed pipe torque T_f (N m); NaN for other drives."""
-        return self._col(11) if self.ys.shape[-1] > 11 else jnp.full_like(self.t, jnp.nan)
+        return self._drive("torque_lp", jnp.full_like(self.t, jnp.nan))
 
     @property
     def torque_slow(self):
         """Z-Torque's slow part S of the torque (N m); NaN for other drives."""
-        return self._col(12) if self.ys.shape[-1] > 12 else jnp.full_like(self.t, jnp.nan)
+        return self._drive("torque_slow", jnp.full_like(self.t, jnp.nan))
+
+    # -- the distributed pipe's nodes (docs/model.md section 10) --------------------------
+
+    def pipe_block(self, name: str):
+        """The pipe block `name` (`PIPE_BLOCKS`: pipe_phi, pipe_phi_dot, pipe_u, pipe_u_dot)
+        at the interior nodes, top first, as (..., N−1, n_save) (N−1 = 0 rows for the
+        lumped pipe)."""
+        return jnp.moveaxis(self.ys[..., self.layout.block(name)], -1, -2)
+
+    pipe_phi = property(lambda s: s.pipe_block("pipe_phi"), doc="Interior nodes' angles (rad), (..., N−1, n_save).")
+    pipe_phi_dot = property(lambda s: s.pipe_block("pipe_phi_dot"),
+                            doc="Interior nodes' rotation speeds (rad/s), (..., N−1, n_save), top first.")
+    pipe_u = property(lambda s: s.pipe_block("pipe_u"),
+                      doc="Interior nodes' axial displacements (m, down positive), (..., N−1, n_save).")
+    pipe_u_dot = property(lambda s: s.pipe_block("pipe_u_dot"), doc="Interior nodes' axial velocities (m/s).")
+
+    def node_depths(self, p) -> np.ndarray:
+        """Depths (m) of the pipe's interior nodes below the table, top first, (N−1,):
+        i l_dp/N for the run's `DrillString` `p`."""
+        n = self.layout.pipe_segments
+        return np.arange(1, self.layout.pipe_nodes + 1) * float(np.asarray(p.l_dp)) / max(n, 1)
 
     @property
     def r(self):
@@ -160,9 +198,10 @@ class Trajectory(eqx.Module):
         eq. 18), which the rotary table delivers (the pipe's inertia is lumped into J at
         the bit, so the spring carries the same torque at both ends; φ_rt is a state, so
         this holds under schedules too); with a top drive the motor torque T_m (section 9),
-        which differs from the spring's by J_td ω̇_td. `p`: the `DrillString` the run was
-        simulated with."""
-        if isinstance(p, DrillString) and p.top_drive is not None:
+        which differs from the spring's by J_td ω̇_td; with a distributed pipe (section 10)
+        the top segment's torque k_t,e (φ_rt − φ_1) at a prescribed speed. `p`: the
+        `DrillString` the run was simulated with."""
+        if isinstance(p, DrillString) and (p.top_drive is not None or p.pipe_segments):
             return self.motor_torque
         return _per_lane(_coeffs(p).k_t) * (self.phi_rt - self.phi)
 
@@ -174,9 +213,13 @@ class Trajectory(eqx.Module):
         statically (F_top = W_ob); on the rock, W_ob − F_ob. The damping c_a ż of eq. 3 is
         taken to act on the bit (the model does not place the damper; at the defaults
         c_a ż stays below about 0.1 kN while k_a z swings by about 4 kN). `p`: the run's
-        `DrillString`. docs/model.md section 8."""
+        `DrillString`. docs/model.md section 8. With a distributed pipe (section 10) the
+        top segment's force k_a,e u_1 (u_1 the first node's displacement, z for N = 1)."""
         c = _coeffs(p)
-        return _per_lane(c.k_a) * self.z
+        if c.pipe is None:
+            return _per_lane(c.k_a) * self.z
+        top = self.z if self.layout.pipe_nodes == 0 else self.pipe_u[..., 0, :]
+        return _per_lane(c.pipe.k_a_seg) * top
 
     def surface_wob(self, p) -> Any:
         """Weight on bit as read at the surface, W_ob(t) − k_a z = W_ob − `top_force` (N):
@@ -187,7 +230,7 @@ class Trajectory(eqx.Module):
 
     @property
     def y_final(self):
-        """The last saved state (9,; 11 with a top drive), e.g. to continue a run."""
+        """The last saved state (n_state,) in `layout`'s order, e.g. to continue a run."""
         return self.ys[..., -1, :]
 
     @property
@@ -209,8 +252,11 @@ class Trajectory(eqx.Module):
                                             if getattr(self, k) is not None})
 
     def to_dict(self) -> dict[str, np.ndarray]:
-        """Every named array as numpy (for saving with `np.savez`)."""
-        names = ["t", *names_of_states(self.ys.shape[-1]),
+        """Every named array as numpy (for saving with `np.savez`): the BHA's, table's and
+        drive's states by name, the pipe's blocks as (N−1, n_save) arrays (where it has
+        interior nodes), derived kinematics, forces, inputs, result."""
+        lay = self.layout
+        names = ["t", *STATE_NAMES, *lay.drive_names, *(PIPE_BLOCKS if lay.pipe_nodes else ()),
                  "r", "theta", "r_dot", "theta_dot", "F_ob", "T_ob", "F_cr", "F_ct", "p_b",
                  "omega", "wob", "rop", *(("motor_torque",) if self.motor_torque is not None else ()), "result"]
         return {n: np.asarray(getattr(self, n)) for n in names}
@@ -237,7 +283,8 @@ class Trajectory(eqx.Module):
         the contact law and step counts) to the `.npz` file `path`, the format of
         `jaxdrill simulate --save`. A failure raises `OSError` naming the path."""
         path = pathlib.Path(path)
-        head = {"kind": "jaxdrill.Trajectory", "contact": self.contact,
+        head = {"kind": "jaxdrill.Trajectory", "contact": self.contact, "layout": self.layout.to_dict(),
+                "states": list(self.layout.names),
                 "stats": {k: np.asarray(v).tolist() for k, v in self.stats.items()}}
         doc = json.dumps(dict(head, **(meta or {})), ensure_ascii=False, default=json_default)
         if path.is_dir():
@@ -270,10 +317,30 @@ class Trajectory(eqx.Module):
             raise ValueError(f"{path} is not a jaxdrill trajectory file of this version (its metadata lacks the kind, "
                              "contact law or step counts that `Trajectory.save` writes).")
         stats = {k: np.asarray(v) for k, v in meta["stats"].items()}
-        states = tuple(n for n in names_of_states() if n in arrays)
-        ys = np.stack([arrays[n] for n in states], axis=-1)
-        return cls(ys=ys, stats=stats, contact=meta["contact"], motor_torque=arrays.get("motor_torque"),
-                   **{n: arrays[n] for n in ("t", *TIME_FIELDS[2:-1], "result")})
+        lay = _file_layout(meta, arrays, path)
+        cols = [arrays[n][..., None] for n in (*STATE_NAMES, *lay.drive_names)]
+        cols += [np.moveaxis(arrays[b], -2, -1) for b in (PIPE_BLOCKS if lay.pipe_nodes else ())]
+        return cls(ys=np.concatenate(cols, axis=-1), stats=stats, contact=meta["contact"], layout=lay,
+                   motor_torque=arrays.get("motor_torque"), **{n: arrays[n] for n in ("t", *TIME_FIELDS[2:-1], "result")})
+
+
+def _file_layout(meta: dict, arrays, path) -> StateLayout:
+    """The state layout a trajectory file was written with: its metadata's `layout` (and
+    `states`), or, in files written before layouts were stored, the drive states it holds."""
+    if "layout" in meta:
+        try:
+            lay = StateLayout.from_dict(meta["layout"])
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{path}: its state layout {meta['layout']!r} is not readable ({e}).") from None
+        if "states" in meta and tuple(meta["states"]) != lay.names:
+            raise ValueError(f"{path}: its state names disagree with its layout {lay}.")
+    else:
+        drive = "ztorque" if "torque_lp" in arrays else ("pi" if "omega_td" in arrays else None)
+        lay = StateLayout(drive=drive)
+    missing = [n for n in (*lay.drive_names, *(PIPE_BLOCKS if lay.pipe_nodes else ())) if n not in arrays]
+    if missing:
+        raise ValueError(f"{path} is not a complete jaxdrill trajectory file (missing {', '.join(missing)}).")
+    return lay
 
 
 def _coeffs(p):

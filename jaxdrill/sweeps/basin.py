@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..analysis.regime import default_t_transient
+from ..model.layout import state_layout
 from ..model.params import DrillString
 from ..model.perturbation import Perturbation, perturb_states
 from ..model.vector_field import check_start, initial_state
@@ -69,7 +70,7 @@ def _normal_quantile(q: float) -> float:
 
 def grid_starts(p: DrillString, grid: dict, start: str | None = None) -> np.ndarray:
     """The named start (default `p.start`) of every grid point, shape grid shape + (n_state,)
-    (`state_names(p)`: 9, or 11 with a top drive)."""
+    (`state_layout(p)`'s order)."""
     grid = check_grid(p, grid)
     start = check_start(p.start if start is None else start)
     shape = tuple(len(v) for v in grid.values())
@@ -194,7 +195,8 @@ def basin_stability(
     y0 = grid_starts(p, grid, start)
     shape = y0.shape[:-1]
     flat = y0.reshape(-1, y0.shape[-1])
-    kicked = np.stack([perturb_states(flat[i], perturbation, n, seed, i) for i in range(flat.shape[0])])
+    lay = state_layout(p)
+    kicked = np.stack([perturb_states(flat[i], perturbation, n, seed, i, lay) for i in range(flat.shape[0])])
     full = dict(grid, sample=np.arange(n))
     res = sweep(p, full, t1=t1, t_transient=t_transient, y0=kicked.reshape(shape + (n, y0.shape[-1])), **sweep_kw)
     res.meta["basin"] = dict(n=n, seed=int(seed), start=check_start(p.start if start is None else start),
@@ -214,7 +216,7 @@ def _uncertain_basin(p, grid, n, perturbation, uncertainty, seed, start, t1, t_t
     y0 = grid_starts(q, pgrid, start)  # each sample's own named start (it depends on the fields)
     if perturbation is not None:  # the kicks of point i, as without uncertainty (perturb_states only adds)
         zero = np.zeros(y0.shape[-1])
-        kicks = np.concatenate([perturb_states(zero, perturbation, n, seed, i) for i in range(n_pts)])
+        kicks = np.concatenate([perturb_states(zero, perturbation, n, seed, i, state_layout(p)) for i in range(n_pts)])
         y0 = y0 + kicks
     res = sweep(q, points=points, t1=t1, t_transient=t_transient, y0=y0, **sweep_kw)
     rec = jax.tree_util.tree_map(lambda a: np.asarray(a).reshape(shape + (n,) + np.shape(a)[1:]), res.record)
@@ -283,9 +285,10 @@ def whirl_threshold(
     start = check_start(p.start if start is None else start)
     grid_c = check_grid(p, grid)
     y0 = grid_starts(p, grid_c, start)
-    r = np.hypot(y0[..., 0], y0[..., 1])
-    ux = np.where(r > 0, y0[..., 0] / np.where(r > 0, r, 1.0), 1.0)
-    uy = np.where(r > 0, y0[..., 1] / np.where(r > 0, r, 1.0), 0.0)
+    lay = state_layout(p)
+    r = np.hypot(y0[..., lay.x], y0[..., lay.y])
+    ux = np.where(r > 0, y0[..., lay.x] / np.where(r > 0, r, 1.0), 1.0)
+    uy = np.where(r > 0, y0[..., lay.y] / np.where(r > 0, r, 1.0), 0.0)
     t_tr = default_t_transient(t1, t_transient)
     if "progress" not in sweep_kw and getattr(sweep_kw.get("execution"), "progress", None) is None:
         sweep_kw["progress"] = False  # one sweep per halving: a bar each would be noise
@@ -301,8 +304,8 @@ def whirl_threshold(
         if idx.size == 0:
             return out
         y = flat_y0[idx].copy()
-        y[:, 2] += v * ux.ravel()[idx]
-        y[:, 3] += v * uy.ravel()[idx]
+        y[:, lay.x_dot] += v * ux.ravel()[idx]
+        y[:, lay.y_dot] += v * uy.ravel()[idx]
         pts = {k: v for k, v in grid_values(grid_c, idx).items() if k not in INDEX_AXES}
         res = sweep(p, points=pts, t1=t1, t_transient=t_tr, y0=y, **sweep_kw)
         out.reshape(-1)[idx] = np.asarray(res.flags["whirl"]) & ~np.asarray(res.failed)

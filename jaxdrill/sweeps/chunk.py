@@ -29,7 +29,8 @@ from jax.sharding import Mesh, PartitionSpec
 from ..analysis.regime import point_record
 from ..model.code import fingerprint
 from ..model.params import DrillString
-from ..model.vector_field import initial_state, state_names
+from ..model.layout import state_layout
+from ..model.vector_field import initial_state
 from ..solve.integrate import build_field, run_field, start_state
 from ..solve.settings import SolveSettings
 from .native.engine import native_solve
@@ -166,7 +167,7 @@ def run_chunk(p, grid, cfg, settings, mode, chunk, y0_prev, devices, lanes=None)
     if mode != "continue":
         pb = pad_lanes(batched_params(p, grid, idx), len(idx), ndev)
         use = np.full(len(idx), y0_prev is not None)
-        y0c = np.zeros((len(idx), len(state_names(p)))) if y0_prev is None else np.asarray(y0_prev, dtype=np.float64)
+        y0c = np.zeros((len(idx), state_layout(p).size)) if y0_prev is None else np.asarray(y0_prev, dtype=np.float64)
         out = fn(pb, pad_lanes(jnp.asarray(y0c), len(idx), ndev), pad_lanes(jnp.asarray(use), len(idx), ndev), dyn)
         rec, executed = (out, None) if mode == "reset" else out
         flat = {k: v[: len(idx)] for k, v in rec.to_flat().items()}

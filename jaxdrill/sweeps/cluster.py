@@ -28,7 +28,7 @@ import uuid
 
 import numpy as np
 
-from ..model.vector_field import state_names
+from ..model.layout import state_layout
 from .execute import Assembly, SweepJob
 from .store import ChunkStore
 
@@ -88,7 +88,7 @@ def run_task(job: SweepJob, chunks: list, store_spec):
 
     devices = tuple(jax.local_devices())
     store = None if store_spec is None else ChunkStore.attach(*store_spec)
-    y_final = np.full((job.n_points, len(state_names(job.p))), np.nan)  # this task's walks' final states
+    y_final = np.full((job.n_points, state_layout(job.p).size), np.nan)  # this task's walks' final states
     done = []
     for ci, chunk, y0 in chunks:
         flat = store.load_chunk(ci) if store is not None else None

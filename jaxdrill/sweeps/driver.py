@@ -28,7 +28,8 @@ import numpy as np
 
 from ..analysis.regime import DEFAULT_N_PEAKS, STICK_TOL, default_t_transient, warn_wall_penetration
 from ..model.params import DrillString
-from ..model.vector_field import check_start, state_names
+from ..model.layout import state_layout
+from ..model.vector_field import check_start
 from ..solve.integrate import check_t1
 from ..solve.memory import check_save_memory, memory_limit, size_text
 from ..solve.settings import EXACT, SolveSettings, resolve_settings
@@ -115,7 +116,7 @@ def _request(p, grid, t1, t_transient, mode, axis, reverse, start, y0, save_dt, 
     shape = tuple(len(v) for v in grid.values())
     cfg = ChunkConfig(t1=t1, t_transient=t_transient, save_dt=float(save_dt), stick_tol=float(stick_tol),
                       n_peaks=int(n_peaks))
-    return _Request(p, grid, shape, cfg, mode, axis, bool(reverse), check_point_starts(y0, shape, mode, len(state_names(p))))
+    return _Request(p, grid, shape, cfg, mode, axis, bool(reverse), check_point_starts(y0, shape, mode, state_layout(p)))
 
 
 class _Resources(NamedTuple):
@@ -190,9 +191,10 @@ def _metadata(req: _Request, settings: SolveSettings, ex: Execution, res: _Resou
                   t_transient=c.t_transient, start="y0" if req.y0_all is not None else req.p.start,
                   y0_sha=None if req.y0_all is None else fingerprint(req.y0_all.tolist()),
                   save_dt=c.save_dt, stick_tol=c.stick_tol, n_peaks=c.n_peaks, **settings.to_dict())
+    lay = state_layout(req.p)
     meta = dict(params=req.p.to_dict(), grid={k: v.tolist() for k, v in req.grid.items()}, config=config,
                 mode=req.mode, axis=req.axis, reverse=req.reverse, order=ex.order, version=__version__,
-                record_format=FORMAT_VERSION)
+                record_format=FORMAT_VERSION, layout=lay.to_dict(), states=list(lay.names))
     # The identity leaves out why an engine was chosen (the engine itself is in it).
     ident = dict(meta, config={k: v for k, v in config.items() if k != "engine_reason"})
     meta["fingerprint"] = fingerprint(dict(ident, chunks=[ch["key"] for ch in whole]))
@@ -252,8 +254,8 @@ def sweep(p: DrillString, grid: dict | None = None, *, points: dict | None = Non
       (walk `axis` in order, `reverse=True` backwards, each point from the previous
       point's final state).
     - `start`: the named start of every point ("steady", "wall", "rest"; default `p.start`);
-      or `y0`: every point's own start, shape grid shape + (n_state,) (reset mode; 9, or 11
-      with a top drive: `jd.state_names(p)`).
+      or `y0`: every point's own start, shape grid shape + (n_state,) (reset mode; the
+      state of `jd.state_layout(p)`).
 
     **Classification** (`jd.classify`'s, per point): the window t >= `t_transient`
     (default min(100 s, t1/2), `jaxdrill.analysis.default_t_transient`) saved every

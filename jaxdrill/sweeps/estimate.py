@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..analysis.regime import point_record
-from ..model.vector_field import state_names
+from ..model.layout import state_layout
 from ..solve.integrate import build_field
 from ..solve.memory import size_text
 
@@ -48,7 +48,7 @@ def record_nbytes(p, cfg, settings) -> int:
     def one():
         field = build_field(p, None, settings)
         code = jnp.zeros((), jnp.int64)
-        return point_record(field, cfg.ts, jnp.zeros((cfg.n_save, len(state_names(p)))), code, code, cfg.t_transient, cfg.stick_tol,
+        return point_record(field, cfg.ts, jnp.zeros((cfg.n_save, state_layout(p).size)), code, code, cfg.t_transient, cfg.stick_tol,
                             cfg.n_peaks)
 
     leaves = jax.tree_util.tree_leaves(jax.eval_shape(one))

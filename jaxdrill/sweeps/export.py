@@ -18,7 +18,6 @@ import numpy as np
 
 from ..analysis.regime import FLAG_NAMES, METRIC_INFO, REGIME_NAMES
 from ..model.params import FIELD_INFO
-from ..model.vector_field import names_of_states
 from ..solve.export import TRAJECTORY_UNITS, netcdf_attrs, require_xarray
 
 __all__ = ["sweep_dataset"]
@@ -40,7 +39,7 @@ def sweep_dataset(res):
         info = FIELD_INFO.get(d)
         attrs = {"units": info.unit, "long_name": info.description} if info else {}
         coords[d] = (d, np.asarray(v), attrs)
-    names = names_of_states(np.shape(res.record.y_final)[-1])
+    names = res.layout.names
     for k, v in res.points.items():  # a point list: its fields as coordinates along "point"
         info = FIELD_INFO.get(k)
         coords[k] = ("point", v, {"units": info.unit, "long_name": info.description} if info else {})

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..model.layout import StateLayout
 from ..model.params import FIELD_INFO, DrillString, PlausibilityWarning, warn_implausible
 from ..model.top_drive import TOP_DRIVE_INFO
 from ..files import json_default
@@ -83,6 +84,10 @@ def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
         if name in TOP_DRIVE_INFO and p.top_drive is None:
             raise ValueError(f"`grid` key {name!r} is a field of the top drive, but `p` has none (top_drive=None, "
                              "the prescribed speed): sweep p.replace(top_drive=jd.TopDrive(...)).")
+        if name in p.structure:  # lateral_stiffness, start, pipe_segments: each value is another model
+            raise ValueError(f"`grid` key {name!r} is a structural field of the model (each value is a model of its "
+                             f"own, compiled anew), not a sweep axis: run one sweep per value, "
+                             f"e.g. jd.sweep(p.replace({name}=...), grid).")
         if name not in FIELD_INFO:
             raise ValueError(f"`grid` key {name!r} is not a DrillString field; known: {sorted(p.field_names())}.")
         v = np.asarray(vals, dtype=np.float64)
@@ -115,18 +120,20 @@ def _check_axis(p: DrillString, name: str, values: np.ndarray) -> None:
         raise
 
 
-def check_point_starts(y0, shape, mode, n_state: int = 9):
-    """`y0` (grid shape + (n_state,)) as a flat (n_points, n_state) float64 array, or None."""
+def check_point_starts(y0, shape, mode, layout: StateLayout):
+    """`y0` (grid shape + (n_state,), `layout` the state's) as a flat (n_points, n_state)
+    float64 array, or None."""
     if y0 is None:
         return None
     if mode != "reset":
         raise ValueError("`y0` per point applies to mode='reset' (a walk starts from the previous point); "
                          "use `start=` for mode='continue'.")
     a = np.asarray(y0, dtype=np.float64)
+    n_state = layout.size
     want = tuple(shape) + (n_state,)
     if a.shape != want:
-        raise ValueError(f"`y0` must have the grid's shape + ({n_state},) = {want} (the state of `p`'s model), "
-                         f"got {a.shape}.")
+        raise ValueError(f"`y0` must have the grid's shape + ({n_state},) = {want} (the state of `p`'s model, "
+                         f"`jd.state_layout(p).names`), got {a.shape}.")
     bad = ~np.all(np.isfinite(a), axis=-1)
     if np.any(bad):
         first = tuple(int(i) for i in np.argwhere(bad)[0])

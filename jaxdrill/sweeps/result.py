@@ -16,6 +16,7 @@ import jax
 import numpy as np
 
 from ..analysis.regime import FLAG_NAMES, REGIME_NAMES, WALL_PENETRATION_LIMIT, Regime
+from ..model.layout import StateLayout
 from ..model.params import implausible_fields
 from ..files import atomic_savez, load_npz
 from ..solve.export import write_netcdf
@@ -56,7 +57,7 @@ class SweepResult(eqx.Module):
       (n_peaks,), NaN-padded), `peak_counts`, `troughs` and `trough_counts` (the local
       minima, likewise; NaN and 0 in files saved before they existed), `result`
       (0 = success; `RESULTS`),
-      `num_steps`, `y_final` (grid + (9,)).
+      `num_steps`, `y_final` (grid + (n_state,), its entries as `layout` says).
     - `meta`: base parameters, configuration, mode, package version, timing, lane
       efficiency.
     """
@@ -85,6 +86,15 @@ class SweepResult(eqx.Module):
         params = dict(self.meta.get("params", {}))
         params.update(params.pop("top_drive", None) or {})  # the drive's fields by their own names
         return {k: np.asarray(v, np.float64) for k, v in params.items() if isinstance(v, list)}
+
+    @property
+    def layout(self) -> StateLayout:
+        """The `StateLayout` of the swept model (of `y_final`'s last axis): stored in the
+        metadata, or, in files written before it was, the drive of the base parameters."""
+        if "layout" in self.meta:
+            return StateLayout.from_dict(self.meta["layout"])
+        td = self.meta.get("params", {}).get("top_drive")
+        return StateLayout(drive=None if td is None else td.get("law", "pi"))
 
     @property
     def flags(self) -> dict:

@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ...model.layout import state_layout
 from ...model.params import DrillString
 from ...model.vector_field import DrillStringField
 from ...solve.integrate import build_field
@@ -37,9 +38,9 @@ def _active_leaf(field: DrillStringField) -> int | None:
     return hits[0] if hits else None
 
 
-def lane_model(fields, n_state: int = 9, batched: bool = True) -> codegen.Generated:
+def lane_model(fields, n_state: int, batched: bool = True) -> codegen.Generated:
     """The generated C++ model of `fields` (leaves with a leading batch axis where
-    `batched`). Keyed by the one-lane field's jaxpr, so an edit of the JAX model in a
+    `batched`) on states of size `n_state` (a `DrillStringField`'s `layout.size`). Keyed by the one-lane field's jaxpr, so an edit of the JAX model in a
     running process (a new law, an extra term) gives a new model, hence a new library."""
     leaves, treedef = jax.tree_util.tree_flatten(fields)
     avals = [jax.ShapeDtypeStruct(np.shape(x)[1:] if batched else np.shape(x), x.dtype) for x in leaves]
@@ -53,7 +54,7 @@ def lane_model(fields, n_state: int = 9, batched: bool = True) -> codegen.Genera
 
 def generated_model(p: DrillString, settings: SolveSettings) -> codegen.Generated:
     """The generated model of `p`'s field under `settings` (contact law, stiffness form)."""
-    return lane_model(build_field(p, None, settings), batched=False)
+    return lane_model(build_field(p, None, settings), state_layout(p).size, batched=False)
 
 
 def field_columns(fields: DrillStringField):
