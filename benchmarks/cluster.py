@@ -90,7 +90,7 @@ def main() -> None:
                 Client(cluster) as client:
             runs = [_timed(lambda: jd.sweep(p, grid, client=client, **kw)) for _ in range(2)]
             res = runs[1][1]
-            same = bool(np.array_equal(res.regime_code(), ref.regime_code()))
+            same = bool(np.array_equal(res.regime_code, ref.regime_code))
             record(f"dask{workers}", runs, -(-n_points // default_cluster_chunk(n_points, workers, 1024)), res)
             rows[f"dask{workers}"]["regimes_equal_local"] = same
             if workers == 1:  # the fixed cost of a chunk: 64 one-point chunks of a 1 s run, warm

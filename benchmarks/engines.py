@@ -104,8 +104,14 @@ def kernel_run(which: str, p, grid: dict, kw: dict, contact: str = "exact"):
     n_save = max(int(round((kw["t1"] - kw["t_transient"]) / kw["save_dt"])) + 1, 2)
     ckw = dict(t1=kw["t1"], t_transient=kw["t_transient"], n_save=n_save, stick_tol=0.05, n_peaks=32,
                max_steps=s.steps_for(kw["t1"]), lanes=lanes)
-    solve = native_solve if which == "generated" else hand_solve
-    fn = jax.jit(lambda f, y: solve(f, y, s, **ckw))
+    if which == "generated":  # the sweep's one configuration type (jaxdrill.sweeps.config)
+        from jaxdrill.sweeps.config import ChunkConfig
+
+        cfg = ChunkConfig(t1=kw["t1"], t_transient=kw["t_transient"], save_dt=kw["save_dt"], stick_tol=0.05,
+                          n_peaks=32, lanes=lanes)
+        fn = jax.jit(lambda f, y: native_solve(f, y, s, cfg))
+    else:  # the frozen hand-written kernel keeps its own keywords
+        fn = jax.jit(lambda f, y: hand_solve(f, y, s, **ckw))
 
     def run():
         rec, executed = jax.block_until_ready(fn(fields, y0))

@@ -101,7 +101,7 @@ def main(argv=None):
     out["lane_efficiency_refill"] = r1.meta["lane_efficiency"]
     out["lane_efficiency_vmap"] = rv.meta["lane_efficiency"]
     print(f"jaxdrill vmap engine,   1 device : {t_vm:7.2f} s  {npts / t_vm:8.2f} sims/s  lane efficiency {rv.meta['lane_efficiency']:.2f}")
-    agree = np.mean(r1.regime_code() == rv.regime_code())
+    agree = np.mean(r1.regime_code == rv.regime_code)
     print(f"regime agreement refill vs vmap engine: {100 * agree:.1f}% of points (chaotic points may differ)")
 
     ts = np.linspace(tt, args.t1, int(round((args.t1 - tt) / 0.01)) + 1)

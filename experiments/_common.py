@@ -179,7 +179,7 @@ def describe_regimes(res: jd.SweepResult) -> str:
     paper's own bit-bounce criterion, min z < -s_o."""
     ax = res.dims[-1]
     order = " (walked in reverse)" if res.meta.get("reverse") else ""
-    out = [f"  regimes along {ax}{order}:"] + _runs(res, res.regime_code(), jd.analysis.REGIME_NAMES)
+    out = [f"  regimes along {ax}{order}:"] + _runs(res, res.regime_code, jd.analysis.REGIME_NAMES)
     zb = np.where(res.failed, -1, np.nan_to_num(res.metrics["z_below_so"]).astype(int))
     out += ["  paper's bit-bounce criterion, min z < -s_o:"] + _runs(
         res, zb, {-1: "failed", 0: "no", 1: "yes"})

@@ -193,8 +193,7 @@ def _mitigation(eps, tau, stage, path: pathlib.Path, stiffness: str = "paper", s
             row = []
             for t in tau:
                 recs = jd.replay_strategy(p.replace(eps=float(e), tau=float(t)), s, t1=t1)
-                row.append([{k: (bool(v) if isinstance(v, (bool, np.bool_)) else float(v))
-                             for k, v in r.items() if k in _STAGE_KEYS} for r in recs])
+                row.append([_stage_row(r) for r in recs])
             rows.append(row)
         out[name] = rows
     path.write_text(json.dumps(out))
@@ -202,7 +201,16 @@ def _mitigation(eps, tau, stage, path: pathlib.Path, stiffness: str = "paper", s
     return out
 
 
-_STAGE_KEYS = ("bit_bounce", "whirl", "backward_whirl", "stick_slip", "off_rock_fraction", "mean_rop", "result")
+_STAGE_FLAGS = ("bit_bounce", "whirl", "backward_whirl", "stick_slip")
+
+
+def _stage_row(stage) -> dict:
+    """What the claims keep of a replayed `Stage`: its flags, off-rock fraction, mean ROP
+    and result code (plain values, for the JSON cache)."""
+    reg = stage.regime
+    return {**{k: bool(getattr(reg, k)) for k in _STAGE_FLAGS},
+            "off_rock_fraction": float(reg.metrics["off_rock_fraction"]), "mean_rop": float(reg.metrics["mean_rop"]),
+            "result": float(reg.result)}
 
 
 # ------------------------------------------------------------------------------ scoring

@@ -238,9 +238,10 @@ def _replays(strategy: str, field: str, vals, stage: float, start: str) -> list:
     return [jd.replay_strategy(p.replace(**{field: float(v)}), s, t1=3 * stage + 20.0) for v in vals]
 
 
-def _stage(r: dict) -> dict:
-    return {k: (bool(r[k]) if k in ("bit_bounce", "whirl") else float(r[k])) for k in ("bit_bounce", "whirl",
-                                                                                       "off_rock_fraction")}
+def _stage(r) -> dict:
+    """What the claims keep of a replayed `Stage` (plain values, for the JSON record)."""
+    return {"bit_bounce": bool(r.regime.bit_bounce), "whirl": bool(r.regime.whirl),
+            "off_rock_fraction": float(r.regime.metrics["off_rock_fraction"])}
 
 
 def ramp_band(p: jd.DrillString, rpm_from: float, rpm_to: float) -> dict:
@@ -283,8 +284,8 @@ def mitigation_claims(cfg: dict) -> dict:
                                          "off_rock": np.asarray(r.metrics["off_rock_fraction"]).tolist()}
             for field in SCANS["mitigation"]:
                 recs = _replays(strategy, field, cfg[field], cfg["stage"], start)
-                ok = [(not rr[k]["bit_bounce"]) and (not rr[k]["whirl"] if key == "fig14_low"
-                                                     else rr[k]["whirl"] == rr[0]["whirl"]) for rr in recs]
+                ok = [(not rr[k].regime.bit_bounce) and (not rr[k].regime.whirl if key == "fig14_low"
+                                                         else rr[k].regime.whirl == rr[0].regime.whirl) for rr in recs]
                 o[f"replay_{start}_{field}"] = {"values": list(cfg[field]), "stages": [[_stage(s) for s in rr] for rr in recs],
                                                "pass": ok, "explaining": _value(cfg[field], ok)}
         out[key] = o

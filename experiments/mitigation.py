@@ -49,7 +49,6 @@ import time
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxdrill as jd  # noqa: E402
@@ -85,7 +84,7 @@ def strategies(rpm0, wob0, stage, ramp):
 
 
 def row(start, name, s, final, wall=None):
-    f = final
+    f = {k: float(v) for k, v in final.regime.metrics.items()}  # the final `Stage`'s measures
     return {
         "start": start, "strategy": name,
         "rpm": [round(float(v), 2) for v in np.asarray(s.rpm)],
@@ -98,8 +97,8 @@ def row(start, name, s, final, wall=None):
         "severity": f["stick_slip_severity"],
         "rop_m_h": 3600 * f["mean_rop"],
         "rop_on_rock_m_h": 3600 * f["mean_rop_on_rock"],
-        "max_wob_kN": f["max_wob"] / 1e3,
-        "result": f["result"],
+        "max_wob_kN": final.max_wob / 1e3,
+        "result": int(final.regime.result),
         "optimise_wall_s": wall,
     }
 
@@ -186,19 +185,19 @@ def main(argv=None):
         print(f"  smooth whirl term of the objective at the starting schedule: {float(aux['whirl']):.4g} "
               f"({'non-zero: the optimiser sees the wall' if float(aux['whirl']) > 0 else 'zero'})")
         t0 = time.perf_counter()
-        res = jd.optimise_schedule(p, s0, t1=t1, steps=args.steps, n_starts=args.starts,
-                                   key=jax.random.PRNGKey(args.seed))
+        res = jd.optimise_schedule(p, s0, t1=t1, descent=jd.Descent(steps=args.steps, n_starts=args.starts,
+                                                                     seed=args.seed))
         wall = time.perf_counter() - t0
         print(res.summary())
         print(f"  optimisation wall time {wall:.1f} s ({res.wall_time['optimise']:.1f} s of Adam steps incl. "
               f"compilation, {res.wall_time['evaluate']:.1f} s evaluating the starts on the exact model)")
         # the optimiser's own exact-model replay of the best schedule (no second solve)
-        stages, tr = res.final["stages"], res.trajectory
+        stages, tr = res.final.stages, res.trajectory
         entries["optimised"] = (res.best, stages, tr, wall)
         (out / f"mitigation_{start}_optimised{tag}.json").write_text(
             json.dumps(dict(res.best.to_dict(), kind="jaxdrill.Schedule", jaxdrill_version=jd.__version__,
                             objective={"preset": "mitigation", "changed": {}, "t1": t1,
-                                       "objective": res.final["objective"], "score": res.final["score"]}), indent=2))
+                                       "objective": res.final.objective, "score": res.final.score}), indent=2))
         for name, (s, stages, tr, w) in entries.items():
             rows.append(row(start, name, s, stages[-1], w))
             if not args.no_figures:
@@ -206,7 +205,7 @@ def main(argv=None):
                 fig.savefig(out / f"mitigation_{start}_{name}{tag}.png", dpi=120)
         summary["starts"][start] = {
             "history": np.asarray(res.history).tolist(), "best_index": res.best_index,
-            "optimise_wall_s": wall, "stages": {n: e[1] for n, e in entries.items()},
+            "optimise_wall_s": wall, "stages": {n: [st.to_dict() for st in e[1]] for n, e in entries.items()},
         }
 
     print("\nFinal stage of each strategy (exact contact, last half of the stage):\n")

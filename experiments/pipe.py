@@ -8,7 +8,8 @@ that carries waves"), at 5000 m, steady start unless stated.
 3. The top-drive controllers on the distributed pipe (start "rest", as docs/control.md):
    prescribed, stiff, soft_speed, Z-Torque and gains tuned by gradients on the distributed
    pipe itself, validated on held-out points; the ranking against the lumped pipe's.
-4. One run's waves: the pipe's rotation speed over depth and time (`plots.pipe_waves`).
+4. Z-Torque and soft_speed at one point as N grows (is (3) a discretisation artefact?).
+5. One run's waves: the pipe's rotation speed over depth and time (`plots.pipe_waves`).
 
     python experiments/pipe.py                  # the default size (about 40 min on 2 cores)
     python experiments/pipe.py --size smoke     # a smoke test (a minute)
@@ -43,7 +44,7 @@ SIZES = {
     "smoke": dict(n=3, t1=20.0, tt=10.0, segments=(2, 4), chosen=4, damping=(0.0, 10.0),
                   ctl_train={"rpm": [20.0]}, ctl_held={"rpm": [30.0]}, ctl_steps=1, ctl_starts=1,
                   ctl_t1=20.0, ctl_tt=10.0, ctl_horizon=3.0, ctl_warmup=2.0, wave_t1=5.0),
-    "default": dict(n=12, t1=200.0, tt=100.0, segments=(5, 10, 20, 40, 80), chosen=None, damping=(0.0, 10.0),
+    "default": dict(n=16, t1=200.0, tt=100.0, segments=(5, 10, 20, 40, 80), chosen=None, damping=(0.0, 10.0, 30.0),
                     ctl_train={"rpm": [20.0, 40.0], "wob": [40e3, 60e3]},
                     ctl_held={"rpm": [25.0, 35.0, 50.0], "wob": [35e3, 50e3, 70e3]}, ctl_steps=20, ctl_starts=3,
                     ctl_t1=300.0, ctl_tt=100.0, ctl_horizon=20.0, ctl_warmup=40.0, wave_t1=12.0),
@@ -56,15 +57,18 @@ def grid_of(cfg):
 
 
 def one_map(p, cfg):
-    t0 = time.perf_counter()
-    res = jd.sweep(p, grid_of(cfg), t1=cfg["t1"], t_transient=cfg["tt"], engine="native", progress=False)
-    return res, time.perf_counter() - t0
+    """One map, saved under `cfg["out"]` and reused by a rerun (its wall time is the run's
+    that computed it, from the file's metadata)."""
+    tag = f"N{p.pipe_segments}_c{float(p.c_a_pipe):g}_n{cfg['n']}_t{cfg['t1']:g}"
+    res = jd.sweep(p, grid_of(cfg), t1=cfg["t1"], t_transient=cfg["tt"], engine="native", progress=False,
+                   out=cfg["out"] / f"pipe_map_{tag}.npz")
+    return res, float(res.meta["timing"]["wall_s"])
 
 
 def shares(res) -> dict:
     f = res.flags
     return dict(bit_bounce=float(np.mean(f["bit_bounce"])), stick_slip=float(np.mean(f["stick_slip"])),
-                whirl=float(np.mean(f["whirl"])), normal=float(np.mean(res.regime_code() == 0)),
+                whirl=float(np.mean(f["whirl"])), normal=float(np.mean(res.regime_code == 0)),
                 failed=int(np.sum(res.failed)), mean_off_rock=float(np.nanmean(res.metrics["off_rock_fraction"])))
 
 
@@ -77,7 +81,7 @@ def convergence(base, cfg):
         print(f"  N = {N}: {wall:.0f} s, {shares(maps[N])}", flush=True)
     segs = list(cfg["segments"])
     for a, b in zip(rows, rows[1:]):
-        ca, cb = maps[a["N"]].regime_code(), maps[b["N"]].regime_code()
+        ca, cb = maps[a["N"]].regime_code, maps[b["N"]].regime_code
         a["changed_vs_next"] = float(np.mean(ca != cb))
         a["off_rock_diff_vs_next"] = float(np.nanmean(np.abs(maps[a["N"]].metrics["off_rock_fraction"]
                                                               - maps[b["N"]].metrics["off_rock_fraction"])))
@@ -92,8 +96,8 @@ def side_by_side(base, cfg, N, lumped):
         res, wall = one_map(base.replace(pipe_segments=N, c_a_pipe=c), cfg)
         maps[f"N={N}, c_a_pipe={c:g}"] = res
         bl, bd = np.asarray(lumped.flags["bit_bounce"]), np.asarray(res.flags["bit_bounce"])
-        out[f"{c:g}"] = dict(time_s=wall, **shares(res), regime_changed=float(np.mean(lumped.regime_code()
-                                                                                      != res.regime_code())),
+        out[f"{c:g}"] = dict(time_s=wall, **shares(res), regime_changed=float(np.mean(lumped.regime_code
+                                                                                      != res.regime_code)),
                              bounce_gained=float(np.mean(bd & ~bl)), bounce_lost=float(np.mean(bl & ~bd)),
                              bounce_rpm_lumped=_bounce_rpm(lumped), bounce_rpm_distributed=_bounce_rpm(res))
     return maps, out
@@ -110,9 +114,11 @@ def controllers(base, cfg, N):
     out = {}
     for label, q in (("lumped", base), (f"N={N}", base.replace(pipe_segments=N))):
         t0 = time.perf_counter()
-        tuned = jd.tune_top_drive(q, cfg["ctl_train"], start="rest", n_starts=cfg["ctl_starts"], steps=cfg["ctl_steps"],
-                                  horizon=cfg["ctl_horizon"], warmup=cfg["ctl_warmup"], validate_t1=cfg["ctl_t1"],
-                                  validate_t_transient=cfg["ctl_tt"]).top_drive
+        tuned = jd.tune_top_drive(
+            q, cfg["ctl_train"], start="rest",
+            objective=jd.optimise.TopDriveObjective(horizon=cfg["ctl_horizon"], warmup=cfg["ctl_warmup"]),
+            descent=jd.Descent(steps=cfg["ctl_steps"], lr=0.2, n_starts=cfg["ctl_starts"], clip_norm=None),
+            validation=jd.Validation(t1=cfg["ctl_t1"], t_transient=cfg["ctl_tt"])).top_drive
         t_tune = time.perf_counter() - t0
         drives = {"prescribed": None, "stiff": jd.TopDrive.stiff(q), "soft_speed": jd.TopDrive.soft_speed(q),
                   "ztorque": jd.TopDrive.ztorque(q), "tuned": tuned}
@@ -127,6 +133,25 @@ def controllers(base, cfg, N):
         out[label] = dict(rows=rows, ranking=ranking, tuned_k_p=float(tuned.k_p), tuned_k_i=float(tuned.k_i),
                           tune_s=t_tune)
         print(f"  controllers, {label}: ranking {ranking}", flush=True)
+    return out
+
+
+def ztorque_by_n(cfg) -> list[dict]:
+    """Z-Torque and soft_speed at one held-out point (35 rpm, 50 kN, rest start) as N grows:
+    whether what (c) finds on the distributed pipe depends on the discretisation."""
+    out = []
+    for N in (0, *cfg["segments"]):
+        p = jd.DrillString(l_dp=5000.0, rpm=35.0, wob=50e3, start="rest", pipe_segments=N)
+        row = {"N": N}
+        for name, td in (("ztorque", jd.TopDrive.ztorque(p)), ("soft_speed", jd.TopDrive.soft_speed(p))):
+            q = p.replace(top_drive=td)
+            tr = jd.simulate(q, t1=cfg["ctl_t1"])
+            reg = jd.classify(tr, q, t_transient=cfg["ctl_tt"])
+            w = np.asarray(tr.t) >= cfg["ctl_tt"]
+            row[name] = dict(severity=float(reg.metrics["stick_slip_severity"]),
+                             off_rock=float(reg.metrics["off_rock_fraction"]),
+                             rms_torque_kNm=float(np.sqrt(np.mean(np.asarray(tr.motor_torque)[w] ** 2))) / 1e3)
+        out.append(row)
     return out
 
 
@@ -148,55 +173,82 @@ def convergence_figure(rows) -> Figure:
 
 
 def maps_figure(maps: dict) -> Figure:
-    fig = Figure(figsize=(5.2 * len(maps), 4.6), layout="constrained")
-    for ax, (name, res) in zip(fig.subplots(1, len(maps)), maps.items()):
+    cols = 2
+    rows = -(-len(maps) // cols)
+    fig = Figure(figsize=(11.0, 4.4 * rows), layout="constrained")
+    for ax, (name, res) in zip(fig.subplots(rows, cols).ravel(), maps.items()):
         plots.regime_map(res, ax=ax, title=name)
     fig.suptitle("Regime maps at 5000 m, steady start: the paper's lumped pipe and the distributed pipe")
     return fig
 
 
-def report(doc) -> list[str]:
-    lines = [f"# The distributed pipe ({doc['size']})", "", "## Convergence in N", "",
-             "| N | time (s) | bounce | stick-slip | whirl | normal | changed vs next N |", "|---|---|---|---|---|---|---|"]
+def tables(doc) -> dict[str, list[str]]:
+    """The measured tables as markdown lines (kept in the data file: the pages render them)."""
+    conv = ["| N | time (s) | bit-bounce | stick-slip | whirl | normal | regime changed at 2N | mean abs. change of off-rock fraction at 2N |",
+            "|---|---|---|---|---|---|---|---|"]
     for r in doc["convergence"]:
-        ch = f"{100 * r['changed_vs_next']:.1f} %" if "changed_vs_next" in r else "-"
-        lines.append(f"| {r['N']} | {r['time_s']:.0f} | {r['bit_bounce']:.2f} | {r['stick_slip']:.2f} | {r['whirl']:.2f}"
-                     f" | {r['normal']:.2f} | {ch} |")
-    lines += ["", f"N used below: {doc['chosen']}", "", "## Lumped against distributed", "",
-              "| pipe | bounce | stick-slip | whirl | normal | regime changed | bounce gained | bounce lost |",
-              "|---|---|---|---|---|---|---|---|", f"| lumped | {doc['lumped']['bit_bounce']:.2f} | "
-              f"{doc['lumped']['stick_slip']:.2f} | {doc['lumped']['whirl']:.2f} | {doc['lumped']['normal']:.2f} | - | - | - |"]
+        ch = (f"{100 * r['changed_vs_next']:.1f} % | {r['off_rock_diff_vs_next']:.3f}" if "changed_vs_next" in r
+              else "- | -")
+        conv.append(f"| {r['N']} | {r['time_s']:.0f} | {r['bit_bounce']:.2f} | {r['stick_slip']:.2f} | {r['whirl']:.2f}"
+                    f" | {r['normal']:.2f} | {ch} |")
+    lump = doc["lumped"]
+    maps = ["| pipe | bit-bounce | stick-slip | whirl | normal | regime changed vs lumped | bounce gained | bounce lost |",
+            "|---|---|---|---|---|---|---|---|",
+            f"| lumped (the paper's) | {lump['bit_bounce']:.2f} | {lump['stick_slip']:.2f} | {lump['whirl']:.2f} | "
+            f"{lump['normal']:.2f} | - | - | - |"]
     for c, r in doc["side_by_side"].items():
-        lines.append(f"| N={doc['chosen']}, c_a_pipe={c} | {r['bit_bounce']:.2f} | {r['stick_slip']:.2f} | "
-                     f"{r['whirl']:.2f} | {r['normal']:.2f} | {r['regime_changed']:.2f} | {r['bounce_gained']:.2f} | "
-                     f"{r['bounce_lost']:.2f} |")
-    lines += ["", "## Controllers (held-out points, rest start)", "",
-              "| pipe | controller | severity mean | worst | off-rock mean | RMS torque (kN m) |", "|---|---|---|---|---|---|"]
+        maps.append(f"| N = {doc['chosen']}, c_a_pipe = {c} N s/m per m | {r['bit_bounce']:.2f} | {r['stick_slip']:.2f} | "
+                    f"{r['whirl']:.2f} | {r['normal']:.2f} | {r['regime_changed']:.2f} | {r['bounce_gained']:.2f} | "
+                    f"{r['bounce_lost']:.2f} |")
+    ctl = ["| pipe | controller | severity mean (-) | severity worst (-) | off-rock mean (-) | RMS motor torque (kN m) |",
+           "|---|---|---|---|---|---|"]
     for pipe, c in doc["controllers"].items():
         for name, r in c["rows"].items():
-            lines.append(f"| {pipe} | {name} | {r['severity_mean']:.3f} | {r['severity_worst']:.3f} | "
-                         f"{r['off_rock_mean']:.3f} | {r['rms_torque_kNm']:.2f} |")
-        lines.append(f"| {pipe} | ranking | {' < '.join(c['ranking'])} | | | |")
-    return lines
+            ctl.append(f"| {pipe} | {name} | {r['severity_mean']:.3f} | {r['severity_worst']:.3f} | "
+                       f"{r['off_rock_mean']:.3f} | {r['rms_torque_kNm']:.2f} |")
+        ctl.append(f"| {pipe} | ranking (best first) | {' < '.join(c['ranking'])} | | | |")
+    zt = ["| N | Z-Torque severity (-) | Z-Torque RMS torque (kN m) | soft_speed severity (-) | "
+          "soft_speed RMS torque (kN m) |", "|---|---|---|---|---|"]
+    for r in doc.get("ztorque_by_n", []):
+        zt.append(f"| {r['N']} | {r['ztorque']['severity']:.2f} | {r['ztorque']['rms_torque_kNm']:.1f} | "
+                  f"{r['soft_speed']['severity']:.2f} | {r['soft_speed']['rms_torque_kNm']:.1f} |")
+    return {"convergence": conv, "maps": maps, "controllers": ctl, "ztorque_by_n": zt}
+
+
+def report(doc) -> list[str]:
+    t = tables(doc)
+    return ([f"# The distributed pipe ({doc['size']})", "", "## Convergence in N", ""] + t["convergence"]
+            + ["", f"N used below: {doc['chosen']}", "", "## Lumped against distributed", ""] + t["maps"]
+            + ["", "## Controllers (held-out points, rest start)", ""] + t["controllers"]
+            + ["", "## Z-Torque and soft_speed against N (35 rpm, 50 kN, rest start)", ""] + t["ztorque_by_n"])
 
 
 def main(argv=None):
     args, cfg = size_args(__doc__, SIZES, argv)
     t0 = time.perf_counter()
     base = jd.DrillString(l_dp=5000.0)
+    cfg = dict(cfg, out=args.out)
+    args.out.mkdir(parents=True, exist_ok=True)
     lumped, t_lumped = one_map(base, cfg)
     maps, rows, enough = convergence(base, cfg)
     N = cfg["chosen"] or enough
     sbs_maps, sbs = side_by_side(base, cfg, N, lumped)
-    ctl = controllers(base, cfg, N)
+    saved = args.out / f"pipe_controllers_{args.size}_N{N}.json"  # the slow part: kept for a rerun
+    if saved.exists():
+        ctl = json.loads(saved.read_text())
+    else:
+        ctl = controllers(base, cfg, N)
+        saved.write_text(json.dumps(ctl, indent=1))
+    zt = ztorque_by_n(cfg)
     wave_p = base.replace(pipe_segments=max(N, 40), rpm=60.0, start="rest")
     waves = plots.pipe_waves(jd.simulate(wave_p, t1=cfg["wave_t1"]), wave_p)
     doc = dict(size=args.size, l_dp=5000.0, start="steady", grid={k: v.tolist() for k, v in grid_of(cfg).items()},
                t1=cfg["t1"], t_transient=cfg["tt"], lumped=dict(time_s=t_lumped, **shares(lumped)),
-               convergence=rows, chosen=N, converged_below=CONVERGED, side_by_side=sbs, controllers=ctl,
+               convergence=rows, chosen=N, converged_below=CONVERGED, side_by_side=sbs, controllers=ctl, ztorque_by_n=zt,
                command=" ".join([sys.executable, *sys.argv]), date=datetime.date.today().isoformat(),
                machine=dict(platform=platform.platform(), cpus=os.cpu_count()), jaxdrill_version=jd.__version__,
                wall_s=time.perf_counter() - t0)
+    doc["tables"] = tables(doc)
     write_results(args.out, f"pipe_{args.size}", doc, report(doc))
     figs = HERE.parent / "docs" / "figures" if args.size == "default" else args.out
     if args.size == "default":

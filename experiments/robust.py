@@ -16,7 +16,7 @@ independent scrambled Sobol' sequence), common to every design.
    59 % of the time off the rock), and "margin" (one constant level from 55 rpm, 51.8 kN, a
    nominally safe point that bounces in a third of the samples; the drilling term weighted
    0.1 instead of 0.5, so that the dysfunction decides);
-   `jd.optimise_schedule` nominal and with `uncertainty=u, n=...`;
+   `jd.optimise_schedule` nominal and with `robust=jd.Robust(u, n=...)`;
    `jd.validate_schedules` on the held-out samples: the final stage's off-rock fraction and
    stick-slip severity (nominal, median, 90th percentile, worst).
 2. Top drive at 5000 m from rest: `jd.tune_top_drive` nominal and robust on training points;
@@ -39,7 +39,6 @@ import time
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxdrill as jd  # noqa: E402
@@ -95,20 +94,22 @@ def schedules(cfg, case: str) -> tuple[dict, list[str]]:
         s0 = jd.Schedule(rpm=[rpm0] * 2, wob=[wob0] * 2, t_switch=[cfg["t_switch"]], ramp=10.0, **bounds)
     else:
         s0 = jd.Schedule(rpm=[rpm0], wob=[wob0], t_switch=[], **bounds)
-    kw = dict(t1=cfg["t1"], steps=cfg["steps"], n_starts=cfg["starts"], segments=cfg["segments"],
-              key=jax.random.PRNGKey(0), min_stage=min(20.0, cfg["t_switch"]),
-              freeze=("rpm[0]", "wob[0]") if c["change"] else (), weights=c.get("weights", ObjectiveWeights()))
+    kw = dict(t1=cfg["t1"], descent=jd.Descent(steps=cfg["steps"], n_starts=cfg["starts"], seed=0),
+              objective=jd.optimise.ScheduleObjective(segments=cfg["segments"],
+                                                      weights=c.get("weights", ObjectiveWeights())),
+              search=jd.optimise.SearchSpace(min_stage=min(20.0, cfg["t_switch"]),
+                                             freeze=("rpm[0]", "wob[0]") if c["change"] else ()))
     designs, doc = {"start": s0}, {}
-    for name, extra in (("nominal", {}), ("robust", dict(uncertainty=UNCERTAINTY, n=cfg["n"], sample_seed=0))):
+    for name, robust in (("nominal", None), ("robust", jd.Robust(UNCERTAINTY, n=cfg["n"], seed=0))):
         t0 = time.perf_counter()
-        res = jd.optimise_schedule(p, s0, **kw, **extra)
+        res = jd.optimise_schedule(p, s0, robust=robust, **kw)
         wall = time.perf_counter() - t0
         print(res.summary(), flush=True)
         designs[name] = res.best
         doc[name] = dict(schedule=res.best.to_dict(), wall_s=wall, wall=res.wall_time,
-                         robust_scores=None if res.robust is None else res.robust["scores"].tolist())
+                         robust_scores=None if robust is None else res.scores.tolist())
     t0 = time.perf_counter()
-    val = jd.validate_schedules(p, designs, UNCERTAINTY, t1=cfg["t1"], n=cfg["held"], sample_seed=1)
+    val = jd.validate_schedules(p, designs, UNCERTAINTY, t1=cfg["t1"], n=cfg["held"], seed=1)
     doc["validation_s"] = time.perf_counter() - t0
     doc["table"] = quantile_table(val, KEYS)
     doc["samples"] = {n: {k: v["samples"][k].tolist() for k in KEYS} for n, v in val.items()}
@@ -128,11 +129,12 @@ def schedules(cfg, case: str) -> tuple[dict, list[str]]:
 
 def top_drives(cfg) -> tuple[dict, list[str]]:
     p = jd.DrillString(l_dp=5000.0, start="rest")
-    kw = dict(start="rest", n_starts=cfg["starts"], steps=cfg["td_steps"], horizon=cfg["td_horizon"],
-              warmup=cfg["td_warmup"], validate_t1=cfg["td_t1"], validate_t_transient=cfg["td_tt"])
+    kw = dict(start="rest", descent=jd.Descent(steps=cfg["td_steps"], lr=0.2, n_starts=cfg["starts"], clip_norm=None),
+              objective=jd.optimise.TopDriveObjective(horizon=cfg["td_horizon"], warmup=cfg["td_warmup"]),
+              validation=jd.Validation(t1=cfg["td_t1"], t_transient=cfg["td_tt"]))
     tuned, doc = {}, {}
-    for name, extra in (("nominal", {}), ("robust", dict(uncertainty=UNCERTAINTY, n=cfg["n"], sample_seed=0))):
-        res = jd.tune_top_drive(p, cfg["td_train"], **kw, **extra)
+    for name, robust in (("nominal", None), ("robust", jd.Robust(UNCERTAINTY, n=cfg["n"], seed=0))):
+        res = jd.tune_top_drive(p, cfg["td_train"], robust=robust, **kw)
         print(res.summary(), flush=True)
         tuned[name] = res.top_drive
         doc[name] = dict(k_p=float(res.top_drive.k_p), k_i=float(res.top_drive.k_i), time_s=res.time_s,
@@ -141,7 +143,7 @@ def top_drives(cfg) -> tuple[dict, list[str]]:
     n_held = max(cfg["held"] // 4, 2)
     t0 = time.perf_counter()
     val = validate_top_drives(p, cfg["td_held"], drives, t1=cfg["td_t1"], t_transient=cfg["td_tt"],
-                              uncertainty=UNCERTAINTY, n=n_held, sample_seed=1)
+                              uncertainty=UNCERTAINTY, n=n_held, seed=1)
     doc["validation_s"] = time.perf_counter() - t0
     doc["table"] = quantile_table(val, KEYS)
     n_pts = int(np.prod([len(v) for v in cfg["td_held"].values()]))

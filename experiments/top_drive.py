@@ -52,19 +52,22 @@ def drives(p, tuned):
 
 def tune(p, cfg):
     t0 = time.perf_counter()
-    res = jd.tune_top_drive(p, cfg["train"], start="rest", n_starts=cfg["starts"], steps=cfg["steps"],
-                            horizon=cfg["horizon"], warmup=cfg["warmup"], validate=cfg["held"],
-                            validate_t1=cfg["t1"], validate_t_transient=cfg["tt"], progress=True)
+    res = jd.tune_top_drive(p, cfg["train"], start="rest",
+                            objective=jd.optimise.TopDriveObjective(horizon=cfg["horizon"], warmup=cfg["warmup"]),
+                            descent=jd.Descent(steps=cfg["steps"], lr=0.2, n_starts=cfg["starts"], clip_norm=None,
+                                               progress=True),
+                            validation=jd.Validation(t1=cfg["t1"], t_transient=cfg["tt"], points=cfg["held"]))
     wall = time.perf_counter() - t0
     # Z-Torque (a third law, not a PI tuning) on the same held-out points
-    res.validation.update(validate_top_drives(p.replace(start="rest"), cfg["held"], {"ztorque": jd.TopDrive.ztorque(p)},
-                                              t1=cfg["t1"], t_transient=cfg["tt"]))
+    validation = {**res.validation, **validate_top_drives(p.replace(start="rest"), cfg["held"],
+                                                          {"ztorque": jd.TopDrive.ztorque(p)}, t1=cfg["t1"],
+                                                          t_transient=cfg["tt"])}
     table = {name: {k: dict(mean=float(np.mean(row[k])), worst=float(np.max(row[k])) if k != "mean_rop"
                             else float(np.min(row[k]))) for k in VALIDATION_KEYS}
-             for name, row in res.validation.items()}
+             for name, row in validation.items()}
     return res, dict(k_p=float(res.top_drive.k_p), k_i=float(res.top_drive.k_i), time_s=res.time_s,
                      wall_s=wall, history=res.history.tolist(), gains=res.gains.tolist(), scores=res.scores.tolist(),
-                     validation=table, failed={n: int(np.sum(r["result"] != 0)) for n, r in res.validation.items()})
+                     validation=table, failed={n: int(np.sum(r["result"] != 0)) for n, r in validation.items()})
 
 
 def maps(p, tuned, cfg):

@@ -91,7 +91,7 @@ def _report(args, cfg, nominal, basin, region, times) -> tuple[dict, list[str]]:
                nominal_failed=int(np.sum(nominal.failed)), basin_failed=int(np.sum(basin.sweep.failed)),
                p=_probability_stats(prob, region), mean_wilson_half_width_normal=float(np.nanmean(0.5 * (hi - lo))),
                p_normal=region.p_normal.tolist(), p_normal_lower=region.p_normal_lower.tolist(),
-               nominal_safe=region.nominal_safe.tolist(), regime_code=nominal.regime_code().tolist())
+               nominal_safe=region.nominal_safe.tolist(), regime_code=nominal.regime_code.tolist())
     lines = [f"# Safe region under uncertainty, l_dp = {L_DP:.0f} m, {START} start ({args.size})", "",
              f"grid rpm {RPM[0]:.0f}-{RPM[1]:.0f} x W_ob {WOB[0] / 1e3:.0f}-{WOB[1] / 1e3:.0f} kN, "
              f"{cfg['n_rpm']} x {cfg['n_wob']} cells; n = {cfg['n']} samples (seed {SEED}, no kicks); "

@@ -220,8 +220,9 @@ def optimised(p, cfg) -> list[dict]:
         s0 = procedure_schedule(p, low, lift, hold, 60.0)
         t1 = float(s0.ramp_ends()[-1]) + AFTER
         t0 = time.perf_counter()
-        res = jd.optimise_schedule(p.replace(start="wall"), s0, t1=t1, steps=cfg["opt_steps"], n_starts=4,
-                                   weights=ObjectiveWeights(**w))
+        res = jd.optimise_schedule(p.replace(start="wall"), s0, t1=t1,
+                                   descent=jd.Descent(steps=cfg["opt_steps"], n_starts=4),
+                                   objective=jd.optimise.ScheduleObjective(weights=ObjectiveWeights(**w)))
         rec, _ = replay(p, res.best)
         rec.update(start=name, t_switch=np.asarray(res.best.t_switch).tolist(), levels_rpm=np.asarray(res.best.rpm).tolist(),
                    levels_wob=np.asarray(res.best.wob).tolist(), best_start=int(res.best_index),

@@ -26,6 +26,7 @@ _jax.config.update("jax_enable_x64", True)
 
 from .analysis.regime import Regime as Regime
 from .analysis.regime import classify as classify
+from .analysis.regime import REGIME_NAMES as REGIME_NAMES
 from .analysis.regime import PenetrationWarning as PenetrationWarning
 from .analysis.sensitivity import sensitivities as sensitivities
 from .analysis.spectrum import natural_frequencies as natural_frequencies
@@ -45,6 +46,9 @@ from .model.vector_field import initial_state as initial_state
 from .model.vector_field import state_names as state_names
 from .model.layout import StateLayout as StateLayout
 from .model.layout import state_layout as state_layout
+from .optimise.descent import Descent as Descent
+from .optimise.descent import Robust as Robust
+from .optimise.descent import Validation as Validation
 from .optimise.optimiser import optimise_schedule as optimise_schedule
 from .optimise.replay import replay_strategy as replay_strategy
 from .optimise.robust import validate_schedules as validate_schedules
@@ -61,6 +65,27 @@ from .sweeps.basin import whirl_threshold as whirl_threshold
 from .sweeps.uncertainty import sobol_indices as sobol_indices
 
 from .version import __version__ as __version__
+
+# The public API (docs/api/): every name re-exported above, by subpackage in the order data
+# flows (model, solve, analysis, sweeps, optimise). The subpackages themselves, `plots` and
+# `cli` are imported by name (`from jaxdrill import plots`); `__version__` is not listed.
+__all__ = [
+    # jaxdrill.model
+    "DrillString", "PARAMETER_INFO", "PlausibilityWarning", "presets", "TopDrive", "derive",
+    "StateLayout", "state_layout", "state_names", "initial_state", "Schedule", "Perturbation",
+    "Uncertainty",
+    # jaxdrill.solve
+    "SolveSettings", "simulate", "Trajectory",
+    # jaxdrill.analysis
+    "classify", "Regime", "REGIME_NAMES", "PenetrationWarning", "spectrum", "natural_frequencies",
+    "axial_response", "AxialResponse", "sensitivities",
+    # jaxdrill.sweeps
+    "sweep", "sweep_estimate", "SweepResult", "basin_stability", "whirl_threshold", "safe_region",
+    "sobol_indices",
+    # jaxdrill.optimise
+    "replay_strategy", "optimise_schedule", "Descent", "Robust", "Validation", "tune_top_drive",
+    "validate_schedules",
+]
 
 
 def __dir__():

@@ -61,6 +61,7 @@ DEFAULTS = {
     "c_d": 1.0,
     "zeta": 0.1,
     "k_c": 2.5e7,        # N/m
+    "k_w": None,         # N/m, the wall's own stiffness; None: k_c (the paper's one stiffness)
     "s_o": 0.001,        # m
     "n_b": 3.0,
     "l_bha": 300.0,      # m
@@ -83,6 +84,11 @@ PRESETS = {
     "bounce_whirl": {"l_dp": 5000.0, "rpm": 40.0},
     "mitigation": {"l_dp": 5000.0, "rpm": 45.0, "wob": 66.72e3},
 }
+
+
+def wall_stiffness(p):
+    """The wall's contact stiffness: k_w where it is given, else k_c (docs/model.md section 2)."""
+    return float(p["k_c"] if p.get("k_w") is None else p["k_w"])
 
 
 def params(**overrides):
@@ -200,7 +206,7 @@ def forces(y, p):
 
     # wall (eq. 10-13)
     p_w = r - d["c_w"]
-    F_cr = np.where(p_w > 0.0, p["k_c"] * p_w, 0.0)
+    F_cr = np.where(p_w > 0.0, wall_stiffness(p) * p_w, 0.0)
     safe_r = np.where(r > 0.0, r, 1.0)
     r_theta_dot = np.where(r > 0.0, (x * yd - yy * xd) / safe_r, 0.0)
     V_rel = r_theta_dot + d["r_co"] * phid
@@ -241,6 +247,7 @@ def make_rhs(p, overrides=None):
     eps, tau = float(p["eps"]), float(p["tau"])
     dmu, mu_d = float(p["mu_e"] - p["mu_d"]), float(p["mu_d"])
     k_c, s_o, n_b = float(p["k_c"]), float(p["s_o"]), float(p["n_b"])
+    k_w = wall_stiffness(p)
     e_o, c_a, wob = float(p["e_o"]), float(p["c_a"]), float(p["wob"])
     m, m_a, J = d["m_l"], d["m_a"], d["J"]
     k_a, k_t, c_h, c_t = d["k_a"], d["k_t"], d["c_h"], d["c_t"]
@@ -270,7 +277,7 @@ def make_rhs(p, overrides=None):
         r = hypot(x, y)
         V = hypot(xd, yd)
         if r > c_w:  # c_w > 0, so r > 0 here
-            F_cr = k_c * (r - c_w)
+            F_cr = k_w * (r - c_w)
             inv_r = 1.0 / r
             ux, uy = x * inv_r, y * inv_r
             V_rel = (x * yd - y * xd) * inv_r + r_co * phid
@@ -543,6 +550,7 @@ def make_rhs_pipe(p, N, c_a_pipe=0.0, td=None, ztorque=None, smooth=False):
     eps, tau = float(p["eps"]), float(p["tau"])
     dmu, mu_d = float(p["mu_e"] - p["mu_d"]), float(p["mu_d"])
     k_c, s_o, n_b = float(p["k_c"]), float(p["s_o"]), float(p["n_b"])
+    k_w = wall_stiffness(p)
     e_o, wob = float(p["e_o"]), float(p["wob"])
     c_h, omega, cut = d["c_h"], d["omega"], d["cut"]
     r_co, c_w = d["r_co"], d["c_w"]
@@ -600,7 +608,7 @@ def make_rhs_pipe(p, N, c_a_pipe=0.0, td=None, ztorque=None, smooth=False):
         r = hypot(x, y)
         V = hypot(xd, yd)
         if r > c_w:
-            F_cr = k_c * (r - c_w)
+            F_cr = k_w * (r - c_w)
             ux, uy = x / r, y / r
             F_ct = f((x * yd - y * xd) / r + r_co * phid) * F_cr
             sin_d = ux * sphi - uy * cphi

@@ -135,11 +135,14 @@ def test_settings_adjoint_is_checked():
 def test_run_field_with_the_discrete_adjoint(monkeypatch):
     """`adjoint="discrete"` in a solve sized as differentiated (`solve_arrays(...,
     differentiated=True)`): the same forward values, step counts and result as diffrax's
-    checkpoint adjoint (the default there), and the same gradient; a forward solve with
-    the same settings keeps diffrax's own loop (the discrete adjoint is not called)."""
+    checkpoint adjoint, and the same gradient; a forward solve with
+    the same settings keeps diffrax's own loop (the discrete adjoint is not called). The checkpoint
+    adjoint is named explicitly: `adjoint=None` means the discrete one too."""
     from jaxdrill.solve import integrate
 
     discrete = TIGHT.replace(adjoint="discrete")
+    # the reference: diffrax's checkpoint adjoint, one checkpoint per step of the budget
+    checkpoint = TIGHT.replace(adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=TIGHT.steps_for(T1, differentiated=True)))
 
     def obj(q, settings):
         s = eqx.tree_at(lambda v: v.rpm, S, q)
@@ -147,7 +150,7 @@ def test_run_field_with_the_discrete_adjoint(monkeypatch):
         return jnp.mean(sol.ys[:, 7] ** 2) + jnp.mean(sol.ys[:, 4]), sol
 
     (J, sol), g = jax.jit(jax.value_and_grad(lambda q: obj(q, discrete), has_aux=True))(S.rpm)
-    (J_ref, sol_ref), g_ref = jax.jit(jax.value_and_grad(lambda q: obj(q, TIGHT), has_aux=True))(S.rpm)
+    (J_ref, sol_ref), g_ref = jax.jit(jax.value_and_grad(lambda q: obj(q, checkpoint), has_aux=True))(S.rpm)
     assert int(sol.code) == 0 and float(J) == float(J_ref)
     np.testing.assert_array_equal(np.asarray(sol.ys), np.asarray(sol_ref.ys))
     for k in ("num_steps", "num_accepted_steps", "num_rejected_steps"):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
+from _figures import assert_readable
 from jaxdrill import plots
 from jaxdrill.model.coefficients import derive
 from jaxdrill.model.perturbation import perturb_states
@@ -132,6 +133,7 @@ def _hand_basin(whirl):
 def test_basin_map_draws_the_probabilities():
     whirl = np.random.default_rng(0).random((2, 3, 5)) < 0.5
     fig = plots.basin_map(_hand_basin(whirl))
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     ax = fig.axes[0]
     # cells (wob rows, increasing; rpm columns): the fraction of whirling samples by hand
     expected = whirl.mean(axis=-1).T[::-1]
@@ -156,6 +158,7 @@ def test_threshold_map_draws_the_threshold_and_its_ratio():
     th = WhirlThreshold(coords={"rpm": np.array([30.0, 50.0]), "wob": np.array([20e3, 40e3, 60e3])}, lo=lo, hi=hi,
                         linear=linear, start="steady", v_max=0.1)
     fig = plots.threshold_map(th)
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     main = [a for a in fig.axes if a.collections and a.get_xlabel() == "rotary speed Ω (rev/min)"]
     assert len(main) == 2
     est = 0.5 * (lo + hi)

@@ -168,14 +168,18 @@ def test_help_and_version(capsys):
 
 
 def test_stage_table_precision():
-    from jaxdrill.cli.common import number_list, stage_table
+    import types
 
-    st = {"stage": 0, "t_start": 0.0, "t_end": 40.93741234, "window": (20.46870617, 40.93741234),
-          "rpm": 35.359571449231126, "wob": 66720.0, "off_rock_fraction": 0.25, "wall_contact_fraction": 0.0,
-          "whirl_ratio": -1.23456, "stuck_fraction": 0.0, "stick_slip_severity": 0.5, "mean_rop": 1e-3}
+    from jaxdrill.cli.common import number_list, stage_table
+    from jaxdrill.optimise import Stage
+
+    metrics = {"off_rock_fraction": 0.25, "wall_contact_fraction": 0.0, "whirl_ratio": -1.23456,
+               "stuck_fraction": 0.0, "stick_slip_severity": 0.5, "mean_rop": 1e-3}
+    st = Stage(index=0, t_start=0.0, t_end=40.93741234, window=(20.46870617, 40.93741234), rpm=35.359571449231126,
+               wob=66720.0, max_wob=66720.0, regime=types.SimpleNamespace(metrics=metrics))
     row = stage_table([st]).splitlines()[2]
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[:5] == ["0", "0.0-40.9", "20.5-40.9", "35.36", "66.72"]
+    assert cells == ["0", "0.0-40.9", "20.5-40.9", "35.36", "66.72", "25.0", "0.0", "-1.235", "0.0", "0.500", "3.60"]
     assert "40.9374" not in row and "35.3595" not in row
     assert number_list([35.359571449231126, 20.0, 40.5], 2) == "[35.36, 20, 40.5]"
     assert number_list(np.array([66720.0, 88960.0]) / 1e3, 2) == "[66.72, 88.96]"

@@ -69,7 +69,7 @@ def test_sweep_out_loads(map_run):
     assert res.metrics["off_rock_fraction"].shape == (2, 2)
     assert res.peaks["z"].shape[:2] == (2, 2)
     counts = json.loads(proc.stdout)["regime_counts"]
-    codes = res.regime_code()
+    codes = res.regime_code
     assert all(counts[REGIME_NAMES[c]] == int(np.sum(codes == c)) for c in REGIME_NAMES)
     assert not (d / "map.npz.parts").exists()  # the chunk store is cleaned up when finished
 

@@ -1,9 +1,11 @@
 """Which engine runs a sweep, and the native kernel's build, without a real compile: each
-case of `choose_engine` forced (kernel available, no compiler, a failing compiler, the
-user's own choices), the fallback of `jd.sweep` end to end with its one warning and its
-recorded reason, the build cache and the memory of a failed build with a stub compiler
-(a shell script that answers `--version` and "compiles" by writing its `-o` file), the
-lane-count checks, and kernel.cc's column and result enums against the Python side.
+engine's `check` and what it refuses, the table `ENGINES` deciding `engine=None`, each case
+of `choose_engine` forced (kernel available, no compiler, a failing compiler, the user's
+own choices, a lane count the kernel has no kernel for), the fallback of `jd.sweep` end to
+end with its one warning and its recorded reason, the lanes warning and the sweep's header,
+the build cache and the memory of a failed build with a stub compiler (a shell script that
+answers `--version` and "compiles" by writing its `-o` file), the lane-count checks, and
+kernel.cc's tableau layout and result enums against the Python side.
 
 Runs everywhere: nothing here needs g++. The build state is per process (`build._STATE`,
 `engines._WARNED`); each test that changes the environment starts from empty ones
@@ -28,7 +30,7 @@ import jaxdrill as jd
 from jaxdrill import DrillString
 from jaxdrill.solve import EXACT, RESULTS, SolveSettings
 from jaxdrill.sweeps import Execution, engines
-from jaxdrill.sweeps.engines import choose_engine
+from jaxdrill.sweeps.engines import ENGINES, NativeEngine, RefillEngine, VmapEngine, choose_engine, engine_named
 from jaxdrill.sweeps.native import build, engine, models
 
 P = jd.presets["bounce_whirl"].replace(start="steady")
@@ -91,12 +93,34 @@ def fresh(monkeypatch, tmp_path):
 SOURCE = pathlib.Path(engine.__file__).with_name("kernel.cc").read_text()
 
 
-def test_kernel_constants_match_the_python_side():
+def _kernel_offset(part: str) -> int:
+    """Where kernel.cc reads the tableau's `part` ("b_err", "c"): the offset of its
+    `pb.<part>[j] = tab[<offset> + j];`, evaluated."""
+    m = re.search(rf"pb\.{part}\[j\] = tab\[([0-9 +]+) \+ j\];", SOURCE)
+    assert m, f"kernel.cc no longer reads the tableau's {part} as pb.{part}[j] = tab[offset + j]"
+    return sum(int(t) for t in m.group(1).split("+"))
+
+
+def test_kernel_reads_the_tableau_where_python_writes_it():
     # No model physics in kernel.cc: its sizes come from the generated header.
     assert "enum Col" not in SOURCE and "#include JD_MODEL" in SOURCE
     assert "constexpr int NS = JD_N_STATE;" in SOURCE and "constexpr int N_COLS = JD_N_IN;" in SOURCE
-    assert int(re.search(r"constexpr int N_TAB = ([0-9 +]+);", SOURCE).group(1).replace(" ", "").count("+")) == 3
-    assert engine.tableau().size == 56
+    # The tableau the FFI call passes (`engine.tableau()`) is read part by part: its size is
+    # the one the kernel accepts, and at each offset the kernel reads from stands diffrax's
+    # Tsit5 part it means (a, row stride 6; b_error; c). A reordered or resized tableau
+    # on either side fails here, not as a wrong step sequence.
+    tab, t5 = engine.tableau(), diffrax.Tsit5.tableau
+    n_tab = re.search(r"constexpr int N_TAB = ([0-9 +]+);", SOURCE).group(1)
+    assert sum(int(t) for t in n_tab.split("+")) == tab.size
+    assert "pb.a[i][j] = tab[i * 6 + j];" in SOURCE
+    for i, row in enumerate(t5.a_lower):
+        np.testing.assert_array_equal(tab[6 * i: 6 * i + len(row)], np.asarray(row, np.float64), err_msg=f"a row {i}")
+    for part, want in (("b_err", t5.b_error), ("c", t5.c)):
+        off = _kernel_offset(part)
+        np.testing.assert_array_equal(tab[off: off + len(want)], np.asarray(want, np.float64), err_msg=part)
+
+
+def test_kernel_result_codes_match_the_python_side():
     codes = dict(re.findall(r"([A-Z_]+) = ([0-9]+)", re.search(r"enum Code \{(.*?)\};", SOURCE, re.DOTALL).group(1)))
     assert {k: int(v) for k, v in codes.items()} == {k: int(RESULTS[k]) for k in codes}
     assert set(codes) == {"SUCCESS", "MAX_STEPS", "NONFINITE", "SOLVER_FAILED", "INVALID_PARAMS"}
@@ -223,46 +247,131 @@ def test_lanes_resolve_to_the_compilers_vector_width(fresh, tmp_path, monkeypatc
 
 
 # --------------------------------------------------------------------------------------
-# choose_engine, each case forced
+# The engines: each one's check, the table's order, choose_engine with each case forced
 # --------------------------------------------------------------------------------------
 
 
-def test_automatic_choice_is_native_where_the_kernel_runs(monkeypatch):
+def _kernel_stub(monkeypatch):
     monkeypatch.setattr(build, "available", lambda lanes=None: (True, "native kernel (stub)"))
+
+
+REFUSED = [  # (engine, (settings, platform, lanes, mode)) -> the error's words
+    (NativeEngine(), (EXACT, "cpu", None, "continue"), "engine='native' runs reset-mode sweeps only (mode='continue' "
+     "runs on the vmap engine); pass engine='vmap'"),
+    (NativeEngine(), (EXACT, "gpu", None, "reset"), "runs on the CPU only; the devices are 'gpu'"),
+    (NativeEngine(), (EXACT.replace(solver="dopri5"), "cpu", None, "reset"), "implements Tsit5 only; got solver Dopri5"),
+    (NativeEngine(), (EXACT, "cpu", 12, "reset"), "`lanes` of the native engine must be 4, 8, 16 or 32 doubles (or None: "
+     "one native vector of this CPU), got 12"),
+    (RefillEngine(), (EXACT, "cpu", None, "continue"), "engine='refill' runs reset-mode sweeps only"),
+    (RefillEngine(), (EXACT.replace(solver=diffrax.Kvaerno5()), "cpu", None, "reset"),
+     "engine='refill' runs explicit Runge-Kutta solvers with an error estimate (Tsit5, Dopri5, Dopri8, Bosh3, Heun); "
+     "got Kvaerno5"),
+]
+
+
+@pytest.mark.parametrize("eng, args, words", REFUSED, ids=lambda v: getattr(v, "name", None))
+def test_each_engine_refuses_what_it_cannot_run_and_says_why(eng, args, words, fresh, tmp_path, monkeypatch):
+    # No compiler: each request is refused for what it asks, before the kernel is looked for.
+    monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
+    with pytest.raises(ValueError) as e:
+        eng.check(*args)
+    assert words in str(e.value), str(e.value)
+    # A named engine raises its own error; engine=None records it as the reason it was passed over.
+    with pytest.raises(ValueError, match=re.escape(words)):
+        choose_engine(eng.name, args[3], args[0], args[1], args[2])
+
+
+def test_the_lane_count_and_the_environment_are_told_apart(fresh, tmp_path, monkeypatch):
+    # Which check fails decides the warning: a lane count (NativeLanesUnsupported), the
+    # environment (NativeUnavailable), or the request (a plain ValueError, silent).
+    monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
+    with pytest.raises(engine.NativeLanesUnsupported, match="got 12"):
+        NativeEngine().check(EXACT, "cpu", 12, "reset")  # no compiler needed to refuse 12
+    with pytest.raises(engine.NativeUnavailable, match="no C\\+\\+ compiler"):
+        NativeEngine().check(EXACT, "cpu", 8, "reset")
+    for other in (("gpu", 12), ("cpu", None)):
+        with pytest.raises(ValueError) as e:
+            NativeEngine().check(EXACT.replace(solver="dopri5") if other[0] == "cpu" else EXACT, *other, "reset")
+        assert type(e.value) is ValueError, e.value
+
+
+def test_the_vmap_engine_runs_every_request_and_the_names_are_the_tables():
+    for args in ((EXACT.replace(solver=diffrax.Kvaerno5()), "gpu", 12, "continue"), (EXACT, "cpu", None, "reset")):
+        VmapEngine().check(*args)  # no error
+    assert [e.name for e in ENGINES] == ["native", "refill", "vmap"]
+    assert all(engine_named(e.name) is e for e in ENGINES)
+    with pytest.raises(ValueError, match=r"`engine` must be one of 'native', 'refill', 'vmap' or None \(automatic\), "
+                       r"got 'numba'"):
+        engine_named("numba")
+    with pytest.raises(ValueError, match="`engine` must be one of"):
+        Execution(engine="numba")
+    for e in ENGINES:  # what `jaxdrill info` prints
+        assert e.capabilities.text().startswith(" and ".join(e.capabilities.modes) + " mode; solvers: ")
+
+
+def test_the_tables_order_decides_the_automatic_choice(monkeypatch):
+    _kernel_stub(monkeypatch)
+    assert choose_engine(None, "reset", EXACT) == (NativeEngine(), None)
+    # The same request with the table reordered: its first engine that can run it.
+    monkeypatch.setattr(engines, "ENGINES", (RefillEngine(), NativeEngine(), VmapEngine()))
+    assert choose_engine(None, "reset", EXACT) == (RefillEngine(), None)
+    monkeypatch.setattr(engines, "ENGINES", (VmapEngine(), NativeEngine(), RefillEngine()))
+    assert choose_engine(None, "reset", EXACT) == (VmapEngine(), None)
+    # ... and the reason names what was passed over before the one chosen, in table order.
+    monkeypatch.setattr(engines, "ENGINES", (RefillEngine(), NativeEngine(), VmapEngine()))
+    choice = choose_engine(None, "reset", EXACT.replace(solver=diffrax.Kvaerno5()))
+    assert choice.name == "vmap" and choice.reason.index("engine='refill'") < choice.reason.index("engine='native'")
+
+
+def test_automatic_choice_is_native_where_the_kernel_runs(monkeypatch):
+    _kernel_stub(monkeypatch)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert choose_engine(None, "reset", EXACT) == ("native", None)
-        assert choose_engine(None, "reset", EXACT, lanes=16) == ("native", None)
-    assert choose_engine("vmap", "reset", EXACT) == ("vmap", None)
+        assert choose_engine(None, "reset", EXACT) == (NativeEngine(), None)
+        assert choose_engine(None, "reset", EXACT, lanes=16) == (NativeEngine(), None)
+    assert choose_engine("vmap", "reset", EXACT) == (VmapEngine(), None)
 
 
-USER_CHOICES = [  # (mode, settings, platform, lanes) -> kind, words of the reason
+USER_CHOICES = [  # (mode, settings, platform, lanes) -> engine, words of the reason
     (("reset", EXACT.replace(solver="dopri5"), "cpu", None), "refill", "implements Tsit5 only; got solver Dopri5"),
     (("reset", EXACT, "gpu", None), "refill", "runs on the CPU only; the devices are 'gpu'"),
-    (("reset", EXACT, "cpu", 12), "refill", "`lanes` of the native engine must be 4, 8, 16 or 32"),
-    (("continue", EXACT, "cpu", None), "vmap", "continue mode walks an axis"),
+    (("reset", EXACT, "gpu", 12), "refill", "runs on the CPU only; the devices are 'gpu'"),  # not for its lanes
+    (("continue", EXACT, "cpu", None), "vmap", "mode='continue' runs on the vmap engine only"),
+    (("continue", EXACT, "cpu", 12), "vmap", "mode='continue' runs on the vmap engine only"),
     (("reset", EXACT.replace(solver=diffrax.Kvaerno5()), "cpu", None), "vmap", "Kvaerno5"),
 ]
 
 
-@pytest.mark.parametrize("args, kind, words", USER_CHOICES)
-def test_the_users_own_choice_is_recorded_without_a_warning(args, kind, words, fresh, tmp_path, monkeypatch):
+@pytest.mark.parametrize("args, name, words", USER_CHOICES)
+def test_the_users_own_choice_is_recorded_without_a_warning(args, name, words, fresh, tmp_path, monkeypatch):
     # No compiler either: the user's choice rules the kernel out first, so nothing warns.
     monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         choice = choose_engine(None, *args)
-    assert choice.kind == kind and words in choice.reason, choice
+    assert choice.name == name and words in choice.reason, choice
 
 
-def test_a_lane_count_off_the_vector_width_is_the_users_choice(fresh, tmp_path, monkeypatch):
-    cxx, log = _stub(tmp_path, "1.0", avx512=True)
+@pytest.mark.parametrize("lanes, avx512, words", [
+    (12, False, "`lanes` of the native engine must be 4, 8, 16 or 32 doubles"),
+    (64, False, "`lanes` of the native engine must be 4, 8, 16 or 32 doubles"),
+    (4, True, "a multiple of this CPU's vector width (8 doubles), got 4"),
+])
+def test_a_lane_count_without_a_kernel_warns_and_names_it(lanes, avx512, words, fresh, tmp_path, monkeypatch):
+    cxx, log = _stub(tmp_path, "1.0", avx512=avx512)
     monkeypatch.setenv("CXX", str(cxx))
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        choice = choose_engine(None, "reset", EXACT, lanes=4)
-    assert choice.kind == "refill" and "vector width (8 doubles)" in choice.reason
+    with pytest.warns(UserWarning, match=re.escape(f"lanes={lanes} passes the native kernel over (")) as caught:
+        choice = choose_engine(None, "reset", EXACT, lanes=lanes)
+    assert choice.name == "refill" and words in choice.reason
+    (w,) = [w for w in caught if issubclass(w.category, UserWarning)]
+    text = str(w.message)
+    assert words in text and "runs on the refill engine" in text and "lanes=None runs it on the native kernel" in text, text
+    assert "engine='refill' chooses the refill engine without this warning" in text
+    assert w.filename == __file__  # the user's line
     assert _runs(log) == []  # nothing was compiled
+    with warnings.catch_warnings():  # the engine named: its lanes, no warning
+        warnings.simplefilter("error")
+        assert choose_engine("refill", "reset", EXACT, lanes=lanes) == (RefillEngine(), None)
 
 
 # --------------------------------------------------------------------------------------
@@ -301,6 +410,19 @@ def test_sweep_falls_back_to_refill_warns_once_and_records_why(case, fresh, tmp_
         jd.sweep(P, GRID, engine="native", **KW)
     if log is not None:
         assert len(_runs(log)) == 1  # the failed build, tried once in this process
+
+
+def test_sweep_with_lanes_without_a_kernel_warns_and_says_so_in_its_header(capsys):
+    # The real kernel (or none): lanes=3 has no kernel anywhere, so engine=None runs refill.
+    with pytest.warns(UserWarning, match=r"lanes=3 passes the native kernel over .*got 3\)") as caught:
+        res = jd.sweep(P, GRID, lanes=3, **dict(KW, progress=None))
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]
+    c = res.meta["config"]
+    assert c["engine"] == "refill" and c["lanes"] == 3 and c["engine_reason"].endswith("got 3"), c
+    (header,) = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("jaxdrill sweep: ")]
+    assert header.startswith("jaxdrill sweep: rpm[2] = 2 points, reset mode, engine refill (why not a faster one: "
+                             "`lanes` of the native engine must be 4, 8, 16 or 32 doubles"), header
+    np.testing.assert_array_equal(res.result, RESULTS.SUCCESS)
 
 
 def test_compiler_falls_back_to_clang_then_the_ziglang_wheel(fresh, tmp_path, monkeypatch):

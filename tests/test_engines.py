@@ -1,17 +1,20 @@
 """One solve pipeline: `SolveSettings` (checks, traced tolerances), the refill engine on
-diffrax's public solver surface (every explicit RK method against `diffeqsolve`), engine
+diffrax's public solver surface (every explicit RK method against a `diffrax.diffeqsolve`
+of the model's field written out here), one chunk body for every engine, engine
 combinations that cannot be honoured, and `SweepResult` as a pytree."""
 
 import diffrax
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxdrill as jd
 import jaxdrill.sweeps.chunk as chunk_mod
-from jaxdrill.analysis import FLAG_NAMES, Regime
+from jaxdrill.analysis import FLAG_NAMES, Regime, point_record
 from jaxdrill.solve import EXACT, SMOOTH, RESULTS
-from jaxdrill.solve.integrate import TRACE_COUNT
+from jaxdrill.solve.integrate import TRACE_COUNT, build_field
+from jaxdrill.sweeps.native import available as native_available
 from jaxdrill.sweeps.result import FORMAT_VERSION
 
 P = jd.presets["bounce_whirl"].replace(start="steady")  # bouncing points, on-centre start
@@ -86,22 +89,43 @@ def test_new_tolerance_does_not_retrace_sweep():
 SOLVERS = [("tsit5", 1e-8), ("dopri5", 1e-8), ("dopri8", 1e-8), ("bosh3", 1e-8), ("heun", 1e-6)]
 
 
+def _diffeqsolve_records(settings: jd.SolveSettings):
+    """The records of GRID's points (C order) from `diffrax.diffeqsolve` called here: the
+    model's vector field of each point, its named start, the user's solver, diffrax's
+    PIDController at the settings' tolerances; the window classified by the one classifier
+    (`point_record`). None of the sweep's engines is involved."""
+    t1, tt = KW["t1"], KW["t_transient"]
+    ts = jnp.linspace(tt, t1, round((t1 - tt) / 0.01) + 1)  # the sweep's default save_dt
+    ps = [P.replace(rpm=float(r), wob=float(w)) for r in GRID["rpm"] for w in GRID["wob"]]
+    batch = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *ps)
+
+    def one(p):
+        field = build_field(p, None, settings)
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(lambda t, y, args: field(t, y)), settings.solver, t0=0.0, t1=t1, dt0=None,
+            y0=jd.initial_state(p), saveat=diffrax.SaveAt(ts=ts),
+            stepsize_controller=diffrax.PIDController(rtol=settings.rtol, atol=settings.atol), max_steps=100_000)
+        return point_record(field, ts, sol.ys, jnp.asarray(RESULTS.SUCCESS), sol.stats["num_steps"], tt)
+
+    rec = jax.jit(jax.vmap(one))(batch)
+    return jax.tree_util.tree_map(lambda a: np.asarray(a).reshape((2, 2) + a.shape[1:]), rec)
+
+
 @pytest.mark.parametrize("solver, rtol", SOLVERS)
 def test_refill_matches_diffeqsolve_for_each_explicit_rk_solver(solver, rtol):
     s = jd.SolveSettings(solver=solver, rtol=rtol, atol=rtol * 1e-2)
-    ref = jd.sweep(P, GRID, engine="vmap", settings=s, **KW)  # vmap of diffrax.diffeqsolve
+    ref = _diffeqsolve_records(s)
     res = jd.sweep(P, GRID, engine="refill", settings=s, **KW)
     assert res.meta["config"]["engine"] == "refill" and res.meta["config"]["solver"] == type(s.solver).__name__
     np.testing.assert_array_equal(res.result, RESULTS.SUCCESS)
-    np.testing.assert_array_equal(ref.result, RESULTS.SUCCESS)
     for k in FLAG_NAMES:
-        np.testing.assert_array_equal(res.flags[k], ref.flags[k], err_msg=k)
+        np.testing.assert_array_equal(res.flags[k], getattr(ref, k), err_msg=k)
     # Solver tolerance: two step sequences of the same method (the refill engine also
     # ends steps on save times), each with local error ~rtol, over 2 s.
     tol = 100 * rtol
     for k in ("min_z", "max_phi_dot", "min_phi_dot", "mean_phi_dot", "max_r", "mean_torque", "mean_rop"):
         np.testing.assert_allclose(res.metrics[k], ref.metrics[k], rtol=tol, err_msg=k)
-    # final states, each component against its own scale (x, y cross zero)
+    # final states (diffeqsolve's last save is t1), each component against its own scale (x, y cross zero)
     err = np.abs(res.y_final - ref.y_final) / np.max(np.abs(ref.y_final), axis=(0, 1))
     assert np.max(err) < tol, np.max(err, axis=(0, 1))
     # Same method and controller; the refill engine may shorten a step so that at most two
@@ -116,6 +140,33 @@ def test_refill_reads_the_tableau_it_is_given():
     steps = {name: jd.sweep(P, GRID, engine="refill", solver=name, rtol=1e-8, atol=1e-10, **KW).num_steps
              for name in ("tsit5", "dopri8")}
     assert np.all(steps["dopri8"] < steps["tsit5"]), steps
+
+
+# --------------------------------------------------------------------------------------
+# One chunk body serves every engine
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("engine, mode", [("vmap", "reset"), ("refill", "reset"), ("native", "reset"),
+                                          ("vmap", "continue")])
+def test_one_chunk_body_serves_every_engine(engine, mode, monkeypatch):
+    if engine == "native" and not native_available()[0]:
+        pytest.skip(f"native kernel not available: {native_available()[1]}")
+    seen = []
+    body = chunk_mod._body
+
+    def spy(eng, cfg, static, walk, *args):  # the one body, traced once per compiled chunk
+        seen.append((eng.name, walk))
+        return body(eng, cfg, static, walk, *args)
+
+    monkeypatch.setattr(chunk_mod, "_body", spy)
+    monkeypatch.setattr(chunk_mod, "_COMPILED", {})  # compile afresh (a trace), from the persistent cache
+    n = chunk_mod.TRACE_COUNT["chunk"]
+    grid = GRID if mode == "reset" else {"rpm": GRID["rpm"]}
+    res = jd.sweep(P, grid, mode=mode, engine=engine, **KW)
+    assert seen == [(engine, mode == "continue")] and chunk_mod.TRACE_COUNT["chunk"] == n + 1
+    assert res.meta["config"]["engine"] == engine
+    np.testing.assert_array_equal(res.result, RESULTS.SUCCESS)
 
 
 # --------------------------------------------------------------------------------------

@@ -59,7 +59,7 @@ def test_sweep_round_trip(tmp_path):
         assert ds[k].dtype == bool
         np.testing.assert_array_equal(ds[k].values, res.flags[k])
     np.testing.assert_array_equal(ds["result"].values, [[0, 0], [1, 0], [0, 0]])
-    np.testing.assert_array_equal(ds["regime_code"].values, res.regime_code())
+    np.testing.assert_array_equal(ds["regime_code"].values, res.regime_code)
     assert ds["regime_code"].values[1, 0] == -1  # the failed point
     np.testing.assert_array_equal(ds["y_final"].values, res.y_final)
     assert list(ds["state"].values) == ["x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt"]

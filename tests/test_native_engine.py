@@ -27,10 +27,11 @@ from jaxdrill.analysis import FLAG_NAMES
 from jaxdrill.solve import EXACT, RESULTS
 from jaxdrill.solve.integrate import build_field, start_state
 from jaxdrill.sweeps import chunk as chunk_mod
+from jaxdrill.sweeps.config import ChunkConfig
 from jaxdrill.sweeps.engines import choose_engine
 from jaxdrill.sweeps.native import available, build, engine, models
 from jaxdrill.sweeps.plan import batched_params
-from jaxdrill.sweeps.refill import RefillConfig, refill_solve
+from jaxdrill.sweeps.refill import refill_solve
 
 OK, WHY = available()
 pytestmark = pytest.mark.skipif(not OK, reason=f"native kernel not available: {WHY}")
@@ -69,26 +70,21 @@ def _n_save(t1, tt):
 
 def _engine_run(which, pb, y0=None, settings=EXACT, max_steps=100_000, t1=T1, tt=TT):
     """Records of the points `pb` (batched DrillString) through one engine, from `y0`
-    ((N, 9); None: the default start), to `t1` with the window from `tt` (s)."""
-    n_save = _n_save(t1, tt)
+    ((N, 9); None: the default start), to `t1` with the window from `tt` (s), within
+    `max_steps` steps per point."""
+    import equinox as eqx
+
+    cfg = ChunkConfig(t1=t1, t_transient=tt, save_dt=SAVE_DT, stick_tol=0.05, n_peaks=N_PEAKS,
+                      lanes=None if which == "native" else 4)
+    dyn, static = eqx.partition(settings.replace(max_steps=max_steps), eqx.is_array)
 
     @jax.jit
     def run(pb, y0, dyn):
-        import equinox as eqx
-
         s = eqx.combine(dyn, static)
         fields = jax.vmap(lambda q: build_field(q, None, s))(pb)
         y = jax.vmap(lambda f: start_state(f, None))(fields) if y0 is None else y0
-        if which == "native":
-            return engine.native_solve(fields, y, s, t1=t1, t_transient=tt, n_save=n_save, stick_tol=0.05,
-                                       n_peaks=N_PEAKS, max_steps=max_steps)
-        cfg = RefillConfig(t1=t1, t_transient=tt, n_save=n_save, stick_tol=0.05, n_peaks=N_PEAKS,
-                           max_steps=max_steps, lanes=4)
-        return refill_solve(fields, y, s, cfg)
+        return (engine.native_solve if which == "native" else refill_solve)(fields, y, s, cfg)
 
-    import equinox as eqx
-
-    dyn, static = eqx.partition(settings, eqx.is_array)
     rec, executed = run(pb, None if y0 is None else jnp.asarray(y0), dyn)
     return jax.tree_util.tree_map(np.asarray, rec), int(executed)
 
@@ -297,9 +293,9 @@ def test_lane_efficiency_is_reported_and_high():
 
 
 def test_engine_choice_and_errors():
-    assert choose_engine(None, "reset", EXACT).kind == "native"
-    assert choose_engine(None, "reset", EXACT.replace(solver="dopri5")).kind == "refill"
-    assert choose_engine(None, "reset", EXACT, platform="gpu").kind == "refill"
+    assert choose_engine(None, "reset", EXACT).name == "native"
+    assert choose_engine(None, "reset", EXACT.replace(solver="dopri5")).name == "refill"
+    assert choose_engine(None, "reset", EXACT, platform="gpu").name == "refill"
     with pytest.raises(ValueError, match="engine='native' implements Tsit5"):
         choose_engine("native", "reset", EXACT.replace(solver="dopri5"))
     with pytest.raises(ValueError, match="engine='native' runs on the CPU"):
@@ -441,8 +437,8 @@ def test_scheduled_inputs_follow_simulate():
         sb = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (2,) + jnp.shape(a)), sched)
         fields = jax.vmap(lambda q, sc: build_field(q, sc, s))(pb, sb)
         y = jax.vmap(lambda f: start_state(f, None))(fields)
-        return engine.native_solve(fields, y, s, t1=T1, t_transient=TT, n_save=n_save, stick_tol=0.05,
-                                   n_peaks=N_PEAKS, max_steps=100_000)
+        return engine.native_solve(fields, y, s, ChunkConfig(t1=T1, t_transient=TT, save_dt=SAVE_DT, stick_tol=0.05,
+                                                             n_peaks=N_PEAKS))
 
     rec, _ = run(pb, dyn)
     assert models.lane_model(jax.vmap(lambda q: build_field(q, sched, EXACT))(pb), 9).primitives.get("reduce_sum")

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
+from _figures import assert_readable
 from jaxdrill import plots
 from _cli_util import run_cli
 
@@ -141,13 +142,16 @@ def test_optimisers_run_on_the_pipe():
     # descent each, its exact-model replay on the same distributed pipe
     p = P.replace(l_dp=3000.0)
     s0 = jd.Schedule(rpm=[60.0, 60.0], wob=[50e3, 50e3], t_switch=[2.0], ramp=1.0, rpm_bounds=(10.0, 80.0))
-    res = jd.optimise_schedule(p, s0, t1=6.0, steps=2, lr=0.02, horizon=4.0, t_transient=2.0, segments=1,
-                               n_starts=1, min_stage=1.0)
+    res = jd.optimise_schedule(p, s0, t1=6.0,
+                               objective=jd.optimise.ScheduleObjective(horizon=4.0, t_transient=2.0, segments=1),
+                               search=jd.optimise.SearchSpace(min_stage=1.0),
+                               descent=jd.Descent(steps=2, lr=0.02, n_starts=1))
     assert np.all(np.isfinite(res.history)) and res.trajectory.layout == jd.state_layout(p)
-    assert np.isfinite(res.final["score"])
+    assert np.isfinite(res.final.score)
     q = p.replace(top_drive=jd.TopDrive.soft_speed(p))
-    tuned = jd.tune_top_drive(q, {"rpm": [50.0]}, n_starts=1, steps=2, horizon=2.0, warmup=1.0, validate_t1=4.0,
-                              validate_t_transient=2.0)
+    tuned = jd.tune_top_drive(q, {"rpm": [50.0]}, objective=jd.optimise.TopDriveObjective(horizon=2.0, warmup=1.0),
+                              descent=jd.Descent(steps=2, lr=0.2, n_starts=1, clip_norm=None),
+                              validation=jd.Validation(t1=4.0, t_transient=2.0))
     assert np.all(np.isfinite(tuned.history)) and np.all(tuned.gains > 0)
 
 
@@ -162,6 +166,7 @@ def test_cli_and_figure(tmp_path):
     assert "c_a_pipe" in info and "pipe_segments" in info
     tr = jd.simulate(P.replace(start="rest"), t1=2.0)
     fig = plots.pipe_waves(tr, P)
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     assert len(fig.axes) == 4 and fig.axes[0].get_ylim() == (P.l_dp, 0.0)
     with pytest.raises(ValueError, match="interior nodes"):
         plots.pipe_waves(jd.simulate(P.replace(pipe_segments=0), t1=1.0), P.replace(pipe_segments=0))

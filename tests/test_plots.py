@@ -9,11 +9,14 @@ import matplotlib
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
+import types
+
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
 import jaxdrill as jd
+from _figures import assert_readable
 from jaxdrill import plots
 
 UNIT = re.compile(r"\((mm|mm/s|rad/s|rad|rad, mod 2π|s|kN|kN m)\)")
@@ -77,6 +80,7 @@ def _assert_shaded_where(ax, label, t, mask):
 def test_phase_portraits(run):
     tr, p = run
     fig = plots.phase_portraits(tr, p, t_transient=5.0)
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     assert isinstance(fig, Figure)
     assert len(fig.axes) == 4
     for ax in fig.axes:
@@ -109,7 +113,7 @@ def test_phase_portraits(run):
     for level in ("z = −s_o", "φ̇ = 0", "θ̇ = Ω", "θ̇ = 0"):
         assert level in legend_text
     # The wall is far from this orbit: noted as off scale rather than squashing the panel.
-    assert any("c_w" in t.get_text() for t in fig.axes[2].texts)
+    assert any("c_w" in t.get_text() and "off scale" in t.get_text() for t in fig.axes[2].get_legend().get_texts())
     # The regime box names what classify found over the drawn window.
     reg = jd.classify(tr, p, t_transient=5.0)
     box = " ".join(t.get_text() for t in fig.texts)
@@ -121,6 +125,7 @@ def test_time_histories(run):
     tr, p = run
     reg = jd.classify(tr, p, t_transient=5.0)
     fig = plots.time_histories(tr, p, t_transient=5.0, regime=reg)
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     assert isinstance(fig, Figure)
     assert len(fig.axes) == 6
     ylabels = [ax.get_ylabel() for ax in fig.axes]
@@ -154,6 +159,7 @@ def test_time_histories(run):
 def test_time_histories_surface(run):
     tr, p = run
     fig = plots.time_histories(tr, p, t_transient=5.0, surface=True, window=(2.0, 8.0))
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     d = tr.to_dict()
     w = (d["t"] >= 2.0) & (d["t"] <= 8.0)
     # By hand: k_t (eq. 18) and k_a (eq. 17) from the pipe's geometry.
@@ -171,6 +177,7 @@ def test_time_histories_surface(run):
 def test_spectra(run):
     tr, p = run
     fig = plots.spectra(tr, p, t_transient=5.0)
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     assert isinstance(fig, Figure) and len(fig.axes) == 2
     ax_z, ax_p = fig.axes
     assert ax_z.get_ylabel() == "amplitude of z (mm)" and ax_p.get_ylabel() == "amplitude of φ̇ (rad/s)"
@@ -245,10 +252,13 @@ def test_plot_schedule_draws_the_run(run):
     # module's run serves, with a hand-made schedule (one ramp, 3 to 5 s) and stage records.
     tr, p = run
     schedule = jd.Schedule(rpm=[40.0, 20.0], wob=[50e3, 50e3], t_switch=[3.0], ramp=2.0)
-    stages = [dict(t_start=0.0, t_end=3.0, off_rock_fraction=0.25, window=(1.5, 3.0)),
-              dict(t_start=5.0, t_end=10.0, off_rock_fraction=0.0, window=(7.5, 10.0))]
+    def stage(k, a, b, off, w):  # the fields the figure reads; the record's regime by its metrics
+        return jd.optimise.Stage(index=k, t_start=a, t_end=b, window=w, rpm=40.0, wob=50e3, max_wob=50e3,
+                                 regime=types.SimpleNamespace(metrics={"off_rock_fraction": off}))
+    stages = [stage(0, 0.0, 3.0, 0.25, (1.5, 3.0)), stage(1, 5.0, 10.0, 0.0, (7.5, 10.0))]
     before = plt.get_fignums()
     fig = plots.plot_schedule(p, schedule, tr, stages=stages)
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     assert plt.get_fignums() == before
     ax_s, ax_z, ax_p, ax_r, ax_f, ax_w = fig.axes  # the five panels, then W_ob's twin axis
     t, om = np.asarray(tr.t), np.asarray(tr.omega)

@@ -31,7 +31,7 @@ def test_plain_lines_on_a_non_terminal_stream():
             bar.update(1)
     lines = buf.getvalue().splitlines()
     assert lines[0] == "jaxdrill sweep: rpm[50] = 50 points"  # the header comes first
-    assert "0/50" in lines[1] and "50/50" in lines[-1] and "pt/s" in lines[-1]
+    assert "0/50" in lines[1] and "50/50" in lines[-1] and "points/s" in lines[-1]
     # A line per 10 % of the points (the run is far shorter than the 10 s interval), no redraws.
     counts = [int(line.split("|")[2].split("/")[0]) for line in lines[1:]]
     assert counts == [0, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50]

@@ -66,8 +66,8 @@ def test_final_stage_records_equal_replay_strategy_sample_by_sample():
         # contact events of 10 s that grows to ~2e-5 in the extremes of φ̇ (the severity)
         for key, rtol in (("off_rock_fraction", 1e-8), ("stick_slip_severity", 1e-4), ("stuck_fraction", 1e-8),
                           ("mean_rop", 1e-6)):
-            np.testing.assert_allclose(rec[key][k], fs[key], rtol=rtol, atol=1e-12, err_msg=key)
-        assert bool(rec["bit_bounce"][k]) == fs["bit_bounce"] and rec["result"][k] == 0
+            np.testing.assert_allclose(rec[key][k], fs.regime.metrics[key], rtol=rtol, atol=1e-12, err_msg=key)
+        assert bool(rec["bit_bounce"][k]) == fs.regime.bit_bounce and rec["result"][k] == 0
 
 
 def test_robust_top_drive_tiny():
@@ -75,15 +75,33 @@ def test_robust_top_drive_tiny():
     u = jd.Uncertainty(mu_e=stats.uniform(0.30, 0.10), tau=stats.uniform(3.0, 27.0))
     # one training point x 2 samples, one held-out point x 2 held-out samples: the same
     # batch shape, so the exact scoring and the validation share one compiled solve
-    res = jd.tune_top_drive(p, {"rpm": [20.0]}, n_starts=1, steps=1, horizon=3.0, warmup=3.0, uncertainty=u, n=2,
-                            validate={"rpm": [30.0]}, validate_t1=6.0, validate_t_transient=3.0, validate_n=2)
-    assert res.history.shape == (2, 1) and np.all(np.isfinite(res.history)) and res.scores.shape == (1,)
+    res = jd.tune_top_drive(p, {"rpm": [20.0]}, objective=jd.optimise.TopDriveObjective(horizon=3.0, warmup=3.0),
+                            descent=jd.Descent(steps=1, lr=0.2, n_starts=1, clip_norm=None), robust=jd.Robust(u, n=2),
+                            validation=jd.Validation(t1=6.0, t_transient=3.0, points={"rpm": [30.0]}, n=2))
+    assert res.history.shape == (2, 1) and res.scores.shape == (1,)
+    q = p.replace(start="rest", top_drive=res.top_drive)
+    ts = np.linspace(3.0, 6.0, 61)  # the exact runs' save grid (every 0.05 s of the window)
+
+    def severities(rpm, drawn):
+        out = []
+        for k in range(2):
+            qk = q.replace(rpm=rpm, mu_e=drawn["mu_e"][k], tau=drawn["tau"][k])
+            reg = jd.classify(jd.simulate(qk, t1=6.0, ts=ts), qk, t_transient=3.0)
+            out.append(float(reg.metrics["stick_slip_severity"]))
+        return np.asarray(out)
+
+    train, held = u.samples(2, seed=0), u.samples(2, seed=1)  # Robust's seed 0; held out: seed + 1
+    # the score is the mean severity over the training samples, replayed one by one ...
+    assert res.scores[0] == pytest.approx(float(np.mean(severities(20.0, train))), rel=1e-6)
+    # ... and the validation ran the held-out samples (seed 1), not the training ones
     row = res.validation["tuned"]
-    assert row["stick_slip_severity"].shape == (2,) and np.all(row["result"] == 0)
-    # the held-out samples (seed 1) are not the training ones (seed 0)
-    assert not np.allclose(u.samples(2, seed=1)["tau"], u.samples(2, seed=0)["tau"])
+    assert np.all(row["result"] == 0)
+    np.testing.assert_allclose(row["stick_slip_severity"], severities(30.0, held), rtol=1e-6)
+    assert not np.allclose(row["stick_slip_severity"], severities(30.0, train), rtol=1e-3)
     table = quantile_table(res.validation, keys=("stick_slip_severity",))
-    assert set(table) == {"tuned", "soft_speed", "stiff", "prescribed"}
+    assert set(table) == {"tuned", "soft_speed", "stiff", "prescribed"} and table["tuned"]["failed"] == 0
+    assert table["tuned"]["stick_slip_severity"]["mean"] == pytest.approx(float(np.mean(row["stick_slip_severity"])))
+    assert table["tuned"]["stick_slip_severity"]["max"] == float(np.max(row["stick_slip_severity"]))
 
 
 def test_uncertain_samples_do_not_depend_on_chunks_or_parts(tmp_path):

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import jaxdrill as jd
+from _figures import assert_readable
 from jaxdrill import plots
 from jaxdrill.analysis import ObjectiveWeights, smooth_terms
 from jaxdrill.solve import SMOOTH
@@ -85,7 +86,7 @@ def test_default_transient_is_the_package_rule(point):
 
 def test_every_field_by_default():
     s = jd.sensitivities(jd.presets["normal"], **_KW)  # same settings: no new compilation
-    assert set(s.fields) == set(jd.DrillString().to_dict()) - {"lateral_stiffness", "start", "pipe_segments", "n_b", "top_drive"}
+    assert set(s.fields) == set(jd.DrillString().to_dict()) - {"lateral_stiffness", "start", "pipe_segments", "n_b", "top_drive", "k_w"}
     assert all(np.isfinite(v) for m in s.gradient for v in s.gradient[m].values())
 
 
@@ -123,6 +124,7 @@ def test_noise_floor_not_ranked_and_bars_are_the_data():
     assert f"{SENSITIVITY_FLOOR:g}" in s.table("bounce") and "wob" in s.table("bounce")
     before = plt.get_fignums()
     fig = plots.sensitivity_bars(s)
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     assert plt.get_fignums() == before  # built as a Figure, not through pyplot
     from matplotlib.figure import Figure
 

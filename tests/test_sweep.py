@@ -295,7 +295,7 @@ def test_result_shapes_and_regime_code(reset_ref):
         assert res.flags[k].dtype == bool
     code = (res.flags["bit_bounce"].astype(int) + 2 * res.flags["stick_slip"].astype(int)
             + 4 * res.flags["whirl"].astype(int))
-    np.testing.assert_array_equal(res.regime_code(), code)
+    np.testing.assert_array_equal(res.regime_code, code)
     pt = res.point((1, 0))
     assert pt["rpm"] == 70.0 and pt["wob"] == 50e3 and pt["result"] == 0
     assert pt["mean_torque"] == res.metrics["mean_torque"][1, 0]
@@ -654,7 +654,7 @@ def test_corrupt_chunk_file_refused_then_overwrite_recomputes(tmp_path, chunked2
 
 def _check_failed_points(res, failed):
     assert np.all(res.result[failed] == 1), res.result  # MAX_STEPS
-    assert np.all(res.regime_code()[failed] == -1)
+    assert np.all(res.regime_code[failed] == -1)
     for k, v in res.metrics.items():
         assert np.all(np.isnan(v[failed])), k
     for k, v in res.flags.items():
@@ -706,7 +706,7 @@ def test_failed_points_reported_others_unaffected(request, engine):
 def test_tiny_max_steps_fails_every_point(engine):
     res = jd.sweep(P, GRID, chunk_size=6, max_steps=10, engine=engine, **KW)
     _check_failed_points(res, np.ones((3, 2), bool))
-    np.testing.assert_array_equal(res.regime_code(), -np.ones((3, 2), int))
+    np.testing.assert_array_equal(res.regime_code, -np.ones((3, 2), int))
 
 
 def test_invalid_combination_is_reported_not_raised():
@@ -720,7 +720,7 @@ def test_invalid_combination_is_reported_not_raised():
     bad[1, 1] = bad[2, 1] = True
     assert np.all(res.result[bad] == 4), res.result
     assert np.all(res.result[~bad] == 0), res.result
-    assert np.all(res.regime_code()[bad] == -1)
+    assert np.all(res.regime_code[bad] == -1)
     assert all(np.all(np.isnan(v[bad])) for v in res.metrics.values())
     # The invalid points are frozen, not integrated with substitute values: few steps.
     assert res.num_steps[bad].max() < 0.5 * res.num_steps[~bad].min(), res.num_steps
@@ -797,14 +797,14 @@ def _round_trip(res, path, base=P):
 def test_save_load_round_trip(tmp_path, reset_ref):
     loaded = _round_trip(reset_ref, tmp_path / "rt.npz")
     assert loaded.summary() == reset_ref.summary()
-    np.testing.assert_array_equal(loaded.regime_code(), reset_ref.regime_code())
+    np.testing.assert_array_equal(loaded.regime_code, reset_ref.regime_code)
 
 
 def test_save_load_round_trip_with_failures(tmp_path, partly_failed):
     res, _, failed = partly_failed
     loaded = _round_trip(res, tmp_path / "failed.npz")
     np.testing.assert_array_equal(loaded.failed, failed)
-    np.testing.assert_array_equal(loaded.regime_code(), res.regime_code())
+    np.testing.assert_array_equal(loaded.regime_code, res.regime_code)
 
 
 def test_save_load_round_trip_continue(tmp_path, down_sweep):

@@ -18,6 +18,7 @@ import pytest
 from matplotlib.collections import PatchCollection
 
 import jaxdrill as jd
+from _figures import assert_readable
 from jaxdrill.analysis import REGIME_NAMES
 from jaxdrill import plots
 
@@ -163,7 +164,8 @@ def test_regime_map_axes_and_units():
 
 def test_regime_map_real(real_map, tmp_path):
     fig = plots.regime_map(real_map)
-    codes = real_map.regime_code()
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
+    codes = real_map.regime_code
     want = [REGIME_NAMES[c] for c in sorted(np.unique(codes))]
     if real_map.flags["backward_whirl"].any():  # the preset starts on the wall: marked cells
         want.append("backward whirl")
@@ -193,7 +195,7 @@ def test_severity_maps_known():
     main = _main_axes(fig)
     assert len(main) == 6 and len(fig.axes) == 12  # six maps, six colour bars
     bars = [ax.get_ylabel() for ax in fig.axes if hasattr(ax, "_colorbar")]
-    assert bars == ["off rock (%)", "severity (%)", "θ̇/Ω (–)", "into wall (% of c_w)", "ROP (m/h)", "MSE (MPa)"]
+    assert bars == ["off rock (%)", "severity (–)", "θ̇/Ω (–)", "into wall (% of c_w)", "ROP (m/h)", "MSE (MPa)"]
     for ax in main:
         assert UNIT.search(ax.get_xlabel()) and UNIT.search(ax.get_ylabel())
     titles = [ax.get_title(loc="left") for ax in main]
@@ -219,6 +221,7 @@ def test_severity_maps_known():
 
 def test_severity_maps_real(real_map, tmp_path):
     fig = plots.severity_maps(real_map, metrics=("off_rock_fraction", "stuck_fraction", "max_r", "mse"))
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     assert len(_main_axes(fig)) == 4
     fig.savefig(tmp_path / "sev.png", dpi=60)
     assert (tmp_path / "sev.png").stat().st_size > 5_000
@@ -367,6 +370,7 @@ def test_bifurcation_panels_real(real_map, real_up, tmp_path):
     reset = real_map.select(wob=55e3)  # the middle row, by value
     assert reset.dims == ("rpm",) and reset.meta["params"]["wob"] == 55e3
     fig = plots.bifurcation_panels([reset, real_up])
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     assert len(fig.axes) == 6  # 3 variables × (reset, previous)
     titles = [ax.get_title(loc="left") for ax in fig.axes]
     assert titles == ["(a) axial, reset", "(a) axial, previous (up-sweep)",
@@ -460,25 +464,25 @@ def _curves(ax):
 def test_stick_slip_severity_against_rpm():
     up = known([0, 2, 2, -1, 1], mode="continue")
     down = known([2, 0, 0, 1, 3], mode="continue", reverse=True, seed=3)
-    # Rows under the diagrams (Figs. 10-11): the severity of each result, in %, against rpm.
+    # Rows under the diagrams (Figs. 10-11): the severity of each result, as classify gives it, against rpm.
     fig = plots.bifurcation_panels([up, down], variables=("z", "r"), metrics=("stick_slip_severity",))
     assert len(fig.axes) == 3
     ax = fig.axes[-1]
     assert ax.get_title(loc="left").startswith("(c) stick-slip severity")
-    assert ax.get_ylabel() == "severity (%)" and ax.get_xlabel() == "rotary speed Ω (rev/min)"
+    assert ax.get_ylabel() == "severity (–)" and ax.get_xlabel() == "rotary speed Ω (rev/min)"
     assert fig.axes[1].get_xlabel() == ""  # only the bottom row names the axis
     lines = _curves(ax)
     assert len(lines) == 2
     for line, res in zip(lines, (up, down)):
         np.testing.assert_array_equal(line.get_xdata(), res.coords["rpm"])
-        np.testing.assert_allclose(line.get_ydata(), 100 * res.metrics["stick_slip_severity"], rtol=1e-15)
+        np.testing.assert_allclose(line.get_ydata(), res.metrics["stick_slip_severity"], rtol=1e-15)
     assert np.isnan(lines[0].get_ydata()[3])  # the failed point: a gap
     assert [ln.get_color() for ln in lines] == [d.get_color() for d in _dots(fig.axes[0])]
     # Side by side: one curve per column, shared y range.
     fig = plots.bifurcation_panels([up, down], variables=("z",), metrics=("stick_slip_severity", "mse"),
                                    layout="side")
     assert len(fig.axes) == 6
-    np.testing.assert_allclose(_curves(fig.axes[3])[0].get_ydata(), 100 * down.metrics["stick_slip_severity"])
+    np.testing.assert_allclose(_curves(fig.axes[3])[0].get_ydata(), down.metrics["stick_slip_severity"])
     np.testing.assert_allclose(_curves(fig.axes[5])[0].get_ydata(), 1e-6 * down.metrics["mse"])
     assert fig.axes[4].get_ylim() == fig.axes[5].get_ylim()
     # Alone, and with a reversed axis (a down-sweep stored from high to low rpm): sorted by rpm.
@@ -487,7 +491,7 @@ def test_stick_slip_severity_against_rpm():
     fig = plots.sweep_metric([rev])
     (line,) = _curves(fig.axes[0])
     np.testing.assert_array_equal(line.get_xdata(), up.coords["rpm"])
-    np.testing.assert_allclose(line.get_ydata(), 100 * up.metrics["stick_slip_severity"], rtol=1e-15)
+    np.testing.assert_allclose(line.get_ydata(), up.metrics["stick_slip_severity"], rtol=1e-15)
     fig = matplotlib.figure.Figure()
     ax = fig.subplots()
     assert plots.sweep_metric([up, down], "stuck_fraction", ax=ax, labels=["u", "d"]) is fig
@@ -518,11 +522,11 @@ def test_sweep_result_select():
     res = known(KNOWN_CODES)
     row = res.select(wob=1)
     assert row.dims == ("rpm",) and row.shape == (4,)
-    np.testing.assert_array_equal(row.regime_code(), np.asarray(KNOWN_CODES)[:, 1])
+    np.testing.assert_array_equal(row.regime_code, np.asarray(KNOWN_CODES)[:, 1])
     assert row.peaks["z"].shape == (4, 4) and row.y_final.shape == (4, 9)
     assert row.meta["selected"] == {"wob": 55e3} and row.meta["params"]["wob"] == 55e3
     col = res.select(rpm=33.0)  # nearest value: 33.33 rpm
-    np.testing.assert_array_equal(col.regime_code(), np.asarray(KNOWN_CODES)[1])
+    np.testing.assert_array_equal(col.regime_code, np.asarray(KNOWN_CODES)[1])
     with pytest.raises(ValueError, match="not swept"):
         res.select(l_dp=0)
     with pytest.raises(ValueError, match="out of range"):

@@ -254,24 +254,105 @@ def test_native_engine_follows_the_top_drive():
     np.testing.assert_allclose(nat.record.y_final, ref.record.y_final, rtol=1e-6, atol=1e-9)
 
 
-def test_tune_top_drive_tiny():
-    from jaxdrill.optimise.top_drive import VALIDATION_KEYS
+_TUNE = dict(objective=jd.optimise.TopDriveObjective(horizon=3.0, warmup=3.0),
+             descent=jd.Descent(steps=2, lr=0.2, n_starts=2, clip_norm=None),
+             validation=jd.Validation(t1=8.0, t_transient=4.0, points={"rpm": [30.0]}))
+
+
+@pytest.fixture(scope="module")
+def tiny_tune():
+    """A tiny tuning: one training point (20 rpm from rest), 2 starts x 2 steps, exact runs
+    of 8 s; and the traces of the driver's step it made."""
+    from jaxdrill.optimise.descent import TRACES
 
     p = jd.DrillString(**L5000)
-    res = jd.tune_top_drive(p, {"rpm": [20.0]}, n_starts=2, steps=2, horizon=3.0, warmup=3.0,
-                            validate={"rpm": [30.0]}, validate_t1=8.0, validate_t_transient=4.0)
-    assert res.history.shape == (3, 2) and res.gains.shape == (3, 2, 2) and np.all(res.gains > 0)
-    assert np.all(np.isfinite(res.history))
+    n = len(TRACES)
+    res = jd.tune_top_drive(p, {"rpm": [20.0]}, **_TUNE)
+    return p, res, TRACES[n:]
+
+
+def _exact_severity(q, t1=8.0, t_transient=4.0):
+    """The stick-slip severity of one exact run of `q`, on the save grid of the tuner's
+    exact runs (every 0.05 s of the window)."""
+    ts = np.linspace(t_transient, t1, int(round((t1 - t_transient) / 0.05)) + 1)
+    return float(jd.classify(jd.simulate(q, t1=t1, ts=ts), q, t_transient=t_transient).metrics["stick_slip_severity"])
+
+
+def test_tune_top_drive_tiny(tiny_tune):
+    from jaxdrill.optimise.top_drive import VALIDATION_KEYS
+
+    p, res, _ = tiny_tune
+    soft = jd.TopDrive.soft_speed(p)
+    assert res.history.shape == (3, 2) and res.gains.shape == (3, 2, 2) and res.grad_norm.shape == (2, 2)
     # the first start is soft_speed's gains; the best is the exact model's choice among the finals
-    np.testing.assert_allclose(res.gains[0, 0], [float(jd.TopDrive.soft_speed(p).k_p),
-                                                 float(jd.TopDrive.soft_speed(p).k_i)], rtol=1e-12)
-    best = int(np.argmin(res.scores))
-    np.testing.assert_allclose([float(res.top_drive.k_p), float(res.top_drive.k_i)], res.gains[-1, best], rtol=1e-12)
+    np.testing.assert_allclose(res.gains[0, 0], [float(soft.k_p), float(soft.k_i)], rtol=1e-12)
+    assert res.best_index == int(np.argmin(res.scores)) and res.scores[0] != res.scores[1]
+    np.testing.assert_allclose([float(res.top_drive.k_p), float(res.top_drive.k_i)], res.gains[-1, res.best_index],
+                               rtol=1e-12)
+    # the exact re-scoring is an exact run's severity at the training point (rest start)
+    q = p.replace(rpm=20.0, start="rest", top_drive=res.top_drive)
+    assert res.scores[res.best_index] == pytest.approx(_exact_severity(q), rel=1e-6)
+    # ... and the validation one at the held-out point
     assert set(res.validation) == {"tuned", "soft_speed", "stiff", "prescribed"}
     assert all(set(VALIDATION_KEYS) <= set(row) for row in res.validation.values())
-    assert "k_p" in res.summary()
+    assert res.validation["tuned"]["stick_slip_severity"][0] == pytest.approx(
+        _exact_severity(q.replace(rpm=30.0)), rel=1e-6)
+    text = res.summary()
+    assert f"k_p = {float(res.top_drive.k_p):.4g} N m s/rad" in text and "2 steps x 2 starts" in text
+    assert f"{np.mean(res.validation['stiff']['stick_slip_severity']):22.4g}" in text
+    import dataclasses
+
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.top_drive = soft
     with pytest.raises(ValueError, match="steps"):
-        jd.tune_top_drive(p, {"rpm": [20.0]}, steps=-1)
+        jd.Descent(steps=-1)
+    with pytest.raises(TypeError, match="descent"):
+        jd.tune_top_drive(p, {"rpm": [20.0]}, descent={"steps": 1})
+    with pytest.raises(ValueError, match="warmup"):
+        jd.optimise.TopDriveObjective(warmup=-1.0)
+
+
+def test_tuning_starts_run_batched_and_compile_once(tiny_tune):
+    # one trace of the driver's step for both starts (u of shape (n_starts, 2)), and another
+    # call of the same shapes (other learning rate and seed) does not trace it again
+    from jaxdrill.optimise.descent import TRACES
+
+    p, res, traces = tiny_tune
+    assert len(traces) <= 1 and (2, 2) in TRACES
+    n = len(TRACES)
+    again = jd.tune_top_drive(p, {"rpm": [20.0]}, **dict(_TUNE, descent=jd.Descent(steps=0, lr=0.5, n_starts=2,
+                                                                                   clip_norm=None, seed=0),
+                                                          validation=jd.Validation(t1=8.0, t_transient=4.0)))
+    assert len(TRACES) == n and again.validation is None
+    np.testing.assert_array_equal(again.history[0], res.history[0])  # the same starts (seed 0)
+
+
+def test_tuning_objective_is_each_starts_and_its_discrete_adjoint(tiny_tune, monkeypatch):
+    """Row 0 of the history is the smooth objective of each start's gains, computed alone
+    (the warm state from `simulate`, then `top_drive_loss`); its gradient is the discrete
+    adjoint's (`SolveSettings.adjoint` None), which equals diffrax's checkpoint adjoint."""
+    import diffrax
+
+    from jaxdrill.optimise.top_drive import top_drive_loss
+    from jaxdrill.solve import SMOOTH, integrate
+
+    p, res, _ = tiny_tune
+    ts = jnp.linspace(0.0, 3.0, 61)
+    calls, real = [], integrate.solve_saved_discrete
+    monkeypatch.setattr(integrate, "solve_saved_discrete", lambda *a, **k: calls.append(1) or real(*a, **k))
+    checkpoint = SMOOTH.replace(adjoint=diffrax.RecursiveCheckpointAdjoint())
+    f = jax.jit(jax.value_and_grad(lambda u, q, y: top_drive_loss(u, q, y, ts, 3.0, SMOOTH, 1.0)))
+    f_ck = jax.jit(jax.value_and_grad(lambda u, q, y: top_drive_loss(u, q, y, ts, 3.0, checkpoint, 1.0)))
+    for i in range(2):
+        k_p, k_i = res.gains[0, i]
+        q = p.replace(rpm=20.0, start="rest", top_drive=jd.TopDrive.soft_speed(p).replace(k_p=k_p, k_i=k_i))
+        y_w = jd.simulate(q, t1=3.0, ts=[3.0], settings=SMOOTH).ys[-1]
+        u = jnp.log(jnp.asarray(res.gains[0, i]))
+        (J, g), (J_ck, g_ck) = f(u, q, y_w), f_ck(u, q, y_w)
+        assert float(J) == pytest.approx(res.history[0, i], rel=1e-8)
+        assert float(J) == float(J_ck) and np.all(np.asarray(g) != 0.0)
+        np.testing.assert_allclose(np.asarray(g), np.asarray(g_ck), rtol=1e-9)
+    assert calls  # the default traced the discrete adjoint
 
 
 def test_sweep_file_export_and_basin_with_a_top_drive(tmp_path):

@@ -10,6 +10,7 @@ import pytest
 from scipy import stats
 
 import jaxdrill as jd
+from _figures import assert_readable
 from jaxdrill.analysis.sobol import sobol_estimate
 
 
@@ -124,6 +125,7 @@ def test_sobol_indices_of_the_model_and_their_bars():
     assert s.first.shape == (1, 2) and s.n_evaluations == 32 and np.all(np.isfinite(s.total))
     assert set(s.ranking()) == {"s_o", "c_a"}
     fig = plots.sobol_bars(s)
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     assert len(fig.axes) == 1 and "off_rock_fraction" in fig.axes[0].get_title()
     with pytest.raises(ValueError, match="output"):
         jd.sobol_indices(p, u, output="nope")

@@ -11,6 +11,7 @@ import pytest
 from scipy import stats
 
 import jaxdrill as jd
+from _figures import assert_readable
 from jaxdrill import plots
 from jaxdrill.solve.results import RESULTS
 from jaxdrill.sweeps import SafeRegion
@@ -123,6 +124,7 @@ def test_safe_region_errors(case):
 def test_uncertainty_maps_draw(case):
     nominal, basin = case
     fig = plots.uncertainty_maps(nominal, basin, level=0.5)
+    assert_readable(fig)  # no text box over another (tests/_figures.py)
     assert len(fig.axes) == 5  # three panels and the colour bars of (b) and (c)
     titles = [ax.get_title(loc="left") or ax.get_title() for ax in fig.axes[:3]]
     assert "nominal" in titles[0] and "bit-bounce" in titles[1] and "stick-slip" in titles[2]

@@ -84,10 +84,10 @@ def test_every_dimension_has_its_model_unit():
 
 def test_parameter_info_is_public_and_complete():
     p = jd.DrillString()
-    assert set(jd.PARAMETER_INFO) == set(p.to_dict()) - {"lateral_stiffness", "start", "pipe_segments", "top_drive"}
+    assert set(jd.PARAMETER_INFO) == set(p.to_dict()) - {"lateral_stiffness", "start", "pipe_segments", "top_drive", "k_w"}
     td = jd.TopDrive()  # the top drive's fields: their own table, in FIELD_INFO with the string's
     assert set(jd.model.TOP_DRIVE_INFO) == set(td.to_dict()) - {"law"}
-    assert set(jd.model.FIELD_INFO) == set(jd.PARAMETER_INFO) | set(jd.model.TOP_DRIVE_INFO)
+    assert set(jd.model.FIELD_INFO) == set(jd.PARAMETER_INFO) | set(jd.model.TOP_DRIVE_INFO) | {"k_w"}
     for name, info in jd.model.TOP_DRIVE_INFO.items():
         assert info.default == float(getattr(td, name)) and info.unit and info.description, name
     assert jd.model.units.parse_quantity("t_max", "40kNm") == 40e3

@@ -33,11 +33,20 @@ __all__ = ["default_t_transient", "classify", "classify_window", "point_record",
 
 SUCCESS = RESULTS.SUCCESS
 FLAG_NAMES = ("bit_bounce", "stick_slip", "whirl", "backward_whirl")
+"""The boolean flags of a `Regime` record (and of `SweepResult.flags`), docs/model.md section 6."""
 STICK_TOL = 0.05  # φ̇ ≤ STICK_TOL·Ω counts as stuck (docs/model.md section 6)
+"""Default stuck threshold (-): φ̇ ≤ `STICK_TOL`·Ω counts as stuck (`stick_tol=` of `classify`
+and `sweep`; docs/model.md section 6)."""
 
 PEAK_VARIABLES = ("z", "z_dot", "phi_dot", "r", "r_dot")
+"""The variables whose local maxima and minima a record keeps (`Regime.peaks`, `troughs`):
+z (m), ż (m/s), φ̇ (rad/s), r (m), ṙ (m/s)."""
 SEVERITY_CONVENTION = "(max φ̇ − min φ̇) / (2 · mean φ̇)"
+"""The stick-slip severity's definition, in words for figures and tables: half the peak-to-peak
+bit speed over its mean (some tools quote twice this)."""
 DEFAULT_N_PEAKS = 32  # maxima (and minima) kept per variable: the one default of `classify` and `sweep`
+"""Maxima (and minima) kept per variable of `PEAK_VARIABLES`: the default `n_peaks` of
+`classify` and `sweep`."""
 
 # The categorical regime code of a record, 1·bit_bounce + 2·stick_slip + 4·whirl, and its
 # name; -1 for a failed (or not computed) point (`SweepResult.regime_code`).
@@ -52,6 +61,9 @@ REGIME_NAMES = {
     6: "stick-slip + whirl",
     7: "bit-bounce + stick-slip + whirl",
 }
+"""Regime code -> name: the code of a record is 1·bit_bounce + 2·stick_slip + 4·whirl (0:
+"normal"), -1 a failed or not computed point (`SweepResult.regime_code`, the colours of
+`plots.regime_map`)."""
 MAX_DEFAULT_TRANSIENT = 100.0  # s: the axial mode decays in ~80 s (docs/model.md section 6)
 
 
@@ -79,7 +91,7 @@ METRIC_INFO = {
     "wall_contact_fraction": ("-", "fraction of the window with r > c_w"),
     "max_r": ("m", "maximum radial displacement"),
     "max_wall_penetration": ("m", "largest penetration of the collars into the wall, max(r − c_w, 0): the wall "
-                                  "is a penalty spring k_c (docs/model.md section 2)"),
+                                  "is a penalty spring, k_w (default k_c: docs/model.md section 2)"),
     "wall_penetration_fraction": ("-", "max_wall_penetration / c_w, the clearance; above "
                                        "WALL_PENETRATION_LIMIT the penalty wall no longer acts as a wall"),
     "max_rock_penetration": ("m", "largest penetration of the bit into the rock, max p_b (static: W_ob/(k_a + k_c))"),
@@ -91,9 +103,14 @@ METRIC_INFO = {
     "implausible": ("-", "fields of the point outside their plausible range, a bitmask over PARAMETER_INFO's "
                          "order (0: none; `jaxdrill.model.implausible_fields` names them)"),
 }
+"""Metric name -> (unit, description) of every entry of `Regime.metrics` (and
+`SweepResult.metrics`), in the record's order; units SI (fractions "-" in 0-1)."""
 # The wall is a penalty spring: past this fraction of the clearance c_w the collars are
 # deep inside it (tens of mm at the default k_c) and the wall forces mean little.
 WALL_PENETRATION_LIMIT = 0.1
+"""Fraction of the clearance c_w (-) past which `classify` and `sweep` warn
+(`PenetrationWarning`): the collars are then deep in the penalty wall and its forces mean
+little (docs/model.md section 2)."""
 
 
 class PenetrationWarning(UserWarning):
@@ -225,8 +242,9 @@ def warn_wall_penetration(fraction, what: str = "the run") -> None:
     count = "" if f.ndim == 0 else f" at {int(np.sum(over))} of {f.size} points"
     warn(
         f"In {what} the collars go up to {100 * np.nanmax(f):.1f}% of the clearance into the wall{count} (limit "
-        f"{100 * WALL_PENETRATION_LIMIT:.0f}%): the wall is a penalty spring (k_c), and this deep inside it the "
-        "wall forces are not a rigid wall's (docs/model.md section 2); metric `max_wall_penetration`.",
+        f"{100 * WALL_PENETRATION_LIMIT:.0f}%): the wall is a penalty spring (k_w, default the rock's k_c), and this "
+        "deep inside it the wall forces are not a rigid wall's; a stiffer wall, e.g. k_w=1e9 N/m, keeps the collars "
+        "near the clearance (docs/model.md section 2); metric `max_wall_penetration`.",
         PenetrationWarning)
 
 

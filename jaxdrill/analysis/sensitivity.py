@@ -141,6 +141,7 @@ def sensitivities(
     of `p` (reverse mode through a smooth-contact diffrax solve).
 
     **Arguments**
+
     - `p`: the operating point, a scalar `DrillString`.
     - `t1` (s, default 20): the run, from the initial state (which depends on the fields
       too: docs/model.md section 5, so its dependence is part of the derivative unless `y0` is

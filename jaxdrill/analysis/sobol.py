@@ -6,8 +6,8 @@ bootstrap for confidence intervals) is used rather than SALib: scipy is already 
 with JAX, takes the same frozen distributions as `jd.Uncertainty`, and is well kept; SALib
 would add a dependency for the same two numbers. The indices assume independent inputs, so
 an `Uncertainty` with a correlation is refused. `func` is any model of the inputs (a regime
-probability, a metric); `tests/test_sobol.py` checks the estimates on the Ishigami function
-against its analytic indices.
+probability, a metric); `tests/test_uncertainty.py` checks the estimates on the Ishigami
+function against its analytic indices.
 """
 
 from __future__ import annotations

@@ -30,6 +30,8 @@ __all__ = ["Spectrum", "spectrum", "NaturalFrequencies", "natural_frequencies", 
 # Named arrays of a Trajectory that `spectrum` accepts by name (`Trajectory.to_dict`).
 SPECTRUM_VARIABLES = ("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi", "phi_dot", "phi_rt", "r", "theta",
                       "r_dot", "theta_dot", "F_ob", "T_ob", "F_cr", "F_ct", "p_b", "omega", "wob", "rop")
+"""The `Trajectory` arrays `spectrum` takes by name (SI units; any other array over `traj.t`
+may be given instead)."""
 # Save times count as uniform when every step is within this fraction of the mean step
 # (a linspace grid in float64 deviates by ~1e-13; a non-uniform grid by far more).
 _UNIFORM_RTOL = 1e-6
@@ -75,6 +77,7 @@ def spectrum(traj: Trajectory, variable, t_transient: float | None = None, *, t_
     """The amplitude spectrum of `variable` over the save times `t_transient` ≤ t ≤ `t_end`.
 
     **Arguments**
+
     - `traj`: a single (unbatched) run saved on a uniform time grid.
     - `variable`: a name among `SPECTRUM_VARIABLES` (`"z"`, `"phi_dot"`, `"x"`, ...) or an
       array over `traj.t` (e.g. `traj.surface_torque(p)`).

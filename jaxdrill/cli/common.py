@@ -64,6 +64,8 @@ class Subcommand:
 
 
 SUBCOMMANDS: dict[str, Subcommand] = {}
+"""The registry of the `jaxdrill` command: name -> `Subcommand`, in the order of
+`jaxdrill --help` (filled by `register`)."""
 
 
 def register(name: str, help: str, add_arguments, run, description: str | None = None) -> None:
@@ -116,7 +118,9 @@ def transient(t1: float, t_transient: float | None) -> float:
 
 
 def add_parameter_options(parser: argparse.ArgumentParser, *, default_preset: str = "normal") -> None:
-    """`--preset NAME`, repeatable `--set FIELD=VALUE` and `--top-drive none|stiff|soft_speed`."""
+    """`--preset NAME` (default `default_preset`), repeatable `--set FIELD=VALUE` and
+    `--top-drive none|stiff|soft_speed|ztorque`: the options of `jaxdrill simulate`, `sweep`
+    and `optimise` that build the drill string (docs/api/cli.md)."""
     parser.add_argument(
         "--preset", default=default_preset, choices=sorted(jd.presets), metavar="NAME",
         help=f"named operating point ({', '.join(sorted(jd.presets))}; default {default_preset})",
@@ -320,16 +324,19 @@ def time_span(a: float, b: float, digits: int = 1) -> str:
     return f"{a:.{digits}f}-{b:.{digits}f}"
 
 
-def stage_table(stages: list[dict]) -> str:
-    """Per-stage critical vibrations as a Markdown table (`replay_strategy`'s records);
-    times to 0.1 s."""
+def stage_table(stages) -> str:
+    """Per-stage critical vibrations as a Markdown table (`replay_strategy`'s `Stage`
+    records); times to 0.1 s."""
     head = ("stage", "t (s)", "window (s)", "rpm", "wob (kN)", "off-rock %", "wall %", "whirl ratio",
             "stuck %", "severity", "ROP (m/h)")
-    rows = [[str(st["stage"]), time_span(st["t_start"], st["t_end"]), time_span(*st["window"]),
-             f"{st['rpm']:.2f}", f"{st['wob'] / 1e3:.2f}", fmt(100 * st["off_rock_fraction"], ".1f"),
-             fmt(100 * st["wall_contact_fraction"], ".1f"), fmt(st["whirl_ratio"], "+.3f"),
-             fmt(100 * st["stuck_fraction"], ".1f"), fmt(st["stick_slip_severity"], ".3f"),
-             fmt(3600 * st["mean_rop"], ".2f")] for st in stages]
+    rows = []
+    for st in stages:
+        m = st.regime.metrics
+        rows.append([str(st.index), time_span(st.t_start, st.t_end), time_span(*st.window), f"{st.rpm:.2f}",
+                     f"{st.wob / 1e3:.2f}", fmt(100 * m["off_rock_fraction"], ".1f"),
+                     fmt(100 * m["wall_contact_fraction"], ".1f"), fmt(m["whirl_ratio"], "+.3f"),
+                     fmt(100 * m["stuck_fraction"], ".1f"), fmt(m["stick_slip_severity"], ".3f"),
+                     fmt(3600 * m["mean_rop"], ".2f")])
     return markdown_table(head, rows)
 
 

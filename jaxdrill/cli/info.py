@@ -1,6 +1,7 @@
 """`jaxdrill params`, `jaxdrill presets` and `jaxdrill info`: what the model's fields are
 (units, defaults, valid ranges, accepted unit suffixes), what the named operating points
-hold, and what this installation runs on (versions, devices, the native kernel)."""
+hold, and what this installation runs on (versions, devices, the native kernel, the sweep
+engines)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import jaxdrill as jd
 
 from ..model.params import FIELD_INFO
 from ..model.units import format_units
+from ..sweeps.engines import ENGINES
 from ..sweeps.native import build as native_build
 from .common import markdown_table, register
 
@@ -88,7 +90,8 @@ VERSIONED = ("jax", "jaxlib", "diffrax", "equinox", "optax", "numpy")
 
 
 def environment_record() -> dict:
-    """What `jaxdrill info` prints: versions, JAX devices, $XLA_FLAGS, the native kernel."""
+    """What `jaxdrill info` prints: versions, JAX devices, $XLA_FLAGS, the native kernel, the
+    sweep engines in order of preference and what each runs."""
     versions = {"jaxdrill": jd.__version__}
     for name in VERSIONED:
         try:
@@ -97,8 +100,9 @@ def environment_record() -> dict:
             versions[name] = None
     versions["python"] = platform.python_version()
     devices = [{"id": d.id, "platform": d.platform, "kind": d.device_kind} for d in jax.devices()]
+    engines = [dict(name=e.name, **e.capabilities._asdict()) for e in ENGINES]
     return {"versions": versions, "devices": devices, "xla_flags": os.environ.get("XLA_FLAGS"),
-            "native": native_build.status()}
+            "native": native_build.status(), "engines": engines}
 
 
 def run_info(args: argparse.Namespace) -> int:
@@ -118,6 +122,9 @@ def run_info(args: argparse.Namespace) -> int:
     if nat["compiler"] != nat["reason"]:
         print(f"  compiler: {nat['compiler']}")
     print(f"  kernel cache: {nat['cache']} (set by $JAXDRILL_CACHE, else $XDG_CACHE_HOME/jaxdrill)")
+    print("sweep engines (--engine auto takes the first that can run the sweep):")
+    for e in ENGINES:
+        print(f"  {e.name}: {e.capabilities.text()}")
     return 0
 
 
@@ -135,5 +142,5 @@ register("info", help="print the versions, the JAX devices and the native sweep 
          run=run_info,
          description="Print the versions of jaxdrill and its dependencies, the JAX devices, $XLA_FLAGS and "
          "whether the native sweep kernel runs here (else why not: no compiler, not Linux, a failed build), "
-         "with its compiler and cache directory. Builds the kernel if it is not cached yet (once: seconds for "
-         "one native vector).")
+         "with its compiler and cache directory, and the sweep engines in the order --engine auto tries them, "
+         "with what each runs. Builds the kernel if it is not cached yet (once: seconds for one native vector).")

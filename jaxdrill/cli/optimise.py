@@ -13,6 +13,7 @@ import numpy as np
 import jaxdrill as jd
 
 from .. import plots
+from ..optimise import ScheduleObjective, SearchSpace
 from ..solve.settings import SMOOTH
 from .common import (
     CLIError, add_mkdir_option, add_parameter_options, add_solver_options, checked_number, ensure_parent, jsonable,
@@ -90,8 +91,6 @@ def _initial_schedule(p, args, rpm_bounds) -> "jd.Schedule":
 
 
 def run(args: argparse.Namespace) -> int:
-    import jax
-
     if args.max_changes > 3:
         raise CLIError(f"--max-changes {args.max_changes}: at most 3 changes are allowed (the field-manual rule)")
     p, changes = parameters_from_args(args)
@@ -104,17 +103,19 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
         res = jd.optimise_schedule(
-            p, s0, t1=t1, steps=args.steps, lr=args.lr, horizon=args.horizon, t_transient=args.t_transient,
-            segments=args.segments, n_starts=args.starts, key=jax.random.PRNGKey(args.seed),
-            min_stage=min(20.0, 0.5 * args.stage),
-            progress=not (args.quiet or args.json), train=solve_settings(args, SMOOTH),
+            p, s0, t1=t1,
+            objective=ScheduleObjective(horizon=args.horizon, t_transient=args.t_transient, segments=args.segments),
+            search=SearchSpace(min_stage=min(20.0, 0.5 * args.stage)),
+            descent=jd.Descent(steps=args.steps, lr=args.lr, n_starts=args.starts, seed=args.seed,
+                               progress=not (args.quiet or args.json)),
+            train=solve_settings(args, SMOOTH),
         )
     except ValueError as e:
         raise CLIError(" ".join(str(e).split())) from None
     best = res.best
     # The optimiser already replayed every start on the exact model: its best replay is
     # the table and the figure (no second solve).
-    stages, traj = res.final["stages"], res.trajectory
+    stages, traj = res.final.stages, res.trajectory
     wall = time.perf_counter() - start
     final = res.final
     record = {
@@ -123,17 +124,17 @@ def run(args: argparse.Namespace) -> int:
         "initial": s0.to_dict(),
         "best": best.to_dict(),
         "best_index": res.best_index,
-        "objective": final["objective"],
-        "score": final["score"],
-        "terms": final["terms"],
-        "stages": stages,
+        "objective": final.objective,
+        "score": final.score,
+        "terms": final.terms,
+        "stages": [st.to_dict() for st in stages],
         "history": np.asarray(res.history).tolist(),
         "settings": res.settings,
         "wall_time_s": wall,
     }
     files = _write_outputs(args, p, best, traj, stages, record, out_path, plot_path)
     record["files"] = [str(f) for f in files]
-    ok = all(st["result"] == 0 for st in stages)
+    ok = all(st.regime.result == 0 for st in stages)
     if args.json:
         print(json.dumps(jsonable(record), indent=2, ensure_ascii=False))
     else:

@@ -133,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     p = p.replace(start=start_state)  # records and figure titles name the start that ran
     start = time.perf_counter()
     traj, stages = _solve(args, p, schedule, settings, start_state)
-    t_tr = stages[-1]["window"][0] if t_tr is None else t_tr
+    t_tr = stages[-1].window[0] if t_tr is None else t_tr
     regime = jd.classify(traj, p, t_tr)
     regime_dict = regime.to_dict()  # blocks until the computation is done
     wall = time.perf_counter() - start
@@ -154,13 +154,13 @@ def run(args: argparse.Namespace) -> int:
     }
     if schedule is not None:
         record["schedule"] = dict(schedule.to_dict(), file=str(args.schedule))
-        record["stages"] = stages
+        record["stages"] = [st.to_dict() for st in stages]
     record["files"] = [str(f) for f in _write_outputs(args, changes, p, traj, regime, t_tr, record, save_path,
                                                        plot_path)]
     if args.json:
         print(json.dumps(jsonable(record), indent=2, ensure_ascii=False))
     else:
-        _print_summary(args, changes, p, schedule, settings, regime, record)
+        _print_summary(args, changes, p, schedule, stages, settings, regime, record)
     return 0 if traj.success else 1
 
 
@@ -182,7 +182,7 @@ def _write_outputs(args, changes, p, traj, regime, t_tr, record, save_path, plot
     return files
 
 
-def _print_summary(args, changes, p, schedule, settings, regime, record) -> None:
+def _print_summary(args, changes, p, schedule, stages, settings, regime, record) -> None:
     """The text summary of `jaxdrill simulate` (without --json)."""
     print(f"jaxdrill {jd.__version__}: preset {preset_text(args.preset, changes, ', changed ')}")
     # run_title names the start (p.start is the start that ran): once, not again here
@@ -195,7 +195,7 @@ def _print_summary(args, changes, p, schedule, settings, regime, record) -> None
         print(f"  schedule {args.schedule}: rpm {number_list(schedule.rpm, 2)}, wob (kN) "
               f"{number_list(np.asarray(schedule.wob) / 1e3, 2)}, t_switch (s) {number_list(schedule.t_switch, 1)}, "
               f"ramps (s) {number_list(schedule.ramp, 1)}")
-        print(stage_table(record["stages"]))
+        print(stage_table(stages))
     for f in record["files"]:
         print(f"wrote {f}")
 

@@ -85,8 +85,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--engine", choices=("auto", "native", "refill", "vmap"), default="auto",
                    help="auto (default): the native kernel where it can run the sweep (reset mode, Tsit5, CPU "
                    "devices, a C++ compiler), else refill, else vmap (continue mode: vmap), with a warning where "
-                   "the native kernel cannot run here (`jaxdrill info` says why; the report names the engine "
-                   "that ran); native: the compiled CPU kernel; refill: pure-JAX lanes that take the next point "
+                   "the native kernel cannot run here (`jaxdrill info` says why) or has no kernel for --lanes "
+                   "(the header and the report name the engine that ran and why); native: the compiled CPU kernel; refill: pure-JAX lanes that take the next point "
                    "when theirs finishes (any explicit Runge-Kutta solver, any device); vmap: vmap of diffrax "
                    "solves (any solver, continue mode)")
     g.add_argument("--lanes", type=positive_int("--lanes"), default=None,
@@ -120,7 +120,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _regime_counts(res) -> dict:
-    codes = res.regime_code()
+    codes = res.regime_code
     return {REGIME_NAMES[k]: int(np.sum(codes == k)) for k in sorted(REGIME_NAMES)}
 
 

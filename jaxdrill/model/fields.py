@@ -5,13 +5,17 @@ build on it."""
 from __future__ import annotations
 
 import dataclasses
+import difflib
+import functools
+import inspect
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["ParameterInfo", "NotANumber", "as_float", "num", "RULE_TEXT", "rule_holds", "cartesian"]
+__all__ = ["ParameterInfo", "NotANumber", "as_float", "num", "RULE_TEXT", "rule_holds", "cartesian",
+           "checked_keywords", "did_you_mean"]
 
 # Rules of a field's valid range: "pos" (> 0), "nonneg" (>= 0), "any" (finite), "ge1" (>= 1).
 RULE_TEXT = {"pos": "> 0", "nonneg": ">= 0", "any": "finite", "ge1": ">= 1"}
@@ -80,3 +84,29 @@ def cartesian(grid: dict) -> dict:
     order (the last field varies fastest), for `DrillString.stacked`."""
     mesh = np.meshgrid(*[np.asarray(v, np.float64).reshape(-1) for v in grid.values()], indexing="ij")
     return {k: m.ravel() for k, m in zip(grid, mesh)}
+
+
+def did_you_mean(name: str, known) -> str:
+    """" (did you mean 'x'?)" for the closest of `known` to `name`, or ""."""
+    close = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def checked_keywords(cls):
+    """Class decorator: an unknown keyword of `cls(...)` raises a `TypeError` that names it,
+    the field it might mean and every field, instead of Python's bare "unexpected keyword
+    argument" (for equinox Modules and dataclasses alike, whose `__init__` is generated)."""
+    init = cls.__init__
+    params = inspect.signature(init).parameters
+    known = [n for n, prm in params.items() if n != "self" and prm.kind not in (prm.VAR_POSITIONAL, prm.VAR_KEYWORD)]
+
+    @functools.wraps(init)
+    def __init__(self, *args, **kwargs):
+        unknown = [k for k in kwargs if k not in known]
+        if unknown:
+            hints = "; ".join(f"{k!r}{did_you_mean(k, known)}" for k in unknown)
+            raise TypeError(f"{cls.__name__}: unknown field {hints}; its fields: {', '.join(known)}.")
+        init(self, *args, **kwargs)
+
+    cls.__init__ = __init__
+    return cls

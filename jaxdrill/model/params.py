@@ -19,13 +19,13 @@ import numpy as np
 
 from ..warn import warn
 from .contact import rate_of_penetration
-from .fields import RULE_TEXT, NotANumber, ParameterInfo, num, rule_holds
+from .fields import RULE_TEXT, NotANumber, ParameterInfo, as_float, checked_keywords, num, rule_holds
 from .ranges import PLAUSIBLE, PlausibilityWarning
 from .stiffness import axial_stiffness, lateral_stiffness, second_moment, static_bit_load
 from .top_drive import TOP_DRIVE_INFO, TopDrive
 
 __all__ = ["DrillString", "rpm_to_rad_s", "PARAMETER_INFO", "FIELD_INFO", "ParameterInfo", "START_STATES", "STATIC_FIELDS",
-           "PIPE_SEGMENTS_MAX", "PIPE_SEGMENTS_INFO", "check_pipe_segments",
+           "PIPE_SEGMENTS_MAX", "PIPE_SEGMENTS_INFO", "check_pipe_segments", "WALL_INFO",
            "PlausibilityWarning", "implausible_fields", "static_lateral_stiffness", "warn_implausible"]
 
 _TWO_PI_OVER_60 = 2.0 * math.pi / 60.0
@@ -62,7 +62,7 @@ _INFO = {
     "c_am": ("-", "nonneg", "added-mass coefficient", 1.7, "dimensionless"),
     "c_d": ("-", "nonneg", "fluid drag coefficient", 1.0, "dimensionless"),
     "zeta": ("-", "nonneg", "bit-rock cutting coefficient", 0.1, "dimensionless"),
-    "k_c": ("N/m", "pos", "contact stiffness of rock and wall", 2.5e7, "stiffness"),
+    "k_c": ("N/m", "pos", "contact stiffness of the rock (and of the wall unless k_w is set)", 2.5e7, "stiffness"),
     "s_o": ("m", "nonneg", "rock-surface irregularity amplitude", 0.001, "length"),
     "n_b": ("-", "ge1", "number of bit blades (cones)", 3.0, "dimensionless"),
     "l_bha": ("m", "pos", "BHA (drill collar) length", 300.0, "length"),
@@ -87,12 +87,31 @@ PARAMETER_INFO: dict[str, ParameterInfo] = {
                         dimension=dim, plausible=PLAUSIBLE[name][:2], source=PLAUSIBLE[name][2])
     for name, (unit, rule, desc, default, dim) in _INFO.items()
 }
+"""The `DrillString`'s numeric fields, name -> `ParameterInfo` (unit, rule, description,
+default, valid range, dimension, plausible range and its source): docs/model.md section 4
+as data, printed by `jaxdrill params`. Units are the model's (SI, `rpm` in rev/min):
+`PARAMETER_INFO["wob"].unit == "N"`."""
 
-FIELD_INFO: dict[str, ParameterInfo] = {**PARAMETER_INFO, **TOP_DRIVE_INFO}
+# The wall's own contact stiffness (issue: "a wall that is not a wall"): unset (None, the
+# default) the wall is the paper's, k_c like the rock; set, a field like any other.
+WALL_INFO: dict[str, ParameterInfo] = {
+    "k_w": ParameterInfo(unit="N/m", rule="pos", name="k_w", default=2.5e7, valid="> 0 (or None: k_c)",
+                         description="contact stiffness of the well wall (default None: k_c, the paper's one stiffness)",
+                         dimension="stiffness", plausible=(1e6, 1e11),
+                         source="the paper uses k_c for rock and wall; a rigid steel-on-rock wall is 1e9-1e11 N/m: "
+                                "penetration under 10 % of the clearance needs k_w of about 1e9 N/m or more "
+                                "(docs/model.md section 2)"),
+}
+
+FIELD_INFO: dict[str, ParameterInfo] = {**PARAMETER_INFO, **TOP_DRIVE_INFO, **WALL_INFO}
+"""Every numeric field a sweep, `--set` or `DrillString.replace` takes by name: `PARAMETER_INFO`,
+the top drive's (`TOP_DRIVE_INFO`) and the wall's own stiffness `k_w`; name -> `ParameterInfo`."""
 
 _LATERAL_STIFFNESS = ("paper", "consistent")
 # The named start states of docs/model.md section 5 (built by `initial_state`).
 START_STATES = ("steady", "wall", "rest")
+"""The named starts of docs/model.md sections 5 and 5b, `start=` of `DrillString`, `simulate`,
+`sweep` and `initial_state` and `--start` of the command line."""
 # The static (string) fields and their allowed values.
 STATIC_FIELDS = {"lateral_stiffness": _LATERAL_STIFFNESS, "start": START_STATES}
 # The structural integer field: the drill pipe's segments (docs/model.md section 10). It
@@ -110,6 +129,7 @@ def _as_segments(n):
     return n
 
 
+@checked_keywords
 class DrillString(eqx.Module):
     """Parameters of the four-degree-of-freedom drill-string model, SI units.
 
@@ -170,6 +190,7 @@ class DrillString(eqx.Module):
     tau: Any = num(10.0)
     c_a_pipe: Any = num(0.0)
     top_drive: Any = None
+    k_w: Any = eqx.field(default=None, converter=lambda v: None if v is None else as_float(v))
     lateral_stiffness: str = eqx.field(default="paper", static=True)
     start: str = eqx.field(default="steady", static=True)
     pipe_segments: int = eqx.field(default=0, static=True, converter=_as_segments)
@@ -183,7 +204,7 @@ class DrillString(eqx.Module):
             raise ValueError(f"DrillString field `top_drive` must be None (prescribed table speed) or a "  # noqa: TRY004
                              f"jaxdrill.TopDrive, got {self.top_drive!r}.")
         values = {}
-        for name, info in PARAMETER_INFO.items():
+        for name, info in {**PARAMETER_INFO, **({} if self.k_w is None else WALL_INFO)}.items():
             v = getattr(self, name)
             if isinstance(v, NotANumber):  # a bad value, as every other field check: ValueError
                 raise ValueError(  # noqa: TRY004
@@ -208,14 +229,14 @@ class DrillString(eqx.Module):
     def replace(self, **changes) -> "DrillString":
         """A copy with some fields changed (validated like a new `DrillString`). The top
         drive's fields (`k_p`, `k_i`, `j_td`, `t_max`) change `top_drive`'s, which must
-        be set (here or before)."""
+        be set (here or before); `k_w=None` gives the wall back the rock's `k_c`."""
         unknown = sorted(set(changes) - set(FIELD_INFO) - set(self.structure) - {"top_drive"})
         if unknown:
             raise ValueError(
                 f"Unknown DrillString field(s) {unknown}; known fields: "
-                f"{sorted(PARAMETER_INFO) + sorted(self.structure) + ['top_drive'] + sorted(TOP_DRIVE_INFO)}."
+                f"{sorted(PARAMETER_INFO) + sorted(self.structure) + ['top_drive'] + sorted(TOP_DRIVE_INFO) + ['k_w']}."
             )
-        fields = {n: getattr(self, n) for n in (*PARAMETER_INFO, "top_drive")} | self.structure
+        fields = {n: getattr(self, n) for n in (*PARAMETER_INFO, "top_drive", "k_w")} | self.structure
         td_changes = {n: changes.pop(n) for n in list(changes) if n in TOP_DRIVE_INFO}
         fields.update(changes)
         if td_changes:
@@ -227,8 +248,16 @@ class DrillString(eqx.Module):
 
     def field_names(self) -> tuple[str, ...]:
         """The numeric fields of this drill string, in the order of its pytree leaves: the
-        `PARAMETER_INFO` names, then the top drive's (`TOP_DRIVE_INFO`) if it has one."""
-        return tuple(PARAMETER_INFO) + (tuple(TOP_DRIVE_INFO) if self.top_drive is not None else ())
+        `PARAMETER_INFO` names, then the top drive's (`TOP_DRIVE_INFO`) if it has one, then
+        `k_w` if the wall has its own stiffness."""
+        return (tuple(PARAMETER_INFO) + (tuple(TOP_DRIVE_INFO) if self.top_drive is not None else ())
+                + (("k_w",) if self.k_w is not None else ()))
+
+    @property
+    def wall_stiffness(self):
+        """The wall's contact stiffness (N/m): `k_w`, or the rock's `k_c` where it is unset
+        (the paper's model: one stiffness for both)."""
+        return self.k_c if self.k_w is None else self.k_w
 
     def stacked(self, values: dict, *, check: bool = True) -> "DrillString":
         """This drill string as a batch of n: every numeric leaf of shape (n,), the fields
@@ -244,6 +273,8 @@ class DrillString(eqx.Module):
         if len(set(sizes.values())) != 1:
             raise ValueError(f"`values` must have one length, got {sizes}.")
         n = next(iter(sizes.values()))
+        if "k_w" in cols and self.k_w is None:  # the wall gets its own leaf, starting from k_c
+            return self.replace(k_w=self.k_c).stacked(values, check=check)
         unknown = sorted(set(cols) - set(self.field_names()))
         if unknown:
             raise ValueError(f"{unknown}: not numeric fields of this DrillString; known: {list(self.field_names())}.")
@@ -258,6 +289,8 @@ class DrillString(eqx.Module):
         """The value of the numeric field `name` (a `field_names` entry)."""
         if name in TOP_DRIVE_INFO and self.top_drive is not None:
             return getattr(self.top_drive, name)
+        if name == "k_w" and self.k_w is not None:
+            return self.k_w
         if name not in PARAMETER_INFO:
             raise ValueError(f"{name!r} is not a numeric field of this DrillString; known: {list(self.field_names())}.")
         return getattr(self, name)
@@ -269,6 +302,7 @@ class DrillString(eqx.Module):
         for n in PARAMETER_INFO:
             a = np.asarray(getattr(self, n))
             out[n] = a.item() if a.ndim == 0 else a.tolist()
+        out["k_w"] = None if self.k_w is None else (lambda a: a.item() if a.ndim == 0 else a.tolist())(np.asarray(self.k_w))
         out.update(self.structure)
         out["top_drive"] = None if self.top_drive is None else self.top_drive.to_dict()
         return out
@@ -284,7 +318,7 @@ class DrillString(eqx.Module):
     def default_like(self) -> "DrillString":
         """The default drill string with this one's static fields and kind of table drive
         (the default `TopDrive` of its law if it has one): the same pytree structure, default values."""
-        return DrillString(**self.structure,
+        return DrillString(**self.structure, k_w=None if self.k_w is None else WALL_INFO["k_w"].default,
                            top_drive=None if self.top_drive is None else TopDrive(law=self.top_drive.law))
 
     @property
@@ -301,6 +335,8 @@ class DrillString(eqx.Module):
             ok = ok & rule_holds(info.rule, getattr(self, name))
         if self.top_drive is not None:
             ok = ok & self.top_drive.is_valid()
+        if self.k_w is not None:
+            ok = ok & rule_holds("pos", self.k_w)
         ok = ok & (self.d_co_in < self.d_co_out) & (self.d_dp_in < self.d_dp_out)
         ok = ok & (self.d_co_out < self.d_well) & (self.d_dp_out < self.d_well) & (self.mu_d <= self.mu_e)
         ok = ok & (self.e_o < (self.d_well - self.d_co_out) / 2)
@@ -358,7 +394,9 @@ def _shown(v):
 
 
 def _check_concrete(values: dict[str, np.ndarray], form: str) -> None:
-    for name, info in PARAMETER_INFO.items():
+    for name, info in {**PARAMETER_INFO, **WALL_INFO}.items():
+        if name not in values:  # k_w unset: the wall is k_c
+            continue
         unit, rule, desc = info.unit, info.rule, info.description
         v = values[name]
         shown = _shown(v)

@@ -12,6 +12,7 @@ import dataclasses
 
 import numpy as np
 
+from .fields import checked_keywords
 from .layout import StateLayout
 
 __all__ = ["Perturbation", "perturb_states"]
@@ -24,6 +25,7 @@ def _range(name, v):
     return (lo, hi)
 
 
+@checked_keywords
 @dataclasses.dataclass(frozen=True)
 class Perturbation:
     """Ranges of the kick magnitudes added to a start state; each is a maximum (range

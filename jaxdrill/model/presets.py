@@ -43,3 +43,11 @@ class _Presets(dict):
 
 
 presets: dict[str, DrillString] = _Presets(_make_presets())
+"""The paper's four cases by name, each a `DrillString` (docs/model.md section 4):
+
+- "normal": Table 2 (2000 m, 30 rpm, 44.76 kN), steady start;
+- "bounce_stickslip": 5000 m, 20 rpm, from rest (section 3.2);
+- "bounce_whirl": 5000 m, 40 rpm, from the wall (section 3.3, Fig. 4);
+- "mitigation": 5000 m, 45 rpm, 66.72 kN, steady start (section 5, Fig. 13).
+
+An unknown name raises `KeyError` listing the presets. `jaxdrill presets` prints them."""

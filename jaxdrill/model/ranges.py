@@ -58,3 +58,5 @@ PLAUSIBLE = {
                             "damping ratio of a pipe mode, 10 N s/m per m ≈ 7 % of critical for the first axial mode "
                             "at 5000 m, 50 ≈ 35 %; field estimates of axial damping ratios are a few to ~20 %"),
 }
+"""Field -> (low, high, source): the plausible range of each `DrillString` field in its model
+unit (SI, `rpm` in rev/min); outside it a `PlausibilityWarning` (docs/model.md section 4)."""

@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .fields import checked_keywords
 from .inputs import AbstractInput
 from ..version import __version__
 from .params import rpm_to_rad_s
@@ -37,10 +38,12 @@ def _smoothstep_integral(u):
     return uc**3 - 0.5 * uc**4 + jnp.maximum(u - 1.0, 0.0)
 
 
+@checked_keywords
 class Schedule(AbstractInput):
     """Ω(t), W_ob(t) as levels joined by smooth ramps (at most `max_changes` changes).
 
     **Arguments**
+
     - `rpm`: levels in rev/min, shape (K+1,); `wob`: levels in N, shape (K+1,).
     - `t_switch`: start times of the K ramps in s (increasing, ramps not overlapping).
     - `ramp`: ramp durations in s, scalar or shape (K,), > 0.
@@ -83,9 +86,23 @@ class Schedule(AbstractInput):
             )
         if k > self.max_changes:
             raise ValueError(f"Schedule has {k} changes; at most `max_changes`={self.max_changes} are allowed.")
+        for name, (lo, hi), unit in (("rpm_bounds", self.rpm_bounds, "rev/min"), ("wob_bounds", self.wob_bounds, "N")):
+            if not (np.isfinite(lo) and np.isfinite(hi)):
+                raise ValueError(f"Schedule `{name}` must be finite, got {(lo, hi)} {unit}.")
+            if lo > hi:
+                raise ValueError(f"Schedule `{name}` is inverted: low {lo:g} > high {hi:g} {unit}; give (low, high).")
+        for name in ("max_rpm_rate", "max_wob_rate"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"Schedule `{name}` must be a finite rate > 0, got {v!r}.")
         if any(isinstance(a, jax.core.Tracer) for a in (self.rpm, self.wob, self.t_switch, self.ramp)):
             return
         bad = {name: v for name, v in self.violation_dict().items() if float(v) > 1e-9}
+        if "finite" in bad:  # a NaN or inf level, switch time or ramp: named first, not as a bound
+            for field in ("rpm", "wob", "t_switch", "ramp"):
+                a = np.asarray(getattr(self, field))
+                if not np.all(np.isfinite(a)):
+                    raise ValueError(f"Schedule `{field}` must be finite, got {a.tolist()}.")
         if bad:
             name = next(iter(bad))
             raise ValueError(f"Schedule violates `{name}` (by {float(bad[name]):.4g}): {self._describe(name)}")

@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .fields import RULE_TEXT, NotANumber, ParameterInfo, num, rule_holds
+from .fields import RULE_TEXT, NotANumber, ParameterInfo, checked_keywords, num, rule_holds
 from .stiffness import torsional_inertia, torsional_stiffness
 
 __all__ = ["TopDrive", "TOP_DRIVE_INFO", "LAWS", "DELTA_T", "motor_torque", "pipe_impedance", "set_point"]
@@ -64,6 +64,8 @@ TOP_DRIVE_INFO: dict[str, ParameterInfo] = {
                         plausible=(lo, hi), source=src)
     for name, (u, r, d, v, dim, lo, hi, src) in _INFO.items()
 }
+"""The `TopDrive`'s numeric fields, name -> `ParameterInfo` (SI units, defaults, valid and
+plausible ranges; docs/model.md section 9). Sweeps, `--set` and `replace` take them by name."""
 
 
 def pipe_impedance(p):
@@ -72,6 +74,7 @@ def pipe_impedance(p):
     return jnp.pi / 32 * (p.d_dp_out**4 - p.d_dp_in**4) * jnp.sqrt(p.G * p.rho)
 
 
+@checked_keywords
 class TopDrive(eqx.Module):
     """A top drive under a PI speed controller (docs/model.md section 9), SI units.
 
@@ -106,6 +109,9 @@ class TopDrive(eqx.Module):
             if isinstance(v, jax.core.Tracer):
                 return
             a = np.asarray(v)
+            if not np.all(np.isfinite(a)):
+                shown = a.item() if a.ndim == 0 else a
+                raise ValueError(f"TopDrive field `{name}` ({info.description}, {info.unit}) must be finite, got {shown}.")
             if not np.all(rule_holds(info.rule, a, xp=np)):
                 shown = a.item() if a.ndim == 0 else a
                 raise ValueError(f"TopDrive field `{name}` ({info.description}, {info.unit}) must be {info.valid}, "

@@ -20,16 +20,50 @@ from __future__ import annotations
 
 import numpy as np
 
-from .fields import cartesian, rule_holds
+from .fields import cartesian, did_you_mean, rule_holds
 from .params import FIELD_INFO
 
 __all__ = ["Uncertainty", "SAMPLERS", "check_uncertainty"]
 
 SAMPLERS = ("sobol", "lhs")
+U_MIN = 1e-12  # the uniforms are clipped to [U_MIN, 1 - U_MIN] before the ppf
 
 
 def _is_distribution(d) -> bool:
     return callable(getattr(d, "ppf", None)) and callable(getattr(d, "rvs", None))
+
+
+def _check_distribution(name: str, d) -> None:
+    """`d` must be a frozen distribution (scipy.stats.norm(2.5e7, 1e6), not the class-like
+    scipy.stats.norm, which would sample N(0, 1)) whose mass lies in the field's valid range."""
+    from scipy import stats
+
+    info = FIELD_INFO[name]
+    if isinstance(d, stats.rv_continuous) or isinstance(d, stats.rv_discrete):
+        raise ValueError(f"Uncertainty field `{name}` ({info.description}) got the distribution family "
+                         f"scipy.stats.{getattr(d, 'name', type(d).__name__)} itself, which would sample its standard "
+                         f"form; freeze it with its parameters in {info.unit}, e.g. "
+                         f"scipy.stats.{getattr(d, 'name', 'uniform')}(loc, scale).")
+    if not _is_distribution(d):
+        raise ValueError(f"Uncertainty field `{name}` needs a frozen scipy.stats distribution "
+                         f"(e.g. scipy.stats.uniform(0.3, 0.1)), got {d!r}.")
+    bound = {"pos": 0.0, "nonneg": 0.0, "ge1": 1.0}.get(info.rule)
+    if bound is None or not callable(getattr(d, "cdf", None)):
+        return
+    # P(X <= 0) for "> 0"; P(X < bound) for ">= 0" and ">= 1". The sampler's uniforms lie in
+    # [U_MIN, 1 - U_MIN], so a draw can fall outside only where this mass exceeds U_MIN.
+    outside = float(d.cdf(bound if info.rule == "pos" else np.nextafter(bound, -np.inf)))
+    if outside > U_MIN:
+        raise ValueError(f"Uncertainty field `{name}` ({info.description}): {_name(d)} puts {100 * outside:.3g} % of "
+                         f"its mass outside the valid range ({info.valid} {info.unit}), where a draw would fail; "
+                         "choose a distribution whose support lies within it (e.g. scipy.stats.lognorm, "
+                         "scipy.stats.truncnorm, scipy.stats.uniform).")
+
+
+def _name(d) -> str:
+    desc = _describe(d)
+    args = ", ".join(f"{a:g}" for a in desc["args"]) + "".join(f", {k}={v:g}" for k, v in desc["kwds"].items())
+    return f"{desc['distribution']}({args.lstrip(', ')})"
 
 
 def _describe(d) -> dict:
@@ -57,10 +91,9 @@ class Uncertainty:
                              "Uncertainty(mu_e=scipy.stats.uniform(0.30, 0.10)).")
         for name, d in fields.items():
             if name not in FIELD_INFO:
-                raise ValueError(f"Uncertainty: {name!r} is not a numeric DrillString field; known: {sorted(FIELD_INFO)}.")
-            if not _is_distribution(d):
-                raise ValueError(f"Uncertainty field `{name}` needs a frozen scipy.stats distribution "
-                                 f"(e.g. scipy.stats.uniform(0.3, 0.1)), got {d!r}.")
+                raise ValueError(f"Uncertainty: {name!r} is not a numeric DrillString field{did_you_mean(name, FIELD_INFO)}; "
+                                 f"known: {sorted(FIELD_INFO)}.")
+            _check_distribution(name, d)
         if sampler not in SAMPLERS:
             raise ValueError(f"`sampler` must be one of {SAMPLERS}, got {sampler!r}.")
         self.fields = dict(fields)
@@ -95,7 +128,7 @@ class Uncertainty:
             u = qmc.Sobol(d, scramble=True, seed=int(seed)).random_base2(m)[:n]
         else:
             u = qmc.LatinHypercube(d, seed=int(seed)).random(n)
-        u = np.clip(u, 1e-12, 1 - 1e-12)  # the ppf of an unbounded distribution is infinite at 0 and 1
+        u = np.clip(u, U_MIN, 1 - U_MIN)  # the ppf of an unbounded distribution is infinite at 0 and 1
         if self.correlation is not None:
             z = norm.ppf(u) @ np.linalg.cholesky(self.correlation).T
             u = norm.cdf(z)

@@ -29,6 +29,9 @@ from .top_drive import motor_torque, set_point
 __all__ = ["Forces", "DrillStringField", "initial_state", "check_start", "STATE_NAMES", "state_names"]
 
 STATE_NAMES = BHA_STATES  # the paper's nine states, the first entries of every model's state
+"""The names of the paper's nine states, `("x", "y", "x_dot", "y_dot", "z", "z_dot", "phi",
+"phi_dot", "phi_rt")` (SI: m, m/s, rad, rad/s; docs/model.md section 1): the first entries of
+every model's state (`state_names(p)` and `state_layout(p)` give the whole state)."""
 
 
 def state_names(p: DrillString) -> tuple[str, ...]:
@@ -164,8 +167,8 @@ class DrillStringField(eqx.Module):
         F_ob = penetration_force(p.k_c, p_b, self.contact, self.delta)
         T_ob = F_ob * ((2.0 / 3.0) * c.r_w * friction(phid, p.eps, p.tau, p.mu_e, p.mu_d) + cut)
 
-        # Wall contact (eq. 10-13).
-        F_cr = penetration_force(p.k_c, r - c.c_w, self.contact, self.delta)
+        # Wall contact (eq. 10-13), with the wall's own stiffness where it has one (else k_c).
+        F_cr = penetration_force(p.wall_stiffness, r - c.c_w, self.contact, self.delta)
         v_rel = r_theta_dot + c.r_co * phid
         F_ct = friction(v_rel, p.eps, p.tau, p.mu_e, p.mu_d) * F_cr
 

@@ -177,6 +177,7 @@ def schedule_objective(
     `Schedule.violation_dict()` entries (`violation_penalty`).
 
     **Arguments**
+
     - `params`: `{"rpm": (K+1,) rev/min, "wob": (K+1,) N, "t_switch": (K,) s}`, e.g.
       `schedule_params(schedule)`; every entry is differentiable. `p`: the `DrillString`;
       `template`: a `Schedule` of the same shape (ramp durations and limits). `t1`: end of
@@ -222,7 +223,7 @@ def schedule_objective(
 def expected_objective(params: dict, batch: DrillString, template: Schedule, **kwargs):
     """The mean of `schedule_objective` over the lanes of `batch` (a stacked `DrillString`,
     e.g. `Uncertainty.drill_strings(p, n, seed)`: n parameter samples), vmapped: the robust
-    objective of `optimise_schedule(..., uncertainty=...)`. `kwargs` are
+    objective of `optimise_schedule(..., robust=Robust(...))`. `kwargs` are
     `schedule_objective`'s; pass `rop_ref` (the nominal string's), or each lane normalises
     its ROP by its own. Returns `(J, aux)` with `aux` the terms' means over the lanes and
     the worst `code`."""
@@ -345,9 +346,7 @@ def _segment(y_a, t_a, *, p, s, ts_local, horizon, settings):
 def _solve_segments(p, s: Schedule, y_starts, starts, plan: _Plan, save_dt: float, settings: SolveSettings):
     """Every segment, from its start state, saved every ~`save_dt` s over its measured
     window: `(ys, ts, codes)`, shapes (n_seg, n, 9), (n_seg, n) (absolute times, s) and
-    (n_seg,). `settings.adjoint` None means jaxdrill's discrete adjoint here."""
-    if settings.adjoint is None:
-        settings = settings.replace(adjoint="discrete")
+    (n_seg,), differentiated by `settings.adjoint` (`run_field`)."""
     n = int(round(plan.window / save_dt)) + 1
     ts_local = jnp.linspace(plan.t_transient, plan.horizon, n)
     segment = functools.partial(_segment, p=p, s=s, ts_local=ts_local, horizon=plan.horizon, settings=settings)

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import equinox as eqx
+import jax
 import numpy as np
 
-from ..analysis.regime import STICK_TOL, classify, default_t_transient
+from ..analysis.regime import STICK_TOL, Regime, classify, default_t_transient
 from ..model.params import DrillString
 from ..model.schedule import Schedule
 from ..solve.results import Trajectory
@@ -20,7 +22,7 @@ from ..solve.settings import SolveSettings
 from ..solve.integrate import simulate
 from ..solve.memory import check_save_memory
 
-__all__ = ["replay_strategy", "paper_strategy_rpm", "paper_strategy_rpm_wob", "PAPER_RPM_START",
+__all__ = ["replay_strategy", "Stage", "paper_strategy_rpm", "paper_strategy_rpm_wob", "PAPER_RPM_START",
            "PAPER_RPM_LOW", "PAPER_RPM_FINAL", "PAPER_WOB", "PAPER_WOB_HIGH", "DEFAULT_STAGE", "DEFAULT_RAMP"]
 
 # The paper's values (section 4.3), SI units.
@@ -69,40 +71,47 @@ def _end_index(t: np.ndarray, t_end: float) -> int:
     return int(np.searchsorted(t, t_end + 1e-9, side="right"))
 
 
-def _stage_record(k, start, end, w0, tr: Trajectory, p: DrillString, stick_tol: float) -> dict:
+class Stage(eqx.Module):
+    """One stage of a replayed schedule (`replay_strategy`): where it lies, its levels, and
+    what the exact model did there.
+
+    - `index`: the stage's number (stage k holds level k of the schedule).
+    - `t_start`, `t_end` (s): the stage's interval; `window` (s, s): its classified part.
+    - `rpm` (rev/min), `wob` (N): the mean table speed and W_ob over the stage; `max_wob`
+      (N): the highest W_ob up to the stage's end.
+    - `regime`: the `Regime` record (`jd.classify`) of the run up to `t_end` over `window`:
+      the flags, `metrics` (SI units: fractions 0-1, `mean_rop` in m/s, `mse` in Pa, ...)
+      and `result`, the run's result code (0 = success); numpy scalars.
+    """
+
+    index: int
+    t_start: float
+    t_end: float
+    window: tuple[float, float]
+    rpm: float
+    wob: float
+    max_wob: float
+    regime: Regime
+
+    def to_dict(self) -> dict:
+        """Plain Python values (JSON records): the fields, `regime` as `Regime.to_dict()`."""
+        return dict(index=self.index, t_start=self.t_start, t_end=self.t_end, window=list(self.window), rpm=self.rpm,
+                    wob=self.wob, max_wob=self.max_wob, regime=self.regime.to_dict())
+
+
+def _stage_record(k, start, end, w0, tr: Trajectory, p: DrillString, stick_tol: float) -> Stage:
     t = np.asarray(tr.t)
     i1 = _end_index(t, end)
     # Classify the run up to the stage's end over t >= w0: exactly what classify gives for
     # a run that stops at `end` (the samples before w0 only matter for peak detection).
     reg = classify(tr.take(slice(0, i1)), p, t_transient=float(w0), stick_tol=stick_tol)
-    m = {k_: float(np.asarray(v)) for k_, v in reg.metrics.items()}
     in_stage = (t >= start - 1e-9) & (t <= end + 1e-9)
     omega = np.asarray(tr.omega)[in_stage]
     wob = np.asarray(tr.wob)[in_stage]
-    return {
-        "stage": k,
-        "t_start": float(start),
-        "t_end": float(end),
-        "window": (float(w0), float(end)),
-        "rpm": float(np.mean(omega)) * 60.0 / (2 * np.pi),
-        "wob": float(np.mean(wob)),
-        "max_wob": float(np.max(np.asarray(tr.wob)[:i1])),  # N, up to the stage's end
-        "bit_bounce": bool(reg.bit_bounce),
-        "off_rock_fraction": m["off_rock_fraction"],
-        "z_below_so": bool(m["z_below_so"]),
-        "whirl": bool(reg.whirl),
-        "backward_whirl": bool(reg.backward_whirl),
-        "wall_contact_fraction": m["wall_contact_fraction"],
-        "whirl_ratio": m["whirl_ratio"],
-        "max_r": m["max_r"],
-        "stick_slip": bool(reg.stick_slip),
-        "stick_slip_severity": m["stick_slip_severity"],
-        "stuck_fraction": m["stuck_fraction"],
-        "mean_rop": m["mean_rop"],
-        "mean_rop_on_rock": m["mean_rop_on_rock"],
-        "mse": m["mse"],
-        "result": int(np.asarray(tr.result)),
-    }
+    return Stage(index=k, t_start=float(start), t_end=float(end), window=(float(w0), float(end)),
+                 rpm=float(np.mean(omega)) * 60.0 / (2 * np.pi), wob=float(np.mean(wob)),
+                 max_wob=float(np.max(np.asarray(tr.wob)[:i1])),  # N, up to the stage's end
+                 regime=jax.tree_util.tree_map(lambda a: np.asarray(a)[()], reg))
 
 
 def replay_strategy(
@@ -124,6 +133,7 @@ def replay_strategy(
     one way to get per-stage records of a schedule.
 
     **Arguments**
+
     - `p`: the `DrillString` (its `rpm`, `wob` are replaced by the schedule's).
     - `schedule`: a `Schedule`; `t1` (s) must lie after its last ramp.
     - `stages`: the stages as `(t_start, t_end)` pairs in s; default the intervals between
@@ -140,14 +150,10 @@ def replay_strategy(
     - `settings`: the solve (default `EXACT`, the validation model), or its fields as
       keyword shortcuts (`contact="smooth"`, `rtol=`, ...), as in `jd.simulate`.
 
-    Returns a list of dicts, one per stage: `stage`, `t_start`, `t_end`, `window` (the
-    classified interval, s), the stage's mean `rpm` (rev/min) and `wob` (N), `max_wob` (N,
-    up to the stage's end), bit-bounce (`bit_bounce`, `off_rock_fraction`, `z_below_so`),
-    whirl (`whirl`, `backward_whirl`, `wall_contact_fraction`, `whirl_ratio`, `max_r` in m),
-    stick-slip (`stick_slip`, `stick_slip_severity` = (max φ̇ − min φ̇)/(2 mean φ̇),
-    `stuck_fraction`), drilling (`mean_rop`, eq. 9 in m/s; `mean_rop_on_rock`; `mse` in Pa)
-    and the solver's `result` code. With `return_trajectory=True`, returns `(stages,
-    trajectory)`.
+    Returns a tuple of `Stage` records, one per stage: its interval, classified `window`,
+    mean levels, `max_wob` and its `Regime` (`stage.regime.metrics["off_rock_fraction"]`,
+    `stage.regime.bit_bounce`, `stage.regime.result`, ...). With `return_trajectory=True`,
+    returns `(stages, trajectory)`.
     """
     if not isinstance(schedule, Schedule):
         raise TypeError(f"`schedule` must be a jaxdrill.Schedule, got {type(schedule).__name__}.")
@@ -174,11 +180,11 @@ def replay_strategy(
     return (out, tr) if return_trajectory else out
 
 
-def _stage_records(tr: Trajectory, p: DrillString, stages, t_transient, stick_tol) -> list[dict]:
+def _stage_records(tr: Trajectory, p: DrillString, stages, t_transient, stick_tol) -> tuple[Stage, ...]:
     """`replay_strategy`'s per-stage records of the simulated run `tr`; `stages`:
     (t_start, t_end) pairs in s; `t_transient`: s from each stage's start, or None."""
     out = []
     for k, (a, b) in enumerate(stages):
         w0 = min(a + default_t_transient(b - a, t_transient), b)
         out.append(_stage_record(k, a, b, w0, tr, p, stick_tol))
-    return out
+    return tuple(out)

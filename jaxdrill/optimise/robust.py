@@ -3,9 +3,10 @@ the exact model over a batch of parameter samples, and the held-out validation t
 nominally and a robustly optimised design side by side.
 
 A design tuned at nominal values may fail next door; `optimise_schedule(...,
-uncertainty=u, n=...)` and `tune_top_drive(..., uncertainty=u, n=...)` minimise the mean of
-their objectives over `n` samples of `u` (vmapped; the samples are `u.drill_strings(p, n,
-seed)`). What counts is how the designs do on samples they were not trained on:
+robust=Robust(u, n=...))` and `tune_top_drive(..., robust=Robust(u, n=...))` minimise the
+mean of their objectives over `n` samples of `u` (vmapped; the samples are
+`u.drill_strings(p, n, seed)`). What counts is how the designs do on samples they were not
+trained on:
 `validate_schedules` replays each design on `n` held-out samples (another seed: an
 independent scrambled Sobol' sequence) with exact contact and reports the distribution
 (`quantile_table`: mean, median, 90th percentile, worst) of each final-stage measure.
@@ -70,14 +71,14 @@ def final_stage_records(batch: DrillString, schedule: Schedule, *, t1: float, t_
 
 
 def validate_schedules(p: DrillString, designs: dict, uncertainty: Uncertainty, *, t1: float, n: int = 64,
-                       sample_seed: int = 1, t_transient: float | None = None, save_dt: float = 0.01,
+                       seed: int = 1, t_transient: float | None = None, save_dt: float = 0.01,
                        settings: SolveSettings = EXACT) -> dict:
     """Each schedule of `designs` (name -> `Schedule`) on the same `n` held-out samples of
-    `uncertainty` (`sample_seed`; train on another) and at the nominal `p`, exact model
+    `uncertainty` (drawn with `seed`; train on another) and at the nominal `p`, exact model
     by default. Returns name -> {"samples": `final_stage_records` (n,), "nominal": the same
     at `p` (floats)}; `quantile_table` summarises it."""
     check_uncertainty(uncertainty)
-    drawn = uncertainty.samples(n, sample_seed)
+    drawn = uncertainty.samples(n, seed)
     # the nominal string as one more lane of the same batch: one compiled solve for both
     batch = p.stacked({k: np.append(v, float(p.get(k))) for k, v in drawn.items()})
     out = {}

@@ -42,6 +42,7 @@ def basin_map(basin: BasinResult, regime: str = "whirl", *, ax=None, units: dict
     against the swept field with its Wilson 95 % interval as error bars.
 
     **Arguments**
+
     - `basin`: a `BasinResult` (`jd.basin_stability`).
     - `regime`: "bit_bounce", "stick_slip", "whirl" (default), "backward_whirl" or "normal".
     - `ax`: draw on this axes instead of a new figure.
@@ -94,6 +95,7 @@ def threshold_map(th: WhirlThreshold, *, ax=None, units: dict | None = None) -> 
     (0 to 2; grey where not finite).
 
     **Arguments**
+
     - `th`: a `WhirlThreshold` (`jd.whirl_threshold`) over a 2-D grid.
     - `ax`: two axes to draw into instead of a new figure (their figure is returned).
     - `units`: as in `basin_map`.

@@ -319,6 +319,7 @@ def bifurcation(
     φ̇ = Ω, the wall r = c_w (or a note when it is off scale).
 
     **Arguments**
+
     - `results`: a 1-D `SweepResult` or a list of them over the same field (e.g. reset and
       continue, or an up- and a down-sweep). For a 2-D sweep select the other axis first:
       `res.select(wob=0)` (by index) or `wob=22.24e3` (nearest value).

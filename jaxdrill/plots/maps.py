@@ -48,7 +48,7 @@ _METRIC_DISPLAY = {
     "min_z": (1e3, "mm", "minimum bit displacement z", "viridis"),
     "z_below_so": (1.0, "–", "paper's bit-bounce flag z < −s_o", "Greys"),
     "stuck_fraction": (100.0, "%", "time stuck", "YlOrRd"),
-    "stick_slip_severity": (100.0, "%", "stick-slip severity (max φ̇ − min φ̇)/(2 mean φ̇)", "YlOrRd"),
+    "stick_slip_severity": (1.0, "–", "stick-slip severity (max φ̇ − min φ̇)/(2 mean φ̇), as classify gives it", "YlOrRd"),
     "min_phi_dot": (1.0, "rad/s", "minimum bit speed", "viridis"),
     "max_phi_dot": (1.0, "rad/s", "maximum bit speed", "viridis"),
     "mean_phi_dot": (1.0, "rad/s", "mean bit speed", "viridis"),
@@ -196,6 +196,7 @@ def regime_map(
     carry a white dot when `mark_backward`.
 
     **Arguments**
+
     - `result`: a 2-D `SweepResult` (select other axes of a larger one first).
     - `x`, `y`: which swept field goes on which axis (default: the first on x).
     - `title`: axes title (default the fixed operating point, mode and window).
@@ -206,7 +207,7 @@ def regime_map(
     """
     as_results(result)
     g = _Grid2D(result, x, y, units)
-    codes = g.image(result.regime_code())
+    codes = g.image(result.regime_code)
     if ax is None:
         fig = Figure(figsize=(8.4, 5.6), layout="constrained")
         ax = fig.subplots()
@@ -330,6 +331,7 @@ def severity_maps(
     (MSE where ROP = 0) are light grey, as noted in the panel.
 
     **Arguments**
+
     - `result`: a 2-D `SweepResult`; `metrics`: names of `SweepResult.metrics`.
     - `x`, `y`, `units`: as in `regime_map`; `title`: figure title.
     - `ncols`: panels per row (default up to 3).

@@ -46,6 +46,7 @@ def pipe_waves(traj: Trajectory, p: DrillString, *, window: tuple[float, float] 
     window's start, at c = sqrt(G/ρ) (and the axial one at sqrt(E/ρ)).
 
     **Arguments**
+
     - `traj`, `p`: one run of a distributed pipe (`p.pipe_segments` >= 2, so that it has
       interior nodes) and its `DrillString`.
     - `window`: `(t_start, t_end)` in s; default the whole run.

@@ -85,14 +85,14 @@ def _stage_marks(axs, schedule: Schedule, stages):
         ax.tick_params(labelsize=FONT - 1)
         ax.grid(True, alpha=0.3)
     for st in stages or ():
-        x = 0.5 * (st["t_start"] + st["t_end"])
-        ax_z.text(x, 1.0, f"off rock {100 * st['off_rock_fraction']:.0f}%", transform=ax_z.get_xaxis_transform(),
-                  ha="center", va="bottom", fontsize=FONT - 1)
-        w0, w1 = st["window"]
+        x = 0.5 * (st.t_start + st.t_end)
+        ax_z.text(x, 1.0, f"off rock {100 * st.regime.metrics['off_rock_fraction']:.0f}%",
+                  transform=ax_z.get_xaxis_transform(), ha="center", va="bottom", fontsize=FONT - 1)
+        w0, w1 = st.window
         ax_s.axvspan(w0, w1, color="#bdbdbd", alpha=0.2, lw=0)
 
 
-def plot_schedule(p: DrillString, schedule: Schedule, traj: Trajectory, *, stages: list | None = None,
+def plot_schedule(p: DrillString, schedule: Schedule, traj: Trajectory, *, stages: tuple | None = None,
                   title: str | None = None) -> Figure:
     """The paper's style (Figs. 12-17): the schedule on top (Ω in rev/min and W_ob in kN),
     the responses below (z with −s_o and the off-rock spans shaded, φ̇ with Ω(t) and the
@@ -100,7 +100,7 @@ def plot_schedule(p: DrillString, schedule: Schedule, traj: Trajectory, *, stage
     dotted lines and each stage's off-rock percentage written in its span.
 
     `traj`: the replayed run (`replay_strategy(..., return_trajectory=True)`); `stages`:
-    its stage records (labels). The title's second line names `p.l_dp` and `p.start` (the
+    its `Stage` records (labels). The title's second line names `p.l_dp` and `p.start` (the
     start of a replay without `start=` or `y0=`). Returns a `matplotlib.figure.Figure`.
     """
     d = _finite_arrays(traj)

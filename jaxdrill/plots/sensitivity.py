@@ -60,6 +60,7 @@ def sensitivity_bars(s: Sensitivities, measures=MEASURES, top: int = 12, *, ax=N
     `s.floor`) gets a panel that says so instead of bars.
 
     **Arguments**
+
     - `s`: a `Sensitivities` (`jd.sensitivities`).
     - `measures`: names among "bounce", "stick_slip", "whirl" (default all three, in that
       order); `ValueError` otherwise.

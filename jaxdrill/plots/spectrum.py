@@ -137,6 +137,7 @@ def spectra(
     lobes' n_b Ω/2π (mean Ω of the window).
 
     **Arguments**
+
     - `traj`, `p`: a single run on a uniform save grid and its parameters.
     - `t_transient`: start of the analysed window in s; default min(100 s, half the run).
     - `fmax` (Hz): the highest frequency drawn; default 1.5 times the highest marked

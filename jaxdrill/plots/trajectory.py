@@ -159,13 +159,10 @@ def _shade(ax, t, mask, key, label=None):
     return True
 
 
-def _wall_note(ax, c_w_mm, where="top"):
-    y, va = (0.97, "top") if where == "top" else (0.03, "bottom")
-    ax.text(
-        0.98, y, f"wall r = c_w = {c_w_mm:.1f} mm (off scale)", transform=ax.transAxes,
-        ha="right", va=va, fontsize=FONT - 1.5, color=CRITICAL,
-        bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8),
-    )
+def _wall_note(ax, c_w_mm):
+    """The wall's radius as a legend entry without a line, where it is off scale (as a free
+    text in a corner it sat on the trace)."""
+    ax.plot([], [], " ", label=f"wall r = c_w = {c_w_mm:.1f} mm (off scale)")
 
 
 def _legend(ax, **kw):
@@ -196,11 +193,9 @@ def _whirl_speed_limits(ax, thd, om):
     lo, hi = lo - pad, hi + pad
     if thd.min() < lo or thd.max() > hi:
         ax.set_ylim(lo, hi)
-        ax.text(
-            0.01, 0.03, f"clipped: θ̇ spikes to {thd.min():.3g}..{thd.max():.3g} rad/s near r ≈ 0",
-            transform=ax.transAxes, ha="left", va="bottom", fontsize=FONT - 1.5, color=REFERENCE,
-            bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8),
-        )
+        # a legend entry without a line, so the note sits in the legend's box above the data
+        # (as a free text in a corner it covered the trace)
+        ax.plot([], [], " ", label=f"clipped: spikes to {thd.min():.3g}..{thd.max():.3g} rad/s near r ≈ 0")
 
 
 def _omega_level(omega):
@@ -283,10 +278,12 @@ def _phase_decorations(axs):
     for ax, letter, name in zip(axs.flat, "abcd", ("axial", "torsional", "radial", "whirl angle")):
         style_axes(ax)
         ax.set_title(f"({letter}) {name}", fontsize=FONT + 1, loc="left")
-        n = len(ax.get_legend_handles_labels()[0])
-        if n:
-            _headroom(ax, 0.09 * ((n + 1) // 2) + 0.04)
-            _legend(ax, loc="upper center", ncol=2)
+        labels = ax.get_legend_handles_labels()[1]
+        if labels:
+            # two columns of long labels are wider than a panel (they covered the tick labels)
+            ncol = 1 if max(map(len, labels)) > 24 else 2
+            _headroom(ax, 0.09 * -(-len(labels) // ncol) + 0.04)
+            _legend(ax, loc="upper center", ncol=ncol)
 
 
 def phase_portraits(
@@ -309,6 +306,7 @@ def phase_portraits(
     θ̇ = Ω (forward synchronous whirl) and θ̇ = 0 (below it: backward whirl).
 
     **Arguments**
+
     - `traj`, `p`: a single run and its parameters.
     - `t_transient`: start of the drawn (and classified) window in s; default
       min(100 s, half the run).
@@ -371,7 +369,7 @@ def _r_history(ax, t, a, c_w):
     if wall_visible(float(np.nanmax(r_mm)), c_w):
         hline(ax, c_w, CRITICAL, "--", f"wall r = c_w = {c_w:.1f} mm")
     else:
-        _wall_note(ax, c_w, where="bottom")
+        _wall_note(ax, c_w)
     ax.set_ylabel("r (mm)", fontsize=FONT)
 
 
@@ -444,6 +442,7 @@ def time_histories(
     the φ̇ panel also shows its speed ω_td and the torque panel its motor torque T_m.
 
     **Arguments**
+
     - `traj`, `p`: a single run and its parameters.
     - `t_transient`: end of the transient in s; default min(100 s, half the run); 0 for none.
     - `regime`: the run's `Regime` (named in the title); default `jd.classify` over

@@ -107,6 +107,7 @@ def uncertainty_maps(nominal: SweepResult, basin: BasinResult, *, level: float =
     title states the uncertain fields and their distributions, n and the start.
 
     **Arguments**
+
     - `nominal`: the `SweepResult` at the nominal parameters (`jd.sweep`).
     - `basin`: a `BasinResult` on the same grid (`jd.basin_stability(..., uncertainty=u)`).
     - `level`: the probability of "normal" the robust outline asks for, in (0, 1).

@@ -119,11 +119,12 @@ def run_field(field: DrillStringField, y0, ts, t1, settings: SolveSettings, *,
 
     `differentiated=True`: a solve that is differentiated in reverse mode. Its step budget
     is `settings.steps_for(t1, differentiated=True)` (`t1` must then be concrete) and its
-    adjoint `settings.adjoint`: None is diffrax's `RecursiveCheckpointAdjoint` with one
-    checkpoint per step of the budget, "discrete" jaxdrill's discrete adjoint
-    (`solve_saved_discrete`: the same forward solve and values), a diffrax adjoint that
-    one. A forward solve (`differentiated=False`) takes the forward budget, and a diffrax
-    adjoint where `settings.adjoint` is one (diffrax's default otherwise)."""
+    adjoint `settings.adjoint`: None (the default) or "discrete" is jaxdrill's discrete
+    adjoint (`solve_saved_discrete`: the same forward solve and values), a diffrax adjoint
+    that one. A forward solve (`differentiated=False`) takes the forward budget, and a
+    diffrax adjoint where `settings.adjoint` is one (diffrax's default otherwise: the
+    discrete adjoint stores every step of the budget, which a forward budget does not
+    size)."""
     y0 = start_state(field, y0)
     adjoint = settings.adjoint
     if not differentiated:
@@ -131,11 +132,9 @@ def run_field(field: DrillStringField, y0, ts, t1, settings: SolveSettings, *,
         ys, code, stats = solve_field(field, y0, ts, t1, settings, max_steps=settings.steps_for(0.0), adjoint=adjoint)
         return Solution(field, ys, code, stats)
     max_steps = settings.steps_for(float(t1), differentiated=True)
-    if isinstance(adjoint, str):  # "discrete", the one name `SolveSettings` accepts
+    if adjoint is None or isinstance(adjoint, str):  # None or "discrete": one meaning
         ys, result, stats = solve_saved_discrete(field, y0, ts, t1, settings, max_steps=max_steps)
         return Solution(field, ys, result_code(result, ys, field.active), stats)
-    if adjoint is None:
-        adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=max_steps)
     ys, code, stats = solve_field(field, y0, ts, t1, settings, max_steps=max_steps, adjoint=adjoint)
     return Solution(field, ys, code, stats)
 
@@ -228,6 +227,7 @@ def simulate(
     """Simulate the drill string from t = 0 to `t1` (s).
 
     **Arguments**
+
     - `p`: the `DrillString`.
     - `t1`: final time in s (> 0).
     - `ts`: save times in s, non-decreasing, within [0, t1]; default every 0.01 s (a

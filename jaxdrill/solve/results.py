@@ -49,6 +49,7 @@ _MESSAGES = {
 }
 # code -> message, for the codes a solve can return (0-4).
 RESULT_MESSAGES = {int(k): v for k, v in _MESSAGES.items() if k >= 0}
+"""Result code (0-4, `RESULTS`) -> what it means, for the codes a solve can return."""
 
 
 def describe(codes) -> str:

@@ -18,8 +18,8 @@ The two documented defaults:
 
 | name | used by | solver | rtol | atol | contact |
 |---|---|---|---|---|---|
-| `EXACT` | `simulate`, `sweep`, `replay_strategy`, `optimise_schedule(validate=)` | Tsit5 | 1e-8 | 1e-10 | exact |
-| `SMOOTH` | `schedule_objective`, `optimise_schedule(train=)`, `sensitivities` (gradients) | Dopri5 | 1e-7 | 1e-9 | smooth |
+| `EXACT` | `simulate`, `sweep`, `replay_strategy`, the optimisers' `Validation(settings=)` | Tsit5 | 1e-8 | 1e-10 | exact |
+| `SMOOTH` | `schedule_objective`, the optimisers' `train=`, `sensitivities` (gradients) | Dopri5 | 1e-7 | 1e-9 | smooth |
 
 Both use `delta = 1e-4 m` (0.1 s_o) and the automatic step budget (`max_steps=None`, see
 `SolveSettings.steps_for`). Dopri5 for gradients: its backward pass measured ~10% cheaper
@@ -82,6 +82,7 @@ class SolveSettings(eqx.Module):
     """Solver choices of a run.
 
     **Arguments** (all keyword, all optional)
+
     - `solver`: a diffrax adaptive solver, or its name: "tsit5" (default), "dopri5",
       "dopri8", "bosh3", "heun". The lane-refilling sweep engine runs any explicit
       Runge-Kutta method with an embedded error estimate (every named one).
@@ -92,13 +93,13 @@ class SolveSettings(eqx.Module):
     - `max_steps`: the step budget of one solve; None (default) is automatic
       (`steps_for`). Hitting it is reported by the result code, never silent.
     - `adjoint`: how a solve is differentiated in reverse mode, the one place this is
-      chosen. None (default, automatic): jaxdrill's discrete adjoint
-      (`jaxdrill.solve.adjoint.solve_saved_discrete`) for the segments of
-      `schedule_objective`, diffrax's `RecursiveCheckpointAdjoint` with one checkpoint per
-      step of the budget for every other solve sized as differentiated
-      (`run_field(..., differentiated=True)`), diffrax's default for other solves.
-      "discrete": jaxdrill's discrete adjoint for every solve sized as differentiated
-      (other solves keep diffrax's default). A diffrax `AbstractAdjoint` (e.g.
+      chosen. None (default) and "discrete" mean the same: jaxdrill's discrete adjoint
+      (`jaxdrill.solve.adjoint.solve_saved_discrete`) for every solve sized as
+      differentiated (`run_field(..., differentiated=True)`: the segments of
+      `schedule_objective`, the windows of `tune_top_drive`). It serves only those: it
+      stores every step of the differentiated budget, so a solve sized as a forward one
+      (`simulate`, sweeps, `sensitivities`) keeps diffrax's default adjoint
+      (`RecursiveCheckpointAdjoint`) under either name. A diffrax `AbstractAdjoint` (e.g.
       `RecursiveCheckpointAdjoint(checkpoints=200)`, `BacksolveAdjoint()`): that one, for
       every solve.
 
@@ -189,7 +190,12 @@ class SolveSettings(eqx.Module):
 
 
 EXACT = SolveSettings()
+"""The default of `simulate`, `sweep` and the exact replays: Tsit5, rtol 1e-8, atol 1e-10,
+exact (switching) contact, δ = 1e-4 m, automatic `max_steps`."""
 SMOOTH = SolveSettings(solver="dopri5", rtol=1e-7, atol=1e-9, contact="smooth")
+"""The default of the differentiated solves (`schedule_objective`, `sensitivities`, the
+training of `tune_top_drive`): Dopri5, rtol 1e-7, atol 1e-9, smooth contact of width
+δ = 1e-4 m, jaxdrill's discrete adjoint."""
 
 
 def resolve_settings(settings: SolveSettings | None, default: SolveSettings, shortcuts: dict) -> SolveSettings:

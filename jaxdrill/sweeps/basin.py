@@ -336,8 +336,8 @@ class SafeRegion:
 
     Every mask has the grid's shape (`dims`, `coords`: the axes, in model units, e.g. rpm in
     rev/min, wob in N). "Safe" means none of bit-bounce (bit off the rock), stick-slip and
-    forward whirl in the classification window; backward whirl alone does not count against
-    a point, as for the "normal" probability of `BasinResult`.
+    whirl (any wall contact, forward or backward) in the classification window, as for the
+    "normal" probability of `BasinResult`.
 
     - `nominal_safe`: the nominal run succeeded and is safe.
     - `p_normal`: P(normal), the fraction of the successful samples ending safe (0 to 1; NaN
@@ -419,6 +419,7 @@ def safe_region(nominal: SweepResult, basin: BasinResult, level: float = 0.9) ->
     uncertainty (or kicks) of a basin-stability run on the same grid.
 
     **Arguments**
+
     - `nominal`: a `SweepResult` at the nominal parameters (`jd.sweep(p, grid, ...)`).
     - `basin`: a `BasinResult` (`jd.basin_stability(p, grid, uncertainty=..., ...)`) over
       the same axes, in the same order, with the same values (to 1e-9 relative).

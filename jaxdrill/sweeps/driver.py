@@ -10,6 +10,7 @@ as it finishes (`store.ChunkStore`) → one `SweepResult` (`_finish`). Dense tra
 exist only inside a chunk, on the window's save grid.
 
 Two ways to start each point (the paper's "reset" and "previous"):
+
 - `mode="reset"`: every point from its start state (docs/model.md section 5);
 - `mode="continue"`: walk `axis` in order (or reversed), each point starting from the
   previous point's final state; a `lax.scan` over that axis, `vmap` across the others.
@@ -34,16 +35,15 @@ from ..solve.integrate import check_t1
 from ..solve.memory import check_save_memory, memory_limit, size_text
 from ..solve.settings import EXACT, SolveSettings, resolve_settings
 from ..version import __version__
-from .chunk import ChunkConfig, pilot_order
+from .chunk import pilot_order
 from .cluster import cluster_devices, default_cluster_chunk, run_cluster
+from .config import ChunkConfig
 from .engines import EngineChoice, choose_engine
 from .estimate import RateClock, SweepEstimate, pilot_rate, record_nbytes, working_nbytes
 from .execute import Assembly, SweepJob, run_local
 from .execution import EXECUTION_FIELDS, Execution, resolve_execution
-from .native import build as native_build
-from .native.engine import default_group
-from .plan import (check_grid, check_point_starts, default_chunk_size, default_lanes, fingerprint, first_point,
-                   plan_chunks, point_grid)
+from .plan import (check_grid, check_point_starts, default_chunk_size, fingerprint, first_point, plan_chunks,
+                   point_grid)
 from .progress import Progress
 from .result import FORMAT_VERSION, SweepResult
 from .store import ChunkStore
@@ -123,12 +123,12 @@ class _Resources(NamedTuple):
     """Where and how the chunks run."""
 
     engine: EngineChoice
+    cfg: ChunkConfig  # the request's, with the engine's lanes
     devices: tuple | None  # local devices (None with a client)
     platform: str
     ndev: int  # devices per process
     n_workers: int | None
     chunk_size: int
-    lanes: int | None  # refill lanes per device, or native SIMD lanes (None: the kernel's default)
     window_bytes: float  # dense windows of a chunk per device (bytes)
 
 
@@ -140,28 +140,23 @@ def _resources(req: _Request, settings: SolveSettings, ex: Execution) -> _Resour
     else:
         devices = tuple(jax.local_devices() if ex.devices is None else ex.devices)
         platform, ndev = devices[0].platform, len(devices)
-    engine = choose_engine(ex.engine, req.mode, settings, platform, ex.lanes)
-    kind = engine.kind
+    choice = choose_engine(ex.engine, req.mode, settings, platform, ex.lanes)
+    engine = choice.engine
     chunk_size = ex.chunk_size
     if chunk_size is None:
-        chunk_size = default_chunk_size(kind, platform)
+        chunk_size = default_chunk_size(engine.name, platform)
         if ex.client is not None:
             walks = req.n_points // req.shape[list(req.grid).index(req.axis)] if req.mode == "continue" else req.n_points
             chunk_size = default_cluster_chunk(walks, n_workers, chunk_size)
-    lanes = ex.lanes
-    if kind == "refill" and lanes is None:
-        lanes = default_lanes(min(req.n_points, int(chunk_size)), ndev, platform)
-    # Dense windows in memory at once, per device: the refill engine's lanes, the native
-    # kernel's group, or a chunk's points.
-    in_flight = int(lanes) if kind == "refill" else -(-min(req.n_points, int(chunk_size)) // ndev)
-    if kind == "native":
-        in_flight = default_group(req.cfg.n_save, in_flight)
-    t1, tt = req.cfg.t1, req.cfg.t_transient
+    chunk_points = min(req.n_points, int(chunk_size))
+    cfg = dataclasses.replace(req.cfg, lanes=engine.config_lanes(ex.lanes, chunk_points, ndev, platform))
+    in_flight = engine.window_points(cfg, -(-chunk_points // ndev))  # dense windows in memory at once, per device
+    t1, tt = cfg.t1, cfg.t_transient
     window_bytes = check_save_memory(
-        req.cfg.n_save, in_flight, "sweep",
-        f"shorten the window t1 - t_transient ({t1:g} - {tt:g} s), raise `save_dt` ({req.cfg.save_dt:g} s) "
-        f"or lower `{'lanes' if kind == 'refill' else 'chunk_size'}`", None if devices is None else devices[0])
-    return _Resources(engine, devices, platform, ndev, n_workers, int(chunk_size), lanes, window_bytes)
+        cfg.n_save, in_flight, "sweep",
+        f"shorten the window t1 - t_transient ({t1:g} - {tt:g} s), raise `save_dt` ({cfg.save_dt:g} s) "
+        f"or lower `{engine.window_knob}`", None if devices is None else devices[0])
+    return _Resources(choice, cfg, devices, platform, ndev, n_workers, int(chunk_size), window_bytes)
 
 
 def _estimate(req: _Request, settings: SolveSettings, ex: Execution, res: _Resources) -> SweepEstimate:
@@ -181,13 +176,9 @@ def _estimate(req: _Request, settings: SolveSettings, ex: Execution, res: _Resou
 def _metadata(req: _Request, settings: SolveSettings, ex: Execution, res: _Resources, whole: list) -> dict:
     """The result's metadata, with the identity (fingerprint) of the whole sweep (its chunk
     plan `whole`), the same in each of its parts (`SweepResult.merge` checks it)."""
-    c = req.cfg
-    # The lanes that ran: the refill engine's, or the native kernel's (None: one native
-    # vector of this machine); the vmap engine has none.
-    lanes = res.lanes if res.engine.kind == "refill" else None
-    if res.engine.kind == "native":
-        lanes = native_build.kernel_lanes(res.lanes)
-    config = dict(engine=res.engine.kind, engine_reason=res.engine.reason, lanes=lanes, t1=c.t1,
+    c = res.cfg
+    lanes = res.engine.engine.recorded_lanes(c.lanes)  # the lanes that ran (None: the vmap engine)
+    config = dict(engine=res.engine.name, engine_reason=res.engine.reason, lanes=lanes, t1=c.t1,
                   t_transient=c.t_transient, start="y0" if req.y0_all is not None else req.p.start,
                   y0_sha=None if req.y0_all is None else fingerprint(req.y0_all.tolist()),
                   save_dt=c.save_dt, stick_tol=c.stick_tol, n_peaks=c.n_peaks, **settings.to_dict())
@@ -208,7 +199,10 @@ def _header(req: _Request, res: _Resources, ex: Execution, n_chunks: int, est: S
     where = f", on {res.n_workers} Dask workers" if ex.client is not None else ""
     part = f", part {ex.part[0]}/{ex.part[1]}" if ex.part is not None else ""
     records = "in memory" if ex.out is None else f"to {ex.out}"
-    return (f"jaxdrill sweep: {axes_text} = {req.n_points} points, {req.mode} mode, engine {res.engine.kind}, "
+    engine = res.engine.name
+    if res.engine.reason is not None:
+        engine += f" (why not a faster one: {res.engine.reason})"
+    return (f"jaxdrill sweep: {axes_text} = {req.n_points} points, {req.mode} mode, engine {engine}, "
             f"t1 = {req.cfg.t1:g} s, window t >= {req.cfg.t_transient:g} s, {n_chunks} chunks of <= "
             f"{res.chunk_size} points{where}{part}, records {size_text(est.record_bytes)} {records}")
 
@@ -244,6 +238,7 @@ def sweep(p: DrillString, grid: dict | None = None, *, points: dict | None = Non
     `points`) and classify each.
 
     **What is computed**
+
     - `p`: base `DrillString`; `grid`: field names -> 1-D values (SI, rpm in rev/min), e.g.
       `{"rpm": np.linspace(10, 80, 64), "wob": np.linspace(10e3, 100e3, 64)}`; an index
       axis `"sample"` (values 0..n−1) labels several starts per point (`basin_stability`).
@@ -292,8 +287,8 @@ def sweep(p: DrillString, grid: dict | None = None, *, points: dict | None = Non
         done = SweepResult.load(store.out)
         done.meta["reused"] = True
         return done
-    job = SweepJob(p=req.p, grid=req.grid, cfg=req.cfg, settings=settings, kind=_chunk_kind(req, res),
-                   lanes=res.lanes, n_points=req.n_points)
+    job = SweepJob(p=req.p, grid=req.grid, cfg=res.cfg, settings=settings, engine=res.engine.engine, mode=req.mode,
+                   n_points=req.n_points)
     n_todo = sum(c["idx"].size for c in plan)
     est = dataclasses.replace(est, points_to_compute=n_todo)
     asm = Assembly(req.shape, None if store is None else store.out, RateClock(est))
@@ -362,18 +357,11 @@ def sweep_estimate(p: DrillString, grid: dict | None = None, *, pilot_points: in
     if ex.part is not None:
         plan = plan_chunks(req.grid, req.mode, req.axis, req.reverse, res.chunk_size, None, ex.part)
         est = dataclasses.replace(est, points_to_compute=sum(c["idx"].size for c in plan))
-    if pilot_points:
-        kind = _chunk_kind(req, res)
-        job = SweepJob(p=req.p, grid=req.grid, cfg=req.cfg, settings=settings,
-                       kind="reset" if kind == "continue" else kind, lanes=res.lanes, n_points=req.n_points)
+    if pilot_points:  # a walk's pilot: its points from their own starts (reset mode)
+        job = SweepJob(p=req.p, grid=req.grid, cfg=res.cfg, settings=settings, engine=res.engine.engine,
+                       mode="reset", n_points=req.n_points)
         devices = tuple(jax.local_devices()) if res.devices is None else res.devices
         rate, compile_s, how = pilot_rate(job, req.n_points, req.y0_all, devices, pilot_points)
         est = dataclasses.replace(est, rate=rate, rate_text=how, compile_s=compile_s)
     return est
 
-
-def _chunk_kind(req: _Request, res: _Resources) -> str:
-    """The chunk function's mode: the walk, or the engine of a reset sweep."""
-    if req.mode == "continue":
-        return "continue"
-    return res.engine.kind if res.engine.kind in ("refill", "native") else "reset"

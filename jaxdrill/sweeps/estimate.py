@@ -4,7 +4,7 @@ the sweep).
 
 - **Memory.** One point's record (flags, metrics, peaks and troughs, their counts, result
   code, step count, final state) in bytes, from the record's structure: `jax.eval_shape`
-  of `analysis.point_record`, which every engine calls (nothing is computed), so a metric
+  of `ChunkConfig.record`, which every engine calls (nothing is computed), so a metric
   added to the record is counted without a change here. With `out=None` the records of
   every point are held in memory until the sweep returns: all points x that, plus the
   working memory of one chunk (`working_nbytes`). A sweep whose total exceeds
@@ -28,7 +28,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..analysis.regime import point_record
 from ..model.layout import state_layout
 from ..solve.integrate import build_field
 from ..solve.memory import size_text
@@ -44,12 +43,10 @@ POINT_OVERHEAD_BYTES = 8 + 1
 
 def record_nbytes(p, cfg, settings) -> int:
     """Bytes of one point's record as a sweep keeps it (codes and step counts as int64),
-    for the window and `n_peaks` of `cfg` (a `chunk.ChunkConfig`)."""
+    for the window and `n_peaks` of `cfg` (a `config.ChunkConfig`)."""
     def one():
-        field = build_field(p, None, settings)
         code = jnp.zeros((), jnp.int64)
-        return point_record(field, cfg.ts, jnp.zeros((cfg.n_save, state_layout(p).size)), code, code, cfg.t_transient, cfg.stick_tol,
-                            cfg.n_peaks)
+        return cfg.record(build_field(p, None, settings), jnp.zeros((cfg.n_save, state_layout(p).size)), code, code)
 
     leaves = jax.tree_util.tree_leaves(jax.eval_shape(one))
     return int(sum(int(np.prod(a.shape, dtype=np.int64)) * np.dtype(a.dtype).itemsize for a in leaves))

@@ -14,26 +14,28 @@ import jax
 import numpy as np
 
 from . import chunk as chunk_code
+from .config import ChunkConfig
+from .engines import AbstractEngine
 from .records import FileRecords, MemoryRecords
 
 __all__ = ["SweepJob", "Assembly", "run_local", "LANE_STEPS"]
 
-LANE_STEPS = "__lane_steps_executed__"  # the chunk-file entry of the refill and native engines' lane-steps
+LANE_STEPS = "__lane_steps_executed__"  # the chunk-file entry of the lane-steps of the engines that count them
 
 
 class SweepJob(NamedTuple):
     """What computes any chunk of one sweep: the base parameters `p`, the checked `grid`,
-    the static configuration `cfg` (`chunk.ChunkConfig`: horizon, window, classification),
-    the `settings`, the chunk function's kind ("reset" for vmap, "refill", "native",
-    "continue"), the lane engines' `lanes` (None: their default) and the number of
-    points. Picklable (numpy leaves, see `portable`)."""
+    the static configuration `cfg` (`config.ChunkConfig`: horizon, window, classification,
+    lanes), the `settings`, the `engine` (an `engines.AbstractEngine`), the `mode`
+    ("reset" or "continue") and the number of points. Picklable (numpy leaves, see
+    `portable`)."""
 
     p: Any
     grid: dict
-    cfg: Any
+    cfg: ChunkConfig
     settings: Any
-    kind: str
-    lanes: int | None
+    engine: AbstractEngine
+    mode: str
     n_points: int
 
     def portable(self) -> "SweepJob":
@@ -50,8 +52,8 @@ class SweepJob(NamedTuple):
         points in `chunk["idx"]` C order), with the lane-steps executed under `LANE_STEPS`
         for the engines that count them. `y0`: the chunk's start states or None (see
         `chunk.run_chunk`, looked up at call time, so a test can replace it)."""
-        flat, executed = chunk_code.run_chunk(self.p, self.grid, self.cfg, self.settings, self.kind, chunk, y0,
-                                              tuple(devices), self.lanes)
+        flat, executed = chunk_code.run_chunk(self.p, self.grid, self.cfg, self.settings, self.engine, self.mode,
+                                              chunk, y0, tuple(devices))
         flat = {k: np.asarray(v) for k, v in flat.items()}
         if executed is not None:
             flat[LANE_STEPS] = np.asarray(executed)
@@ -85,7 +87,7 @@ class Assembly:
         self.records.write(rows, flat)
         self.filled[rows] = True
         steps = flat["num_steps"]
-        # vmap: every lane steps as long as the slowest; refill and native: as counted.
+        # An engine that does not count lane-steps (vmap): every lane steps as long as the slowest.
         ex = float(np.max(steps) * steps.size) if executed is None else float(executed)
         self.lane_stats.append((float(np.sum(steps)), ex))
         if computed:

@@ -14,8 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .engines import check_engine
-from .native.build import check_lanes
+from .engines import engine_named
 from .parts import check_part
 
 __all__ = ["Execution", "EXECUTION_FIELDS", "resolve_execution"]
@@ -33,15 +32,17 @@ class Execution:
     """How a sweep runs (all keyword, all optional).
 
     **Engine and batching**
-    - `engine`: None (default: the first that applies of "native", "refill", "vmap"; see
-      `jaxdrill.sweeps.engines`) or one of them (`ValueError` if it cannot run the sweep).
+
+    - `engine`: None (default: the first that applies of "native", "refill", "vmap", the
+      names of the engines of `jaxdrill.sweeps.engines.ENGINES`) or one of them
+      (`ValueError` if it cannot run the sweep).
     - `lanes`: lanes per device of a lane engine: the refill engine's (any positive count;
       default about half a device's share of a chunk, 8 to 64) or the native kernel's SIMD
       lanes (4, 8, 16 or 32 doubles, a multiple of the CPU's vector width; default one
       native vector, 4 with AVX2, 8 with AVX-512). The native kernel is compiled once per
       lane count, then cached (3-8 s for 4 or 8 lanes, 35 s for 16, 80 s for 32, on 2
-      cores); with `engine=None` a lane count it has no kernel for leaves it out
-      (`res.meta["config"]["engine_reason"]` says so).
+      cores); with `engine=None` a lane count it has no kernel for leaves it out, with a
+      `UserWarning` (and `res.meta["config"]["engine_reason"]`) saying so.
     - `chunk_size`: points per compiled call (default on the CPU 1024 for the native and
       refill engines, 128 for vmap and continue mode, 64x that on an accelerator; with a
       `client`, ceil(points / (4 x workers)) at most that).
@@ -49,6 +50,7 @@ class Execution:
       step count and chunks group points of similar cost.
 
     **Where**
+
     - `devices`: the devices each chunk is sharded across (default all local devices).
     - `client`: a `dask.distributed.Client`: chunks run as tasks on its workers, each on its
       own `jax.local_devices()` (docs/cluster.md; `devices` does not apply).
@@ -56,6 +58,7 @@ class Execution:
       `SweepResult.merge` joins the parts).
 
     **Files and progress**
+
     - `out`: path of the `.npz` result; finished chunks go to `<out>.parts/` as they finish,
       so a rerun of the same sweep resumes; `overwrite=True` replaces a file of another
       sweep (refused otherwise). The records stream to disk (memory holds one chunk's) and
@@ -79,10 +82,11 @@ class Execution:
     max_chunks: int | None = None
 
     def __post_init__(self):
-        check_engine(self.engine)
+        # The field stays the user-facing name; the engine object checks the lanes.
+        engine = None if self.engine is None else engine_named(self.engine)
         _count("lanes", self.lanes, 1)
-        if self.engine == "native":
-            check_lanes(self.lanes)
+        if engine is not None:
+            engine.check_lanes(self.lanes)
         _count("chunk_size", self.chunk_size, 1)
         _count("max_chunks", self.max_chunks, 0)
         if self.order not in ("given", "pilot"):

@@ -51,7 +51,7 @@ def sweep_dataset(res):
         unit, desc = METRIC_INFO.get(k, ("", k))
         data[k] = xr.Variable(dims, np.asarray(x), {"units": unit, "long_name": desc})
     codes = sorted(REGIME_NAMES)
-    data["regime_code"] = xr.Variable(dims, np.asarray(res.regime_code(), np.int64), {
+    data["regime_code"] = xr.Variable(dims, np.asarray(res.regime_code, np.int64), {
         "long_name": "regime: 1 bit-bounce + 2 stick-slip + 4 whirl; -1 failed or not computed",
         "flag_values": np.array(codes, np.int64),
         "flag_meanings": " ".join(REGIME_NAMES[c].replace(" + ", "_and_").replace("-", "_").replace(" ", "_")

@@ -90,9 +90,17 @@ def check_grid(p: DrillString, grid) -> dict[str, np.ndarray]:
                              f"e.g. jd.sweep(p.replace({name}=...), grid).")
         if name not in FIELD_INFO:
             raise ValueError(f"`grid` key {name!r} is not a DrillString field; known: {sorted(p.field_names())}.")
-        v = np.asarray(vals, dtype=np.float64)
+        try:
+            v = np.asarray(vals, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"`grid[{name!r}]` must be numbers in {FIELD_INFO[name].unit}, got {vals!r}.") from None
         if v.ndim != 1 or v.size == 0:
             raise ValueError(f"`grid[{name!r}]` must be a non-empty 1-D array, got shape {v.shape}.")
+        values, counts = np.unique(v, return_counts=True)
+        repeated = values[counts > 1]
+        if repeated.size:
+            raise ValueError(f"`grid[{name!r}]` repeats {repeated.tolist()} {FIELD_INFO[name].unit}: the points would be "
+                             "computed twice and `select` could not tell them apart; give each value once.")
         out[name] = v
         _check_axis(p, name, np.unique(v))
     warn_implausible(p, out, context="; the sweep flags those points in its record (metric `implausible`)")

@@ -44,7 +44,7 @@ class Progress:
     notebook, plain lines elsewhere), False writes nothing; `stream`: default stderr."""
 
     def __init__(self, total: int, label: str = "", enabled: bool | None = None, stream=None,
-                 header: str | None = None, unit: str = "pt"):
+                 header: str | None = None, unit: str = " points"):
         self.enabled = enabled is not False
         self.total, self.label, self.header, self.unit = max(int(total), 1), label, header, unit
         self.explicit_stream = stream is not None

@@ -28,30 +28,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..analysis.regime import point_record
 from ..model.vector_field import DrillStringField
 from ..solve.results import RESULTS
 from ..solve.settings import SolveSettings
+from .config import ChunkConfig
 
-__all__ = ["refill_solve", "check_refill_solver", "RefillConfig"]
+__all__ = ["refill_solve", "check_refill_solver"]
 
 _SAVE_SLOTS = 2  # at most this many save times per step (steps are shortened to fit)
-
-
-class RefillConfig(eqx.Module):
-    """Static configuration of one refill call (shapes and loop bounds)."""
-
-    t1: float
-    t_transient: float
-    n_save: int
-    stick_tol: float
-    n_peaks: int
-    max_steps: int
-    lanes: int
-
-    @property
-    def ts(self):
-        return jnp.linspace(self.t_transient, self.t1, self.n_save)
 
 
 def check_refill_solver(settings: SolveSettings) -> None:
@@ -95,7 +79,8 @@ class _Method(NamedTuple):
     b_err: np.ndarray
     ctrl: Any  # the PIDController (rtol, atol, icoeff, safety, factormin, factormax)
     order: int
-    cfg: RefillConfig
+    cfg: ChunkConfig
+    max_steps: int  # per point
     ts: Any  # (n_save,) save times of the window, s
     t1: Any
     n: int  # points
@@ -124,7 +109,7 @@ class _Method(NamedTuple):
         return self.cfg.n_save
 
 
-def _method(settings: SolveSettings, cfg: RefillConfig, n: int, n_state: int) -> _Method:
+def _method(settings: SolveSettings, cfg: ChunkConfig, n: int, n_state: int) -> _Method:
     solver = settings.solver
     tab = type(solver).tableau
     ctrl = settings.controller()
@@ -133,7 +118,8 @@ def _method(settings: SolveSettings, cfg: RefillConfig, n: int, n_state: int) ->
     return _Method(
         tab=tab, interp_cls=type(solver).interpolation_cls, a_rows=[np.asarray(a, dtype=np.float64) for a in tab.a_lower],
         c_nodes=np.asarray(tab.c, dtype=np.float64), b_sol=np.asarray(tab.b_sol, dtype=np.float64),
-        b_err=np.asarray(tab.b_error, dtype=np.float64), ctrl=ctrl, order=order, cfg=cfg, ts=cfg.ts,
+        b_err=np.asarray(tab.b_error, dtype=np.float64), ctrl=ctrl, order=order, cfg=cfg,
+        max_steps=settings.steps_for(cfg.t1), ts=cfg.ts,
         t1=jnp.asarray(cfg.t1, jnp.float64), n=n, n_state=n_state, lanes=lanes, k_sum=max(1, lanes // 4))
 
 
@@ -272,7 +258,7 @@ def _step(m: _Method, state):
     h_next = jnp.minimum(_save_limit(m, h * fac, t, si), t1 - t)
     reached = t >= t1 * (1 - 1e-14)
     tiny = (h_next < 1e-12 * jnp.maximum(t1, 1.0)) & ~reached
-    over = nst >= m.cfg.max_steps
+    over = nst >= m.max_steps
     code = state["code"]
     code = jnp.where(act & ~finite & (h * fac < 1e-12 * jnp.maximum(t1, 1.0)), RESULTS.NONFINITE, code)
     code = jnp.where(act & tiny & (code == RESULTS.SUCCESS), RESULTS.SOLVER_FAILED, code)
@@ -280,11 +266,6 @@ def _step(m: _Method, state):
     stop = act & (reached | tiny | over | (code != RESULTS.SUCCESS))
     return dict(state, t=t, y=y, f=f, h=jnp.where(stop, state["h"], h_next), buf=buf, si=si, nst=nst,
                 code=code, active=act & ~stop, done=state["done"] | stop)
-
-
-def _summarise_lane(m: _Method, field, ys, code, nst):
-    c = m.cfg
-    return point_record(field, m.ts, ys, code, nst, c.t_transient, c.stick_tol, c.n_peaks)
 
 
 def _summarise(m: _Method, fields_all, state, out):
@@ -299,7 +280,7 @@ def _summarise(m: _Method, fields_all, state, out):
     codes = jnp.where(jnp.all(jnp.isfinite(bufs), axis=(1, 2)) | (codes != RESULTS.SUCCESS), codes,
                       RESULTS.NONFINITE)
     codes = jnp.where(fld.active, codes, RESULTS.INVALID_PARAMS)
-    rec = jax.vmap(lambda f, b, k, s: _summarise_lane(m, f, b, k, s))(fld, bufs, codes, state["nst"][sel_c])
+    rec = jax.vmap(m.cfg.record)(fld, bufs, codes, state["nst"][sel_c])
     # The final state is the integrator's, not the interpolated last save.
     rec = eqx.tree_at(lambda r: r.y_final, rec, state["y"][:, sel_c].T)
     out = jax.tree_util.tree_map(lambda o, v: o.at[pid].set(v.astype(o.dtype), mode="drop"), out, rec)
@@ -310,7 +291,7 @@ def _summarise(m: _Method, fields_all, state, out):
 def _out_template(m: _Method, fields_all):
     """Records of every point before any is solved, shaped by one abstract evaluation of
     the record: flags False, counts 0, metrics NaN, result SOLVER_FAILED."""
-    shapes = jax.eval_shape(lambda f, b, k, s: _summarise_lane(m, f, b, k, s), _take(fields_all, 0),
+    shapes = jax.eval_shape(m.cfg.record, _take(fields_all, 0),
                             jnp.zeros((m.n_save, m.n_state)), jnp.asarray(0), jnp.asarray(0, jnp.int32))
 
     def empty(sd):
@@ -349,9 +330,10 @@ def _round(m: _Method, fields_all, y0_all, carry):
     return _load(m, fields_all, y0_all, s, freed), o, ex
 
 
-def refill_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, cfg: RefillConfig):
+def refill_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, cfg: ChunkConfig):
     """Solve every point of the batched `fields_all` (leaves with leading axis N, from
-    `build_field` under vmap) from `y0_all` (N, n_state) with `cfg.lanes` lanes and lane refill.
+    `build_field` under vmap) from `y0_all` (N, n_state) with `cfg.lanes` lanes and lane
+    refill, to `cfg.t1` within `settings.steps_for(cfg.t1)` steps per point.
 
     Returns `(records, executed)`: the per-point `Regime` records (leading axis N) and the
     number of lane-steps executed. Traceable (jit, shard_map)."""

@@ -189,9 +189,10 @@ class SweepResult(eqx.Module):
         return SweepResult(dims=tuple(self.dims[k] for k in keep), axes=tuple(self.axes[k] for k in keep),
                            record=jax.tree_util.tree_map(lambda a: a[ix], self.record), meta=meta)
 
+    @property
     def regime_code(self) -> np.ndarray:
-        """Categorical regime per point (see `REGIME_NAMES`): 1·bounce + 2·stick + 4·whirl,
-        -1 for failed or not computed points."""
+        """Categorical regime per point (see `jd.REGIME_NAMES`): 1·bounce + 2·stick + 4·whirl,
+        -1 for failed or not computed points; an attribute, like `flags` and `metrics`."""
         f = self.flags
         code = f["bit_bounce"].astype(int) + 2 * f["stick_slip"].astype(int) + 4 * f["whirl"].astype(int)
         return np.where(self.failed | ~self.computed, -1, code)
@@ -217,7 +218,7 @@ class SweepResult(eqx.Module):
 
     def summary(self) -> str:
         n = int(np.prod(self.shape))
-        codes = self.regime_code()
+        codes = self.regime_code
         lines = [
             f"sweep over {' x '.join(f'{d}[{len(v)}]' for d, v in self.coords.items())} = {n} points"
             f" ({self.meta.get('mode', 'reset')} mode, t1={self.meta['config']['t1']} s,"
@@ -238,8 +239,9 @@ class SweepResult(eqx.Module):
         t = self.meta.get("timing", {})
         if t:
             lines.append(
-                f"  {t.get('computed_points', 0)} points computed in {t.get('wall_s', 0):.1f} s"
-                f" ({t.get('sims_per_s', float('nan')):.1f} sims/s), lane efficiency "
+                f"  {t.get('computed_points', 0)} points computed in {t.get('wall_s', 0):.1f} s, compilation included"
+                f" ({t.get('sims_per_s', float('nan')):.1f} points/s; the progress bar's rate is the recent one, without"
+                f" it), lane efficiency "
                 f"{self.meta.get('lane_efficiency', float('nan')):.2f}"
             )
         return "\n".join(lines)

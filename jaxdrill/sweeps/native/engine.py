@@ -31,15 +31,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ...analysis.regime import point_record
 from ...model.vector_field import DrillStringField
 from ...solve.results import RESULTS
 from ...solve.settings import SolveSettings
+from ..config import ChunkConfig
 from . import build, codegen
 from .models import default_model, field_columns, lane_model
 
-__all__ = ["NativeUnavailable", "check_native", "default_group", "native_rhs", "native_solve", "solver_scalars",
-           "tableau", "vmath"]
+__all__ = ["NativeLanesUnsupported", "NativeUnavailable", "check_native", "default_group", "native_rhs",
+           "native_solve", "solver_scalars", "tableau", "vmath"]
 
 _GROUP_BYTES = 256 * 2**20  # windows of one group (G · n_save · n_state · 8 bytes) kept below this
 def solver_scalars(settings: SolveSettings, t1):
@@ -70,10 +70,16 @@ class NativeUnavailable(ValueError):
     a failed build), not because of what the sweep asks for."""
 
 
+class NativeLanesUnsupported(ValueError):
+    """`engine="native"` has no kernel for the lane count asked for (`lanes`: not 4, 8, 16
+    or 32, or not a multiple of this CPU's vector width)."""
+
+
 def check_native(settings: SolveSettings, platform: str, lanes: int | None = None) -> None:
     """Raise `ValueError` naming why `engine="native"` cannot run `settings` on `platform`
     with `lanes` (None: one native vector): `NativeUnavailable` where the kernel cannot be
-    built or loaded here; a plain `ValueError` where the request itself rules it out."""
+    built or loaded here, `NativeLanesUnsupported` where it has no kernel for `lanes`; a
+    plain `ValueError` where the rest of the request rules it out."""
     if platform != "cpu":
         raise ValueError(f"engine='native' runs on the CPU only; the devices are {platform!r} (use engine='refill').")
     if type(settings.solver) is not diffrax.Tsit5:
@@ -82,7 +88,12 @@ def check_native(settings: SolveSettings, platform: str, lanes: int | None = Non
     c = settings.controller()
     if c.pcoeff != 0 or c.dcoeff != 0:
         raise ValueError("engine='native' implements the I-controller (pcoeff = dcoeff = 0) only.")
-    ok, why = build.available(lanes)  # may build it (once); ValueError for a lane count it has no kernel for
+    try:
+        ok, why = build.available(lanes)  # may build it (once)
+    except codegen.UnsupportedPrimitive:
+        raise
+    except ValueError as e:  # `build.kernel_lanes`: a lane count it has no kernel for
+        raise NativeLanesUnsupported(str(e)) from None
     if not ok:
         raise NativeUnavailable(f"engine='native' is not available here: {why}")
 
@@ -103,26 +114,23 @@ def _kernel_call(cols, y0, ts, scalars, model: codegen.Generated, max_steps: int
     return fn(cols, y0, ts, scalars, jnp.asarray(tableau()), max_steps=np.int64(max_steps))
 
 
-def native_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, *, t1: float, t_transient: float,
-                 n_save: int, stick_tol: float, n_peaks: int, max_steps: int, group: int | None = None,
-                 lanes: int | None = None):
+def native_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, cfg: ChunkConfig):
     """Solve and classify every point of the batched `fields_all` (leaves with leading axis
-    N, from `build_field` under `vmap`) from `y0_all` (N, n_state) to `t1` (s), saving the
-    window `linspace(t_transient, t1, n_save)`, with the kernel of `lanes` SIMD lanes (4, 8,
-    16, 32; None: one native vector, `build.kernel_lanes`) for the model generated from
-    `fields_all` (built at first use).
+    N, from `build_field` under `vmap`) from `y0_all` (N, n_state) to `cfg.t1` (s), saving
+    the window `cfg.ts`, within `settings.steps_for(cfg.t1)` steps, with the kernel of
+    `cfg.lanes` SIMD lanes (4, 8, 16, 32; None: one native vector, `build.kernel_lanes`)
+    for the model generated from `fields_all` (built at first use).
 
     Returns `(records, executed)`: the per-point `Regime` records (leading axis N) and the
     lane-steps the kernel executed (int64). Traceable (jit, shard_map); `settings.rtol`,
     `atol` and `delta` are traced (no retrace on new values)."""
-    lanes = build.kernel_lanes(lanes)
+    lanes = build.kernel_lanes(cfg.lanes)
     n, ns = y0_all.shape
     model = lane_model(fields_all, ns)
     build.load(lanes, model)
-    ts = jnp.linspace(t_transient, t1, n_save)
+    ts, max_steps = cfg.ts, settings.steps_for(cfg.t1)
     cols = field_columns(fields_all)
-    g = default_group(n_save, n, ns) if group is None else int(min(group, n))
-    n_groups = -(-n // g)
+    n_groups = -(-n // default_group(cfg.n_save, n, ns))
     g = -(-n // n_groups)  # balanced groups: at most n_groups - 1 padding rows
     pad = n_groups * g - n
     if pad:  # padding rows are inactive (where the model has an `active` flag): the kernel writes them at once
@@ -133,7 +141,7 @@ def native_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, 
         y0_all = jnp.concatenate([y0_all, jnp.broadcast_to(y0_all[-1:], (pad, ns))])
         fields_all = jax.tree_util.tree_map(
             lambda a: jnp.concatenate([a, jnp.broadcast_to(a[-1:], (pad,) + a.shape[1:])]), fields_all)
-    scalars = solver_scalars(settings, t1)
+    scalars = solver_scalars(settings, cfg.t1)
 
     def one_group(args):
         fld, cl, yy = args
@@ -143,8 +151,7 @@ def native_solve(fields_all: DrillStringField, y0_all, settings: SolveSettings, 
         code = jnp.where(jnp.all(jnp.isfinite(ys), axis=(1, 2)) | (code != RESULTS.SUCCESS), code,
                          RESULTS.NONFINITE)
         code = jnp.where(fld.active, code, RESULTS.INVALID_PARAMS)
-        rec = jax.vmap(lambda f, w, k, s: point_record(f, ts, w, k, s, t_transient, stick_tol, n_peaks))(
-            fld, ys, code, nst)
+        rec = jax.vmap(cfg.record)(fld, ys, code, nst)
         rec = eqx.tree_at(lambda r: r.y_final, rec, y_final)  # the integrator's, not the last save
         return rec, executed[0]
 
