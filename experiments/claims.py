@@ -34,6 +34,7 @@ import dataclasses
 import json
 import os
 import pathlib
+import sys
 import time
 
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -467,6 +468,8 @@ def main(argv=None):
                     help="the drill pipe as N segments (docs/model.md section 10; 0: the paper's lumped pipe)")
     ap.add_argument("--c-a-pipe", type=float, default=0.0, help="the pipe's axial damping, N s/m per m")
     ap.add_argument("--out", type=pathlib.Path, default=HERE / "out")
+    ap.add_argument("--data", default=None, metavar="NAME",
+                    help="also write the scores to docs/data/NAME.json, the data file the pages quote")
     args = ap.parse_args(argv)
     pipe = (args.pipe_segments, args.c_a_pipe)
     starts = [s for s in args.starts.split(",") if s]
@@ -493,14 +496,19 @@ def main(argv=None):
     stem = args.out / f"claims_{args.size}_eps{args.eps:g}_tau{args.tau:g}{extra}"
     args.out.mkdir(parents=True, exist_ok=True)
     stem.with_suffix(".md").write_text(md + "\n")
-    stem.with_suffix(".json").write_text(json.dumps(
+    doc = json.dumps(
         {"eps": args.eps, "tau": args.tau, "size": args.size, "stiffness": args.stiffness, "version": jd.__version__,
          "pipe_segments": pipe[0], "c_a_pipe": pipe[1],
          "starts": {s: {"claims": {k: {"pass": bool(v["pass"][0, 0]), "value": v["value"][0][0]}
                                    for k, v in scored[s].items()},
                         "score": int(totals(scored[s])[0, 0]), "regime_fractions": fractions[s]} for s in starts},
          "whirl_kicks": kicks, "mechanisms_file": source, "mechanisms": {k: {"explained": ok, "text": t} for k, (ok, t) in mech.items()},
-         "counts": counts, "of": len(CLAIMS)}, indent=1))
+         "counts": counts, "of": len(CLAIMS), "summary_table": summary.splitlines(),
+         "command": " ".join(["python", "experiments/claims.py", *(argv if argv is not None else sys.argv[1:])])},
+        indent=1)
+    stem.with_suffix(".json").write_text(doc)
+    if args.data:
+        (HERE.parent / "docs" / "data" / f"{args.data}.json").write_text(doc)
     print(f"wrote {stem}.md/.json in {time.perf_counter() - t0:.0f} s")
 
 

@@ -23,7 +23,8 @@ import sys
 # runtime checks (`eqx.error_if`, used inside diffrax) compile to unless EQX_ON_ERROR=nan,
 # under which a failed check gives NaN instead of raising: jaxdrill itself raises no such
 # errors (its solves run with throw=False and report result codes), so the tests' outcomes
-# do not depend on it.
+# do not depend on it (tests/test_compilation_cache.py::test_eqx_on_error_does_not_change_outcomes
+# compares a run without it, in a fresh interpreter, with one under it).
 _CACHE = os.environ.get("JAXDRILL_CACHE") or os.path.join(
     os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "jaxdrill")
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(_CACHE, "xla-tests"))

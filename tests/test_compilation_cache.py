@@ -48,3 +48,40 @@ def test_a_compiled_program_is_written_and_read_back(every_compile_cached):
     finally:
         jax.monitoring.unregister_event_listener(listen)
     assert "/jax/compilation_cache/cache_hits" in hits
+
+
+_PROBE = """
+import json, numpy as np, jaxdrill as jd
+p = jd.presets["normal"]
+tr = jd.simulate(p, t1=1.0, ts=np.linspace(0.0, 1.0, 5))
+bad = jd.simulate(p, t1=1.0, ts=np.linspace(0.0, 1.0, 5), max_steps=10)
+print(json.dumps({"z": np.asarray(tr.z).tolist(), "result": int(tr.result), "bad": int(bad.result)}))
+"""
+
+
+def test_eqx_on_error_does_not_change_outcomes():
+    # conftest.py sets EQX_ON_ERROR=nan so that programs with equinox's runtime checks are
+    # cached (JAX caches none with host callbacks). jaxdrill's solves run with throw=False and
+    # report result codes, so a user's program (the variable unset) gets the same numbers and
+    # codes: checked here against a fresh interpreter without it.
+    import json
+    import subprocess
+    import sys
+    import warnings
+
+    import numpy as np
+
+    import jaxdrill as jd
+
+    assert os.environ.get("EQX_ON_ERROR") == "nan"
+    env = {k: v for k, v in os.environ.items() if k != "EQX_ON_ERROR"}
+    out = subprocess.run([sys.executable, "-W", "ignore", "-c", _PROBE], env=env, capture_output=True, text=True,
+                         check=True, timeout=300)
+    user = json.loads(out.stdout.strip().splitlines()[-1])
+    p = jd.presets["normal"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tr = jd.simulate(p, t1=1.0, ts=np.linspace(0.0, 1.0, 5))
+        bad = jd.simulate(p, t1=1.0, ts=np.linspace(0.0, 1.0, 5), max_steps=10)
+    assert user["z"] == np.asarray(tr.z).tolist()
+    assert user["result"] == int(tr.result) == 0 and user["bad"] == int(bad.result) == int(jd.solve.RESULTS.MAX_STEPS)

@@ -15,6 +15,8 @@ import jaxdrill as jd
     (lambda: jd.TopDrive(kp=1.0), r"TopDrive: unknown field 'kp' \(did you mean 'k_p'\?\)"),
     (lambda: jd.Schedule([40.0, 50.0], [4e4, 4e4], [20.0], rmp=5.0), r"Schedule: unknown field 'rmp' \(did you mean"),
     (lambda: jd.Perturbation(lateral_vel=0.1), r"unknown field 'lateral_vel' \(did you mean 'lateral_velocity'\?\)"),
+    (lambda: jd.SolveSettings(rtoll=1e-9), r"SolveSettings: unknown field 'rtoll' \(did you mean 'rtol'\?\)"),
+    (lambda: jd.sweeps.Execution(engin="native"), r"Execution: unknown field 'engin' \(did you mean 'engine'\?\)"),
 ])
 def test_unknown_keyword_names_the_field_it_might_mean(make, match):
     with pytest.raises(TypeError, match=match):

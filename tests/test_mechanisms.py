@@ -13,12 +13,19 @@ import pytest
 
 EXPERIMENTS = pathlib.Path(__file__).resolve().parents[1] / "experiments"
 sys.path.insert(0, str(EXPERIMENTS))
-_env = dict(os.environ)
+# experiments/_common.py (imported by mechanisms) sets XLA_FLAGS and MPLBACKEND for the
+# experiments' own processes; only those two are put back, for the subprocesses that other
+# tests of this worker start (the rest of the environment is not touched).
+_SET_BY_EXPERIMENTS = ("XLA_FLAGS", "MPLBACKEND")
+_before = {k: os.environ.get(k) for k in _SET_BY_EXPERIMENTS}
 import claims as C  # noqa: E402
-import mechanisms as M  # noqa: E402  (its _common sets XLA_FLAGS: restored below for other tests' subprocesses)
+import mechanisms as M  # noqa: E402
 
-os.environ.clear()
-os.environ.update(_env)
+for _k, _v in _before.items():
+    if _v is None:
+        os.environ.pop(_k, None)
+    else:
+        os.environ[_k] = _v
 
 
 def test_agreement_counts_and_best_factor():

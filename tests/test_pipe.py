@@ -203,7 +203,8 @@ def test_frequencies_converge_to_the_continuous_pipe():
         np.testing.assert_allclose(exact, {"torsional": [0.1183, 0.3800, 0.6709],
                                            "axial": [0.1890, 0.6158, 1.0948]}[kind], rtol=1e-3)
         for N in (10, 20, 40, 80):
-            f = np.asarray(getattr(jd.natural_frequencies(p.replace(pipe_segments=N)), field))
+            # jitted: one compilation per N instead of every primitive's eager dispatch
+            f = np.asarray(getattr(jax.jit(jd.natural_frequencies)(p.replace(pipe_segments=N)), field))
             assert f.shape == (N,) and np.all(np.diff(f) > 0)
             np.testing.assert_allclose(f, rm.chain_frequencies(q, N, kind), rtol=1e-10)  # the same discrete chain
             errs[kind, N] = np.abs(f[:3] - exact) / exact

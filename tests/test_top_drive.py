@@ -300,6 +300,9 @@ def test_tune_top_drive_tiny(tiny_tune):
     text = res.summary()
     assert f"k_p = {float(res.top_drive.k_p):.4g} N m s/rad" in text and "2 steps x 2 starts" in text
     assert f"{np.mean(res.validation['stiff']['stick_slip_severity']):22.4g}" in text
+    # every column in a unit: ROP in m/h as every other table, the torque in kN m
+    assert "mean ROP (m/h)" in text and "RMS motor torque (kN m)" in text
+    assert f"{3600 * np.mean(res.validation['stiff']['mean_rop']):22.4g}" in text
     import dataclasses
 
     with pytest.raises(dataclasses.FrozenInstanceError):

@@ -52,7 +52,9 @@ class AxialResponse(NamedTuple):
 
 def axial_response(p: DrillString) -> AxialResponse:
     """The axial mode's linear forced response and its bit-bounce boundary for `p` (at its
-    `rpm` and `wob`); works on batched fields (a grid's values) and under jit/vmap."""
+    `rpm` and `wob`; docs/model.md section 6b), an `AxialResponse` in SI units; works on
+    batched fields (a grid's values) and under jit/vmap. Raises `TypeError` if `p` is not a
+    `DrillString`."""
     if not isinstance(p, DrillString):
         raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
     c = derive(p)

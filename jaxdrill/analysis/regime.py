@@ -128,8 +128,9 @@ class Regime(eqx.Module):
     bifurcation diagram: a bit-bounce or stick point reaches its critical level in the
     troughs of z or φ̇, never in the peaks).
     `result`: the run's result code (`RESULTS`); metrics of a failed run are NaN and flags
-    False. `num_steps`: solver steps (-1 where unknown). `y_final`: the state (9,; 11 with a top drive) at the
-    end of the classified trajectory (to continue a run from).
+    False. `num_steps`: solver steps (-1 where unknown). `y_final`: the state ((n_state,),
+    as `state_layout(p)` orders it) at the end of the classified trajectory (to continue a
+    run from).
     """
 
     bit_bounce: Any
@@ -393,7 +394,10 @@ def classify(
       negative; `whirl_ratio` = mean θ̇ / Ω in contact.
     - ROP (eq. 9) and mechanical specific energy (Teale).
 
-    Works on a batch of trajectories too when called under `jax.vmap`.
+    `stick_tol` (default 0.05, in [0, 1)) and `n_peaks` (default 32: maxima and minima kept
+    per variable) as for `sweep`. Works on a batch of trajectories too when called under
+    `jax.vmap`. Returns a `Regime`. Raises `ValueError` for a negative or non-finite
+    `t_transient`, one that leaves no save time in the window, or `stick_tol` outside [0, 1).
     """
     if t_transient is None:
         t_transient = default_t_transient(traj.t[..., -1] if isinstance(traj.t, jax.core.Tracer)

@@ -55,8 +55,11 @@ def sobol_estimate(func, inputs, *, n: int = 1024, seed: int = 0, n_resamples: i
     correlation, or a dict name -> frozen scipy.stats distribution).
 
     `func(values)` takes name -> (m,) arrays of input values and returns (m,) or (s, m)
-    outputs (s outputs per evaluation). `n` (a power of 2): base samples; the model runs
-    n (d + 2) times. `seed`: the sampling's and the bootstrap's seed."""
+    outputs (s outputs per evaluation). `n` (a power of 2, default 1024): base samples; the
+    model runs n (d + 2) times. `seed` (default 0): the sampling's and the bootstrap's seed;
+    `n_resamples` (default 200): the bootstrap's. Returns a `SobolIndices`. Raises
+    `ValueError` for an `Uncertainty` with a correlation (the indices assume independent
+    inputs), empty `inputs`, or an `n` that is not a power of 2."""
     from scipy.stats import sobol_indices as scipy_sobol
 
     if isinstance(inputs, Uncertainty):

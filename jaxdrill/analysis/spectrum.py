@@ -158,7 +158,8 @@ class NaturalFrequencies(NamedTuple):
 
 def natural_frequencies(p: DrillString) -> NaturalFrequencies:
     """The axial, torsional and lateral natural frequencies (Hz) of `p` (`NaturalFrequencies`;
-    docs/model.md section 8). Works on batched parameters and under jit."""
+    docs/model.md section 8; with a distributed pipe the chain's modes, section 10). Works on
+    batched parameters and under jit. Raises `TypeError` if `p` is not a `DrillString`."""
     if not isinstance(p, DrillString):
         raise TypeError(f"`p` must be a jaxdrill.DrillString, got {type(p).__name__}.")
     c = derive(p)

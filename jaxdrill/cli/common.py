@@ -259,7 +259,8 @@ def settings_text(s: SolveSettings) -> str:
 def solve_settings(args: argparse.Namespace, default: SolveSettings = EXACT) -> SolveSettings:
     """The `SolveSettings` of the command line: `default` with the options of
     `add_solver_options` that were given. Every subcommand reads its solver choices here
-    and only here (demo declares none: the package defaults)."""
+    and only here (demo declares none: the package defaults). An invalid combination
+    raises `CLIError` with `SolveSettings`' message."""
     given = {k: getattr(args, k) for k in ("contact", "delta", "solver", "rtol", "atol", "max_steps")
              if getattr(args, k, None) is not None}
     try:

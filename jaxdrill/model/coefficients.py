@@ -82,7 +82,8 @@ class Coefficients(eqx.Module):
 
 
 def derive(p: DrillString) -> Coefficients:
-    """Coefficients of eq. 14-22 for the parameters `p` (works under jit/vmap/grad)."""
+    """Coefficients of eq. 14-22 for the parameters `p`: a `Coefficients` in SI units (with
+    the chain's `PipeChain` for a distributed pipe). Works under jit/vmap/grad."""
     pi = jnp.pi
     area_co = p.d_co_out**2 - p.d_co_in**2
     area_dp = p.d_dp_out**2 - p.d_dp_in**2

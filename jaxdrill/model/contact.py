@@ -77,7 +77,8 @@ def penetration_force(k_c, pen, contact: str, delta):
 
     `contact="exact"` is the switching law. `contact="smooth"` replaces max(0, pen) with
     the C^∞ surrogate δ·softplus(pen/δ), which lies above max(0, pen) by at most δ ln 2 and
-    tends to it uniformly as δ → 0; `delta` is its width in m.
+    tends to it uniformly as δ → 0; `delta` is its width in m. `k_c` in N/m, `pen` in m.
+    Any other `contact` raises `ValueError`.
     """
     if contact == "exact":
         return k_c * jnp.maximum(pen, 0.0)

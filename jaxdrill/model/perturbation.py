@@ -62,7 +62,8 @@ def perturb_states(y0, perturbation: Perturbation, n: int, seed: int, index: int
     """`n` kicked copies (n, n_state) of the start `y0` (n_state,; its entries as `layout`
     says) of grid point `index` (its flat index), drawn from `default_rng((seed, index))`.
     Only the BHA's states are kicked (its lateral position and velocity, ż, φ̇), not a top
-    drive's nor a distributed pipe's nodes."""
+    drive's nor a distributed pipe's nodes. A `perturbation` that is not a `Perturbation`
+    raises `TypeError`."""
     if not isinstance(perturbation, Perturbation):
         raise TypeError(f"`perturbation` must be a jaxdrill Perturbation, got {type(perturbation).__name__}.")
     rng = np.random.default_rng((int(seed), int(index)))

@@ -184,6 +184,7 @@ class Schedule(AbstractInput):
     # -- persistence -----------------------------------------------------------------
 
     def to_dict(self) -> dict:
+        """The schedule as plain numbers (rev/min, N, s; what `save` writes)."""
         return dict(
             rpm=np.asarray(self.rpm).tolist(), wob=np.asarray(self.wob).tolist(),
             t_switch=np.asarray(self.t_switch).tolist(), ramp=np.asarray(self.ramp).tolist(),
@@ -193,6 +194,7 @@ class Schedule(AbstractInput):
 
     @classmethod
     def from_dict(cls, d: dict) -> "Schedule":
+        """The schedule of `to_dict`'s form; unknown or missing keys raise `ValueError`."""
         known = {"rpm", "wob", "t_switch", "ramp", "rpm_bounds", "wob_bounds", "max_rpm_rate", "max_wob_rate",
                  "max_changes"}
         unknown = set(d) - known - {"kind", "jaxdrill_version", "objective"}
@@ -204,11 +206,14 @@ class Schedule(AbstractInput):
         return cls(**{k: d[k] for k in known if k in d})
 
     def save(self, path) -> None:
+        """Write the schedule to `path` as JSON (`jaxdrill simulate --schedule` replays it)."""
         pathlib.Path(path).write_text(json.dumps(dict(self.to_dict(), kind="jaxdrill.Schedule",
                                                       jaxdrill_version=__version__), indent=2))
 
     @classmethod
     def load(cls, path) -> "Schedule":
+        """The schedule saved at `path` (`save`, `jaxdrill optimise --out`); a file that cannot
+        be read or is not a schedule raises `ValueError`."""
         try:
             d = json.loads(pathlib.Path(path).read_text())
         except (OSError, json.JSONDecodeError) as e:

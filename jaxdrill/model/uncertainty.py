@@ -78,7 +78,8 @@ class Uncertainty:
     field's model unit, `jd.PARAMETER_INFO[name].unit`; the top drive's fields too).
 
     - `correlation`: None (independent) or a (d, d) correlation matrix of the fields in the
-      order given (Gaussian copula, module docstring);
+      order given: a Gaussian copula, C the correlation of the normal scores Φ⁻¹(u) of
+      the uniforms before each field's `ppf` (close to the rank correlation);
     - `sampler`: "sobol" (scrambled Sobol', the default) or "lhs" (Latin hypercube).
 
     `samples(n, seed)` gives name -> (n,) values; a drawn value outside the field's valid

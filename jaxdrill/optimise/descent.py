@@ -35,7 +35,8 @@ from ..model.params import DrillString
 from ..model.uncertainty import Uncertainty, check_uncertainty
 from ..solve.settings import EXACT, SolveSettings
 
-__all__ = ["Descent", "Robust", "Validation", "AbstractObjective", "Minimised", "minimise", "OPTIMISERS", "TRACES"]
+__all__ = ["Descent", "Robust", "Validation", "AbstractObjective", "Minimised", "minimise", "OPTIMISERS", "TRACES",
+           "check_types"]
 
 # optax optimisers by name: each takes the learning rate (traced, so a new rate is new data)
 OPTIMISERS = {"adam": optax.adam, "sgd": optax.sgd}
@@ -56,6 +57,16 @@ def _is_time(v, *, positive: bool) -> bool:
     return math.isfinite(x) and (x > 0 if positive else x >= 0)
 
 
+def check_types(pairs, robust=None) -> None:
+    """An optimiser's argument checks: a `TypeError` naming the first `(name, value, class)`
+    of `pairs` whose value is not of its class, and `robust` unless it is None or a `Robust`."""
+    for name, v, cls in pairs:
+        if not isinstance(v, cls):
+            raise TypeError(f"`{name}` must be a jaxdrill {cls.__name__}, got {type(v).__name__}.")
+    if robust is not None and not isinstance(robust, Robust):
+        raise TypeError(f"`robust` must be a jaxdrill Robust or None, got {type(robust).__name__}.")
+
+
 class Descent(eqx.Module):
     """How the parameters descend (every optimiser's loop, `minimise`).
 
@@ -74,7 +85,8 @@ class Descent(eqx.Module):
     `steps`, `lr`, `n_starts` and `clip_norm` left at None take the optimiser's own defaults
     (`optimise_schedule`: 30 steps of 0.3 from 4 starts, clipped at 1; `tune_top_drive`: 20
     steps of 0.2 from 3 starts, unclipped), so `Descent(steps=3)` changes the steps only,
-    whichever optimiser it is given to (`with_defaults`).
+    whichever optimiser it is given to (`with_defaults`). Values outside these ranges, or an
+    unknown `optimiser`, raise `ValueError` naming the field, at construction.
     """
 
     steps: int | None = None
@@ -120,7 +132,8 @@ class Robust(eqx.Module):
     """A robust design: the objective is its mean over `n` samples of `uncertainty` (a
     `jd.Uncertainty`), drawn with `seed` (`Uncertainty.drill_strings(p, n, seed)`), and the
     starts are scored over the same samples; validate on held-out ones (`Validation.seed`,
-    by default `seed + 1`)."""
+    by default `seed + 1`). Defaults: `n` 8 samples, `seed` 0; `n` < 1 or a negative or
+    non-integer `seed` raises `ValueError` at construction."""
 
     uncertainty: Uncertainty
     n: int = 8
@@ -155,7 +168,11 @@ class Validation(eqx.Module):
     - `points`: held-out operating points (field -> 1-D values, their Cartesian product) of
       `tune_top_drive`'s validation, or None (no held-out validation).
     - `n`, `seed`: with a `Robust` design, the held-out samples at every held-out point
-      (`seed` None: the training seed + 1, an independent sample).
+      (default 32; `seed` None: the training seed + 1, an independent sample).
+
+    Checked at construction: `TypeError` for `settings` that are not a `SolveSettings`,
+    `ValueError` for a time that is not finite and positive (`t_transient` >= 0 and before
+    `t1`), empty `points`, `n` < 1 or a negative `seed`.
     """
 
     settings: SolveSettings = EXACT

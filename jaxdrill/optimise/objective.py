@@ -7,67 +7,9 @@ violations, through short smooth-contact solves (see `schedule_objective`).
 (`_start_states`), solve the differentiated segments (`_solve_segments`), and take the
 terms over their measured windows (`_terms`).
 
-**Gradients on long chaotic horizons** (measured with `benchmarks/gradient_cost.py
---norms`: preset mitigation held at 40 rpm and 44.76 kN, which bounces; objective averaged
-over the last 20 s of a 220 s run with the default weights, Dopri5 at rtol 1e-7,
-delta = 1e-4 m; 2-core CPU). The bouncing regimes are chaotic, so a perturbation grows
-roughly like exp(λ t), and so does the gradient of a time average with the length `T` of
-the differentiated horizon:
-
-    T (s)                 20       50       100      200
-    |dJ/d rpm| (1/rpm)    0.072    1.6e4    1.2e9    2.3e10
-    |dJ/d W_ob| (1/kN)    0.019    5.1e4    1.8e9    5.7e10
-
-(λ ≈ 0.2-0.3 /s, saturating by 200 s). Such gradients describe individual unpredictable
-orbits, not the statistics: even at T = 2-20 s the per-segment gradient of the bounce
-fraction has a standard deviation 3-30 times its mean across 24 segments of one run, with
-no consistent sign. In a regime that stays on the rock the gradient does not grow with T
-(a stable orbit; the same measurement at 55 rpm and 80 kN gives |dJ/d rpm| = 0.00495 and
-|dJ/d W_ob| = 0.0068 /kN for every T from 20 to 200 s). Hence the segments: each one
-starts from the state of an undifferentiated warm-up solve (`stop_gradient`, truncated
-backpropagation) and only `horizon` seconds are differentiated (`optimise_schedule`
-explains the rest of the remedy).
-
-**Why discrete adjoints.** Both adjoints the segments can use (`SolveSettings.adjoint`:
-None or "discrete", jaxdrill's `jaxdrill.solve.adjoint.solve_saved_discrete`; or diffrax's
-`RecursiveCheckpointAdjoint`) differentiate the discretised solve exactly
-(discretise-then-optimise), so the gradient is the true gradient of the computed J along the
-solve's accepted steps (the step sizes are constants, as in diffrax), which finite
-differences can check. The discrete adjoint runs the same forward solve, so the same J, and
-gives the checkpoint adjoint's gradient to rounding (~1e-13 relative) at 0.3-0.6 of its
-cost. Memory: every accepted step's state is stored (`max_steps` rows; diffrax's checkpoint
-adjoint with a checkpoint per step stores its whole solver state; fewer checkpoints trade
-memory for recomputation, 200 cost ~1.4x a full set).
-
-**Gradient cost** (`benchmarks/gradient_cost.py`, the schedule of that benchmark, forward
-and gradients timed alternately in one process, best of 3-7, three or four runs each, 2
-shared CPU cores; ratios to one forward evaluation of the same objective, the target of
-issue 10 item 3 being 5):
-
-| gradient (`settings.adjoint`) | 5 s | 50 s | error vs checkpoint |
-|---|---|---|---|
-| None (default) or "discrete": blocked reverse pass | 2.9-4.4 | 2.8-4.6 | 4e-14, 1.4e-13 |
-| `RecursiveCheckpointAdjoint(checkpoints=budget)` | 7.1-8.9 | 7.4-9.9 | - |
-| earlier: one VJP of diffrax's step per accepted step | 6.6-7.6 | 7.2-8.7 | 4e-14 |
-| window measures as quadrature states, diffrax, no dense saves | 16 | - | (other J, 8e-5) |
-| only the final state saved (a lower bound of saving less) | 12-14 | - | - |
-| `BacksolveAdjoint` | 33 | - | 3.5e-4 |
-| `ForwardMode` + `jax.jacfwd`, 8 parameters | 19.9 | - | - |
-
-Several schedules vmapped (as `optimise_schedule` runs its starts): a batched forward is
-almost free on this CPU (16 schedules cost 10x one) while the gradient's work grows with
-the batch, so the batched ratio is 1.9-2.5 for 4 schedules and 3.0-5.3 for 16 (per
-schedule 3.3-4.7 unbatched forwards at 16). Where the time goes: per accepted step the
-forward solve costs ~7 us (kernel launches of diffrax's loop on XLA:CPU), the
-differentiated step ~45 us when done one step at a time (a few hundred small kernels), and
-~13 us in the blocked pass (the field's Jacobians at seven stages, 11 tangents each, for 128
-steps at once) plus ~50 us per block. Central differences of this bouncing benchmark
-schedule agree with the gradients to 4e-3 at rtol 1e-7 (the solver's error over the FD
-step); on a 2 s schedule at rtol 1e-11 every parameter agrees to 1e-3
-(tests/test_optimise.py). `BacksolveAdjoint` (the adjoint ODE solved backwards in time, a
-different discretisation of the derivative, hence its 3.5e-4) is accurate on a 5 s segment
-but costs 33x; on long horizons it is unstable: the forward dynamics are chaotic and
-nonsmooth, so the backward reconstruction of the state diverges from the forward orbit.
+Why the segments are short (gradients of a chaotic run grow with the differentiated
+horizon), why both adjoints are discrete ones, and what a gradient costs against a forward
+evaluation: docs/performance.md, "Gradient cost" (`benchmarks/gradient_cost.py`).
 """
 
 from __future__ import annotations
@@ -96,7 +38,8 @@ __all__ = ["schedule_objective", "expected_objective", "schedule_params", "with_
 
 def schedule_params(schedule: Schedule) -> dict:
     """The differentiable parameters of `schedule`: `{"rpm": (K+1,) rev/min, "wob": (K+1,)
-    N, "t_switch": (K,) s}` (ramp durations and limits stay with the schedule)."""
+    N, "t_switch": (K,) s}` (ramp durations and limits stay with the schedule). Raises
+    `TypeError` if `schedule` is not a `Schedule`."""
     if not isinstance(schedule, Schedule):
         raise TypeError(f"`schedule` must be a jaxdrill.Schedule, got {type(schedule).__name__}.")
     return {"rpm": schedule.rpm, "wob": schedule.wob, "t_switch": schedule.t_switch}
@@ -203,7 +146,7 @@ def schedule_objective(
       segments' step budget is `settings.steps_for(horizon, differentiated=True)`;
       `settings.adjoint` says how they are differentiated: None (default) or "discrete"
       by jaxdrill's discrete adjoint, a diffrax adjoint by that one (same J either way;
-      the module docstring compares their costs).
+      docs/performance.md, "Gradient cost", compares their costs).
 
     Returns `(J, aux)`: `aux` holds the final (last weighted) stage's terms (`bounce`,
     `stick_slip`, `whirl`, `rop` in m/s, `rop_ratio`), `violation`, `stage_bounce` (the
@@ -226,7 +169,7 @@ def expected_objective(params: dict, batch: DrillString, template: Schedule, **k
     objective of `optimise_schedule(..., robust=Robust(...))`. `kwargs` are
     `schedule_objective`'s; pass `rop_ref` (the nominal string's), or each lane normalises
     its ROP by its own. Returns `(J, aux)` with `aux` the terms' means over the lanes and
-    the worst `code`."""
+    the worst `code`. Raises `ValueError` if `batch` is not stacked (fields of shape (n,))."""
     if jnp.ndim(batch.rpm) != 1:
         raise ValueError("`batch` must be a stacked DrillString (every field of shape (n,)): use "
                          "DrillString.stacked or Uncertainty.drill_strings.")

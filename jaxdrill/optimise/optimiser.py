@@ -43,7 +43,7 @@ from ..model.params import DrillString
 from ..model.schedule import Schedule
 from ..solve.results import RESULTS, Trajectory
 from ..solve.settings import SMOOTH, SolveSettings
-from .descent import AbstractObjective, Descent, Robust, Validation, minimise
+from .descent import AbstractObjective, Descent, Robust, Validation, check_types, minimise
 from .objective import expected_objective, reference_rop, schedule_objective, schedule_params
 from .projection import PARAM_NAMES, SCALE, from_u, frozen_masks, project, to_u
 from .replay import Stage, replay_strategy
@@ -67,8 +67,12 @@ class ScheduleObjective(eqx.Module):
     - `stage_weights`: one weight >= 0 per stage; default 0 for the first stage (frozen by
       default), 0.5 for the intermediate ones, 1 for the final stage.
     - `weights`: an `ObjectiveWeights`; `rop_ref` (m/s, default eq. 9 at `schedule0`'s
-      first level); `bounce_measure` ("indicator" or "depth"); `save_dt` (s): the spacing
-      of the measured samples.
+      first level); `bounce_measure` ("indicator", the default, or "depth"); `save_dt` (s,
+      default 0.02): the spacing of the measured samples.
+
+    Checked at construction: `ValueError` naming the field for a time or rate that is not
+    finite and positive, `segments` < 1 or an unknown `bounce_measure`; `TypeError` for
+    `weights` that are not an `ObjectiveWeights`.
     """
 
     horizon: float = 5.0
@@ -105,6 +109,9 @@ class SearchSpace(eqx.Module):
     - `min_stage`, `final_stage` (s): switch times stay ordered with at least `min_stage` s
       between ramps (default 20 s), and the last ramp ends at least `final_stage` s before
       `t1` (default: the final stage of `schedule0`).
+
+    Checked at construction (`ValueError` naming the field): `freeze` a sequence of entry
+    names, `perturb` keys among "rpm", "wob", "t_switch" with values >= 0, times >= 0.
     """
 
     freeze: tuple = ("rpm[0]", "wob[0]")
@@ -322,14 +329,9 @@ def optimise_schedule(p: DrillString, schedule0: Schedule, *, t1: float,
 def _check_arguments(p, schedule0, t1, objective, search, descent, train, validation, robust) -> tuple:
     """`optimise_schedule`'s checks on concrete values: `bounds` = (t1, min_stage,
     final_stage), in s, the arguments of `projection.project` (`final_stage` filled in)."""
-    for name, v, cls in (("p", p, DrillString), ("schedule0", schedule0, Schedule),
-                         ("objective", objective, ScheduleObjective), ("search", search, SearchSpace),
-                         ("descent", descent, Descent), ("train", train, SolveSettings),
-                         ("validation", validation, Validation)):
-        if not isinstance(v, cls):
-            raise TypeError(f"`{name}` must be a jaxdrill {cls.__name__}, got {type(v).__name__}.")
-    if robust is not None and not isinstance(robust, Robust):
-        raise TypeError(f"`robust` must be a jaxdrill Robust or None, got {type(robust).__name__}.")
+    check_types((("p", p, DrillString), ("schedule0", schedule0, Schedule), ("objective", objective, ScheduleObjective),
+                 ("search", search, SearchSpace), ("descent", descent, Descent), ("train", train, SolveSettings),
+                 ("validation", validation, Validation)), robust)
     if validation.points is not None:
         raise ValueError("`validation.points` are tune_top_drive's held-out points; validate a schedule on held-out "
                          "samples with validate_schedules.")

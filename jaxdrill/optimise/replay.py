@@ -153,7 +153,9 @@ def replay_strategy(
     Returns a tuple of `Stage` records, one per stage: its interval, classified `window`,
     mean levels, `max_wob` and its `Regime` (`stage.regime.metrics["off_rock_fraction"]`,
     `stage.regime.bit_bounce`, `stage.regime.result`, ...). With `return_trajectory=True`,
-    returns `(stages, trajectory)`.
+    returns `(stages, trajectory)`. Raises `TypeError` if `schedule` is not a `Schedule`,
+    `ValueError` for a `t1` before the last ramp's end, stages outside [0, t1], a negative
+    `t_transient` or a `save_dt` that is not a time > 0 (and as `simulate` does).
     """
     if not isinstance(schedule, Schedule):
         raise TypeError(f"`schedule` must be a jaxdrill.Schedule, got {type(schedule).__name__}.")

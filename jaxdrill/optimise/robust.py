@@ -56,7 +56,8 @@ def final_stage_records(batch: DrillString, schedule: Schedule, *, t1: float, t_
     vmapped solve. The stage is classified over its window as in `replay_strategy`
     (default: its last half, up to 100 s). Returns key -> (n,) arrays for `ROBUST_KEYS`
     (fractions 0-1, severity, mean ROP in m/s), `bit_bounce`, `stick_slip`, `whirl`
-    (flags) and `result` (the solver's codes: 0 = success)."""
+    (flags) and `result` (the solver's codes: 0 = success). Raises `TypeError` if
+    `schedule` is not a `Schedule` and `ValueError` if `batch` is not stacked."""
     if not isinstance(schedule, Schedule):
         raise TypeError(f"`schedule` must be a jaxdrill.Schedule, got {type(schedule).__name__}.")
     if jnp.ndim(batch.rpm) != 1:

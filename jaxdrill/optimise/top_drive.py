@@ -41,7 +41,7 @@ from ..model.fields import cartesian
 from ..model.uncertainty import Uncertainty, check_uncertainty
 from ..solve.integrate import solve_arrays
 from ..solve.settings import EXACT, SMOOTH, SolveSettings
-from .descent import AbstractObjective, Descent, Robust, Validation, minimise
+from .descent import AbstractObjective, Descent, Robust, Validation, check_types, minimise
 
 __all__ = ["tune_top_drive", "TuneResult", "TopDriveObjective", "validate_top_drives", "points_of", "top_drive_loss",
            "VALIDATION_KEYS"]
@@ -58,8 +58,9 @@ def points_of(p: DrillString, grid: dict, uncertainty: Uncertainty | None = None
               seed: int = 0) -> DrillString:
     """The Cartesian product of `grid` (field -> 1-D values; rpm, wob or any numeric
     field) as one batched `DrillString` (leaves of shape (n_points,)); with `uncertainty`,
-    every point times its `n` samples drawn with `seed` (`Uncertainty.drill_strings`,
-    point-major: lane i n + k is point i, sample k)."""
+    every point times its `n` samples (default 8) drawn with `seed` (default 0;
+    `Uncertainty.drill_strings`, point-major: lane i n + k is point i, sample k). Raises
+    `ValueError` for an empty `grid`, and as `DrillString` and `Uncertainty.samples` do."""
     if not isinstance(grid, dict) or not grid:
         raise ValueError(f"`grid` must be a non-empty dict field -> 1-D values, got {grid!r}.")
     if uncertainty is not None:  # `samples` checks n (a positive integer)
@@ -94,9 +95,14 @@ def _warm_states(u, pts, warmup, settings):
 
 
 class TopDriveObjective(eqx.Module):
-    """The smooth objective `tune_top_drive` descends (module docstring): `warmup` s (>= 0)
-    undifferentiated from the named start, then the differentiated window of `horizon` s
-    (> 0) saved every `save_dt` s; `torque_weight` (>= 0) weighs the motor-torque swing."""
+    """The smooth objective `tune_top_drive` descends, at the gains (log k_p, log k_i),
+    averaged over the training points: J = mean (φ̇/Ω − 1)² + `torque_weight` · mean
+    ((T_m − mean T_m)/t_max)² over a window, on the smooth model (docs/control.md, "The
+    tuning"). Each run is warmed up `warmup` s (>= 0, default 40) from the named start
+    without gradient (truncated backpropagation), then differentiated over `horizon` s
+    (> 0, default 20) saved every `save_dt` s (default 0.05); `torque_weight` (>= 0, default
+    1) keeps infinitely stiff gains from being the answer. Each must be a finite number
+    (`save_dt` > 0 too): else `ValueError` naming it, at construction."""
 
     horizon: float = 20.0
     warmup: float = 40.0
@@ -197,20 +203,23 @@ class TuneResult(eqx.Module):
                  f"(start {self.start!r}; {self.history.shape[0] - 1} steps x {self.history.shape[1]} starts, "
                  f"{self.time_s:.0f} s)"]
         if self.validation:
-            lines.append(f"{'controller':>12s} " + " ".join(f"{k:>22s}" for k in VALIDATION_KEYS))
+            lines.append(f"held-out points, means: {'controller':>12s} "
+                         + " ".join(f"{_HEADS[k][0]:>22s}" for k in VALIDATION_KEYS))
             for name, row in self.validation.items():
-                lines.append(f"{name:>12s} " + " ".join(f"{np.mean(row[k]):22.4g}" for k in VALIDATION_KEYS))
+                lines.append(f"{'':23s} {name:>12s} "
+                             + " ".join(f"{_HEADS[k][1] * np.mean(row[k]):22.4g}" for k in VALIDATION_KEYS))
         return "\n".join(lines)
 
 
+# VALIDATION_KEYS in the summary's table: (header with the unit, factor to it)
+_HEADS = {"stick_slip_severity": ("severity (-)", 1.0), "stuck_fraction": ("stuck (-)", 1.0),
+          "off_rock_fraction": ("off rock (-)", 1.0), "wall_contact_fraction": ("wall contact (-)", 1.0),
+          "mean_rop": ("mean ROP (m/h)", 3600.0), "rms_motor_torque": ("RMS motor torque (kN m)", 1e-3)}
+
+
 def _check(p, objective, descent, train, validation, robust):
-    for name, v, cls in (("p", p, DrillString), ("objective", objective, TopDriveObjective),
-                         ("descent", descent, Descent), ("train", train, SolveSettings),
-                         ("validation", validation, Validation)):
-        if not isinstance(v, cls):
-            raise TypeError(f"`{name}` must be a jaxdrill {cls.__name__}, got {type(v).__name__}.")
-    if robust is not None and not isinstance(robust, Robust):
-        raise TypeError(f"`robust` must be a jaxdrill Robust or None, got {type(robust).__name__}.")
+    check_types((("p", p, DrillString), ("objective", objective, TopDriveObjective), ("descent", descent, Descent),
+                 ("train", train, SolveSettings), ("validation", validation, Validation)), robust)
 
 
 def _exact_window(validation: Validation) -> dict:
@@ -244,7 +253,8 @@ def tune_top_drive(p: DrillString, grid: dict, *, start: str = "rest",
                    descent: Descent = Descent(),
                    train: SolveSettings = SMOOTH, validation: Validation = Validation(),
                    robust: Robust | None = None) -> TuneResult:
-    """Tune the top drive's gains (k_p, k_i) by gradients (module docstring).
+    """Tune the top drive's gains (k_p, k_i) by gradients of a smooth stick-slip objective
+    (`TopDriveObjective`), score every start on the exact model and validate the best.
 
     - `p`: the string (its `top_drive`, default `TopDrive.soft_speed(p)`, gives `j_td`,
       `t_max` and the first start); `grid`: the training operating points, field -> 1-D

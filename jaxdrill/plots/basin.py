@@ -100,7 +100,8 @@ def threshold_map(th: WhirlThreshold, *, ax=None, units: dict | None = None) -> 
     - `ax`: two axes to draw into instead of a new figure (their figure is returned).
     - `units`: as in `basin_map`.
 
-    Returns the `matplotlib.figure.Figure`.
+    Returns the `matplotlib.figure.Figure`. Raises `TypeError` if `th` is not a
+    `WhirlThreshold`.
     """
     if not isinstance(th, WhirlThreshold):
         raise TypeError(f"`th` must be a jaxdrill.sweeps.WhirlThreshold, got {type(th).__name__}.")

@@ -67,7 +67,9 @@ def sweep_metric(
     - `ax`: draw on this axes instead of a new figure; `title`: the figure's (or, with
       `ax`, the axes') title; `units`: unit of the swept field as in `bifurcation`.
 
-    Returns the `matplotlib.figure.Figure`.
+    Returns the `matplotlib.figure.Figure`. Raises `ValueError` for more results than
+    colours, a result that is not 1-D, results over different fields, or `labels` of
+    another length.
     """
     res_list = as_results(results)
     if len(res_list) > len(_COLORS):

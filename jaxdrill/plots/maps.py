@@ -336,7 +336,8 @@ def severity_maps(
     - `x`, `y`, `units`: as in `regime_map`; `title`: figure title.
     - `ncols`: panels per row (default up to 3).
 
-    Returns the `Figure`.
+    Returns the `Figure`. Raises `ValueError` for `ncols` < 1, an unknown metric, or a result
+    that is not 2-D.
     """
     as_results(result)
     metrics = _check_metrics(result, metrics)

@@ -41,9 +41,10 @@ def _check_results(results: dict) -> dict:
 
 def controller_maps(results: dict, metric: str = "stick_slip_severity", *, x: str | None = None,
                     y: str | None = None, title: str | None = None, units: dict | None = None) -> Figure:
-    """One heatmap of `metric` per controller (`results`: name -> 2-D `SweepResult`, e.g.
-    rpm × W_ob), side by side with one colour scale and one colour bar (display units as in
-    `severity_maps`: severity and fractions in %). Failed points are hatched."""
+    """One heatmap of `metric` (default "stick_slip_severity") per controller (`results`:
+    name -> 2-D `SweepResult`, e.g. rpm × W_ob), side by side with one colour scale and one
+    colour bar (display units as in `severity_maps`: severity and fractions in %); `x`, `y`,
+    `units` as in `regime_map`. Failed points are hatched. Returns the `Figure`."""
     results = _check_results(results)
     grids = {n: _Grid2D(r, x, y, units) for n, r in results.items()}
     images = {n: _metric_image(r, grids[n], metric) for n, r in results.items()}
@@ -81,9 +82,11 @@ def _log_edges(c: np.ndarray) -> np.ndarray:
 
 def gain_map(result: SweepResult, metric: str = "stick_slip_severity", *, marks: dict | None = None,
              title: str | None = None) -> Figure:
-    """`metric` over a k_p × k_i sweep (log axes, N m s/rad and N m/rad), with `marks`
-    (name -> `TopDrive` or (k_p, k_i)) drawn as rings: where the named tunings and the
-    tuned gains sit on the landscape."""
+    """`metric` (default "stick_slip_severity", in %) over a k_p × k_i sweep (log axes,
+    N m s/rad and N m/rad), with `marks` (name -> `TopDrive` or (k_p, k_i)) drawn as rings:
+    where the named tunings and the tuned gains sit on the landscape. Returns the `Figure`.
+    Raises `ValueError` for a sweep over other axes than exactly k_p and k_i, or with fewer
+    than two positive values of either."""
     if sorted(result.dims) != ["k_i", "k_p"]:
         raise ValueError(f"gain_map needs a sweep over exactly k_p and k_i, got axes {list(result.dims)}.")
     kp, ki = (np.asarray(result.coords[n], float) for n in ("k_p", "k_i"))
@@ -115,8 +118,11 @@ def gain_map(result: SweepResult, metric: str = "stick_slip_severity", *, marks:
 
 def controller_histories(trajs: dict, *, window: tuple[float, float] | None = None, title: str | None = None) -> Figure:
     """One operating point under several controllers (`trajs`: name -> `Trajectory`): per
-    controller a panel of the bit speed φ̇ with the top-drive speed ω_td and the set-point
-    (stuck spans shaded), and a last panel with every controller's motor torque (kN m)."""
+    controller a panel of the bit speed φ̇ (rad/s) with the top-drive speed ω_td and the
+    set-point (stuck spans shaded), and a last panel with every controller's motor torque
+    (kN m); `window`: (t_start, t_end) in s, default the whole runs. Returns the `Figure`.
+    Raises `ValueError` for an empty `trajs` and `TypeError` for an entry that is not a
+    `Trajectory`."""
     if not isinstance(trajs, dict) or not trajs:
         raise ValueError(f"`trajs` must be a non-empty dict name -> Trajectory, got {trajs!r}.")
     n = len(trajs)

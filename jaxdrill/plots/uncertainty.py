@@ -28,8 +28,10 @@ __all__ = ["sobol_bars", "uncertainty_maps"]
 
 
 def sobol_bars(indices: SobolIndices, *, output: int = 0, title: str | None = None, ax=None) -> Figure:
-    """First-order (light) and total (dark) Sobol' indices of each uncertain field, ranked
-    by the total index, with 95 % bootstrap intervals; `output`: which output row."""
+    """First-order (light) and total (dark) Sobol' indices (0 to 1) of each uncertain field,
+    ranked by the total index, with 95 % bootstrap intervals; `output`: which output row
+    (default 0); `ax`: draw on this axes instead of a new figure. Returns the `Figure`.
+    Raises `TypeError` if `indices` is not a `SobolIndices` (`jd.sobol_indices`)."""
     if not isinstance(indices, SobolIndices):
         raise TypeError(f"`indices` must be a SobolIndices, got {type(indices).__name__}.")
     order = np.argsort(-indices.total[output], kind="stable")

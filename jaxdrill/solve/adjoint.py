@@ -31,7 +31,7 @@ of the adjoint is a product of 9 x 9 matrices. Hence the blocked reverse pass:
 Measured (`benchmarks/gradient_cost.py`, side by side in one run, 2-core CPU): one
 gradient with the blocked pass costs 2.9-4.4 forward evaluations on a 5 s horizon and
 2.8-4.6 on 50 s, against 6.6-8.7 with the general path and 7.1-9.9 with the checkpoint
-adjoint; the module docstring of `jaxdrill.optimise.objective` has the table.
+adjoint; docs/performance.md ("Gradient cost") has the table.
 
 The accepted step times are constants of the derivative (not differentiated): this is the
 exact derivative of the discrete map along the forward solve's own step sequence. diffrax's

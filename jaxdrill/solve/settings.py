@@ -37,6 +37,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..model.fields import checked_keywords
+
 __all__ = ["SolveSettings", "EXACT", "SMOOTH", "SOLVERS", "ADJOINT_NAMES", "DEFAULT_MAX_STEPS", "resolve_settings"]
 
 # Solvers known by name (any other diffrax adaptive solver may be passed as an object).
@@ -78,6 +80,7 @@ def _as_number(x):
         return x  # not a number: `__check_init__` names it
 
 
+@checked_keywords
 class SolveSettings(eqx.Module):
     """Solver choices of a run.
 

@@ -131,6 +131,7 @@ class BasinResult:
         return f"parameter samples from the {c['start']} start" + (", kicked" if kicked else " (no kicks)")
 
     def summary(self) -> str:
+        """A text table: the run, and each regime's probability over the grid (min, mean, max)."""
         c = self.config
         lines = [f"basin stability: {int(np.prod([len(v) for v in self.coords.values()]))} points x n = {c['n']} "
                  f"{self.what()} (seed {c['seed']}); perturbation {c['perturbation']}"]
@@ -147,6 +148,8 @@ class BasinResult:
 
     @classmethod
     def load(cls, path) -> BasinResult:
+        """The basin-stability result saved at `path` (`save`); a sweep file that is not one
+        raises `ValueError`."""
         res = SweepResult.load(path)
         if "basin" not in res.meta or res.dims[-1:] != ("sample",):
             raise ValueError(f"{path} is a sweep file but not a basin-stability result.")
@@ -180,6 +183,11 @@ def basin_stability(
     so the map's differences come from the operating point, not the draw), and starts from
     its own named start plus the same kick as without it; `perturbation=None`: no kicks
     (uncertain parameters alone). Run as one point-list sweep of grid points × samples.
+
+    Defaults: `n` = 32 samples, kicks of the lateral velocity up to 0.05 m/s
+    (`Perturbation()`), `seed` 0, `t1` 200 s. Raises `ValueError` for `n` < 1, neither a
+    perturbation nor an uncertainty, or a `grid` with a "sample" axis, and `TypeError` for a
+    `perturbation` that is not a `Perturbation`; `sweep`'s own checks apply.
     """
     n = int(n)
     if n < 1:
@@ -277,7 +285,10 @@ def whirl_threshold(
     well axis) added to the start (default `p.start`) that makes the run whirl, at every
     point of `grid`, bracketed by `iterations` bisection sweeps in [0, `v_max`] (after one
     sweep at 0 and one at `v_max`). A point counts as whirling when `Regime.whirl` holds in
-    the window t >= t_transient (default min(100 s, t1/2)). Returns a `WhirlThreshold`."""
+    the window t >= t_transient (default min(100 s, t1/2)) of a run of `t1` s. Defaults:
+    `v_max` 0.1 m/s, `iterations` 8, `t1` 100 s; `**sweep_kw` go to `sweep`. Returns a
+    `WhirlThreshold`. Raises `ValueError` for `v_max` not a finite speed > 0, `iterations`
+    < 1 or an unknown `start`."""
     if not (v_max > 0 and np.isfinite(v_max)):
         raise ValueError(f"`v_max` must be a speed > 0 m/s, got {v_max!r}.")
     if int(iterations) < 1:
@@ -429,6 +440,8 @@ def safe_region(nominal: SweepResult, basin: BasinResult, level: float = 0.9) ->
     stick-slip and whirl; robustly safe when P(normal) >= `level` (and, stricter, when the
     lower end of the Wilson 95 % interval is). Whether both runs share the base parameters
     (and start) is not checked: that is the caller's choice. Returns a `SafeRegion`.
+    Raises `TypeError` for arguments of the wrong kind and `ValueError` for a `level`
+    outside (0, 1) or grids that differ (axes, their order or values).
     """
     if not isinstance(nominal, SweepResult):
         raise TypeError(f"`nominal` must be a SweepResult (jd.sweep), got {type(nominal).__name__}.")

@@ -245,7 +245,8 @@ def sweep(p: DrillString, grid: dict | None = None, *, points: dict | None = Non
     - or `points`: field names -> equal-length 1-D values, one point per index (any
       design: Monte Carlo, Latin hypercube, a list of cases); the result has the one axis
       `"point"` and `SweepResult.points` gives the fields' values per point.
-    - `t1` (s): the horizon. `mode`: "reset" (every point from its start) or "continue"
+    - `t1` (s, default 200): the horizon. `mode`: "reset" (the default: every point from
+      its start) or "continue"
       (walk `axis` in order, `reverse=True` backwards, each point from the previous
       point's final state).
     - `start`: the named start of every point ("steady", "wall", "rest"; default `p.start`);
@@ -254,7 +255,8 @@ def sweep(p: DrillString, grid: dict | None = None, *, points: dict | None = Non
 
     **Classification** (`jd.classify`'s, per point): the window t >= `t_transient`
     (default min(100 s, t1/2), `jaxdrill.analysis.default_t_transient`) saved every
-    `save_dt` s; `stick_tol`; `n_peaks` maxima and minima kept per variable.
+    `save_dt` s (default 0.01); `stick_tol` (default 0.05); `n_peaks` (default 32) maxima
+    and minima kept per variable.
 
     **How** (keywords, or their objects): `settings` (a `SolveSettings`, default `EXACT`)
     or its fields (`rtol=`, `solver=`, `contact=`, ...); `execution` (an `Execution`) or
@@ -273,7 +275,10 @@ def sweep(p: DrillString, grid: dict | None = None, *, points: dict | None = Non
     sweep expected to take over 10 min warns once with its estimate).
 
     Failed points keep their result code and NaN metrics; the other points stand. Returns
-    a `SweepResult`.
+    a `SweepResult`. Raises `ValueError` naming the argument and its value for an unknown
+    field or keyword, grid values that repeat or are not numbers, unequal point lists, a
+    `y0` of the wrong shape, a window outside [0, t1), or records that would not fit in
+    memory (without `out`); a file of another sweep at `out` is refused the same way.
     """
     t_start = time.perf_counter()
     settings, ex = split_options(settings, execution, options)

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..model.fields import checked_keywords
 from .engines import engine_named
 from .parts import check_part
 
@@ -27,6 +28,7 @@ def _count(name, v, minimum):
         raise ValueError(f"`{name}` must be {what} or None, got {v!r}.")
 
 
+@checked_keywords
 @dataclasses.dataclass(frozen=True)
 class Execution:
     """How a sweep runs (all keyword, all optional).

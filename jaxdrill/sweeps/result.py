@@ -217,6 +217,9 @@ class SweepResult(eqx.Module):
         return f"the {start} start" if isinstance(start, str) and start else ""
 
     def summary(self) -> str:
+        """A text table: the grid, each regime's count and share (`REGIME_NAMES`), failed
+        points with their result codes, cautions (penetration, implausible fields) and the
+        timing."""
         n = int(np.prod(self.shape))
         codes = self.regime_code
         lines = [

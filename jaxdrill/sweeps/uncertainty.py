@@ -28,8 +28,11 @@ def sobol_indices(p: DrillString, uncertainty: Uncertainty, *, output: str = "bi
     metric of `METRIC_INFO`) at the operating point `p` (from `start`, default `p.start`)
     with respect to the uncertain fields of `uncertainty` (independent), by n (d + 2) runs
     (`n` a power of 2) of `t1` s, classified over t ≥ `t_transient`; `**sweep_kw` go to
-    `sweep` (engine, progress, ...). Returns an `analysis.sobol.SobolIndices` (`ranking()`,
-    `summary()`; `plots.sobol_bars` draws it)."""
+    `sweep` (engine, progress, ...). Defaults: `output` "bit_bounce", `n` 256, `seed` 0,
+    `t1` 200 s, `n_resamples` 200 (the bootstrap's). Returns an `analysis.sobol.SobolIndices`
+    (`ranking()`, `summary()`; `plots.sobol_bars` draws it). Raises `ValueError` for an
+    unknown `output`, and as `sobol_estimate` does (a correlated `uncertainty`, `n` not a
+    power of 2)."""
     check_uncertainty(uncertainty)
     if output not in FLAG_NAMES and output not in METRIC_INFO:
         raise ValueError(f"`output` must be a flag {list(FLAG_NAMES)} or a metric {sorted(METRIC_INFO)}, got {output!r}.")
